@@ -1,0 +1,12 @@
+//! Beam models: reference geometry and supports, the SE(2) element, its inertia, and the
+//! assembled SE(2) beam.
+
+pub mod geometry;
+pub mod mass;
+pub mod se_beam;
+pub mod se_element;
+
+pub use geometry::{DofMap, Geometry, Support};
+pub use mass::{MassKind, SectionInertia};
+pub use se_beam::{BeamParams, SeBeam};
+pub use se_element::SectionStiffness;

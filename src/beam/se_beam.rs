@@ -1,0 +1,438 @@
+//! The assembled SE(2) beam: nodes on SE(2) (3 dofs each), fixed components removed, element
+//! forces, tangents and inertia scattered into banded free-dof matrices. Implements [`Model`].
+
+use super::geometry::{DofMap, Geometry, Support};
+use super::mass::{ConsistentInertia, MassKind, SectionInertia, gyroscopic_density};
+use super::se_element::{Mat6, SectionStiffness, SeElement, Vec6, relative};
+use crate::lie::se2::{self, Mat3, Se2, Vec3};
+use crate::linalg::BandMatrix;
+use crate::model::{DofRole, Model, NodalBlocks, NodalOp};
+
+/// Physical description of a planar beam, already validated.
+#[derive(Clone, Debug)]
+pub struct BeamParams {
+    pub geometry: Geometry,
+    pub start: Support,
+    pub end: Support,
+    pub stiffness: SectionStiffness,
+    pub inertia: SectionInertia,
+    pub mass: MassKind,
+}
+
+#[derive(Clone, Debug)]
+enum Inertia {
+    /// nodal `diag(m_k, m_k, j_k)`
+    Lumped(Vec<Vec3>),
+    Consistent(Vec<ConsistentInertia>),
+}
+
+/// A geometrically exact planar beam on SE(2).
+#[derive(Clone, Debug)]
+pub struct SeBeam {
+    pub geometry: Geometry,
+    pub dofs: DofMap,
+    pub elements: Vec<SeElement>,
+    pub stiffness: SectionStiffness,
+    pub section_inertia: SectionInertia,
+    inertia: Inertia,
+    mass: BandMatrix,
+    reference: Vec<f64>,
+    kind: MassKind,
+}
+
+fn node(q: &[f64], k: usize) -> Se2 {
+    Se2::new(q[3 * k], q[3 * k + 1], q[3 * k + 2])
+}
+
+fn set_node(q: &mut [f64], k: usize, h: &Se2) {
+    q[3 * k] = h.x;
+    q[3 * k + 1] = h.y;
+    q[3 * k + 2] = h.theta;
+}
+
+impl SeBeam {
+    pub fn new(p: BeamParams) -> Self {
+        let nn = p.geometry.nodes.len();
+        let dofs = DofMap::chain(nn, p.start, p.end);
+        let elements: Vec<SeElement> =
+            (0..nn - 1).map(|i| SeElement::new(i, i + 1, &p.geometry.nodes[i], &p.geometry.nodes[i + 1])).collect();
+        let w = dofs.bandwidth();
+        let mut mass = BandMatrix::zeros(dofs.n, w, w);
+        let inertia = match p.mass {
+            MassKind::Lumped => {
+                let mut nodal = vec![Vec3::zeros(); nn];
+                for e in &elements {
+                    let m = 0.5 * e.l * Vec3::new(p.inertia.rho_a, p.inertia.rho_a, p.inertia.rho_i);
+                    nodal[e.a] += m;
+                    nodal[e.b] += m;
+                }
+                for (k, d) in dofs.node_dofs.iter().enumerate() {
+                    for c in 0..3 {
+                        if let Some(i) = d[c] {
+                            mass.add(i, i, nodal[k][c]);
+                        }
+                    }
+                }
+                Inertia::Lumped(nodal)
+            }
+            kind => {
+                let ci: Vec<ConsistentInertia> = elements.iter().map(|e| ConsistentInertia::new(kind, e, &p.inertia)).collect();
+                for (e, c) in elements.iter().zip(&ci) {
+                    scatter_matrix(&dofs.element(e.a, e.b), &c.mass, &mut mass);
+                }
+                Inertia::Consistent(ci)
+            }
+        };
+        let mut reference = vec![0.0; 3 * nn];
+        for (k, h) in p.geometry.nodes.iter().enumerate() {
+            set_node(&mut reference, k, h);
+        }
+        SeBeam {
+            geometry: p.geometry,
+            dofs,
+            elements,
+            stiffness: p.stiffness,
+            section_inertia: p.inertia,
+            inertia,
+            mass,
+            reference,
+            kind: p.mass,
+        }
+    }
+
+    pub fn mass_kind(&self) -> MassKind {
+        self.kind
+    }
+
+    /// Nodal increment (3 components) of node k from a free-dof vector.
+    #[inline]
+    fn node_vec(&self, x: &[f64], k: usize) -> Vec3 {
+        let d = &self.dofs.node_dofs[k];
+        Vec3::new(d[0].map_or(0.0, |i| x[i]), d[1].map_or(0.0, |i| x[i]), d[2].map_or(0.0, |i| x[i]))
+    }
+
+    fn element_vec(&self, x: &[f64], e: &SeElement) -> Vec6 {
+        let a = self.node_vec(x, e.a);
+        let b = self.node_vec(x, e.b);
+        Vec6::new(a[0], a[1], a[2], b[0], b[1], b[2])
+    }
+
+    /// Frame of the reference line at arc-length fraction `station` by the element's own
+    /// exponential interpolation ([P] (25)).
+    pub fn frame_at(&self, q: &[f64], station: f64) -> Se2 {
+        let ne = self.elements.len();
+        let s = station.clamp(0.0, 1.0) * ne as f64;
+        let i = (s.floor() as usize).min(ne - 1);
+        let xi = s - i as f64;
+        let e = &self.elements[i];
+        let (a, b) = (node(q, e.a), node(q, e.b));
+        a.plus(&(xi * relative(&a, &b)))
+    }
+
+    /// Elementwise strains `(axial, shear, curvature change)`.
+    pub fn strains(&self, q: &[f64]) -> Vec<Vec3> {
+        self.elements.iter().map(|e| e.strain(&relative(&node(q, e.a), &node(q, e.b)))).collect()
+    }
+}
+
+fn scatter_vector(map: &[Option<usize>; 6], ge: &Vec6, g: &mut [f64]) {
+    for (r, i) in map.iter().enumerate() {
+        if let Some(i) = i {
+            g[*i] += ge[r];
+        }
+    }
+}
+
+fn scatter_matrix(map: &[Option<usize>; 6], ke: &Mat6, k: &mut BandMatrix) {
+    for (c, j) in map.iter().enumerate() {
+        let Some(j) = j else { continue };
+        for (r, i) in map.iter().enumerate() {
+            if let Some(i) = i {
+                k.add(*i, *j, ke[(r, c)]);
+            }
+        }
+    }
+}
+
+impl Model for SeBeam {
+    fn ndof(&self) -> usize {
+        self.dofs.n
+    }
+
+    fn half_bandwidth(&self) -> usize {
+        self.dofs.bandwidth()
+    }
+
+    fn config_len(&self) -> usize {
+        self.reference.len()
+    }
+
+    fn reference(&self) -> &[f64] {
+        &self.reference
+    }
+
+    fn is_vector_space(&self) -> bool {
+        false
+    }
+
+    fn retract(&self, q: &[f64], x: &[f64], out: &mut [f64]) {
+        for k in 0..self.dofs.node_dofs.len() {
+            let h = self.node_vec(x, k);
+            set_node(out, k, &node(q, k).plus(&h));
+        }
+    }
+
+    fn difference(&self, qa: &[f64], qb: &[f64], out: &mut [f64]) {
+        for (k, d) in self.dofs.node_dofs.iter().enumerate() {
+            if d.iter().all(Option::is_none) {
+                continue;
+            }
+            let h = node(qa, k).between(&node(qb, k)).log();
+            for c in 0..3 {
+                if let Some(i) = d[c] {
+                    out[i] = h[c];
+                }
+            }
+        }
+    }
+
+    fn nodal(&self, x: &[f64], op: NodalOp, out: &mut NodalBlocks) {
+        for k in 0..self.dofs.node_dofs.len() {
+            let h = self.node_vec(x, k);
+            out.blocks[k] = match op {
+                NodalOp::Tangent => se2::tangent(&h),
+                NodalOp::TangentInv => se2::tangent_inv(&h),
+                NodalOp::AdjointExpNeg => se2::adjoint_exp_neg(&h),
+            };
+        }
+    }
+
+    fn nodal_layout(&self) -> NodalBlocks {
+        NodalBlocks::new(&self.dofs.node_dofs)
+    }
+
+    fn mass(&self) -> &BandMatrix {
+        &self.mass
+    }
+
+    fn internal(&self, q: &[f64], g: &mut [f64], kt: Option<&mut BandMatrix>) {
+        g.fill(0.0);
+        let mut kt = kt;
+        if let Some(k) = kt.as_deref_mut() {
+            k.set_zero();
+        }
+        let mut ke = Mat6::zeros();
+        for e in &self.elements {
+            let d = relative(&node(q, e.a), &node(q, e.b));
+            let map = self.dofs.element(e.a, e.b);
+            let ge = e.forces(&self.stiffness, &d, kt.is_some().then_some(&mut ke));
+            scatter_vector(&map, &ge, g);
+            if let Some(k) = kt.as_deref_mut() {
+                scatter_matrix(&map, &ke, k);
+            }
+        }
+    }
+
+    fn gyroscopic(&self, v: &[f64], g: &mut [f64], ct: Option<&mut BandMatrix>) -> bool {
+        g.fill(0.0);
+        let mut ct = ct;
+        if let Some(c) = ct.as_deref_mut() {
+            c.set_zero();
+        }
+        match &self.inertia {
+            Inertia::Lumped(nodal) => {
+                for (k, d) in self.dofs.node_dofs.iter().enumerate() {
+                    if d.iter().all(Option::is_none) {
+                        continue;
+                    }
+                    let vk = self.node_vec(v, k);
+                    let (gk, ck): (Vec3, Mat3) = gyroscopic_density(nodal[k][0], &vk);
+                    for r in 0..3 {
+                        let Some(i) = d[r] else { continue };
+                        g[i] += gk[r];
+                        if let Some(c) = ct.as_deref_mut() {
+                            for s in 0..3 {
+                                if let Some(j) = d[s] {
+                                    c.add(i, j, ck[(r, s)]);
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+            Inertia::Consistent(ci) => {
+                let mut ce = Mat6::zeros();
+                for (e, inertia) in self.elements.iter().zip(ci) {
+                    let map = self.dofs.element(e.a, e.b);
+                    let ve = self.element_vec(v, e);
+                    let ge = inertia.gyroscopic(self.section_inertia.rho_a, &ve, ct.is_some().then_some(&mut ce));
+                    scatter_vector(&map, &ge, g);
+                    if let Some(c) = ct.as_deref_mut() {
+                        scatter_matrix(&map, &ce, c);
+                    }
+                }
+            }
+        }
+        true
+    }
+
+    fn strain_energy(&self, q: &[f64]) -> f64 {
+        self.elements.iter().map(|e| e.energy(&self.stiffness, &relative(&node(q, e.a), &node(q, e.b)))).sum()
+    }
+
+    fn dof_roles(&self) -> Vec<DofRole> {
+        self.dofs
+            .owners()
+            .into_iter()
+            .map(|(_, c)| match c {
+                0 => DofRole::Axial,
+                1 => DofRole::Transverse,
+                _ => DofRole::Rotation,
+            })
+            .collect()
+    }
+
+    fn displacement_at(&self, q: &[f64], station: f64) -> [f64; 2] {
+        let h = self.frame_at(q, station);
+        let h0 = self.frame_at(&self.reference, station);
+        [h.x - h0.x, h.y - h0.y]
+    }
+
+    fn node_positions(&self, q: &[f64]) -> Vec<[f64; 2]> {
+        q.chunks_exact(3).map(|c| [c[0], c[1]]).collect()
+    }
+
+    fn displaced(&self, phi: &[f64], amplitude: f64) -> Vec<f64> {
+        let mut q = self.reference.clone();
+        for k in 0..self.dofs.node_dofs.len() {
+            let h = amplitude * self.node_vec(phi, k);
+            let r0 = node(&self.reference, k).rotation();
+            let du = r0 * nalgebra::Vector2::new(h[0], h[1]);
+            q[3 * k] += du.x;
+            q[3 * k + 1] += du.y;
+            q[3 * k + 2] += h[2];
+        }
+        q
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    pub(crate) fn paper_beam(start: Support, end: Support, rise: f64, mass: MassKind, ne: usize) -> SeBeam {
+        let e = 2.1e11;
+        let g = e / (2.0 * 1.3);
+        let (a, i) = (1e-4, 1e-4 * 1e-4 / 12.0);
+        let geometry = if rise > 0.0 { Geometry::arch(1.0, rise, ne) } else { Geometry::straight(1.0, ne) };
+        SeBeam::new(BeamParams {
+            geometry,
+            start,
+            end,
+            stiffness: SectionStiffness { ea: e * a, gas: 5.0 / 6.0 * g * a, ei: e * i },
+            inertia: SectionInertia { rho_a: 7850.0 * a, rho_i: 7850.0 * i },
+            mass,
+        })
+    }
+
+    fn deformed(b: &SeBeam) -> Vec<f64> {
+        // a large, smooth deformation with rigid rotation beyond 1 rad at the tip
+        let n = b.ndof();
+        let x: Vec<f64> = (0..n).map(|i| 0.002 * ((i as f64) * 0.37).sin() + if i % 3 == 2 { 0.05 * (i / 3) as f64 } else { 0.0 }).collect();
+        let mut q = vec![0.0; b.config_len()];
+        b.retract(b.reference(), &x, &mut q);
+        q
+    }
+
+    #[test]
+    fn assembled_forces_are_the_energy_gradient_and_tangent_their_derivative() {
+        for (start, end, rise) in [(Support::Clamped, Support::Free, 0.0), (Support::Clamped, Support::Clamped, 0.01), (Support::Pinned, Support::Pinned, 0.0)] {
+            let b = paper_beam(start, end, rise, MassKind::Lumped, 6);
+            let n = b.ndof();
+            let q = deformed(&b);
+            let mut g = vec![0.0; n];
+            let w = b.half_bandwidth();
+            let mut k = BandMatrix::zeros(n, w, w);
+            b.internal(&q, &mut g, Some(&mut k));
+            let gn = g.iter().map(|v| v * v).sum::<f64>().sqrt();
+            let kn = k.to_dense().iter().map(|v| v * v).sum::<f64>().sqrt();
+            let mut qp = q.clone();
+            for j in 0..n {
+                let eps = 1e-7;
+                let mut dx = vec![0.0; n];
+                dx[j] = eps;
+                b.retract(&q, &dx, &mut qp);
+                let (wp, mut gp) = (b.strain_energy(&qp), vec![0.0; n]);
+                b.internal(&qp, &mut gp, None);
+                dx[j] = -eps;
+                b.retract(&q, &dx, &mut qp);
+                let (wm, mut gm) = (b.strain_energy(&qp), vec![0.0; n]);
+                b.internal(&qp, &mut gm, None);
+                let fd = (wp - wm) / (2.0 * eps);
+                assert!((fd - g[j]).abs() < 1e-6 * gn, "{start:?}-{end:?} dof {j}: {fd} vs {}", g[j]);
+                for i in 0..n {
+                    let kij = (gp[i] - gm[i]) / (2.0 * eps);
+                    assert!((kij - k.get(i, j)).abs() < 1e-7 * kn, "K[{i},{j}]: {kij} vs {}", k.get(i, j));
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn assembled_gyroscopic_derivative_matches_fd_and_does_no_work() {
+        for mass in [MassKind::Lumped, MassKind::ConsistentLinear, MassKind::FrozenExact] {
+            let b = paper_beam(Support::Clamped, Support::Free, 0.0, mass, 5);
+            let n = b.ndof();
+            let v: Vec<f64> = (0..n).map(|i| ((i as f64) * 1.3).cos() * if i % 3 == 2 { 20.0 } else { 1.0 }).collect();
+            let mut g = vec![0.0; n];
+            let w = b.half_bandwidth();
+            let mut c = BandMatrix::zeros(n, w, w);
+            b.gyroscopic(&v, &mut g, Some(&mut c));
+            let power: f64 = v.iter().zip(&g).map(|(a, b)| a * b).sum();
+            let gn = g.iter().map(|x| x.abs()).sum::<f64>();
+            assert!(power.abs() < 1e-13 * gn, "{mass:?}: power {power}");
+            for j in 0..n {
+                let mut vp = v.clone();
+                vp[j] += 1e-6;
+                let mut vm = v.clone();
+                vm[j] -= 1e-6;
+                let (mut gp, mut gm) = (vec![0.0; n], vec![0.0; n]);
+                b.gyroscopic(&vp, &mut gp, None);
+                b.gyroscopic(&vm, &mut gm, None);
+                for i in 0..n {
+                    let fd = (gp[i] - gm[i]) / 2e-6;
+                    assert!((fd - c.get(i, j)).abs() < 1e-7 * (1.0 + gn), "{mass:?} C[{i},{j}]");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn reference_states_are_stress_free() {
+        for rise in [0.0, 0.01] {
+            let b = paper_beam(Support::Clamped, Support::Clamped, rise, MassKind::Lumped, 30);
+            let mut g = vec![0.0; b.ndof()];
+            b.internal(b.reference(), &mut g, None);
+            assert!(g.iter().all(|v| v.abs() < 1e-6), "rise {rise}: max force {}", g.iter().fold(0.0f64, |m, v| m.max(v.abs())));
+            assert!(b.strain_energy(b.reference()) < 1e-20);
+        }
+    }
+
+    #[test]
+    fn superposed_rigid_motion_leaves_energy_and_forces_unchanged() {
+        // Rigid motion of the whole (unsupported) beam: local-frame forces are invariant.
+        let b = paper_beam(Support::Free, Support::Free, 0.01, MassKind::Lumped, 8);
+        let q = deformed(&b);
+        let rigid = Se2::new(2.0, -3.0, 2.2);
+        let mut q2 = q.clone();
+        for k in 0..q.len() / 3 {
+            set_node(&mut q2, k, &rigid.compose(&node(&q, k)));
+        }
+        let (mut g1, mut g2) = (vec![0.0; b.ndof()], vec![0.0; b.ndof()]);
+        b.internal(&q, &mut g1, None);
+        b.internal(&q2, &mut g2, None);
+        let scale = g1.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        assert!(g1.iter().zip(&g2).all(|(a, b)| (a - b).abs() < 1e-9 * scale));
+        assert!((b.strain_energy(&q) - b.strain_energy(&q2)).abs() < 1e-11 * b.strain_energy(&q));
+    }
+}

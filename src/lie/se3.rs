@@ -1,0 +1,321 @@
+//! SE(3): spatial rigid motions, tangent vectors `[U; Ω]` (translation first), right
+//! trivialisation (formulation.md §1.1). The planar scenes of the paper run on [`super::se2`];
+//! SE(3) is provided, tested and ready for the spatial model.
+
+use super::series;
+use nalgebra::{Matrix3, Matrix4, Matrix6, Vector3, Vector6};
+
+pub type Vec6 = Vector6<f64>;
+pub type Mat6 = Matrix6<f64>;
+type V3 = Vector3<f64>;
+type M3 = Matrix3<f64>;
+
+/// skew(a): `skew(a) b = a × b`.
+pub fn skew(a: &V3) -> M3 {
+    M3::new(0.0, -a.z, a.y, a.z, 0.0, -a.x, -a.y, a.x, 0.0)
+}
+
+fn split(h: &Vec6) -> (V3, V3) {
+    (V3::new(h[0], h[1], h[2]), V3::new(h[3], h[4], h[5]))
+}
+
+fn blocks(a: &M3, b: &M3, c: &M3, d: &M3) -> Mat6 {
+    let mut m = Mat6::zeros();
+    m.fixed_view_mut::<3, 3>(0, 0).copy_from(a);
+    m.fixed_view_mut::<3, 3>(0, 3).copy_from(b);
+    m.fixed_view_mut::<3, 3>(3, 0).copy_from(c);
+    m.fixed_view_mut::<3, 3>(3, 3).copy_from(d);
+    m
+}
+
+/// An element of SE(3): rotation R and position x.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Se3 {
+    pub r: M3,
+    pub x: V3,
+}
+
+impl Se3 {
+    pub fn identity() -> Self {
+        Se3 { r: M3::identity(), x: V3::zeros() }
+    }
+
+    pub fn to_matrix(&self) -> Matrix4<f64> {
+        let mut m = Matrix4::identity();
+        m.fixed_view_mut::<3, 3>(0, 0).copy_from(&self.r);
+        m.fixed_view_mut::<3, 1>(0, 3).copy_from(&self.x);
+        m
+    }
+
+    pub fn compose(&self, o: &Se3) -> Se3 {
+        Se3 { r: self.r * o.r, x: self.x + self.r * o.x }
+    }
+
+    pub fn inverse(&self) -> Se3 {
+        let rt = self.r.transpose();
+        Se3 { r: rt, x: -(rt * self.x) }
+    }
+
+    /// `self^{-1} ∘ other`.
+    pub fn between(&self, o: &Se3) -> Se3 {
+        let rt = self.r.transpose();
+        Se3 { r: rt * o.r, x: rt * (o.x - self.x) }
+    }
+
+    /// exp(h) = `[exp_SO3(Ω)  T_SO3(Ω)ᵀ U; 0 1]`.
+    pub fn exp(h: &Vec6) -> Se3 {
+        let (u, w) = split(h);
+        Se3 { r: so3_exp(&w), x: so3_tangent(&w).transpose() * u }
+    }
+
+    /// log via a Shepperd quaternion (accurate near 0 and near π; formulation.md §1.1).
+    pub fn log(&self) -> Vec6 {
+        let w = so3_log(&self.r);
+        let u = so3_tangent_inv(&w).transpose() * self.x;
+        Vec6::new(u.x, u.y, u.z, w.x, w.y, w.z)
+    }
+
+    pub fn plus(&self, h: &Vec6) -> Se3 {
+        self.compose(&Se3::exp(h))
+    }
+}
+
+pub fn so3_exp(w: &V3) -> M3 {
+    let p = w.norm();
+    let s = skew(w);
+    M3::identity() + series::sinc(p) * s + series::cosc2(p) * s * s
+}
+
+/// T_SO3(Ω) = I - b Ω̃ + c Ω̃².
+pub fn so3_tangent(w: &V3) -> M3 {
+    let p = w.norm();
+    let s = skew(w);
+    M3::identity() - series::cosc2(p) * s + series::sinc3(p) * s * s
+}
+
+/// T_SO3^{-1}(Ω) = I + ½ Ω̃ + k Ω̃².
+pub fn so3_tangent_inv(w: &V3) -> M3 {
+    let p = w.norm();
+    let s = skew(w);
+    M3::identity() + 0.5 * s + series::kcoef(p) * s * s
+}
+
+/// Rotation vector of R in the ball |Ω| ≤ π (Shepperd's pivot, q0 ≥ 0).
+pub fn so3_log(r: &M3) -> V3 {
+    let tr = r.trace();
+    let (q0, qv) = {
+        let cands = [tr, r[(0, 0)], r[(1, 1)], r[(2, 2)]];
+        let mut k = 0;
+        for i in 1..4 {
+            if cands[i] > cands[k] {
+                k = i;
+            }
+        }
+        let (q0, q1, q2, q3);
+        if k == 0 {
+            let t = (1.0 + tr).sqrt() * 2.0; // 4 q0
+            q0 = 0.25 * t;
+            q1 = (r[(2, 1)] - r[(1, 2)]) / t;
+            q2 = (r[(0, 2)] - r[(2, 0)]) / t;
+            q3 = (r[(1, 0)] - r[(0, 1)]) / t;
+        } else {
+            let (i, j, l) = match k {
+                1 => (0, 1, 2),
+                2 => (1, 2, 0),
+                _ => (2, 0, 1),
+            };
+            let t = (1.0 + r[(i, i)] - r[(j, j)] - r[(l, l)]).sqrt() * 2.0; // 4 q_i
+            let mut q = [0.0; 3];
+            q[i] = 0.25 * t;
+            q[j] = (r[(j, i)] + r[(i, j)]) / t;
+            q[l] = (r[(l, i)] + r[(i, l)]) / t;
+            q0 = (r[(l, j)] - r[(j, l)]) / t;
+            q1 = q[0];
+            q2 = q[1];
+            q3 = q[2];
+        }
+        let qv = V3::new(q1, q2, q3);
+        if q0 < 0.0 { (-q0, -qv) } else { (q0, qv) }
+    };
+    let n = qv.norm();
+    if n < 1e-10 {
+        2.0 * qv / q0
+    } else {
+        let phi = 2.0 * n.atan2(q0);
+        qv * (phi / n)
+    }
+}
+
+/// tilde: R^6 -> se(3) as a 4x4 matrix.
+pub fn hat(h: &Vec6) -> Matrix4<f64> {
+    let (u, w) = split(h);
+    let mut m = Matrix4::zeros();
+    m.fixed_view_mut::<3, 3>(0, 0).copy_from(&skew(&w));
+    m.fixed_view_mut::<3, 1>(0, 3).copy_from(&u);
+    m
+}
+
+pub fn vee(m: &Matrix4<f64>) -> Vec6 {
+    Vec6::new(m[(0, 3)], m[(1, 3)], m[(2, 3)], m[(2, 1)], m[(0, 2)], m[(1, 0)])
+}
+
+/// ad_h = `[Ω̃ Ũ; 0 Ω̃]`.
+pub fn ad(h: &Vec6) -> Mat6 {
+    let (u, w) = split(h);
+    let sw = skew(&w);
+    blocks(&sw, &skew(&u), &M3::zeros(), &sw)
+}
+
+/// breve(w), w = [f; m]: `ad_xᵀ w = breve(w) x`.
+pub fn breve(w: &Vec6) -> Mat6 {
+    let (f, m) = split(w);
+    let sf = skew(&f);
+    blocks(&M3::zeros(), &sf, &sf, &skew(&m))
+}
+
+/// Ad_H = `[R  x̃R; 0 R]`.
+pub fn adjoint(g: &Se3) -> Mat6 {
+    blocks(&g.r, &(skew(&g.x) * g.r), &M3::zeros(), &g.r)
+}
+
+/// T(h) of [P] (A.19)-(A.21): `exp(h)^{-1} d exp(h) = hat(T(h) dh)`.
+pub fn tangent(h: &Vec6) -> Mat6 {
+    let (u, w) = split(h);
+    let p = w.norm();
+    let su = skew(&u);
+    let sw = skew(&w);
+    let wu = w.dot(&u);
+    let tuw = if p < 1e-3 {
+        let p2 = p * p;
+        -0.5 * (1.0 - p2 / 12.0) * su
+            + (1.0 / 6.0 - p2 / 120.0) * (su * sw + sw * su)
+            + wu * ((1.0 / 12.0 - p2 / 180.0) * sw - (1.0 / 60.0) * sw * sw)
+    } else {
+        let a = p.sin() / p;
+        let b = 2.0 * (1.0 - p.cos()) / (p * p);
+        let p2 = p * p;
+        -(0.5 * b) * su + ((1.0 - a) / p2) * (su * sw + sw * su) + (wu / p2) * ((b - a) * sw + (0.5 * b - 3.0 * (1.0 - a) / p2) * sw * sw)
+    };
+    let t = so3_tangent(&w);
+    blocks(&t, &tuw, &M3::zeros(), &t)
+}
+
+/// T(h)^{-1} with the corrected coefficient f6 (formulation.md §1.1).
+pub fn tangent_inv(h: &Vec6) -> Mat6 {
+    let (u, w) = split(h);
+    let p = w.norm();
+    let su = skew(&u);
+    let sw = skew(&w);
+    let (f6, f8) = if p < 1e-2 {
+        let p2 = p * p;
+        (1.0 / 12.0 + p2 / 720.0 + p2 * p2 / 30240.0, 1.0 / 360.0 + p2 / 7560.0 + p2 * p2 / 201600.0)
+    } else {
+        let s2 = (0.5 * p).sin();
+        (
+            (2.0 - p / (0.5 * p).tan()) / (2.0 * p * p),
+            (p * p.sin() + 4.0 * p.cos() + p * p - 4.0) / (4.0 * p.powi(4) * s2 * s2),
+        )
+    };
+    let ti = so3_tangent_inv(&w);
+    let tiuw = 0.5 * su + f6 * (su * sw + sw * su) + f8 * w.dot(&u) * sw * sw;
+    blocks(&ti, &tiuw, &M3::zeros(), &ti)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+    use std::f64::consts::PI;
+
+    fn expm4(a: &Matrix4<f64>) -> Matrix4<f64> {
+        let s = 8;
+        let b = a / f64::from(1 << s);
+        let mut term = Matrix4::identity();
+        let mut sum = Matrix4::identity();
+        for k in 1..20 {
+            term = term * b / k as f64;
+            sum += term;
+        }
+        for _ in 0..s {
+            sum = sum * sum;
+        }
+        sum
+    }
+
+    fn h_with_angle(p: f64) -> Vec6 {
+        let axis = V3::new(0.3, -0.5, 0.8).normalize();
+        let w = axis * p;
+        Vec6::new(0.4, -0.2, 0.9, w.x, w.y, w.z)
+    }
+
+    const ANGLES: [f64; 6] = [0.0, 1e-9, 1e-4, 1.0, 2.5, PI - 1e-6];
+
+    #[test]
+    fn exp_matches_matrix_exponential() {
+        for &p in &ANGLES {
+            let h = h_with_angle(p);
+            let e = Se3::exp(&h).to_matrix();
+            let r = expm4(&hat(&h));
+            assert!((e - r).norm() < 1e-13, "φ = {p}");
+        }
+    }
+
+    #[test]
+    fn tangent_matches_central_differences_of_exp() {
+        for &p in &ANGLES {
+            let h = h_with_angle(p);
+            let t = tangent(&h);
+            let e = Se3::exp(&h);
+            for j in 0..6 {
+                let mut dh = Vec6::zeros();
+                let eps = 1e-6;
+                dh[j] = eps;
+                let f = e.between(&Se3::exp(&(h + dh))).log();
+                let b = e.between(&Se3::exp(&(h - dh))).log();
+                let col = (f - b) / (2.0 * eps);
+                assert!((col - t.column(j)).norm() < 1e-8, "φ = {p}, column {j}");
+            }
+        }
+    }
+
+    #[test]
+    fn tangent_inverse_and_adjoint_identities() {
+        for &p in &ANGLES {
+            let h = h_with_angle(p);
+            assert!((tangent(&h) * tangent_inv(&h) - Mat6::identity()).norm() < 1e-12, "φ = {p}");
+            // T(-x) = Ad_{exp(x)} T(x)
+            let lhs = tangent(&(-h));
+            let rhs = adjoint(&Se3::exp(&h)) * tangent(&h);
+            assert!((lhs - rhs).norm() < 1e-12, "φ = {p}");
+        }
+        let g = Se3::exp(&h_with_angle(1.2));
+        let xi = Vec6::new(0.1, 0.2, -0.3, 0.5, -0.1, 0.4);
+        let m = g.to_matrix();
+        let rhs = vee(&(m * hat(&xi) * m.try_inverse().unwrap()));
+        assert!((adjoint(&g) * xi - rhs).norm() < 1e-13);
+        let w = Vec6::new(1.0, -2.0, 0.5, 0.3, 0.7, -0.2);
+        assert!((ad(&xi).transpose() * w - breve(&w) * xi).norm() < 1e-14);
+    }
+
+    proptest! {
+        #[test]
+        fn log_exp_round_trip(u in proptest::array::uniform3(-2.0..2.0f64), ax in proptest::array::uniform3(-1.0..1.0f64), p in 0.0..(PI - 1e-6)) {
+            let a = V3::new(ax[0], ax[1], ax[2]);
+            prop_assume!(a.norm() > 1e-3);
+            let w = a.normalize() * p;
+            let h = Vec6::new(u[0], u[1], u[2], w.x, w.y, w.z);
+            let back = Se3::exp(&h).log();
+            prop_assert!((back - h).norm() < 1e-9 * (1.0 + h.norm()), "{} vs {}", back, h);
+        }
+
+        #[test]
+        fn exp_log_round_trip(u in proptest::array::uniform3(-2.0..2.0f64), ax in proptest::array::uniform3(-1.0..1.0f64), p in 0.0..(PI - 1e-6)) {
+            let a = V3::new(ax[0], ax[1], ax[2]);
+            prop_assume!(a.norm() > 1e-3);
+            let w = a.normalize() * p;
+            let g = Se3::exp(&Vec6::new(u[0], u[1], u[2], w.x, w.y, w.z));
+            let back = Se3::exp(&g.log());
+            prop_assert!((back.to_matrix() - g.to_matrix()).norm() < 1e-12);
+        }
+    }
+}

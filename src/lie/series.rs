@@ -1,0 +1,146 @@
+//! Scalar coefficient functions of the SE(2)/SE(3) exponential, logarithm and tangent operators,
+//! with Taylor branches near zero where the closed forms lose digits
+//! (formulation.md §1.1-1.2; thresholds as there).
+
+/// sin(φ)/φ.
+pub fn sinc(p: f64) -> f64 {
+    if p.abs() < 1e-3 {
+        let p2 = p * p;
+        1.0 - p2 / 6.0 + p2 * p2 / 120.0
+    } else {
+        p.sin() / p
+    }
+}
+
+/// (1 - cos φ)/φ (odd).
+pub fn cosc1(p: f64) -> f64 {
+    if p.abs() < 1e-3 {
+        let p2 = p * p;
+        p / 2.0 - p * p2 / 24.0 + p * p2 * p2 / 720.0
+    } else {
+        (1.0 - p.cos()) / p
+    }
+}
+
+/// (1 - cos φ)/φ² (even).
+pub fn cosc2(p: f64) -> f64 {
+    if p.abs() < 1e-3 {
+        let p2 = p * p;
+        0.5 - p2 / 24.0 + p2 * p2 / 720.0
+    } else {
+        (1.0 - p.cos()) / (p * p)
+    }
+}
+
+/// (φ - sin φ)/φ² (odd).
+pub fn sinc2(p: f64) -> f64 {
+    if p.abs() < 1e-3 {
+        let p2 = p * p;
+        p / 6.0 - p * p2 / 120.0 + p * p2 * p2 / 5040.0
+    } else {
+        (p - p.sin()) / (p * p)
+    }
+}
+
+/// (φ - sin φ)/φ³ (even).
+pub fn sinc3(p: f64) -> f64 {
+    if p.abs() < 1e-3 {
+        let p2 = p * p;
+        1.0 / 6.0 - p2 / 120.0 + p2 * p2 / 5040.0
+    } else {
+        (p - p.sin()) / (p * p * p)
+    }
+}
+
+/// α(φ) = (φ/2) cot(φ/2) (even; singular at φ = ±2π).
+pub fn alpha(p: f64) -> f64 {
+    if p.abs() < 1e-2 {
+        let p2 = p * p;
+        1.0 - p2 / 12.0 - p2 * p2 / 720.0 - p2 * p2 * p2 / 30240.0
+    } else {
+        let h = 0.5 * p;
+        h * h.cos() / h.sin()
+    }
+}
+
+/// β(φ) = (1 - α(φ))/φ (odd).
+pub fn beta(p: f64) -> f64 {
+    if p.abs() < 1e-2 {
+        let p2 = p * p;
+        p / 12.0 + p * p2 / 720.0 + p * p2 * p2 / 30240.0
+    } else {
+        (1.0 - alpha(p)) / p
+    }
+}
+
+/// α'(φ) = (sin φ - φ)/(2(1 - cos φ)) (odd).
+pub fn alpha_prime(p: f64) -> f64 {
+    if p.abs() < 1e-2 {
+        let p2 = p * p;
+        -p / 6.0 - p * p2 / 180.0 - p * p2 * p2 / 5040.0
+    } else {
+        (p.sin() - p) / (2.0 * (1.0 - p.cos()))
+    }
+}
+
+/// β'(φ) = -(α'(φ) φ + 1 - α(φ))/φ² (even).
+pub fn beta_prime(p: f64) -> f64 {
+    if p.abs() < 1e-2 {
+        let p2 = p * p;
+        1.0 / 12.0 + p2 / 240.0 + p2 * p2 / 6048.0
+    } else {
+        -(alpha_prime(p) * p + 1.0 - alpha(p)) / (p * p)
+    }
+}
+
+/// k(φ) = (1 - (φ/2) cot(φ/2))/φ² (even): coefficient of Ω̃² in T_SO3^{-1}.
+pub fn kcoef(p: f64) -> f64 {
+    if p.abs() < 1e-2 {
+        let p2 = p * p;
+        1.0 / 12.0 + p2 / 720.0 + p2 * p2 / 30240.0
+    } else {
+        (1.0 - alpha(p)) / (p * p)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Each series branch must meet its closed form at the switch point to near round-off.
+    #[test]
+    fn series_branches_are_continuous() {
+        type F = fn(f64) -> f64;
+        let cases: [(F, f64); 10] = [
+            (sinc, 1e-3),
+            (cosc1, 1e-3),
+            (cosc2, 1e-3),
+            (sinc2, 1e-3),
+            (sinc3, 1e-3),
+            (alpha, 1e-2),
+            (beta, 1e-2),
+            (alpha_prime, 1e-2),
+            (beta_prime, 1e-2),
+            (kcoef, 1e-2),
+        ];
+        for (f, t) in cases {
+            let below = f(t * (1.0 - 1e-12));
+            let above = f(t * (1.0 + 1e-12));
+            let scale = below.abs().max(1e-300);
+            // closed forms near the switch lose ~ eps/φ² of accuracy; 1e-9 relative is generous
+            assert!(((below - above) / scale).abs() < 2e-9, "jump at {t}: {below} vs {above}");
+        }
+    }
+
+    /// The derivatives α', β' are the derivatives of α, β (central differences).
+    #[test]
+    fn derivative_coefficients_match_finite_differences() {
+        for &p in &[-2.5, -0.3, 0.005, 0.02, 0.7, 1.9, 3.5, 5.5] {
+            let h = 1e-6;
+            let da = (alpha(p + h) - alpha(p - h)) / (2.0 * h);
+            let db = (beta(p + h) - beta(p - h)) / (2.0 * h);
+            assert!((da - alpha_prime(p)).abs() < 1e-7 * (1.0 + da.abs()), "alpha' at {p}");
+            assert!((db - beta_prime(p)).abs() < 1e-7 * (1.0 + db.abs()), "beta' at {p}");
+        }
+    }
+}

@@ -1,0 +1,128 @@
+//! Dense linear algebra behind one door: every faer call of lienm is in this file, on
+//! column-major slices with explicit shapes, sequential (`Par::Seq`: on 2 cores the engine's
+//! parallelism is chosen by the caller, never by a global default).
+
+use faer::linalg::triangular_solve::solve_lower_triangular_in_place;
+use faer::{Mat, MatRef, Par, Side};
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum DenseError {
+    #[error("mass matrix is not positive definite")]
+    NotPositiveDefinite,
+    #[error("eigenvalue iteration did not converge")]
+    NoConvergence,
+}
+
+fn view(a: &[f64], nrows: usize, ncols: usize) -> MatRef<'_, f64> {
+    assert_eq!(a.len(), nrows * ncols, "slice length does not match {nrows}x{ncols}");
+    MatRef::from_column_major_slice(a, nrows, ncols)
+}
+
+/// Symmetric-definite eigenproblem `K φ = λ M φ` (both `n x n`, column-major; K symmetrised).
+/// Returns eigenvalues in nondecreasing order and M-orthonormal eigenvectors (column-major).
+///
+/// faer has no generalised symmetric solver (crate-notes.md): reduce with the Cholesky factor,
+/// `C = L^{-1} K L^{-T}`, solve `C y = λ y`, and back-transform `φ = L^{-T} y`.
+pub fn generalized_symmetric_eigen(k: &[f64], m: &[f64], n: usize) -> Result<(Vec<f64>, Vec<f64>), DenseError> {
+    let mm = view(m, n, n).to_owned();
+    let llt = mm.llt(Side::Lower).map_err(|_| DenseError::NotPositiveDefinite)?;
+    let l = llt.L();
+    let ks = Mat::from_fn(n, n, |i, j| 0.5 * (k[j * n + i] + k[i * n + j]));
+    // X = L^{-1} K, then C = L^{-1} Xᵀ = L^{-1} K L^{-T} (K symmetric)
+    let mut x = ks;
+    solve_lower_triangular_in_place(l, x.as_mut(), Par::Seq);
+    let mut c = x.transpose().to_owned();
+    solve_lower_triangular_in_place(l, c.as_mut(), Par::Seq);
+    let c = Mat::from_fn(n, n, |i, j| 0.5 * (c[(i, j)] + c[(j, i)]));
+    let eig = c.self_adjoint_eigen(Side::Lower).map_err(|_| DenseError::NoConvergence)?;
+    let vals: Vec<f64> = (0..n).map(|i| eig.S()[i]).collect();
+    // φ = L^{-T} y: solve Lᵀ φ = y
+    let mut y = eig.U().to_owned();
+    faer::linalg::triangular_solve::solve_upper_triangular_in_place(l.transpose(), y.as_mut(), Par::Seq);
+    let mut vecs = vec![0.0; n * n];
+    for j in 0..n {
+        for i in 0..n {
+            vecs[j * n + i] = y[(i, j)];
+        }
+    }
+    Ok((vals, vecs))
+}
+
+/// Minimum-norm least-squares solution of `A x = b` (`A` is `nrows x ncols`), by thin SVD with
+/// singular values below `rcond * s_max` treated as zero. This is the Moore-Penrose solve of the
+/// paper's bordered systems (32), (34), whose ψ rows are rank deficient by one at a solution.
+pub fn lstsq_min_norm(a: &[f64], nrows: usize, ncols: usize, b: &[f64], rcond: f64) -> Result<Vec<f64>, DenseError> {
+    assert_eq!(b.len(), nrows);
+    let av = view(a, nrows, ncols);
+    let svd = av.thin_svd().map_err(|_| DenseError::NoConvergence)?;
+    let (u, s, v) = (svd.U(), svd.S(), svd.V());
+    let r = s.dim();
+    let smax = (0..r).map(|i| s[i]).fold(0.0, f64::max);
+    let mut x = vec![0.0; ncols];
+    for k in 0..r {
+        let sk = s[k];
+        if sk <= rcond * smax || sk == 0.0 {
+            continue;
+        }
+        let mut c = 0.0;
+        for i in 0..nrows {
+            c += u[(i, k)] * b[i];
+        }
+        c /= sk;
+        for j in 0..ncols {
+            x[j] += v[(j, k)] * c;
+        }
+    }
+    Ok(x)
+}
+
+/// Solves the square system `A x = b` by LU with partial pivoting.
+pub fn solve_square(a: &[f64], n: usize, b: &[f64]) -> Vec<f64> {
+    use faer::linalg::solvers::Solve;
+    let lu = view(a, n, n).partial_piv_lu();
+    let rhs = Mat::from_fn(n, 1, |i, _| b[i]);
+    let x = lu.solve(&rhs);
+    (0..n).map(|i| x[(i, 0)]).collect()
+}
+
+/// Eigenvalues `(re, im)` of a general square matrix.
+pub fn eigenvalues(a: &[f64], n: usize) -> Result<Vec<(f64, f64)>, DenseError> {
+    let ev = view(a, n, n).eigenvalues().map_err(|_| DenseError::NoConvergence)?;
+    Ok(ev.into_iter().map(|z| (z.re, z.im)).collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn generalized_eigen_of_two_masses() {
+        // K = [[2,-1],[-1,2]], M = diag(1, 2): det(K - λM) = 2λ² - 6λ + 3 = 0
+        let k = [2.0, -1.0, -1.0, 2.0];
+        let m = [1.0, 0.0, 0.0, 2.0];
+        let (vals, vecs) = generalized_symmetric_eigen(&k, &m, 2).unwrap();
+        let disc = (36.0f64 - 24.0).sqrt();
+        assert!((vals[0] - (6.0 - disc) / 4.0).abs() < 1e-14);
+        assert!((vals[1] - (6.0 + disc) / 4.0).abs() < 1e-14);
+        // M-orthonormal
+        let p0 = [vecs[0], vecs[1]];
+        assert!((p0[0] * p0[0] + 2.0 * p0[1] * p0[1] - 1.0).abs() < 1e-14);
+    }
+
+    #[test]
+    fn least_squares_handles_rank_deficiency() {
+        // two identical columns: min-norm solution splits equally
+        let a = [1.0, 1.0, 1.0, 1.0]; // 2x2, columns (1,1) and (1,1)
+        let x = lstsq_min_norm(&a, 2, 2, &[2.0, 2.0], 1e-12).unwrap();
+        assert!((x[0] - 1.0).abs() < 1e-14 && (x[1] - 1.0).abs() < 1e-14);
+    }
+
+    #[test]
+    fn eigenvalues_of_a_rotation_lie_on_the_unit_circle() {
+        let (s, c) = 0.3f64.sin_cos();
+        let ev = eigenvalues(&[c, s, -s, c], 2).unwrap();
+        for (re, im) in ev {
+            assert!(((re * re + im * im).sqrt() - 1.0).abs() < 1e-14);
+        }
+    }
+}

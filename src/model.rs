@@ -1,0 +1,188 @@
+//! The semi-discrete mechanical system the engine integrates, on its configuration group:
+//! `M v̇ + g_gyr(v) + g_int(q) = 0`, `q̇ = q tilde(v)` nodewise (formulation.md §2.5).
+//!
+//! The integrator, shooting and continuation see only this trait, so the SE(2) beam (nodes on
+//! SE(2)) and the von Karman beam (R^n, the trivial group: exp = +, T = Ad = I) run through the
+//! same code. Configurations are flat `f64` arrays in the model's own layout (3 numbers per
+//! node for both planar models), which is also what a checkpoint stores.
+
+use crate::linalg::BandMatrix;
+use nalgebra::Matrix3;
+
+/// Role of a free dof, for labelling modes and reading probes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DofRole {
+    /// translation along the reference tangent
+    Axial,
+    /// translation normal to the reference tangent
+    Transverse,
+    Rotation,
+}
+
+/// Block-diagonal nodewise operator over the free dofs (`T(x)`, `T^{-1}(x)` or
+/// `Ad_{exp(-x)}`), one 3x3 block per node of which only the free rows and columns are used.
+#[derive(Clone, Debug)]
+pub struct NodalBlocks {
+    /// per node: first free dof, number of free components, their component indices
+    layout: Vec<(usize, usize, [usize; 3])>,
+    pub blocks: Vec<Matrix3<f64>>,
+}
+
+impl NodalBlocks {
+    /// Layout from `node_dofs[k][c] = Some(free index)`; components of a node are contiguous.
+    pub fn new(node_dofs: &[[Option<usize>; 3]]) -> Self {
+        let layout = node_dofs
+            .iter()
+            .map(|d| {
+                let mut comps = [0; 3];
+                let mut k = 0;
+                let mut start = usize::MAX;
+                for c in 0..3 {
+                    if let Some(i) = d[c] {
+                        start = start.min(i);
+                        comps[k] = c;
+                        k += 1;
+                    }
+                }
+                (if k == 0 { 0 } else { start }, k, comps)
+            })
+            .collect::<Vec<_>>();
+        let blocks = vec![Matrix3::identity(); layout.len()];
+        NodalBlocks { layout, blocks }
+    }
+
+    pub fn nodes(&self) -> usize {
+        self.layout.len()
+    }
+
+    /// `y = B x` for one vector of free dofs.
+    pub fn apply(&self, x: &[f64], y: &mut [f64]) {
+        for ((start, k, comps), b) in self.layout.iter().zip(&self.blocks) {
+            for r in 0..*k {
+                let mut s = 0.0;
+                for c in 0..*k {
+                    s += b[(comps[r], comps[c])] * x[start + c];
+                }
+                y[start + r] = s;
+            }
+        }
+    }
+
+    /// `y += B x`.
+    pub fn apply_add(&self, x: &[f64], y: &mut [f64]) {
+        for ((start, k, comps), b) in self.layout.iter().zip(&self.blocks) {
+            for r in 0..*k {
+                let mut s = 0.0;
+                for c in 0..*k {
+                    s += b[(comps[r], comps[c])] * x[start + c];
+                }
+                y[start + r] += s;
+            }
+        }
+    }
+
+    /// `out = A B` for a band matrix A whose band holds the product (true for any matrix
+    /// assembled over elements: B only mixes the dofs of one node).
+    pub fn band_times(&self, a: &BandMatrix, out: &mut BandMatrix) {
+        out.set_zero();
+        let n = a.n();
+        for ((start, k, comps), b) in self.layout.iter().zip(&self.blocks) {
+            for c in 0..*k {
+                let j = start + c;
+                // column j of A B = Σ_r A[:, start + r] B[r, c]
+                for r in 0..*k {
+                    let brc = b[(comps[r], comps[c])];
+                    if brc == 0.0 {
+                        continue;
+                    }
+                    let jj = start + r;
+                    let i0 = jj.saturating_sub(a.ku());
+                    let i1 = (jj + a.kl()).min(n - 1);
+                    for i in i0..=i1 {
+                        let v = a.get(i, jj);
+                        if v != 0.0 {
+                            out.add(i, j, v * brc);
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// A conservative mechanical model on a configuration group.
+pub trait Model: Send + Sync {
+    /// Number of free dofs n.
+    fn ndof(&self) -> usize;
+
+    /// Half-bandwidth of every assembled matrix.
+    fn half_bandwidth(&self) -> usize;
+
+    /// Length of a configuration array.
+    fn config_len(&self) -> usize;
+
+    /// Reference (undeformed, stress-free) configuration.
+    fn reference(&self) -> &[f64];
+
+    /// True when the configuration space is R^n (then T = Ad = I and [`Self::nodal`] is unused).
+    fn is_vector_space(&self) -> bool;
+
+    /// `out = q ∘ exp(x)` nodewise (x over the free dofs).
+    fn retract(&self, q: &[f64], x: &[f64], out: &mut [f64]);
+
+    /// `out = log(q_a^{-1} q_b)` nodewise over the free dofs.
+    fn difference(&self, qa: &[f64], qb: &[f64], out: &mut [f64]);
+
+    /// Nodewise operator of `x`: which one is chosen by `op`.
+    fn nodal(&self, x: &[f64], op: NodalOp, out: &mut NodalBlocks);
+
+    /// A fresh [`NodalBlocks`] of this model's layout.
+    fn nodal_layout(&self) -> NodalBlocks;
+
+    /// Constant mass matrix (banded).
+    fn mass(&self) -> &BandMatrix;
+
+    /// Internal forces `g_int(q)` and optionally the tangent stiffness w.r.t. right-trivialised
+    /// perturbations.
+    fn internal(&self, q: &[f64], g: &mut [f64], kt: Option<&mut BandMatrix>);
+
+    /// Gyroscopic forces `g_gyr(v)` and optionally their derivative `C_t`. Returns false (and
+    /// writes zeros) for models without them.
+    fn gyroscopic(&self, v: &[f64], g: &mut [f64], ct: Option<&mut BandMatrix>) -> bool;
+
+    /// Strain energy of a configuration.
+    fn strain_energy(&self, q: &[f64]) -> f64;
+
+    /// Kinetic energy `½ vᵀ M v`.
+    fn kinetic_energy(&self, v: &[f64]) -> f64 {
+        let mut mv = vec![0.0; v.len()];
+        self.mass().mul_vec_add(1.0, v, &mut mv);
+        0.5 * v.iter().zip(&mv).map(|(a, b)| a * b).sum::<f64>()
+    }
+
+    /// Role of each free dof in the reference configuration.
+    fn dof_roles(&self) -> Vec<DofRole>;
+
+    /// Global displacement `(dx, dy)` of the reference-line point at `station = x/L`
+    /// (arc length fraction) from its reference position.
+    fn displacement_at(&self, q: &[f64], station: f64) -> [f64; 2];
+
+    /// Global positions of the nodes (for shapes).
+    fn node_positions(&self, q: &[f64]) -> Vec<[f64; 2]>;
+
+    /// Configuration reached from the reference by a small displacement `amplitude * φ` of a
+    /// mode shape φ (free dofs, local components), by an additive retraction on positions and
+    /// angles: applying `exp(aφ)` nodewise would create spurious O(a²) axial strains
+    /// (formulation.md §5.2).
+    fn displaced(&self, phi: &[f64], amplitude: f64) -> Vec<f64>;
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum NodalOp {
+    /// `T(x)`
+    Tangent,
+    /// `T(x)^{-1}`
+    TangentInv,
+    /// `Ad_{exp(-x)}`
+    AdjointExpNeg,
+}
