@@ -8,3 +8,6 @@ pub mod beam;
 pub mod lie;
 pub mod linalg;
 pub mod model;
+pub mod job;
+pub mod modal;
+pub mod statics;

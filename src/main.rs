@@ -1,1 +1,127 @@
-fn main(){}
+//! The `lienm` command line (interface.md §CLI). Every command reads a job spec (a file, or
+//! `-` for stdin), prints a human summary or, with `--json`, one JSON document; errors go to
+//! stderr with a non-zero exit code.
+
+use clap::{Parser, Subcommand};
+use lienm::job::{JobSpec, build};
+use serde_json::json;
+use std::io::Read;
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(name = "lienm", version, about = "Nonlinear normal modes of highly flexible beams on SE(2)")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Linear modes about the reference state
+    Modes {
+        spec: String,
+        /// number of modes to print
+        #[arg(long, default_value_t = 10)]
+        count: usize,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Static equilibrium under the spec's end `loads`
+    Static {
+        spec: String,
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+/// A failure reported to the user: message on stderr, exit code 2 for bad input, 1 otherwise.
+struct Failure {
+    message: String,
+    code: u8,
+}
+
+impl Failure {
+    fn input(message: impl Into<String>) -> Self {
+        Failure { message: message.into(), code: 2 }
+    }
+
+    fn run(message: impl Into<String>) -> Self {
+        Failure { message: message.into(), code: 1 }
+    }
+}
+
+fn read_spec(path: &str) -> Result<JobSpec, Failure> {
+    let text = if path == "-" {
+        let mut s = String::new();
+        std::io::stdin().read_to_string(&mut s).map_err(|e| Failure::input(format!("reading stdin: {e}")))?;
+        s
+    } else {
+        std::fs::read_to_string(path).map_err(|e| Failure::input(format!("{path}: {e}")))?
+    };
+    JobSpec::from_json(&text).map_err(|e| Failure::input(format!("{path}: invalid spec: {e}")))
+}
+
+fn print_json(v: &serde_json::Value) {
+    println!("{}", serde_json::to_string_pretty(v).expect("JSON values always serialise"));
+}
+
+fn modes(path: &str, count: usize, as_json: bool) -> Result<(), Failure> {
+    let spec = read_spec(path)?;
+    let model = build::model(&spec).map_err(|e| Failure::input(e.to_string()))?;
+    let modes = lienm::modal::linear_modes(model.as_ref()).map_err(|e| Failure::run(e.to_string()))?;
+    let shown = &modes[..count.min(modes.len())];
+    if as_json {
+        print_json(&json!({ "modes": shown }));
+    } else {
+        println!("{} ({} free dofs)", spec.name, model.ndof());
+        println!("{:>5} {:>14} {:>8} {:>10}", "mode", "frequency_hz", "kind", "axial");
+        for m in shown {
+            println!("{:>5} {:>14.3} {:>8} {:>10.4}", m.index, m.frequency_hz, format!("{:?}", m.kind).to_lowercase(), m.axial_fraction);
+        }
+    }
+    Ok(())
+}
+
+fn statics(path: &str, as_json: bool) -> Result<(), Failure> {
+    let spec = read_spec(path)?;
+    if spec.model.kind != lienm::job::spec::ModelKind::Se2 {
+        return Err(Failure::input("model.kind: `lienm static` runs the se2 model"));
+    }
+    if spec.loads.is_empty() {
+        return Err(Failure::input("loads: `lienm static` needs at least one end load"));
+    }
+    let beam = build::se2_beam(&spec);
+    let (mut f, mut m) = ([0.0; 2], 0.0);
+    for l in &spec.loads {
+        f[0] += l.force_n[0];
+        f[1] += l.force_n[1];
+        m += l.moment_nm;
+    }
+    let sol = lienm::statics::solve_end_load(&beam, lienm::statics::EndLoad { force_n: f, moment_nm: m }, spec.load_steps)
+        .map_err(|e| Failure::run(e.to_string()))?;
+    let nodes: Vec<_> = sol.q.chunks_exact(3).map(|c| json!({"x_m": c[0], "y_m": c[1], "rotation_rad": c[2]})).collect();
+    let tip = nodes.last().cloned().unwrap_or(json!(null));
+    if as_json {
+        print_json(&json!({ "tip": tip, "nodes": nodes, "newton_iterations": sol.iterations }));
+    } else {
+        println!("{}", spec.name);
+        println!("tip: x = {:.9} m, y = {:.9} m, rotation = {:.9} rad", tip["x_m"], tip["y_m"], tip["rotation_rad"]);
+        println!("load steps: {}, Newton iterations: {:?}", sol.iterations.len(), sol.iterations);
+    }
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Modes { spec, count, json } => modes(&spec, count, json),
+        Command::Static { spec, json } => statics(&spec, json),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(f) => {
+            eprintln!("lienm: {}", f.message);
+            ExitCode::from(f.code)
+        }
+    }
+}

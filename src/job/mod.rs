@@ -1,0 +1,6 @@
+//! Jobs: the validated spec and the models built from it.
+
+pub mod build;
+pub mod spec;
+
+pub use spec::{JobSpec, SpecError};

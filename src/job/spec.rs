@@ -1,0 +1,410 @@
+//! The job spec (interface.md): parsed strictly (unknown fields are errors, so a typo is never
+//! silently ignored), then validated field by field. Every error names the offending field by
+//! its JSON path.
+
+use crate::beam::{MassKind, Support};
+use serde::{Deserialize, Serialize};
+
+/// Upper limits that keep one job within what this service can run.
+pub mod caps {
+    pub const MAX_ELEMENTS: usize = 1000;
+    pub const MIN_STEPS_PER_PERIOD: usize = 16;
+    pub const MAX_STEPS_PER_PERIOD: usize = 16384;
+    pub const MAX_POINTS: usize = 100_000;
+    pub const MAX_PROBES: usize = 16;
+    pub const MAX_LOAD_STEPS: usize = 10_000;
+    pub const MAX_MODE: usize = 200;
+}
+
+/// A spec that failed to parse or validate.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{field}: {message}")]
+pub struct SpecError {
+    /// JSON path of the field, e.g. `beam.section.area_m2` (`.` for the document itself)
+    pub field: String,
+    pub message: String,
+}
+
+impl SpecError {
+    fn new(field: &str, message: impl Into<String>) -> Self {
+        SpecError { field: field.to_string(), message: message.into() }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JobSpec {
+    #[serde(default)]
+    pub name: String,
+    pub beam: BeamSpec,
+    #[serde(default)]
+    pub model: ModelSpec,
+    #[serde(default)]
+    pub nnm: NnmSpec,
+    #[serde(default)]
+    pub integration: IntegrationSpec,
+    #[serde(default)]
+    pub continuation: ContinuationSpec,
+    #[serde(default)]
+    pub probes: Vec<ProbeSpec>,
+    /// end loads for `lienm static`
+    #[serde(default)]
+    pub loads: Vec<LoadSpec>,
+    /// number of equal load increments for `lienm static`
+    #[serde(default = "default_load_steps")]
+    pub load_steps: usize,
+}
+
+fn default_load_steps() -> usize {
+    20
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BeamSpec {
+    pub length_m: f64,
+    #[serde(default)]
+    pub rise_m: f64,
+    pub elements: usize,
+    pub section: SectionSpec,
+    pub material: MaterialSpec,
+    pub supports: SupportsSpec,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SectionSpec {
+    pub area_m2: f64,
+    pub second_moment_m4: f64,
+    pub thickness_m: f64,
+    /// Timoshenko shear correction factor k_s (5/6 for a rectangle)
+    #[serde(default = "default_shear_factor")]
+    pub shear_factor: f64,
+}
+
+fn default_shear_factor() -> f64 {
+    5.0 / 6.0
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MaterialSpec {
+    pub youngs_modulus_pa: f64,
+    pub density_kg_m3: f64,
+    #[serde(default = "default_poisson")]
+    pub poisson_ratio: f64,
+}
+
+fn default_poisson() -> f64 {
+    0.3
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SupportsSpec {
+    pub start: Support,
+    pub end: Support,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ModelKind {
+    /// planar geometrically exact beam on SE(2), 3 dofs per node
+    #[default]
+    Se2,
+    /// spatial beam on SE(3) (not yet available)
+    Se3,
+    /// von Karman Euler-Bernoulli reference beam on R^n (not yet available)
+    VonKarman,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MembraneQuadrature {
+    #[default]
+    Reduced,
+    Full,
+}
+
+/// Model options that change the physics; defaults documented in the README.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelSpec {
+    #[serde(default)]
+    pub kind: ModelKind,
+    /// mass discretisation of the SE(2) element (default `lumped`)
+    #[serde(default)]
+    pub mass: MassKind,
+    /// include the rotary inertia ρI of the cross-sections (default true)
+    #[serde(default = "yes")]
+    pub rotary_inertia: bool,
+    /// von Karman only: membrane integration rule
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub membrane_quadrature: Option<MembraneQuadrature>,
+}
+
+fn yes() -> bool {
+    true
+}
+
+impl Default for ModelSpec {
+    fn default() -> Self {
+        ModelSpec { kind: ModelKind::Se2, mass: MassKind::Lumped, rotary_inertia: true, membrane_quadrature: None }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NnmSpec {
+    /// linear mode the branch starts from (1-based)
+    #[serde(default = "one")]
+    pub mode: usize,
+    /// largest transverse displacement of the first orbit, m (default 1% of the thickness)
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start_amplitude_m: Option<f64>,
+}
+
+fn one() -> usize {
+    1
+}
+
+impl Default for NnmSpec {
+    fn default() -> Self {
+        NnmSpec { mode: 1, start_amplitude_m: None }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct IntegrationSpec {
+    #[serde(default = "default_steps")]
+    pub steps_per_period: usize,
+    /// spectral radius at infinite frequency; 1 = no numerical dissipation (needed for NNMs)
+    #[serde(default = "default_rho")]
+    pub rho_inf: f64,
+}
+
+fn default_steps() -> usize {
+    256
+}
+
+fn default_rho() -> f64 {
+    1.0
+}
+
+impl Default for IntegrationSpec {
+    fn default() -> Self {
+        IntegrationSpec { steps_per_period: 256, rho_inf: 1.0 }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ContinuationSpec {
+    #[serde(default = "default_max_points")]
+    pub max_points: usize,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_energy_j: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub min_frequency_hz: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_frequency_hz: Option<f64>,
+}
+
+fn default_max_points() -> usize {
+    400
+}
+
+impl Default for ContinuationSpec {
+    fn default() -> Self {
+        ContinuationSpec { max_points: 400, max_energy_j: None, min_frequency_hz: None, max_frequency_hz: None }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ProbeSpec {
+    /// station along the beam as a fraction of its length, in [0, 1]
+    pub x_over_length: f64,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LoadPoint {
+    /// the end node (node N)
+    End,
+}
+
+/// A dead end load: global force and moment, applied in `load_steps` equal increments.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LoadSpec {
+    pub at: LoadPoint,
+    #[serde(default)]
+    pub force_n: [f64; 2],
+    #[serde(default)]
+    pub moment_nm: f64,
+}
+
+impl JobSpec {
+    /// Parses and validates a JSON document.
+    pub fn from_json(text: &str) -> Result<JobSpec, SpecError> {
+        let de = &mut serde_json::Deserializer::from_str(text);
+        let spec: JobSpec = serde_path_to_error::deserialize(de).map_err(|e| {
+            let path = e.path().to_string();
+            let inner = e.into_inner();
+            let field = if path.is_empty() { ".".to_string() } else { path };
+            SpecError { field, message: inner.to_string() }
+        })?;
+        spec.validate()?;
+        Ok(spec)
+    }
+
+    /// Checks every number: finite, positive where it must be, within [`caps`].
+    pub fn validate(&self) -> Result<(), SpecError> {
+        let b = &self.beam;
+        positive("beam.length_m", b.length_m)?;
+        finite("beam.rise_m", b.rise_m)?;
+        if b.rise_m < 0.0 || b.rise_m > 0.5 * b.length_m {
+            return Err(SpecError::new("beam.rise_m", format!("must be in [0, length_m/2], got {}", b.rise_m)));
+        }
+        within("beam.elements", b.elements, 1, caps::MAX_ELEMENTS)?;
+        positive("beam.section.area_m2", b.section.area_m2)?;
+        positive("beam.section.second_moment_m4", b.section.second_moment_m4)?;
+        positive("beam.section.thickness_m", b.section.thickness_m)?;
+        positive("beam.section.shear_factor", b.section.shear_factor)?;
+        positive("beam.material.youngs_modulus_pa", b.material.youngs_modulus_pa)?;
+        positive("beam.material.density_kg_m3", b.material.density_kg_m3)?;
+        let nu = b.material.poisson_ratio;
+        if !(nu.is_finite() && nu > -1.0 && nu < 0.5) {
+            return Err(SpecError::new("beam.material.poisson_ratio", format!("must be in (-1, 0.5), got {nu}")));
+        }
+        if b.supports.start == Support::Free && b.supports.end == Support::Free {
+            return Err(SpecError::new("beam.supports", "a free-free beam has rigid-body modes; support at least one end"));
+        }
+        match self.model.kind {
+            ModelKind::Se2 => {
+                if self.model.membrane_quadrature.is_some() {
+                    return Err(SpecError::new("model.membrane_quadrature", "applies to model.kind = \"von_karman\" only"));
+                }
+                if !self.model.rotary_inertia {
+                    return Err(SpecError::new(
+                        "model.rotary_inertia",
+                        "false makes the SE(2) mass matrix singular (massless rotations); only the von Karman model can drop it",
+                    ));
+                }
+            }
+            ModelKind::Se3 => {
+                return Err(SpecError::new("model.kind", "\"se3\" is not available yet: the paper's planar scenes run on \"se2\""));
+            }
+            ModelKind::VonKarman => {
+                return Err(SpecError::new("model.kind", "\"von_karman\" is not available yet"));
+            }
+        }
+        within("nnm.mode", self.nnm.mode, 1, caps::MAX_MODE)?;
+        if let Some(a) = self.nnm.start_amplitude_m {
+            positive("nnm.start_amplitude_m", a)?;
+        }
+        within("integration.steps_per_period", self.integration.steps_per_period, caps::MIN_STEPS_PER_PERIOD, caps::MAX_STEPS_PER_PERIOD)?;
+        let r = self.integration.rho_inf;
+        if !(r.is_finite() && (0.0..=1.0).contains(&r)) {
+            return Err(SpecError::new("integration.rho_inf", format!("must be in [0, 1], got {r}")));
+        }
+        let c = &self.continuation;
+        within("continuation.max_points", c.max_points, 1, caps::MAX_POINTS)?;
+        if let Some(e) = c.max_energy_j {
+            positive("continuation.max_energy_j", e)?;
+        }
+        if let Some(f) = c.min_frequency_hz {
+            positive("continuation.min_frequency_hz", f)?;
+        }
+        if let Some(f) = c.max_frequency_hz {
+            positive("continuation.max_frequency_hz", f)?;
+        }
+        if let (Some(lo), Some(hi)) = (c.min_frequency_hz, c.max_frequency_hz) {
+            if lo >= hi {
+                return Err(SpecError::new("continuation.min_frequency_hz", "must be below continuation.max_frequency_hz"));
+            }
+        }
+        if self.probes.len() > caps::MAX_PROBES {
+            return Err(SpecError::new("probes", format!("at most {} probes, got {}", caps::MAX_PROBES, self.probes.len())));
+        }
+        for (i, p) in self.probes.iter().enumerate() {
+            let f = format!("probes[{i}].x_over_length");
+            if !(p.x_over_length.is_finite() && (0.0..=1.0).contains(&p.x_over_length)) {
+                return Err(SpecError::new(&f, format!("must be in [0, 1], got {}", p.x_over_length)));
+            }
+        }
+        for (i, l) in self.loads.iter().enumerate() {
+            finite(&format!("loads[{i}].force_n[0]"), l.force_n[0])?;
+            finite(&format!("loads[{i}].force_n[1]"), l.force_n[1])?;
+            finite(&format!("loads[{i}].moment_nm"), l.moment_nm)?;
+        }
+        within("load_steps", self.load_steps, 1, caps::MAX_LOAD_STEPS)?;
+        Ok(())
+    }
+
+    /// Shear modulus G = E / (2 (1 + ν)).
+    pub fn shear_modulus_pa(&self) -> f64 {
+        self.beam.material.youngs_modulus_pa / (2.0 * (1.0 + self.beam.material.poisson_ratio))
+    }
+}
+
+fn finite(field: &str, v: f64) -> Result<(), SpecError> {
+    if v.is_finite() { Ok(()) } else { Err(SpecError::new(field, format!("must be a finite number, got {v}"))) }
+}
+
+fn positive(field: &str, v: f64) -> Result<(), SpecError> {
+    if v.is_finite() && v > 0.0 { Ok(()) } else { Err(SpecError::new(field, format!("must be a finite number > 0, got {v}"))) }
+}
+
+fn within(field: &str, v: usize, lo: usize, hi: usize) -> Result<(), SpecError> {
+    if (lo..=hi).contains(&v) { Ok(()) } else { Err(SpecError::new(field, format!("must be between {lo} and {hi}, got {v}"))) }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    pub(crate) const CC: &str = r#"{
+      "name": "cc",
+      "beam": { "length_m": 1.0, "elements": 30,
+        "section": { "area_m2": 1e-4, "second_moment_m4": 8.333333333333333e-10, "thickness_m": 0.01 },
+        "material": { "youngs_modulus_pa": 2.1e11, "density_kg_m3": 7850.0 },
+        "supports": { "start": "clamped", "end": "clamped" } }
+    }"#;
+
+    #[test]
+    fn minimal_spec_parses_with_documented_defaults() {
+        let s = JobSpec::from_json(CC).unwrap();
+        assert_eq!(s.model.kind, ModelKind::Se2);
+        assert_eq!(s.model.mass, MassKind::Lumped);
+        assert_eq!(s.integration.steps_per_period, 256);
+        assert_eq!(s.integration.rho_inf, 1.0);
+        assert!((s.beam.section.shear_factor - 5.0 / 6.0).abs() < 1e-16);
+        assert_eq!(s.beam.material.poisson_ratio, 0.3);
+    }
+
+    fn err(text: &str) -> SpecError {
+        JobSpec::from_json(text).unwrap_err()
+    }
+
+    #[test]
+    fn bad_specs_name_the_field() {
+        assert_eq!(err(&CC.replace("\"elements\": 30", "\"elements\": 0")).field, "beam.elements");
+        assert_eq!(err(&CC.replace("\"elements\": 30", "\"elements\": 100000000")).field, "beam.elements");
+        assert_eq!(err(&CC.replace("\"area_m2\": 1e-4", "\"area_m2\": -1e-4")).field, "beam.section.area_m2");
+        assert_eq!(err(&CC.replace("\"length_m\": 1.0", "\"length_m\": 0.0")).field, "beam.length_m");
+        let e = err(&CC.replace("\"area_m2\"", "\"aera_m2\""));
+        assert_eq!(e.field, "beam.section.aera_m2");
+        assert!(e.message.contains("aera_m2"), "{}", e.message);
+        let e = err(&CC.replace("\"clamped\" }", "\"glued\" }"));
+        assert!(e.field.starts_with("beam.supports"), "{e}");
+        let e = err("{ \"beam\": ");
+        assert!(!e.message.is_empty());
+        let e = err(&CC.replace("\"elements\": 30", "\"elements\": -3"));
+        assert_eq!(e.field, "beam.elements");
+        let e = err(&CC.replace("\"elements\": 30", "\"elements\": 30, \"rise_m\": 0.9"));
+        assert_eq!(e.field, "beam.rise_m");
+    }
+}

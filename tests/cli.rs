@@ -1,0 +1,72 @@
+//! The command line as a user meets it: real binary, shipped job specs, bad input.
+
+use std::io::Write;
+use std::process::{Command, Stdio};
+
+fn lienm(args: &[&str], stdin: Option<&str>) -> (i32, String, String) {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_lienm"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    if let Some(s) = stdin {
+        child.stdin.take().unwrap().write_all(s.as_bytes()).unwrap();
+    }
+    drop(child.stdin.take());
+    let out = child.wait_with_output().unwrap();
+    (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stdout).into(), String::from_utf8_lossy(&out.stderr).into())
+}
+
+#[test]
+fn modes_json_lists_labelled_modes() {
+    let (code, out, err) = lienm(&["modes", "jobs/cantilever-nnm1-se2.json", "--count", "8", "--json"], None);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let modes = v["modes"].as_array().unwrap();
+    assert_eq!(modes.len(), 8);
+    assert_eq!(modes[0]["index"], 1);
+    assert!((modes[0]["frequency_hz"].as_f64().unwrap() - 8.35).abs() < 0.05);
+    assert_eq!(modes[7]["kind"], "axial");
+    assert_eq!(modes[0]["kind"], "bending");
+}
+
+#[test]
+fn static_roll_up_closes_the_circle() {
+    let (code, out, err) = lienm(&["static", "jobs/static-rollup.json", "--json"], None);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let (x, y) = (v["tip"]["x_m"].as_f64().unwrap(), v["tip"]["y_m"].as_f64().unwrap());
+    assert!((x * x + y * y).sqrt() < 1e-8, "tip at ({x}, {y})");
+    assert_eq!(v["nodes"].as_array().unwrap().len(), 31);
+}
+
+#[test]
+fn bad_specs_fail_cleanly_with_the_field_named() {
+    let good = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/jobs/cc-nnm1-se2.json")).unwrap();
+    let cases = [
+        ("{ not json", "line"),
+        (&good.replace("\"elements\": 30", "\"elements\": 0") as &str, "beam.elements"),
+        (&good.replace("\"elements\": 30", "\"elements\": 99999999"), "beam.elements"),
+        (&good.replace("\"area_m2\": 0.0001", "\"area_m2\": -1.0"), "beam.section.area_m2"),
+        (&good.replace("\"thickness_m\"", "\"thicknes_m\""), "thicknes_m"),
+        (&good.replace("\"length_m\": 1.0", "\"length_m\": 0.0"), "beam.length_m"),
+        (&good.replace("\"steps_per_period\": 256", "\"steps_per_period\": 2"), "integration.steps_per_period"),
+        ("", "EOF"),
+    ];
+    for (text, needle) in cases {
+        let (code, out, err) = lienm(&["modes", "-"], Some(text));
+        assert_eq!(code, 2, "input {needle}: expected exit 2, stderr {err}");
+        assert!(out.is_empty());
+        assert!(err.contains(needle), "stderr should name {needle}: {err}");
+        assert!(!err.contains("panicked"), "{err}");
+    }
+    let (code, _, err) = lienm(&["modes", "no/such/file.json"], None);
+    assert_eq!(code, 2);
+    assert!(err.contains("no/such/file.json"));
+    let (code, _, err) = lienm(&["static", "jobs/cc-nnm1-se2.json"], None);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("loads"));
+}
