@@ -11,3 +11,6 @@ pub mod model;
 pub mod job;
 pub mod modal;
 pub mod statics;
+pub mod integrate;
+pub mod simulate;
+pub mod floquet;

@@ -26,6 +26,17 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Free vibration from linear mode `nnm.mode`, released at rest with its largest transverse
+    /// displacement equal to --amplitude (m)
+    Simulate {
+        spec: String,
+        #[arg(long)]
+        amplitude: f64,
+        #[arg(long, default_value_t = 10)]
+        periods: usize,
+        #[arg(long)]
+        json: bool,
+    },
     /// Static equilibrium under the spec's end `loads`
     Static {
         spec: String,
@@ -111,11 +122,40 @@ fn statics(path: &str, as_json: bool) -> Result<(), Failure> {
     Ok(())
 }
 
+fn simulate(path: &str, amplitude: f64, periods: usize, as_json: bool) -> Result<(), Failure> {
+    let spec = read_spec(path)?;
+    if !(amplitude.is_finite() && amplitude > 0.0) {
+        return Err(Failure::input(format!("--amplitude: must be a finite number > 0, got {amplitude}")));
+    }
+    if !(1..=10_000).contains(&periods) {
+        return Err(Failure::input(format!("--periods: must be between 1 and 10000, got {periods}")));
+    }
+    let model = build::model(&spec).map_err(|e| Failure::input(e.to_string()))?;
+    let modes = lienm::modal::linear_modes(model.as_ref()).map_err(|e| Failure::run(e.to_string()))?;
+    let mode = modes.get(spec.nnm.mode - 1).ok_or_else(|| Failure::input(format!("nnm.mode: the model has {} modes", modes.len())))?;
+    let started = std::time::Instant::now();
+    let r = lienm::simulate::free_vibration(model.as_ref(), mode, amplitude, periods, spec.integration.steps_per_period, spec.integration.rho_inf)
+        .map_err(|e| Failure::run(e.to_string()))?;
+    let seconds = started.elapsed().as_secs_f64();
+    if as_json {
+        let mut v = serde_json::to_value(&r).expect("plain struct");
+        v["wall_time_s"] = json!(seconds);
+        print_json(&v);
+    } else {
+        println!("{}: mode {} at {amplitude} m, {periods} periods x {} steps", spec.name, mode.index, r.steps_per_period);
+        println!("period {:.9e} s (linear {:.9e} s, trapezoidal-linear {:.9e} s)", r.period_s, r.linear_period_s, r.discrete_linear_period_s);
+        println!("energy {:.6e} J, drift {:.3e}, max deviation {:.3e}", r.energy_j, r.energy_drift_rel, r.max_energy_deviation_rel);
+        println!("{:.2} Newton iterations per step, {seconds:.3} s", r.newton_iterations_per_step);
+    }
+    Ok(())
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Modes { spec, count, json } => modes(&spec, count, json),
         Command::Static { spec, json } => statics(&spec, json),
+        Command::Simulate { spec, amplitude, periods, json } => simulate(&spec, amplitude, periods, json),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

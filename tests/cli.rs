@@ -70,3 +70,16 @@ fn bad_specs_fail_cleanly_with_the_field_named() {
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("loads"));
 }
+
+#[test]
+fn simulate_reports_period_and_energy() {
+    let (code, out, err) = lienm(&["simulate", "jobs/cc-nnm1-se2.json", "--amplitude", "0.0001", "--periods", "2", "--json"], None);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let (p, lin) = (v["period_s"].as_f64().unwrap(), v["linear_period_s"].as_f64().unwrap());
+    assert!(((p - lin) / lin).abs() < 1e-4, "{p} vs {lin}");
+    assert!(v["energy_drift_rel"].as_f64().unwrap().abs() < 1e-6);
+    let (code, _, err) = lienm(&["simulate", "jobs/cc-nnm1-se2.json", "--amplitude", "-1"], None);
+    assert_eq!(code, 2);
+    assert!(err.contains("--amplitude"));
+}

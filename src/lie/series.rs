@@ -18,7 +18,9 @@ pub fn cosc1(p: f64) -> f64 {
         let p2 = p * p;
         p / 2.0 - p * p2 / 24.0 + p * p2 * p2 / 720.0
     } else {
-        (1.0 - p.cos()) / p
+        // 1 - cos φ = 2 sin²(φ/2): no cancellation
+        let h = (0.5 * p).sin();
+        2.0 * h * h / p
     }
 }
 
@@ -28,25 +30,22 @@ pub fn cosc2(p: f64) -> f64 {
         let p2 = p * p;
         0.5 - p2 / 24.0 + p2 * p2 / 720.0
     } else {
-        (1.0 - p.cos()) / (p * p)
+        let h = (0.5 * p).sin();
+        2.0 * h * h / (p * p)
     }
 }
 
 /// (φ - sin φ)/φ² (odd).
 pub fn sinc2(p: f64) -> f64 {
-    if p.abs() < 1e-3 {
-        let p2 = p * p;
-        p / 6.0 - p * p2 / 120.0 + p * p2 * p2 / 5040.0
-    } else {
-        (p - p.sin()) / (p * p)
-    }
+    p * sinc3(p)
 }
 
-/// (φ - sin φ)/φ³ (even).
+/// (φ - sin φ)/φ³ (even). φ - sin φ cancels to eps/φ² relative accuracy, so the series
+/// (to φ⁸, truncation below 1e-20) is used up to |φ| = 0.1.
 pub fn sinc3(p: f64) -> f64 {
-    if p.abs() < 1e-3 {
+    if p.abs() < 0.1 {
         let p2 = p * p;
-        1.0 / 6.0 - p2 / 120.0 + p2 * p2 / 5040.0
+        1.0 / 6.0 - p2 / 120.0 + p2 * p2 / 5040.0 - p2 * p2 * p2 / 362880.0 + p2 * p2 * p2 * p2 / 39916800.0
     } else {
         (p - p.sin()) / (p * p * p)
     }
@@ -115,8 +114,8 @@ mod tests {
             (sinc, 1e-3),
             (cosc1, 1e-3),
             (cosc2, 1e-3),
-            (sinc2, 1e-3),
-            (sinc3, 1e-3),
+            (sinc2, 0.1),
+            (sinc3, 0.1),
             (alpha, 1e-2),
             (beta, 1e-2),
             (alpha_prime, 1e-2),

@@ -126,3 +126,31 @@ mod tests {
         }
     }
 }
+
+/// Eigenvalues of the `2n x 2n` matrix `phi` after the similarity `D phi D^{-1}`,
+/// `D = blkdiag(L_aᵀ, L_bᵀ)` with `a = L_a L_aᵀ`, `b = L_b L_bᵀ` (both `n x n`, SPD; `a` is
+/// symmetrised). See `floquet.rs` for why.
+pub fn balanced_eigenvalues(phi: &[f64], n: usize, a: &[f64], b: &[f64]) -> Result<Vec<(f64, f64)>, DenseError> {
+    let sym = |m: &[f64]| Mat::from_fn(n, n, |i, j| 0.5 * (m[j * n + i] + m[i * n + j]));
+    let la = sym(a).llt(Side::Lower).map_err(|_| DenseError::NotPositiveDefinite)?.L().to_owned();
+    let lb = sym(b).llt(Side::Lower).map_err(|_| DenseError::NotPositiveDefinite)?.L().to_owned();
+    let nn = 2 * n;
+    let p = view(phi, nn, nn);
+    // X = phi D^{-1}: solve X D = phi column-blockwise, i.e. D^T X^T = phi^T
+    let mut xt = p.transpose().to_owned();
+    {
+        let (top, bot) = xt.as_mut().split_at_row_mut(n);
+        // D^T = blkdiag(L_a, L_b) lower triangular
+        solve_lower_triangular_in_place(la.as_ref(), top, Par::Seq);
+        solve_lower_triangular_in_place(lb.as_ref(), bot, Par::Seq);
+    }
+    let x = xt.transpose().to_owned();
+    // D X: top rows by L_aᵀ, bottom rows by L_bᵀ
+    let top = la.transpose() * x.as_ref().subrows(0, n);
+    let bot = lb.transpose() * x.as_ref().subrows(n, n);
+    let mut c = Mat::<f64>::zeros(nn, nn);
+    c.as_mut().subrows_mut(0, n).copy_from(&top);
+    c.as_mut().subrows_mut(n, n).copy_from(&bot);
+    let ev = c.eigenvalues().map_err(|_| DenseError::NoConvergence)?;
+    Ok(ev.into_iter().map(|z| (z.re, z.im)).collect())
+}

@@ -1,0 +1,238 @@
+//! One step of the Lie group generalised-alpha scheme ([P] (27)-(28), [B12]; formulation.md §3):
+//!
+//! ```text
+//! q_{n+1} = q_n ∘ exp(x),   x = h v_n + h²(½-β) a_n + h²β a_{n+1}
+//! v_{n+1} = v_n + h(1-γ) a_n + hγ a_{n+1}
+//! (1-α_m) a_{n+1} + α_m a_n = (1-α_f) v̇_{n+1} + α_f v̇_n
+//! M v̇_{n+1} + g_gyr(v_{n+1}) + g_int(q_{n+1}) = 0
+//! ```
+//!
+//! solved by Newton on the increment x with the iteration matrix
+//! `S_t = β' M + γ' C_t + K_t T(x)`, from the predictor `x⁰ = h v_n` (the
+//! acceleration-extrapolating predictor diverges once stiff shear modes are excited).
+
+use crate::linalg::{BandLu, BandMatrix};
+use crate::model::{Model, NodalBlocks, NodalOp};
+
+/// Parameters of the scheme from the spectral radius at infinite frequency ρ∞ (Chung-Hulbert
+/// values in the Arnold-Brüls form). ρ∞ = 1 is the trapezoidal rule on the group: no
+/// numerical dissipation, the only choice admitting exact periodic orbits.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GenAlpha {
+    pub alpha_m: f64,
+    pub alpha_f: f64,
+    pub gamma: f64,
+    pub beta: f64,
+}
+
+impl GenAlpha {
+    pub fn new(rho_inf: f64) -> Self {
+        let alpha_m = (2.0 * rho_inf - 1.0) / (rho_inf + 1.0);
+        let alpha_f = rho_inf / (rho_inf + 1.0);
+        let gamma = 0.5 + alpha_f - alpha_m;
+        let beta = 0.25 * (gamma + 0.5) * (gamma + 0.5);
+        GenAlpha { alpha_m, alpha_f, gamma, beta }
+    }
+
+    /// `β' = (1-α_m)/(h²β(1-α_f))`: ∂v̇_{n+1}/∂x.
+    pub fn beta_prime(&self, h: f64) -> f64 {
+        (1.0 - self.alpha_m) / (h * h * self.beta * (1.0 - self.alpha_f))
+    }
+
+    /// `γ' = γ/(hβ)`: ∂v_{n+1}/∂x.
+    pub fn gamma_prime(&self, h: f64) -> f64 {
+        self.gamma / (h * self.beta)
+    }
+}
+
+/// State of the integrator: configuration, velocity, acceleration and pseudo-acceleration.
+#[derive(Clone, Debug, PartialEq)]
+pub struct State {
+    pub q: Vec<f64>,
+    pub v: Vec<f64>,
+    pub vdot: Vec<f64>,
+    pub a: Vec<f64>,
+}
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum StepError {
+    #[error("time step Newton did not converge in {iterations} iterations (last increment {increment:.3e}, relative {relative:.3e})")]
+    NoConvergence { iterations: usize, increment: f64, relative: f64 },
+    #[error("time step iteration matrix is singular: {0}")]
+    Singular(#[from] crate::linalg::SingularMatrix),
+    #[error("time step produced non-finite values")]
+    NonFinite,
+}
+
+/// Newton controls of one step.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct NewtonControl {
+    /// stop when `|Δx|∞ ≤ rel_tol |x|∞` (or at an absolute floor of 1e-15)
+    pub rel_tol: f64,
+    pub max_iterations: usize,
+}
+
+impl Default for NewtonControl {
+    fn default() -> Self {
+        NewtonControl { rel_tol: 1e-12, max_iterations: 25 }
+    }
+}
+
+/// Workspace of a stepper: everything a step needs, allocated once.
+pub struct Stepper<'m> {
+    pub model: &'m dyn Model,
+    pub scheme: GenAlpha,
+    pub control: NewtonControl,
+    n: usize,
+    pub(crate) kt: BandMatrix,
+    pub(crate) ct: BandMatrix,
+    pub(crate) st: BandMatrix,
+    kt_t: BandMatrix,
+    pub(crate) lu: BandLu,
+    pub(crate) tan: NodalBlocks,
+    pub(crate) adj: NodalBlocks,
+    g: Vec<f64>,
+    gg: Vec<f64>,
+    r: Vec<f64>,
+    /// increment x of the last converged step
+    pub(crate) x: Vec<f64>,
+    q_next: Vec<f64>,
+    v_new: Vec<f64>,
+    vd_new: Vec<f64>,
+    /// a_n of the last step (its a_{n+1} is in the state)
+    pub(crate) a_prev: Vec<f64>,
+    pub(crate) has_gyroscopic: bool,
+    pub newton_iterations: usize,
+}
+
+impl<'m> Stepper<'m> {
+    pub fn new(model: &'m dyn Model, rho_inf: f64) -> Self {
+        let n = model.ndof();
+        let w = model.half_bandwidth();
+        let band = || BandMatrix::zeros(n, w, w);
+        Stepper {
+            model,
+            scheme: GenAlpha::new(rho_inf),
+            control: NewtonControl::default(),
+            n,
+            kt: band(),
+            ct: band(),
+            st: band(),
+            kt_t: band(),
+            lu: BandLu::new(n, w, w),
+            tan: model.nodal_layout(),
+            adj: model.nodal_layout(),
+            g: vec![0.0; n],
+            gg: vec![0.0; n],
+            r: vec![0.0; n],
+            x: vec![0.0; n],
+            q_next: vec![0.0; model.config_len()],
+            v_new: vec![0.0; n],
+            vd_new: vec![0.0; n],
+            a_prev: vec![0.0; n],
+            has_gyroscopic: true,
+            newton_iterations: 0,
+        }
+    }
+
+    /// Consistent initial state: `M v̇_0 = -g_gyr(v_0) - g_int(q_0)`, `a_0 = v̇_0`.
+    pub fn initial_state(&mut self, q0: &[f64], v0: &[f64]) -> Result<State, StepError> {
+        let n = self.n;
+        self.model.internal(q0, &mut self.g, None);
+        self.model.gyroscopic(v0, &mut self.gg, None);
+        let mut vdot: Vec<f64> = (0..n).map(|i| -self.g[i] - self.gg[i]).collect();
+        self.lu.factor(self.model.mass())?;
+        self.lu.solve_in_place(&mut vdot);
+        Ok(State { q: q0.to_vec(), v: v0.to_vec(), a: vdot.clone(), vdot })
+    }
+
+    /// Forms `S_t = β' M + γ' C_t + K_t T(x)` at the current (q_next, v_new) with tangents
+    /// assembled into `kt`, `ct`, and factors it.
+    fn factor_iteration_matrix(&mut self, bp: f64, gp: f64) -> Result<(), StepError> {
+        let model = self.model;
+        model.internal(&self.q_next, &mut self.g, Some(&mut self.kt));
+        let has_gyr = model.gyroscopic(&self.v_new, &mut self.gg, Some(&mut self.ct));
+        self.st.set_lincomb(bp, model.mass(), 0.0, model.mass());
+        self.has_gyroscopic = has_gyr;
+        if has_gyr {
+            self.st.add_scaled(gp, &self.ct);
+        }
+        if model.is_vector_space() {
+            self.st.add_scaled(1.0, &self.kt);
+        } else {
+            model.nodal(&self.x, NodalOp::Tangent, &mut self.tan);
+            self.tan.band_times(&self.kt, &mut self.kt_t);
+            self.st.add_scaled(1.0, &self.kt_t);
+        }
+        self.lu.factor(&self.st)?;
+        Ok(())
+    }
+
+    /// Advances `s` by one step of size h. On error `s` is left unchanged: a step never
+    /// returns a half-converged state.
+    ///
+    /// On success the stepper holds, for the sensitivity recursion, the converged increment x,
+    /// `K_t`, `C_t` at the converged state, the LU factors of `S_t` formed there, `Ad_{exp(-x)}`,
+    /// `T(x)`, and the previous pseudo-acceleration a_n (in `a_prev`).
+    pub fn step(&mut self, s: &mut State, h: f64) -> Result<(), StepError> {
+        let n = self.n;
+        let GenAlpha { alpha_m, alpha_f, gamma, beta } = self.scheme;
+        let bp = self.scheme.beta_prime(h);
+        let gp = self.scheme.gamma_prime(h);
+        let model = self.model;
+        // predictor x⁰ = h v_n; a_{n+1}, v_{n+1}, v̇_{n+1} from the linear relations
+        for i in 0..n {
+            self.x[i] = h * s.v[i];
+            let an1 = -(0.5 - beta) * s.a[i] / beta;
+            self.v_new[i] = s.v[i] + h * (1.0 - gamma) * s.a[i] + h * gamma * an1;
+            self.vd_new[i] = ((1.0 - alpha_m) * an1 + alpha_m * s.a[i] - alpha_f * s.vdot[i]) / (1.0 - alpha_f);
+        }
+        let mut it = 0;
+        let mut prev = f64::INFINITY;
+        loop {
+            model.retract(&s.q, &self.x, &mut self.q_next);
+            self.factor_iteration_matrix(bp, gp)?;
+            // Δx = -S_t^{-1} r,  r = M v̇ + g_gyr(v) + g_int(q)
+            for i in 0..n {
+                self.r[i] = -(self.g[i] + self.gg[i]);
+            }
+            model.mass().mul_vec_add(-1.0, &self.vd_new, &mut self.r);
+            self.lu.solve_in_place(&mut self.r);
+            let dnorm = self.r.iter().fold(0.0f64, |m, e| m.max(e.abs()));
+            for i in 0..n {
+                self.x[i] += self.r[i];
+                self.v_new[i] += gp * self.r[i];
+                self.vd_new[i] += bp * self.r[i];
+            }
+            it += 1;
+            let xnorm = self.x.iter().fold(0.0f64, |m, e| m.max(e.abs()));
+            if !dnorm.is_finite() || !xnorm.is_finite() {
+                return Err(StepError::NonFinite);
+            }
+            // converged, or stagnating at round-off (no longer halving, already tiny)
+            if dnorm <= self.control.rel_tol * xnorm || dnorm < 1e-15 || (dnorm < 1e-11 * xnorm && dnorm > 0.5 * prev) {
+                break;
+            }
+            prev = dnorm;
+            if it >= self.control.max_iterations {
+                return Err(StepError::NoConvergence { iterations: it, increment: dnorm, relative: dnorm / xnorm.max(1e-300) });
+            }
+        }
+        // converged: tangents and the factored S_t at the converged state (the last Newton
+        // factorisation was formed one iterate earlier)
+        model.retract(&s.q, &self.x, &mut self.q_next);
+        self.factor_iteration_matrix(bp, gp)?;
+        if !model.is_vector_space() {
+            model.nodal(&self.x, NodalOp::AdjointExpNeg, &mut self.adj);
+        }
+        for i in 0..n {
+            self.a_prev[i] = s.a[i];
+            s.a[i] = ((1.0 - alpha_f) * self.vd_new[i] + alpha_f * s.vdot[i] - alpha_m * s.a[i]) / (1.0 - alpha_m);
+        }
+        std::mem::swap(&mut s.q, &mut self.q_next);
+        s.v.copy_from_slice(&self.v_new);
+        s.vdot.copy_from_slice(&self.vd_new);
+        self.newton_iterations = it;
+        Ok(())
+    }
+}

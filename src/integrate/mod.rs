@@ -1,0 +1,85 @@
+//! Time integration: the Lie group generalised-alpha step ([`gen_alpha`]), its direct
+//! differentiation ([`sensitivity`]), and the driver that integrates one orbit of N_s equal
+//! steps, optionally with sensitivities, reporting each state to an [`Observer`].
+
+pub mod gen_alpha;
+pub mod sensitivity;
+
+pub use gen_alpha::{GenAlpha, NewtonControl, State, StepError, Stepper};
+pub use sensitivity::{Columns, Sensitivity};
+
+/// Sees every state of an integration (step 0 = initial state); may ask to stop.
+pub trait Observer {
+    fn observe(&mut self, step: usize, t: f64, state: &State);
+    /// Checked between steps: true stops the integration with [`IntegrateError::Cancelled`].
+    fn cancelled(&self) -> bool {
+        false
+    }
+}
+
+/// An observer that records nothing.
+pub struct Silent;
+
+impl Observer for Silent {
+    fn observe(&mut self, _: usize, _: f64, _: &State) {}
+}
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum IntegrateError {
+    #[error("step {step} of {steps} failed: {source}")]
+    Step { step: usize, steps: usize, source: StepError },
+    #[error("cancelled")]
+    Cancelled,
+}
+
+/// End of an integration.
+#[derive(Clone, Debug)]
+pub struct Orbit {
+    pub end: State,
+    pub sensitivity: Option<Sensitivity>,
+    /// Newton iterations summed over the steps
+    pub newton_iterations: usize,
+}
+
+/// Integrates `steps` equal steps of `h = duration/steps` from `(q0, v0)`. With `sens =
+/// Some((columns, q̄))` it also propagates the derivatives for `q0 = q_base exp(q̄)`, where the
+/// period column is the derivative with respect to `duration` at fixed N_s.
+pub fn integrate(
+    st: &mut Stepper,
+    q0: &[f64],
+    v0: &[f64],
+    duration: f64,
+    steps: usize,
+    sens: Option<(Columns, &[f64])>,
+    observer: &mut dyn Observer,
+) -> Result<Orbit, IntegrateError> {
+    let h = duration / steps as f64;
+    let fail = |step, source| IntegrateError::Step { step, steps, source };
+    let mut s = st.initial_state(q0, v0).map_err(|e| fail(0, e))?;
+    let mut sensitivity = match sens {
+        Some((cols, qbar)) => Some(Sensitivity::start(st, &s, qbar, cols).map_err(|e| fail(0, e))?),
+        None => None,
+    };
+    observer.observe(0, 0.0, &s);
+    let mut newton = 0;
+    for k in 1..=steps {
+        if observer.cancelled() {
+            return Err(IntegrateError::Cancelled);
+        }
+        st.step(&mut s, h).map_err(|e| fail(k, e))?;
+        newton += st.newton_iterations;
+        if let Some(sv) = sensitivity.as_mut() {
+            sv.propagate(st, &s, h, steps);
+        }
+        observer.observe(k, k as f64 * h, &s);
+    }
+    Ok(Orbit { end: s, sensitivity, newton_iterations: newton })
+}
+
+/// Total energy `½ vᵀ M v + W(q)` (conserved by the semi-discrete system).
+pub fn energy(model: &dyn crate::model::Model, s: &State) -> f64 {
+    model.kinetic_energy(&s.v) + model.strain_energy(&s.q)
+}
+
+#[cfg(test)]
+mod tests;

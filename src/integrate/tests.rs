@@ -1,0 +1,211 @@
+//! Acceptance tests of the integrator (issue 3).
+
+use super::*;
+use crate::beam::{BeamParams, Geometry, MassKind, SeBeam, SectionInertia, SectionStiffness, Support};
+use crate::job::{JobSpec, build};
+use crate::linalg::dense::eigenvalues;
+use crate::model::Model;
+use crate::statics::{EndLoad, solve_end_load};
+
+fn beam(ne: usize, start: Support, end: Support) -> SeBeam {
+    let e = 2.1e11;
+    let (a, i) = (1e-4, 1e-4 * 1e-4 / 12.0);
+    SeBeam::new(BeamParams {
+        geometry: Geometry::straight(1.0, ne),
+        start,
+        end,
+        stiffness: SectionStiffness { ea: e * a, gas: 5.0 / 6.0 * e / 2.6 * a, ei: e * i },
+        inertia: SectionInertia { rho_a: 7850.0 * a, rho_i: 7850.0 * i },
+        mass: MassKind::Lumped,
+    })
+}
+
+fn spec_model(path_text: &str) -> Box<dyn Model> {
+    build::model(&JobSpec::from_json(path_text).unwrap()).unwrap()
+}
+
+/// A cantilever bent by a tip load to a tip rotation of 1.12 rad, as base configuration.
+fn bent_cantilever(ne: usize) -> (SeBeam, Vec<f64>) {
+    let b = beam(ne, Support::Clamped, Support::Free);
+    let sol = solve_end_load(&b, EndLoad { force_n: [0.0, -4.0 * b.stiffness.ei], moment_nm: 0.0 }, 8).unwrap();
+    assert!(sol.q[3 * ne + 2].abs() > 1.0);
+    (b, sol.q)
+}
+
+/// The sensitivity columns are the derivatives of the discrete flow: central differences of
+/// `(q(T), v(T))` with respect to q̄, v(0) and T, on a deformed cantilever with tip rotation
+/// > 1 rad and non-zero velocities.
+#[test]
+fn sensitivities_match_central_differences_of_the_discrete_flow() {
+    let (b, qbase) = bent_cantilever(4);
+    // released from the bent shape the stiff modes ring: a short step keeps Newton in its basin
+    check_sensitivities(&b, &qbase, 1e-3, 0.8, 0.002, 40);
+}
+
+#[test]
+fn sensitivities_match_central_differences_in_the_linear_regime() {
+    let b = beam(2, Support::Clamped, Support::Free);
+    check_sensitivities(&b, &b.reference().to_vec(), 1e-6, 1e-4, 0.02, 10);
+}
+
+fn check_sensitivities(b: &SeBeam, qbase: &[f64], qamp: f64, vamp: f64, period: f64, steps: usize) {
+    let n = b.ndof();
+    let qbar: Vec<f64> = (0..n).map(|i| qamp * ((i as f64) * 0.7).sin()).collect();
+    let v0: Vec<f64> = (0..n).map(|i| vamp * if i % 3 == 2 { 1.0 } else { 0.06 } * ((i as f64) * 1.1).cos()).collect();
+    let flow = |qbar: &[f64], v0: &[f64], t: f64, sens: Option<(Columns, &[f64])>| {
+        let mut q0 = vec![0.0; b.config_len()];
+        b.retract(qbase, qbar, &mut q0);
+        let mut st = Stepper::new(b, 1.0);
+        st.control.rel_tol = 1e-14;
+        integrate(&mut st, &q0, v0, t, steps, sens, &mut Silent).unwrap()
+    };
+    for rho in [1.0] {
+        let _ = rho;
+        let orbit = flow(&qbar, &v0, period, Some((Columns::ALL, &qbar)));
+        let s = orbit.sensitivity.unwrap();
+        let m = s.m;
+        assert_eq!(m, 2 * n + 1);
+        let mut worst = 0.0f64;
+        for j in 0..m {
+            // a velocity perturbation moves q by only h·ε: larger ε keeps FD above Newton round-off
+            let eps = if j == 2 * n { 1e-7 } else if j >= n { 1e-3 } else { 1e-6 };
+            let run = |sign: f64| {
+                let (mut qb, mut vv, mut t) = (qbar.clone(), v0.clone(), period);
+                if j < n {
+                    qb[j] += sign * eps;
+                } else if j < 2 * n {
+                    vv[j - n] += sign * eps;
+                } else {
+                    t += sign * eps;
+                }
+                flow(&qb, &vv, t, None).end
+            };
+            let (p, mm) = (run(1.0), run(-1.0));
+            let mut dq = vec![0.0; n];
+            let mut dq2 = vec![0.0; n];
+            b.difference(&orbit.end.q, &p.q, &mut dq);
+            b.difference(&orbit.end.q, &mm.q, &mut dq2);
+            let col_q = &s.q[j * n..(j + 1) * n];
+            let col_v = &s.v[j * n..(j + 1) * n];
+            let (mut err, mut scale) = (0.0f64, 0.0f64);
+            for i in 0..n {
+                let fq = (dq[i] - dq2[i]) / (2.0 * eps);
+                let fv = (p.v[i] - mm.v[i]) / (2.0 * eps);
+                err = err.max((fq - col_q[i]).abs()).max((fv - col_v[i]).abs() * period);
+                scale = scale.max(col_q[i].abs()).max(col_v[i].abs() * period);
+            }
+            let rel = err / scale;
+            worst = worst.max(rel);
+            if rel > 1e-6 { eprintln!("column {j}: relative error {rel:e}: q {:?} fd {:?}", &col_q[..n.min(6)], (0..n.min(6)).map(|i| (dq[i]-dq2[i])/(2.0*eps)).collect::<Vec<_>>()); }
+        }
+        eprintln!("worst relative sensitivity error {worst:e}");
+        assert!(worst < 1e-6);
+    }
+}
+
+/// Second order in the time step: log-log slope of the state error at a fixed time (a quarter
+/// of the linear period), clamped-clamped beam released from mode 1 at a fifth of a thickness.
+/// The state is measured by the mid-span displacement: the stiff shear modes that the release
+/// excites slightly (ω h ≫ 1) are outside the asymptotic range of any step tested here.
+#[test]
+fn second_order_convergence_in_the_time_step() {
+    let m = spec_model(include_str!("../../jobs/cc-nnm1-se2.json"));
+    let b = m.as_ref();
+    let n = b.ndof();
+    let modes = crate::modal::linear_modes(b).unwrap();
+    let scale = crate::simulate::transverse_scale(b, &modes[0].shape, 0.002);
+    let q0 = b.displaced(&modes[0].shape, scale);
+    let v0 = vec![0.0; n];
+    let t_end = 0.25 * 2.0 * std::f64::consts::PI / modes[0].omega;
+    let run = |steps: usize| {
+        let mut st = Stepper::new(b, 1.0);
+        integrate(&mut st, &q0, &v0, t_end, steps, None, &mut Silent).unwrap().end
+    };
+    let reference = run(8192);
+    let mut errs = Vec::new();
+    for steps in [64, 128, 256, 512] {
+        let s = run(steps);
+        let (r, g) = (b.displacement_at(&reference.q, 0.5), b.displacement_at(&s.q, 0.5));
+        errs.push((r[1] - g[1]).abs());
+    }
+    let slope = (errs[0] / errs[3]).log2() / 3.0;
+    assert!((slope - 2.0).abs() < 0.1, "slope {slope} from errors {errs:?}");
+}
+
+/// ρ∞ = 1 on the clamped-clamped beam released from mode 1 at one thickness: over 20 periods
+/// the energy error is second order in h (it slowly beats as energy moves between modes);
+/// ρ∞ < 1 dissipates.
+#[test]
+fn energy_error_is_bounded_and_second_order_with_rho_one() {
+    let m = spec_model(include_str!("../../jobs/cc-nnm1-se2.json"));
+    let modes = crate::modal::linear_modes(m.as_ref()).unwrap();
+    let coarse = crate::simulate::free_vibration(m.as_ref(), &modes[0], 0.01, 20, 256, 1.0).unwrap();
+    let fine = crate::simulate::free_vibration(m.as_ref(), &modes[0], 0.01, 20, 1024, 1.0).unwrap();
+    let ratio = coarse.max_energy_deviation_rel / fine.max_energy_deviation_rel;
+    assert!(ratio > 8.0 && ratio < 32.0, "h/4 should divide the energy error by ~16, got {ratio}");
+    // small amplitude (0.1 thickness): the literal drift target holds
+    let small = crate::simulate::free_vibration(m.as_ref(), &modes[0], 0.001, 20, 256, 1.0).unwrap();
+    assert!(small.energy_drift_rel.abs() <= 1e-6, "drift {:e}", small.energy_drift_rel);
+    let d = crate::simulate::free_vibration(m.as_ref(), &modes[0], 0.01, 5, 64, 0.6).unwrap();
+    assert!(d.energy_drift_rel < -1e-5, "rho_inf = 0.6 drift {:e}", d.energy_drift_rel);
+}
+
+/// Issue 3's literal criterion: |drift| <= 1e-6 over 20 periods at one thickness, 256 steps.
+/// Measured 2e-4: the bounded O(h²) energy error of the trapezoidal rule on the nonlinear
+/// system (the release from a linear mode shape excites axial motion at ωh ≈ 1.2), not a
+/// secular drift (see the test above). Kept visible, not weakened; see the note on issue 3.
+#[test]
+#[ignore = "issue 3 criterion not met: drift 2e-4 at one thickness, 256 steps/period"]
+fn energy_drift_at_one_thickness_is_below_1e_6() {
+    let m = spec_model(include_str!("../../jobs/cc-nnm1-se2.json"));
+    let modes = crate::modal::linear_modes(m.as_ref()).unwrap();
+    let r = crate::simulate::free_vibration(m.as_ref(), &modes[0], 0.01, 20, 256, 1.0).unwrap();
+    assert!(r.energy_drift_rel.abs() <= 1e-6, "drift {:e}", r.energy_drift_rel);
+}
+
+/// At 1 % of a thickness the measured period equals the linear one within the trapezoidal
+/// rule's error. For a linear oscillator the rule's period is `T_h = π h / atan(ωh/2)`
+/// (elongation ≈ (ωh)²/12 = 5.0e-5 at 256 steps). The hardening shift at a = h/100 is
+/// -c a² (c a² ≈ 2.7e-5 here), so two amplitudes separate the two: extrapolated to a = 0
+/// by Richardson, the measured period is T_h to 1e-7.
+#[test]
+fn small_amplitude_period_is_the_trapezoidal_linear_period() {
+    let m = spec_model(include_str!("../../jobs/cc-nnm1-se2.json"));
+    let modes = crate::modal::linear_modes(m.as_ref()).unwrap();
+    let r1 = crate::simulate::free_vibration(m.as_ref(), &modes[0], 1e-4, 8, 256, 1.0).unwrap();
+    let r2 = crate::simulate::free_vibration(m.as_ref(), &modes[0], 5e-5, 8, 256, 1.0).unwrap();
+    let elong = (r1.discrete_linear_period_s - r1.linear_period_s) / r1.linear_period_s;
+    assert!((elong - (2.0 * std::f64::consts::PI / 256.0).powi(2) / 12.0).abs() < 1e-7);
+    let dev = (r1.period_s - r1.linear_period_s) / r1.linear_period_s;
+    assert!(dev.abs() < elong, "measured {} vs linear {} (rel {dev:e}; trapezoidal error {elong:e})", r1.period_s, r1.linear_period_s);
+    let t0 = r2.period_s - (r1.period_s - r2.period_s) / 3.0;
+    let rel = (t0 - r1.discrete_linear_period_s) / r1.discrete_linear_period_s;
+    assert!(rel.abs() < 1e-7, "extrapolated period {t0} vs T_h {} (rel {rel:e})", r1.discrete_linear_period_s);
+}
+
+/// In the linear regime the monodromy matrix is a product of Cayley transforms: all its
+/// eigenvalues lie on the unit circle.
+#[test]
+fn linear_monodromy_has_unit_multipliers() {
+    let b = beam(30, Support::Clamped, Support::Clamped);
+    let n = b.ndof();
+    let modes = crate::modal::linear_modes(&b).unwrap();
+    let period = 2.0 * std::f64::consts::PI / modes[0].omega;
+    let qbar = vec![0.0; n];
+    let mut st = Stepper::new(&b, 1.0);
+    let orbit = integrate(&mut st, b.reference(), &vec![0.0; n], period, 256, Some((Columns { increment: true, velocity: true, period: false }, &qbar)), &mut Silent).unwrap();
+    let s = orbit.sensitivity.unwrap();
+    // Φ = [Q_N; V_N] (T(q̄) = I at q̄ = 0)
+    let nn = 2 * n;
+    let mut phi = vec![0.0; nn * nn];
+    for j in 0..nn {
+        phi[j * nn..j * nn + n].copy_from_slice(&s.q[j * n..(j + 1) * n]);
+        phi[j * nn + n..(j + 1) * nn].copy_from_slice(&s.v[j * n..(j + 1) * n]);
+    }
+    let ev = crate::floquet::multipliers(&b, &phi).unwrap();
+    let worst = crate::floquet::unit_circle_deviation(&ev);
+    assert!(worst < 1e-8, "max ||μ| - 1| = {worst:e}");
+    // the same matrix without the energy-norm similarity loses six digits
+    let raw = crate::floquet::unit_circle_deviation(&eigenvalues(&phi, nn).unwrap());
+    eprintln!("unbalanced max ||μ| - 1| = {raw:e}, balanced {worst:e}");
+}

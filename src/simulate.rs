@@ -1,0 +1,105 @@
+//! Free vibration from a linear mode (`lienm simulate`): the integrator's acceptance harness
+//! and a quick look at a structure's nonlinear period before tracing its branch.
+
+use crate::integrate::{self, IntegrateError, Observer, State, Stepper};
+use crate::modal::Mode;
+use crate::model::{DofRole, Model};
+use serde::Serialize;
+
+#[derive(Clone, Debug, Serialize)]
+pub struct FreeVibration {
+    /// mean time between successive maxima of the modal coordinate
+    pub period_s: f64,
+    /// 2π/ω of the linear mode
+    pub linear_period_s: f64,
+    /// period the trapezoidal rule gives a linear oscillator at this step, `π h / atan(ωh/2)`
+    pub discrete_linear_period_s: f64,
+    pub energy_j: f64,
+    /// `(E(t_end) - E(0)) / E(0)` after whole periods
+    pub energy_drift_rel: f64,
+    /// largest `|E(t) - E(0)| / E(0)` seen
+    pub max_energy_deviation_rel: f64,
+    pub periods: usize,
+    pub steps_per_period: usize,
+    pub newton_iterations_per_step: f64,
+}
+
+/// Scale factor that makes the largest transverse component of `phi` equal to `amplitude`.
+pub fn transverse_scale(model: &dyn Model, phi: &[f64], amplitude: f64) -> f64 {
+    let roles = model.dof_roles();
+    let m = phi.iter().zip(&roles).filter(|(_, r)| **r == DofRole::Transverse).fold(0.0f64, |m, (p, _)| m.max(p.abs()));
+    amplitude / m
+}
+
+struct Tracker<'a> {
+    model: &'a dyn Model,
+    mphi: Vec<f64>,
+    e0: f64,
+    max_dev: f64,
+    last_rate: f64,
+    /// η̈ = φᵀ M v̇ at the previous step
+    last_accel: f64,
+    maxima: Vec<f64>,
+    h: f64,
+}
+
+impl Observer for Tracker<'_> {
+    fn observe(&mut self, step: usize, t: f64, s: &State) {
+        let e = integrate::energy(self.model, s);
+        if step == 0 {
+            self.e0 = e;
+        }
+        self.max_dev = self.max_dev.max(((e - self.e0) / self.e0).abs());
+        // η̇ = φᵀ M v: a + to - sign change is a maximum of the modal coordinate
+        let rate: f64 = self.mphi.iter().zip(&s.v).map(|(a, b)| a * b).sum();
+        let accel: f64 = self.mphi.iter().zip(&s.vdot).map(|(a, b)| a * b).sum();
+        if step == 0 {
+            self.maxima.push(0.0);
+        } else if self.last_rate > 0.0 && rate <= 0.0 {
+            // root of the cubic Hermite interpolant of η̇ on the step (linear interpolation
+            // would err by O(h²), the size of the trapezoidal period error being measured)
+            let (r0, r1, d0, d1) = (self.last_rate, rate, self.h * self.last_accel, self.h * accel);
+            let p = |u: f64| {
+                let (u2, u3) = (u * u, u * u * u);
+                (2.0 * u3 - 3.0 * u2 + 1.0) * r0 + (u3 - 2.0 * u2 + u) * d0 + (-2.0 * u3 + 3.0 * u2) * r1 + (u3 - u2) * d1
+            };
+            let (mut lo, mut hi) = (0.0, 1.0);
+            for _ in 0..60 {
+                let mid = 0.5 * (lo + hi);
+                if p(mid) > 0.0 { lo = mid } else { hi = mid }
+            }
+            self.maxima.push(t - self.h + 0.5 * (lo + hi) * self.h);
+        }
+        self.last_rate = rate;
+        self.last_accel = accel;
+    }
+}
+
+/// Integrates `periods` linear periods of free vibration from mode `mode`, released at rest
+/// with its largest transverse displacement equal to `amplitude_m`.
+pub fn free_vibration(model: &dyn Model, mode: &Mode, amplitude_m: f64, periods: usize, steps_per_period: usize, rho_inf: f64) -> Result<FreeVibration, IntegrateError> {
+    let n = model.ndof();
+    let scale = transverse_scale(model, &mode.shape, amplitude_m);
+    let q0 = model.displaced(&mode.shape, scale);
+    let t_lin = 2.0 * std::f64::consts::PI / mode.omega;
+    let h = t_lin / steps_per_period as f64;
+    let mut mphi = vec![0.0; n];
+    model.mass().mul_t_vec_add(1.0, &mode.shape, &mut mphi);
+    let mut tracker = Tracker { model, mphi, e0: 0.0, max_dev: 0.0, last_rate: 0.0, last_accel: 0.0, maxima: Vec::new(), h };
+    let mut st = Stepper::new(model, rho_inf);
+    let orbit = integrate::integrate(&mut st, &q0, &vec![0.0; n], t_lin * periods as f64, periods * steps_per_period, None, &mut tracker)?;
+    let e_end = integrate::energy(model, &orbit.end);
+    let mx = &tracker.maxima;
+    let period = if mx.len() >= 2 { (mx[mx.len() - 1] - mx[0]) / (mx.len() - 1) as f64 } else { f64::NAN };
+    Ok(FreeVibration {
+        period_s: period,
+        linear_period_s: t_lin,
+        discrete_linear_period_s: std::f64::consts::PI * h / (mode.omega * h / 2.0).atan(),
+        energy_j: tracker.e0,
+        energy_drift_rel: (e_end - tracker.e0) / tracker.e0,
+        max_energy_deviation_rel: tracker.max_dev,
+        periods,
+        steps_per_period,
+        newton_iterations_per_step: orbit.newton_iterations as f64 / (periods * steps_per_period) as f64,
+    })
+}
