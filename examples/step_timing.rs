@@ -26,7 +26,7 @@ fn main() {
         let period = 2.0 * std::f64::consts::PI / modes[0].omega;
         let qbar = vec![0.0; n];
         let steps = 256;
-        let mut time = |cols: Option<Columns>| {
+        let time = |cols: Option<Columns>| {
             let reps = if ne <= 30 { 5 } else { 2 };
             let mut best = f64::INFINITY;
             let mut newton = 0;
