@@ -134,7 +134,8 @@ fn simulate(path: &str, amplitude: f64, periods: usize, as_json: bool) -> Result
     let modes = lienm::modal::linear_modes(model.as_ref()).map_err(|e| Failure::run(e.to_string()))?;
     let mode = modes.get(spec.nnm.mode - 1).ok_or_else(|| Failure::input(format!("nnm.mode: the model has {} modes", modes.len())))?;
     let started = std::time::Instant::now();
-    let r = lienm::simulate::free_vibration(model.as_ref(), mode, amplitude, periods, spec.integration.steps_per_period, spec.integration.rho_inf)
+    let stations: Vec<f64> = spec.probes.iter().map(|p| p.x_over_length).collect();
+    let r = lienm::simulate::free_vibration_with_probes(model.as_ref(), mode, amplitude, periods, spec.integration.steps_per_period, spec.integration.rho_inf, &stations)
         .map_err(|e| Failure::run(e.to_string()))?;
     let seconds = started.elapsed().as_secs_f64();
     if as_json {
@@ -145,6 +146,9 @@ fn simulate(path: &str, amplitude: f64, periods: usize, as_json: bool) -> Result
         println!("{}: mode {} at {amplitude} m, {periods} periods x {} steps", spec.name, mode.index, r.steps_per_period);
         println!("period {:.9e} s (linear {:.9e} s, trapezoidal-linear {:.9e} s)", r.period_s, r.linear_period_s, r.discrete_linear_period_s);
         println!("energy {:.6e} J, drift {:.3e}, max deviation {:.3e}", r.energy_j, r.energy_drift_rel, r.max_energy_deviation_rel);
+        for p in &r.probes {
+            println!("probe x/L = {}: max |transverse| {:.6e} m, max |axial| {:.6e} m", p.x_over_length, p.transverse_m, p.axial_m);
+        }
         println!("{:.2} Newton iterations per step, {seconds:.3} s", r.newton_iterations_per_step);
     }
     Ok(())

@@ -1,7 +1,7 @@
 //! Free vibration from a linear mode (`lienm simulate`): the integrator's acceptance harness
 //! and a quick look at a structure's nonlinear period before tracing its branch.
 
-use crate::integrate::{self, IntegrateError, Observer, State, Stepper};
+use crate::integrate::{self, Both, IntegrateError, Observer, ProbeRecorder, State, Stepper};
 use crate::modal::Mode;
 use crate::model::{DofRole, Model};
 use serde::Serialize;
@@ -22,6 +22,15 @@ pub struct FreeVibration {
     pub periods: usize,
     pub steps_per_period: usize,
     pub newton_iterations_per_step: f64,
+    /// per probe station: largest |transverse| and |axial| displacement over the run, m
+    pub probes: Vec<ProbeMax>,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct ProbeMax {
+    pub x_over_length: f64,
+    pub transverse_m: f64,
+    pub axial_m: f64,
 }
 
 /// Scale factor that makes the largest transverse component of `phi` equal to `amplitude`.
@@ -78,6 +87,19 @@ impl Observer for Tracker<'_> {
 /// Integrates `periods` linear periods of free vibration from mode `mode`, released at rest
 /// with its largest transverse displacement equal to `amplitude_m`.
 pub fn free_vibration(model: &dyn Model, mode: &Mode, amplitude_m: f64, periods: usize, steps_per_period: usize, rho_inf: f64) -> Result<FreeVibration, IntegrateError> {
+    free_vibration_with_probes(model, mode, amplitude_m, periods, steps_per_period, rho_inf, &[])
+}
+
+/// [`free_vibration`], also recording the largest displacements at `stations` (x/L).
+pub fn free_vibration_with_probes(
+    model: &dyn Model,
+    mode: &Mode,
+    amplitude_m: f64,
+    periods: usize,
+    steps_per_period: usize,
+    rho_inf: f64,
+    stations: &[f64],
+) -> Result<FreeVibration, IntegrateError> {
     let n = model.ndof();
     let scale = transverse_scale(model, &mode.shape, amplitude_m);
     let q0 = model.displaced(&mode.shape, scale);
@@ -87,7 +109,8 @@ pub fn free_vibration(model: &dyn Model, mode: &Mode, amplitude_m: f64, periods:
     model.mass().mul_t_vec_add(1.0, &mode.shape, &mut mphi);
     let mut tracker = Tracker { model, mphi, e0: 0.0, max_dev: 0.0, last_rate: 0.0, last_accel: 0.0, maxima: Vec::new(), h };
     let mut st = Stepper::new(model, rho_inf);
-    let orbit = integrate::integrate(&mut st, &q0, &vec![0.0; n], t_lin * periods as f64, periods * steps_per_period, None, &mut tracker)?;
+    let mut probes = ProbeRecorder::new(model, stations.to_vec());
+    let orbit = integrate::integrate(&mut st, &q0, &vec![0.0; n], t_lin * periods as f64, periods * steps_per_period, None, &mut Both(&mut tracker, &mut probes))?;
     let e_end = integrate::energy(model, &orbit.end);
     let mx = &tracker.maxima;
     let period = if mx.len() >= 2 { (mx[mx.len() - 1] - mx[0]) / (mx.len() - 1) as f64 } else { f64::NAN };
@@ -101,5 +124,6 @@ pub fn free_vibration(model: &dyn Model, mode: &Mode, amplitude_m: f64, periods:
         periods,
         steps_per_period,
         newton_iterations_per_step: orbit.newton_iterations as f64 / (periods * steps_per_period) as f64,
+        probes: probes.stations.iter().zip(&probes.max).map(|(x, m)| ProbeMax { x_over_length: *x, transverse_m: m.0, axial_m: m.1 }).collect(),
     })
 }

@@ -79,6 +79,9 @@ fn simulate_reports_period_and_energy() {
     let (p, lin) = (v["period_s"].as_f64().unwrap(), v["linear_period_s"].as_f64().unwrap());
     assert!(((p - lin) / lin).abs() < 1e-4, "{p} vs {lin}");
     assert!(v["energy_drift_rel"].as_f64().unwrap().abs() < 1e-6);
+    // the mid-span probe sees the release amplitude (mode 1 peaks at mid-span)
+    let mid = v["probes"][0]["transverse_m"].as_f64().unwrap();
+    assert!((mid - 1e-4).abs() < 1e-6, "mid-span amplitude {mid}");
     let (code, _, err) = lienm(&["simulate", "jobs/cc-nnm1-se2.json", "--amplitude", "-1"], None);
     assert_eq!(code, 2);
     assert!(err.contains("--amplitude"));

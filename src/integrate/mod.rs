@@ -83,3 +83,42 @@ pub fn energy(model: &dyn crate::model::Model, s: &State) -> f64 {
 
 #[cfg(test)]
 mod tests;
+
+/// Records, without storing states, the largest |transverse| and |axial| displacement of the
+/// reference line at each probe station (global y and x, from the reference position).
+pub struct ProbeRecorder<'a> {
+    pub model: &'a dyn crate::model::Model,
+    pub stations: Vec<f64>,
+    /// per station: (max |dy|, max |dx|) in m
+    pub max: Vec<(f64, f64)>,
+}
+
+impl<'a> ProbeRecorder<'a> {
+    pub fn new(model: &'a dyn crate::model::Model, stations: Vec<f64>) -> Self {
+        let max = vec![(0.0, 0.0); stations.len()];
+        ProbeRecorder { model, stations, max }
+    }
+}
+
+impl Observer for ProbeRecorder<'_> {
+    fn observe(&mut self, _: usize, _: f64, s: &State) {
+        for (st, m) in self.stations.iter().zip(self.max.iter_mut()) {
+            let d = self.model.displacement_at(&s.q, *st);
+            m.0 = m.0.max(d[1].abs());
+            m.1 = m.1.max(d[0].abs());
+        }
+    }
+}
+
+/// Two observers in one.
+pub struct Both<'a, 'b>(pub &'a mut dyn Observer, pub &'b mut dyn Observer);
+
+impl Observer for Both<'_, '_> {
+    fn observe(&mut self, step: usize, t: f64, s: &State) {
+        self.0.observe(step, t, s);
+        self.1.observe(step, t, s);
+    }
+    fn cancelled(&self) -> bool {
+        self.0.cancelled() || self.1.cancelled()
+    }
+}
