@@ -14,3 +14,4 @@ pub mod statics;
 pub mod integrate;
 pub mod simulate;
 pub mod floquet;
+pub mod nnm;

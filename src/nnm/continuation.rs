@@ -1,0 +1,472 @@
+//! Pseudo-arclength continuation of an NNM branch ([P] §3.1-3.2, formulation.md §5.2-5.6):
+//! tangent predictor ([P] (32)-(33)), corrector orthogonal to the tangent ([P] (34)-(35)),
+//! re-basing on the last converged orbit after every point ([P] (42)), step control from the
+//! corrector's iteration count, halving on failure.
+//!
+//! The engine is pure: no I/O, no clock, no randomness. Everything the next step needs is in
+//! the [`Checkpoint`] emitted with each point, so a branch resumed from a stored checkpoint is
+//! bit-identical to an uninterrupted one.
+
+use super::shooting::{Evaluation, Shooter, norm};
+use crate::floquet;
+use crate::integrate::{Columns, IntegrateError, Observer, ProbeRecorder, Silent, State};
+use crate::linalg::dense::lstsq_min_norm;
+use crate::modal;
+use crate::model::Model;
+use serde::{Deserialize, Serialize};
+
+/// Numbers of a continuation run (problem data lives in the model).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Settings {
+    /// linear mode the branch starts from (1-based)
+    pub mode: usize,
+    /// largest transverse displacement of the first orbit, m
+    pub start_amplitude_m: f64,
+    pub steps_per_period: usize,
+    pub rho_inf: f64,
+    /// length scale of the unknowns (the section thickness): steps are in these units
+    pub length_scale_m: f64,
+    pub max_points: usize,
+    pub max_energy_j: Option<f64>,
+    pub min_frequency_hz: Option<f64>,
+    pub max_frequency_hz: Option<f64>,
+    /// first pseudo-arclength step, in scaled units (q̄ / thickness, T / T_linear)
+    pub initial_step: f64,
+    pub min_step: f64,
+    pub max_step: f64,
+    /// corrector iterations the step control aims at
+    pub target_iterations: usize,
+    pub max_iterations: usize,
+    /// relative shooting residual of formulation.md §5.4
+    pub tolerance: f64,
+    /// probe stations x/L
+    pub probes: Vec<f64>,
+    /// |μ| ≤ 1 + this counts as stable
+    pub stability_tolerance: f64,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Settings {
+            mode: 1,
+            start_amplitude_m: 1e-4,
+            steps_per_period: 256,
+            rho_inf: 1.0,
+            length_scale_m: 0.01,
+            max_points: 400,
+            max_energy_j: None,
+            min_frequency_hz: None,
+            max_frequency_hz: None,
+            initial_step: 0.05,
+            min_step: 1e-5,
+            max_step: 0.5,
+            target_iterations: 3,
+            max_iterations: 8,
+            tolerance: 1e-8,
+            probes: vec![0.5],
+            stability_tolerance: 1e-5,
+        }
+    }
+}
+
+/// All the continuation needs to take its next step.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Checkpoint {
+    /// seq of the point this checkpoint belongs to
+    pub seq: u64,
+    /// converged `q_j(0)`: the base of the next chart
+    pub q_base: Vec<f64>,
+    pub period_s: f64,
+    /// unit tangent `[u_q; λ]` in scaled unknowns (n + 1)
+    pub tangent: Vec<f64>,
+    /// step size for the next step (scaled units)
+    pub step: f64,
+    /// T of the linear mode (scale of the period unknown)
+    pub period_scale_s: f64,
+}
+
+/// One converged orbit of the branch.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BranchPoint {
+    pub seq: u64,
+    pub period_s: f64,
+    pub frequency_hz: f64,
+    /// total energy = strain energy at t = 0 (v(0) = 0)
+    pub energy_j: f64,
+    /// per probe: max over the orbit of |transverse|, |axial| displacement / length scale
+    pub probes: Vec<[f64; 2]>,
+    /// Floquet multipliers (re, im)
+    pub multipliers: Vec<[f64; 2]>,
+    pub stable: bool,
+    /// corrector iterations of this point
+    pub iterations: usize,
+    /// relative shooting residual at convergence
+    pub residual: f64,
+    /// step that produced the point (0 for the first)
+    pub step: f64,
+    /// the branch turned back in frequency between the previous point and this one
+    pub fold: bool,
+    pub checkpoint: Checkpoint,
+}
+
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StopReason {
+    MaxPoints,
+    MaxEnergy,
+    MinFrequency,
+    MaxFrequency,
+    /// the corrector failed down to the minimum step
+    MinStep,
+    Cancelled,
+}
+
+impl StopReason {
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            StopReason::MaxPoints => "max_points",
+            StopReason::MaxEnergy => "max_energy",
+            StopReason::MinFrequency => "min_frequency",
+            StopReason::MaxFrequency => "max_frequency",
+            StopReason::MinStep => "min_step",
+            StopReason::Cancelled => "cancelled",
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum EngineError {
+    #[error("the first orbit did not converge: {0}")]
+    Start(String),
+    #[error("linear modes: {0}")]
+    Modes(String),
+    #[error("mode {0} does not exist (the model has {1})")]
+    NoSuchMode(usize, usize),
+    #[error("sink refused a point: {0}")]
+    Sink(String),
+    #[error("checkpoint does not fit this model: {0}")]
+    BadCheckpoint(String),
+}
+
+/// Where converged points go (the store, a plot, a progress bar).
+pub trait Sink {
+    fn accept(&mut self, point: &BranchPoint) -> Result<(), String>;
+    /// Checked between time steps and between points.
+    fn cancelled(&self) -> bool {
+        false
+    }
+    /// Progress inside a point (corrector iteration k of the next point).
+    fn progress(&mut self, _seq: u64, _iteration: usize, _residual: f64) {}
+}
+
+/// Wraps an observer with the sink's cancellation.
+struct Cancellable<'a> {
+    sink: &'a dyn Sink,
+    inner: &'a mut dyn Observer,
+}
+
+impl Observer for Cancellable<'_> {
+    fn observe(&mut self, step: usize, t: f64, s: &State) {
+        self.inner.observe(step, t, s);
+    }
+    fn cancelled(&self) -> bool {
+        self.sink.cancelled()
+    }
+}
+
+enum Corrected {
+    Converged { qbar: Vec<f64>, period: f64, iterations: usize, residual: f64 },
+    Failed,
+    Cancelled,
+}
+
+/// The continuation of one branch on one model.
+pub struct Continuation<'m> {
+    pub model: &'m dyn Model,
+    pub settings: Settings,
+    shooter: Shooter<'m>,
+}
+
+impl<'m> Continuation<'m> {
+    pub fn new(model: &'m dyn Model, settings: Settings) -> Self {
+        let shooter = Shooter::new(model, settings.steps_per_period, settings.rho_inf);
+        Continuation { model, settings, shooter }
+    }
+
+    /// Scaled least-squares solve of the bordered system `[W J D; border] Δy = [W rhs; b]`
+    /// (W: rows of ψ_v times T_ref, all over ℓ; D = diag(ℓ.., T_ref)). Returns Δy.
+    fn bordered(&self, jac: &[f64], border: &[f64], rhs: &[f64], rhs_border: f64, t_ref: f64) -> Vec<f64> {
+        let n = self.model.ndof();
+        let (rows, cols) = (2 * n + 1, n + 1);
+        let l = self.settings.length_scale_m;
+        let mut a = vec![0.0; rows * cols];
+        for j in 0..cols {
+            let dj = if j < n { l } else { t_ref };
+            for i in 0..2 * n {
+                let wi = if i < n { 1.0 / l } else { t_ref / l };
+                a[j * rows + i] = wi * jac[j * 2 * n + i] * dj;
+            }
+            a[j * rows + 2 * n] = border[j];
+        }
+        let mut b = vec![0.0; rows];
+        for i in 0..2 * n {
+            b[i] = rhs[i] * if i < n { 1.0 / l } else { t_ref / l };
+        }
+        b[2 * n] = rhs_border;
+        lstsq_min_norm(&a, rows, cols, &b, 1e-13).unwrap_or_else(|_| vec![f64::NAN; cols])
+    }
+
+    /// Newton corrector on (q̄, T) from `(qbar, period)`, corrections orthogonal to `border`
+    /// (scaled unknowns), [P] (34).
+    fn correct(&mut self, q_base: &[f64], mut qbar: Vec<f64>, mut period: f64, border: &[f64], t_ref: f64, seq: u64, sink: &mut dyn Sink) -> Corrected {
+        let n = self.model.ndof();
+        let l = self.settings.length_scale_m;
+        for k in 0..=self.settings.max_iterations {
+            let ev = {
+                let mut quiet = Silent;
+                let mut obs = Cancellable { sink: &*sink, inner: &mut quiet };
+                match self.shooter.evaluate(q_base, &qbar, period, Some(Columns::CORRECTOR), &mut obs) {
+                    Ok(ev) => ev,
+                    Err(IntegrateError::Cancelled) => return Corrected::Cancelled,
+                    Err(IntegrateError::Step { .. }) => return Corrected::Failed,
+                }
+            };
+            let res = self.shooter.relative_residual(&ev, period);
+            sink.progress(seq, k, res);
+            if !res.is_finite() {
+                return Corrected::Failed;
+            }
+            if res < self.settings.tolerance {
+                return Corrected::Converged { qbar, period, iterations: k, residual: res };
+            }
+            if k == self.settings.max_iterations {
+                return Corrected::Failed;
+            }
+            let minus_psi: Vec<f64> = ev.psi.iter().map(|v| -v).collect();
+            let dy = self.bordered(ev.jacobian.as_ref().expect("corrector columns"), border, &minus_psi, 0.0, t_ref);
+            if dy.iter().any(|v| !v.is_finite()) {
+                return Corrected::Failed;
+            }
+            for i in 0..n {
+                qbar[i] += l * dy[i];
+            }
+            period += t_ref * dy[n];
+            if !(period > 0.0) {
+                return Corrected::Failed;
+            }
+        }
+        Corrected::Failed
+    }
+
+    /// Unit tangent at a re-based point from its full Jacobian, oriented by the previous tangent
+    /// ([P] (32)).
+    fn tangent(&self, jac: &[f64], previous: &[f64], t_ref: f64) -> Vec<f64> {
+        let n = self.model.ndof();
+        let mut p = self.bordered(jac, previous, &vec![0.0; 2 * n], 1.0, t_ref);
+        let s = norm(&p);
+        for v in p.iter_mut() {
+            *v /= s;
+        }
+        p
+    }
+
+    /// Builds the point of a converged orbit after re-basing on it: one integration with all
+    /// sensitivity columns at q̄ = 0 gives the Jacobian for the tangent, the monodromy and the
+    /// probe amplitudes.
+    #[allow(clippy::too_many_arguments)]
+    fn finish_point(
+        &mut self,
+        seq: u64,
+        q_base: Vec<f64>,
+        period: f64,
+        previous_tangent: &[f64],
+        t_ref: f64,
+        iterations: usize,
+        residual: f64,
+        step: f64,
+        orient_by_energy: bool,
+        sink: &mut dyn Sink,
+    ) -> Result<Option<(BranchPoint, Evaluation)>, EngineError> {
+        let n = self.model.ndof();
+        let zero = vec![0.0; n];
+        let mut probes = ProbeRecorder::new(self.model, self.settings.probes.clone());
+        let ev = {
+            let mut obs = Cancellable { sink: &*sink, inner: &mut probes };
+            match self.shooter.evaluate(&q_base, &zero, period, Some(Columns::ALL), &mut obs) {
+                Ok(ev) => ev,
+                Err(IntegrateError::Cancelled) => return Ok(None),
+                Err(e) => return Err(EngineError::Start(format!("re-evaluation of a converged orbit failed: {e}"))),
+            }
+        };
+        let jac = ev.jacobian.clone().expect("all columns");
+        let mut tangent = self.tangent(&jac, previous_tangent, t_ref);
+        if orient_by_energy {
+            // [0..0 1] as the first bordering row fixes dT > 0, which on a hardening branch points to
+            // lower energy: orient towards growing deformation instead (formulation.md §10, 6).
+            let mut abs = vec![0.0; n];
+            self.model.difference(self.model.reference(), &q_base, &mut abs);
+            let dot: f64 = abs.iter().zip(&tangent[..n]).map(|(a, b)| a * b).sum();
+            if dot < 0.0 {
+                for v in tangent.iter_mut() {
+                    *v = -*v;
+                }
+            }
+        }
+        let mu = self.shooter.monodromy(&ev).map(|phi| floquet::multipliers(self.model, &phi)).transpose().map_err(|e| EngineError::Modes(e.to_string()))?.unwrap_or_default();
+        let stable = mu.iter().all(|(re, im)| re.hypot(*im) <= 1.0 + self.settings.stability_tolerance);
+        let l = self.settings.length_scale_m;
+        let point = BranchPoint {
+            seq,
+            period_s: period,
+            frequency_hz: 1.0 / period,
+            energy_j: self.model.strain_energy(&q_base),
+            probes: probes.max.iter().map(|(t, a)| [t / l, a / l]).collect(),
+            multipliers: mu.iter().map(|(re, im)| [*re, *im]).collect(),
+            stable,
+            iterations,
+            residual,
+            step,
+            fold: false,
+            checkpoint: Checkpoint { seq, q_base, period_s: period, tangent, step: 0.0, period_scale_s: t_ref },
+        };
+        Ok(Some((point, ev)))
+    }
+
+    fn next_step(&self, step: f64, iterations: usize) -> f64 {
+        let s = &self.settings;
+        let ratio = (s.target_iterations as f64 / iterations.max(1) as f64).clamp(0.5, 2.0);
+        (step * ratio).clamp(s.min_step, s.max_step)
+    }
+
+    /// The first point: linear mode `mode` at the start amplitude, corrected orthogonally to
+    /// the mode so that Newton cannot fall onto the trivial orbit (formulation.md §5.2).
+    pub fn start(&mut self, sink: &mut dyn Sink) -> Result<Option<BranchPoint>, EngineError> {
+        let model = self.model;
+        let n = model.ndof();
+        let modes = modal::linear_modes(model).map_err(|e| EngineError::Modes(e.to_string()))?;
+        let mode = modes.get(self.settings.mode - 1).ok_or(EngineError::NoSuchMode(self.settings.mode, modes.len()))?;
+        let scale = crate::simulate::transverse_scale(model, &mode.shape, self.settings.start_amplitude_m);
+        let q_start = model.displaced(&mode.shape, scale);
+        let mut qbar = vec![0.0; n];
+        model.difference(model.reference(), &q_start, &mut qbar);
+        let t_lin = 2.0 * std::f64::consts::PI / mode.omega;
+        // the trapezoidal rule's linear period: T_h = T (π/N)/atan(π/N)
+        let x = std::f64::consts::PI / self.settings.steps_per_period as f64;
+        let period = t_lin * x / x.atan();
+        let mut border: Vec<f64> = mode.shape.clone();
+        border.push(0.0);
+        let s = norm(&border);
+        border.iter_mut().for_each(|v| *v /= s);
+        let reference = model.reference().to_vec();
+        match self.correct(&reference, qbar, period, &border, t_lin, 0, sink) {
+            Corrected::Converged { qbar, period, iterations, residual } => {
+                let mut q_base = vec![0.0; model.config_len()];
+                model.retract(&reference, &qbar, &mut q_base);
+                let mut first = vec![0.0; n + 1];
+                first[n] = 1.0;
+                let Some((mut p, _)) = self.finish_point(0, q_base, period, &first, t_lin, iterations, residual, 0.0, true, sink)? else {
+                    return Ok(None);
+                };
+                p.checkpoint.step = self.settings.initial_step;
+                Ok(Some(p))
+            }
+            Corrected::Cancelled => Ok(None),
+            Corrected::Failed => Err(EngineError::Start(format!(
+                "shooting from linear mode {} at {} m did not converge in {} iterations",
+                self.settings.mode, self.settings.start_amplitude_m, self.settings.max_iterations
+            ))),
+        }
+    }
+
+    /// One continuation step from a checkpoint: predictor, corrector (halving the step on
+    /// failure), re-basing. `Ok(None)` when cancelled, `Err(MinStep)` as a stop.
+    pub fn step_from(&mut self, cp: &Checkpoint, sink: &mut dyn Sink) -> Result<Result<Option<BranchPoint>, StopReason>, EngineError> {
+        let n = self.model.ndof();
+        if cp.q_base.len() != self.model.config_len() || cp.tangent.len() != n + 1 {
+            return Err(EngineError::BadCheckpoint(format!("{} coordinates and {} tangent components for a model of {} and {}", cp.q_base.len(), cp.tangent.len(), self.model.config_len(), n + 1)));
+        }
+        let l = self.settings.length_scale_m;
+        let t_ref = cp.period_scale_s;
+        let mut z = cp.step;
+        loop {
+            if sink.cancelled() {
+                return Ok(Err(StopReason::Cancelled));
+            }
+            let qbar: Vec<f64> = cp.tangent[..n].iter().map(|u| z * l * u).collect();
+            let period = cp.period_s + z * t_ref * cp.tangent[n];
+            let outcome = if period > 0.0 { self.correct(&cp.q_base, qbar, period, &cp.tangent, t_ref, cp.seq + 1, sink) } else { Corrected::Failed };
+            match outcome {
+                Corrected::Converged { qbar, period, iterations, residual } => {
+                    let mut q_base = vec![0.0; self.model.config_len()];
+                    self.model.retract(&cp.q_base, &qbar, &mut q_base);
+                    let Some((mut p, _)) = self.finish_point(cp.seq + 1, q_base, period, &cp.tangent, t_ref, iterations, residual, z, false, sink)? else {
+                        return Ok(Err(StopReason::Cancelled));
+                    };
+                    p.fold = (p.checkpoint.tangent[n] > 0.0) != (cp.tangent[n] > 0.0);
+                    p.checkpoint.step = self.next_step(z, iterations);
+                    return Ok(Ok(Some(p)));
+                }
+                Corrected::Cancelled => return Ok(Err(StopReason::Cancelled)),
+                Corrected::Failed => {
+                    z *= 0.5;
+                    if z < self.settings.min_step {
+                        return Ok(Err(StopReason::MinStep));
+                    }
+                }
+            }
+        }
+    }
+
+    /// Traces the branch from its start, or from `resume`, until a stopping rule fires.
+    /// Every point goes to `sink` before the next is computed.
+    pub fn run(&mut self, resume: Option<Checkpoint>, points_so_far: usize, sink: &mut dyn Sink) -> Result<StopReason, EngineError> {
+        let mut count = points_so_far;
+        let mut cp = match resume {
+            Some(cp) => cp,
+            None => {
+                let Some(p) = self.start(sink)? else { return Ok(StopReason::Cancelled) };
+                sink.accept(&p).map_err(EngineError::Sink)?;
+                count += 1;
+                if let Some(stop) = self.stop_after(&p, count) {
+                    return Ok(stop);
+                }
+                p.checkpoint
+            }
+        };
+        loop {
+            if sink.cancelled() {
+                return Ok(StopReason::Cancelled);
+            }
+            if count >= self.settings.max_points {
+                return Ok(StopReason::MaxPoints);
+            }
+            match self.step_from(&cp, sink)? {
+                Ok(Some(p)) => {
+                    sink.accept(&p).map_err(EngineError::Sink)?;
+                    count += 1;
+                    if let Some(stop) = self.stop_after(&p, count) {
+                        return Ok(stop);
+                    }
+                    cp = p.checkpoint;
+                }
+                Ok(None) => return Ok(StopReason::Cancelled),
+                Err(stop) => return Ok(stop),
+            }
+        }
+    }
+
+    fn stop_after(&self, p: &BranchPoint, count: usize) -> Option<StopReason> {
+        let s = &self.settings;
+        if s.max_energy_j.is_some_and(|e| p.energy_j >= e) {
+            Some(StopReason::MaxEnergy)
+        } else if s.min_frequency_hz.is_some_and(|f| p.frequency_hz <= f) {
+            Some(StopReason::MinFrequency)
+        } else if s.max_frequency_hz.is_some_and(|f| p.frequency_hz >= f) {
+            Some(StopReason::MaxFrequency)
+        } else if count >= s.max_points {
+            Some(StopReason::MaxPoints)
+        } else {
+            None
+        }
+    }
+}

@@ -1,0 +1,9 @@
+//! Nonlinear normal modes: shooting on the Lie group and pseudo-arclength continuation.
+
+pub mod continuation;
+pub mod shooting;
+
+pub use continuation::{BranchPoint, Checkpoint, Continuation, EngineError, Settings, Sink, StopReason};
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,124 @@
+//! Shooting on the Lie group ([P] §3.2, formulation.md §5.1, §5.4).
+//!
+//! Unknowns `X = [q̄; v(0)]`, `q(0) = q_base ∘ exp(q̄)`; the phase condition `v(0) = 0` ([P] (31))
+//! is imposed exactly by eliminating the velocity unknowns, so the corrector works on `(q̄, T)`:
+//! n + 1 unknowns, and only the n + 1 corresponding sensitivity columns are propagated.
+//! Periodicity is measured by the log map ([P] (40)):
+//! `ψ = [log(q(0)^{-1} q(T)); v(T) - v(0)]`, with the exact Jacobian
+//! `∂ψ/∂(q̄, T) = [T^{-1}(e) Q_N - T^{-1}(-e) Q_0; V_N]`, `e = log(q(0)^{-1} q(T))`.
+
+use crate::integrate::{self, Columns, IntegrateError, Observer, Orbit, Stepper};
+use crate::model::{Model, NodalOp};
+
+/// Everything a shooting evaluation returns.
+#[derive(Clone, Debug)]
+pub struct Evaluation {
+    /// `q(0)` (configuration)
+    pub q0: Vec<f64>,
+    /// residual `[e; v(T)]`, 2n
+    pub psi: Vec<f64>,
+    /// `∂ψ/∂(q̄, T)`, column-major `2n x (n+1)` (when asked)
+    pub jacobian: Option<Vec<f64>>,
+    pub orbit: Orbit,
+}
+
+/// A shooting problem on one model with N_s steps per period.
+pub struct Shooter<'m> {
+    pub model: &'m dyn Model,
+    pub stepper: Stepper<'m>,
+    pub steps: usize,
+}
+
+impl<'m> Shooter<'m> {
+    pub fn new(model: &'m dyn Model, steps: usize, rho_inf: f64) -> Self {
+        Shooter { model, stepper: Stepper::new(model, rho_inf), steps }
+    }
+
+    /// Integrates one period from `q_base ∘ exp(q̄)` at rest. `columns`: `None` for the residual
+    /// only, `Some(CORRECTOR)` for the Jacobian, `Some(ALL)` for the Jacobian and the monodromy.
+    pub fn evaluate(&mut self, q_base: &[f64], qbar: &[f64], period: f64, columns: Option<Columns>, observer: &mut dyn Observer) -> Result<Evaluation, IntegrateError> {
+        let model = self.model;
+        let n = model.ndof();
+        let mut q0 = vec![0.0; model.config_len()];
+        model.retract(q_base, qbar, &mut q0);
+        let v0 = vec![0.0; n];
+        let orbit = integrate::integrate(&mut self.stepper, &q0, &v0, period, self.steps, columns.map(|c| (c, qbar)), observer)?;
+        let mut psi = vec![0.0; 2 * n];
+        model.difference(&q0, &orbit.end.q, &mut psi[..n]);
+        psi[n..].copy_from_slice(&orbit.end.v);
+        let jacobian = orbit.sensitivity.as_ref().map(|s| {
+            let (inc, _, per) = s.columns.offsets(n);
+            let (inc, per) = (inc.expect("shooting needs the increment columns"), per.expect("shooting needs the period column"));
+            let e = psi[..n].to_vec();
+            let flat = model.is_vector_space();
+            let (mut ti_e, mut ti_me, mut t_qbar) = (model.nodal_layout(), model.nodal_layout(), model.nodal_layout());
+            if !flat {
+                let me: Vec<f64> = e.iter().map(|x| -x).collect();
+                model.nodal(&e, NodalOp::TangentInv, &mut ti_e);
+                model.nodal(&me, NodalOp::TangentInv, &mut ti_me);
+                model.nodal(qbar, NodalOp::Tangent, &mut t_qbar);
+            }
+            let mut jac = vec![0.0; 2 * n * (n + 1)];
+            let mut unit = vec![0.0; n];
+            let mut q0col = vec![0.0; n];
+            let mut tmp = vec![0.0; n];
+            for j in 0..=n {
+                let src = if j < n { inc + j } else { per };
+                let qn = &s.q[src * n..(src + 1) * n];
+                let vn = &s.v[src * n..(src + 1) * n];
+                let col = &mut jac[j * 2 * n..(j + 1) * 2 * n];
+                if flat {
+                    col[..n].copy_from_slice(qn);
+                    if j < n {
+                        col[j] -= 1.0;
+                    }
+                } else {
+                    ti_e.apply(qn, &mut col[..n]);
+                    if j < n {
+                        // Q_0 e_j = T(q̄) e_j
+                        unit.fill(0.0);
+                        unit[j] = 1.0;
+                        t_qbar.apply(&unit, &mut q0col);
+                        ti_me.apply(&q0col, &mut tmp);
+                        for i in 0..n {
+                            col[i] -= tmp[i];
+                        }
+                    }
+                }
+                col[n..].copy_from_slice(vn);
+            }
+            jac
+        });
+        Ok(Evaluation { q0, psi, jacobian, orbit })
+    }
+
+    /// The relative residual of formulation.md §5.4, usable after re-basing (q̄ small):
+    /// `|ψ_q| / |q̄_abs| + |ψ_v| / (|q̄_abs| / T)`, `q̄_abs = log(q_ref^{-1} q(0))`.
+    pub fn relative_residual(&self, ev: &Evaluation, period: f64) -> f64 {
+        let n = self.model.ndof();
+        let mut abs = vec![0.0; n];
+        self.model.difference(self.model.reference(), &ev.q0, &mut abs);
+        let a = norm(&abs).max(1e-300);
+        norm(&ev.psi[..n]) / a + norm(&ev.psi[n..]) * period / a
+    }
+
+    /// Monodromy `Φ = [Q_N; V_N]` (2n x 2n, column-major) of an evaluation with all columns at
+    /// q̄ = 0 (after re-basing, where T(q̄) = I).
+    pub fn monodromy(&self, ev: &Evaluation) -> Option<Vec<f64>> {
+        let n = self.model.ndof();
+        let s = ev.orbit.sensitivity.as_ref()?;
+        let (Some(inc), Some(vel), _) = s.columns.offsets(n) else { return None };
+        let nn = 2 * n;
+        let mut phi = vec![0.0; nn * nn];
+        for j in 0..nn {
+            let src = if j < n { inc + j } else { vel + j - n };
+            phi[j * nn..j * nn + n].copy_from_slice(&s.q[src * n..(src + 1) * n]);
+            phi[j * nn + n..(j + 1) * nn].copy_from_slice(&s.v[src * n..(src + 1) * n]);
+        }
+        Some(phi)
+    }
+}
+
+pub fn norm(x: &[f64]) -> f64 {
+    x.iter().map(|v| v * v).sum::<f64>().sqrt()
+}
