@@ -15,3 +15,4 @@ pub mod integrate;
 pub mod simulate;
 pub mod floquet;
 pub mod nnm;
+pub mod store;

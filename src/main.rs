@@ -5,7 +5,10 @@
 use clap::{Parser, Subcommand};
 use lienm::job::{JobSpec, build};
 use serde_json::json;
+use lienm::store::Store;
 use std::io::Read;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::process::ExitCode;
 
 #[derive(Parser)]
@@ -34,6 +37,35 @@ enum Command {
         amplitude: f64,
         #[arg(long, default_value_t = 10)]
         periods: usize,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Runs one continuation job locally (the same code path as a service worker); every
+    /// converged point is stored in the SQLite file --db before the next is computed
+    Run {
+        spec: String,
+        #[arg(long, default_value = "lienm.db")]
+        db: String,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Continues a stored job from its last checkpoint, optionally with larger stopping limits
+    Resume {
+        job: String,
+        #[arg(long, default_value = "lienm.db")]
+        db: String,
+        #[arg(long)]
+        max_points: Option<usize>,
+        #[arg(long)]
+        max_energy_j: Option<f64>,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Stored branch points of a job
+    Points {
+        job: String,
+        #[arg(long, default_value = "lienm.db")]
+        db: String,
         #[arg(long)]
         json: bool,
     },
@@ -154,12 +186,120 @@ fn simulate(path: &str, amplitude: f64, periods: usize, as_json: bool) -> Result
     Ok(())
 }
 
+fn runtime() -> Result<tokio::runtime::Runtime, Failure> {
+    tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build().map_err(|e| Failure::run(format!("tokio runtime: {e}")))
+}
+
+fn open_store(rt: &tokio::runtime::Runtime, db: &str) -> Result<Store, Failure> {
+    rt.block_on(Store::open(db)).map_err(|e| Failure::run(format!("{db}: {e}")))
+}
+
+/// Drives a claimed job to its end on this thread and records the outcome.
+fn drive(rt: &tokio::runtime::Runtime, store: &Store, job: &str, fence: i64, as_json: bool) -> Result<(), Failure> {
+    let cancel = Arc::new(AtomicBool::new(false));
+    let flag = cancel.clone();
+    rt.spawn(async move {
+        if tokio::signal::ctrl_c().await.is_ok() {
+            flag.store(true, Ordering::Relaxed);
+        }
+    });
+    let started = std::time::Instant::now();
+    let mut on_point = |p: &lienm::nnm::BranchPoint| {
+        let probe = p.probes.first().map(|v| v[0]).unwrap_or(f64::NAN);
+        eprintln!(
+            "[{:7.1} s] point {:4}: f = {:9.4} Hz  E = {:.4e} J  probe = {:.4} thick  iterations {}  step {:.4}{}{}",
+            started.elapsed().as_secs_f64(),
+            p.seq,
+            p.frequency_hz,
+            p.energy_j,
+            probe,
+            p.iterations,
+            p.step,
+            if p.stable { "" } else { "  unstable" },
+            if p.fold { "  fold" } else { "" }
+        );
+    };
+    let outcome = lienm::job::runner::run_job(store, rt.handle(), job, fence, cancel, &mut on_point);
+    let (state, stop, error) = match &outcome {
+        Ok(lienm::nnm::StopReason::Cancelled) => ("cancelled", Some("cancelled"), None),
+        Ok(stop) => ("succeeded", Some(stop.as_str()), None),
+        Err(e) => ("failed", None, Some(e.to_string())),
+    };
+    rt.block_on(store.finish(job, fence, state, stop, error.as_deref())).map_err(|e| Failure::run(e.to_string()))?;
+    let row = rt.block_on(store.job(job)).map_err(|e| Failure::run(e.to_string()))?;
+    if as_json {
+        print_json(&json!({ "job_id": job, "points": row.points, "stop_reason": row.stop_reason, "state": row.state, "error": row.error }));
+    } else {
+        println!("job {job}: {} points, {} ({})", row.points, row.state, row.stop_reason.as_deref().or(row.error.as_deref()).unwrap_or(""));
+    }
+    match outcome {
+        Ok(_) => Ok(()),
+        Err(e) => Err(Failure::run(format!("job {job} failed: {e}"))),
+    }
+}
+
+fn run(path: &str, db: &str, as_json: bool) -> Result<(), Failure> {
+    let spec = read_spec(path)?;
+    lienm::job::runner::check_runnable(&spec).map_err(|e| Failure::input(format!("{path}: invalid spec: {e}")))?;
+    let rt = runtime()?;
+    let store = open_store(&rt, db)?;
+    let id = lienm::store::sqlite::new_job_id();
+    let spec_json = serde_json::to_string(&spec).expect("specs serialise");
+    rt.block_on(store.create_job(&id, &spec.name, &spec_json, "queued", None)).map_err(|e| Failure::run(e.to_string()))?;
+    let fence = rt.block_on(store.claim(&id, "cli", 60_000)).map_err(|e| Failure::run(e.to_string()))?.expect("a new job is claimable");
+    eprintln!("job {id} ({}) in {db}", spec.name);
+    drive(&rt, &store, &id, fence, as_json)
+}
+
+fn resume(job: &str, db: &str, max_points: Option<usize>, max_energy_j: Option<f64>, as_json: bool) -> Result<(), Failure> {
+    let rt = runtime()?;
+    let store = open_store(&rt, db)?;
+    let row = rt.block_on(store.job(job)).map_err(|e| Failure::input(e.to_string()))?;
+    if let Some(mp) = max_points {
+        if !(1..=lienm::job::spec::caps::MAX_POINTS).contains(&mp) {
+            return Err(Failure::input(format!("--max-points: must be between 1 and {}", lienm::job::spec::caps::MAX_POINTS)));
+        }
+    }
+    if let Some(e) = max_energy_j {
+        if !(e.is_finite() && e > 0.0) {
+            return Err(Failure::input("--max-energy-j: must be a finite number > 0"));
+        }
+    }
+    rt.block_on(store.raise_limits(job, max_points.map(|v| v as i64), max_energy_j)).map_err(|e| Failure::run(e.to_string()))?;
+    // a job that ended (or whose process died) becomes claimable again
+    rt.block_on(store.transition(job, &["succeeded", "cancelled", "failed", "running", "interrupted"], "interrupted", None, None)).map_err(|e| Failure::run(e.to_string()))?;
+    let Some(fence) = rt.block_on(store.claim(job, "cli", 60_000)).map_err(|e| Failure::run(e.to_string()))? else {
+        return Err(Failure::input(format!("job {job} is {} and cannot be resumed", row.state)));
+    };
+    drive(&rt, &store, job, fence, as_json)
+}
+
+fn points(job: &str, db: &str, as_json: bool) -> Result<(), Failure> {
+    let rt = runtime()?;
+    let store = open_store(&rt, db)?;
+    rt.block_on(store.job(job)).map_err(|e| Failure::input(e.to_string()))?;
+    let pts = rt.block_on(store.points(job, -1, i64::MAX)).map_err(|e| Failure::run(e.to_string()))?;
+    if as_json {
+        print_json(&json!({ "points": pts }));
+    } else {
+        println!("{:>5} {:>12} {:>12} {:>12} {:>10} {:>6} {:>5}", "seq", "frequency_hz", "period_s", "energy_j", "probe[0]", "stable", "fold");
+        for p in &pts {
+            let pr = p.probes.first().map(|v| v.transverse).unwrap_or(f64::NAN);
+            println!("{:>5} {:>12.5} {:>12.6e} {:>12.5e} {:>10.5} {:>6} {:>5}", p.seq, p.frequency_hz, p.period_s, p.energy_j, pr, p.stable, p.fold);
+        }
+    }
+    Ok(())
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Modes { spec, count, json } => modes(&spec, count, json),
         Command::Static { spec, json } => statics(&spec, json),
         Command::Simulate { spec, amplitude, periods, json } => simulate(&spec, amplitude, periods, json),
+        Command::Run { spec, db, json } => run(&spec, &db, json),
+        Command::Resume { job, db, max_points, max_energy_j, json } => resume(&job, &db, max_points, max_energy_j, json),
+        Command::Points { job, db, json } => points(&job, &db, json),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -3,6 +3,7 @@
 use super::spec::{JobSpec, ModelKind, SpecError};
 use crate::beam::{BeamParams, Geometry, SeBeam, SectionInertia, SectionStiffness};
 use crate::model::Model;
+use crate::nnm::Settings;
 
 /// The SE(2) beam of a spec: `K_c = diag(EA, k_s G A, EI)`, `M_c = diag(ρA, ρA, ρI)`.
 pub fn se2_beam(spec: &JobSpec) -> SeBeam {
@@ -26,5 +27,33 @@ pub fn model(spec: &JobSpec) -> Result<Box<dyn Model>, SpecError> {
     match spec.model.kind {
         ModelKind::Se2 => Ok(Box::new(se2_beam(spec))),
         other => Err(SpecError { field: "model.kind".into(), message: format!("{other:?} is not available yet") }),
+    }
+}
+
+/// Continuation settings of a spec. The start amplitude defaults to 1 % of the thickness
+/// (linear regime: the first point lies within 1e-4 of the linear frequency); probes default
+/// to mid-span.
+pub fn settings(spec: &JobSpec) -> Settings {
+    let c = &spec.continuation;
+    let h = spec.beam.section.thickness_m;
+    let probes: Vec<f64> = if spec.probes.is_empty() { vec![0.5] } else { spec.probes.iter().map(|p| p.x_over_length).collect() };
+    Settings {
+        mode: spec.nnm.mode,
+        start_amplitude_m: spec.nnm.start_amplitude_m.unwrap_or(0.01 * h),
+        steps_per_period: spec.integration.steps_per_period,
+        rho_inf: spec.integration.rho_inf,
+        length_scale_m: h,
+        max_points: c.max_points,
+        max_energy_j: c.max_energy_j,
+        min_frequency_hz: c.min_frequency_hz,
+        max_frequency_hz: c.max_frequency_hz,
+        initial_step: c.initial_step,
+        min_step: c.min_step,
+        max_step: c.max_step,
+        target_iterations: c.target_iterations,
+        max_iterations: c.max_iterations,
+        tolerance: c.tolerance,
+        probes,
+        stability_tolerance: 1e-5,
     }
 }

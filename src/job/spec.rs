@@ -209,15 +209,60 @@ pub struct ContinuationSpec {
     pub min_frequency_hz: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub max_frequency_hz: Option<f64>,
+    /// first pseudo-arclength step, in scaled unknowns (q̄ / thickness, T / T_linear)
+    #[serde(default = "default_initial_step")]
+    pub initial_step: f64,
+    #[serde(default = "default_min_step")]
+    pub min_step: f64,
+    #[serde(default = "default_max_step")]
+    pub max_step: f64,
+    /// corrector iterations the step control aims at
+    #[serde(default = "default_target_iterations")]
+    pub target_iterations: usize,
+    /// corrector iterations before the step is halved
+    #[serde(default = "default_max_iterations")]
+    pub max_iterations: usize,
+    /// relative shooting residual at convergence (formulation.md §5.4)
+    #[serde(default = "default_tolerance")]
+    pub tolerance: f64,
 }
 
 fn default_max_points() -> usize {
     400
 }
+fn default_initial_step() -> f64 {
+    0.05
+}
+fn default_min_step() -> f64 {
+    1e-5
+}
+fn default_max_step() -> f64 {
+    0.5
+}
+fn default_target_iterations() -> usize {
+    3
+}
+fn default_max_iterations() -> usize {
+    8
+}
+fn default_tolerance() -> f64 {
+    1e-8
+}
 
 impl Default for ContinuationSpec {
     fn default() -> Self {
-        ContinuationSpec { max_points: 400, max_energy_j: None, min_frequency_hz: None, max_frequency_hz: None }
+        ContinuationSpec {
+            max_points: 400,
+            max_energy_j: None,
+            min_frequency_hz: None,
+            max_frequency_hz: None,
+            initial_step: default_initial_step(),
+            min_step: default_min_step(),
+            max_step: default_max_step(),
+            target_iterations: default_target_iterations(),
+            max_iterations: default_max_iterations(),
+            tolerance: default_tolerance(),
+        }
     }
 }
 
@@ -320,6 +365,17 @@ impl JobSpec {
         }
         if let Some(f) = c.max_frequency_hz {
             positive("continuation.max_frequency_hz", f)?;
+        }
+        positive("continuation.initial_step", c.initial_step)?;
+        positive("continuation.min_step", c.min_step)?;
+        positive("continuation.max_step", c.max_step)?;
+        if !(c.min_step <= c.initial_step && c.initial_step <= c.max_step) {
+            return Err(SpecError::new("continuation.initial_step", "must lie in [min_step, max_step]"));
+        }
+        within("continuation.target_iterations", c.target_iterations, 1, 20)?;
+        within("continuation.max_iterations", c.max_iterations, 1, 50)?;
+        if !(c.tolerance.is_finite() && c.tolerance > 0.0 && c.tolerance < 1e-2) {
+            return Err(SpecError::new("continuation.tolerance", format!("must be in (0, 1e-2), got {}", c.tolerance)));
         }
         if let (Some(lo), Some(hi)) = (c.min_frequency_hz, c.max_frequency_hz) {
             if lo >= hi {

@@ -1,0 +1,101 @@
+//! Runs a stored job through the engine: the one code path shared by `lienm run` and the
+//! service's workers. Each converged point is written, with its checkpoint, before the next is
+//! computed; a job resumes from its last stored checkpoint, so an interruption loses at most
+//! the point in progress.
+
+use super::{JobSpec, build};
+use crate::nnm::{BranchPoint, Continuation, EngineError, Sink, StopReason};
+use crate::store::{Store, StoreError};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use tokio::runtime::Handle;
+
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    #[error("stored spec is invalid: {0}")]
+    Spec(String),
+    #[error("{0}")]
+    Engine(EngineError),
+    #[error("storage: {0}")]
+    Store(#[from] StoreError),
+}
+
+impl RunError {
+    pub fn is_storage_full(&self) -> bool {
+        matches!(self, RunError::Store(e) if e.is_storage_full())
+    }
+}
+
+/// Called for each stored point (progress display, SSE fan-out).
+pub type OnPoint<'a> = &'a mut dyn FnMut(&BranchPoint);
+
+struct StoreSink<'a> {
+    store: &'a Store,
+    rt: &'a Handle,
+    job: &'a str,
+    fence: i64,
+    cancel: &'a AtomicBool,
+    on_point: OnPoint<'a>,
+    failure: Option<StoreError>,
+}
+
+impl Sink for StoreSink<'_> {
+    fn accept(&mut self, p: &BranchPoint) -> Result<(), String> {
+        match self.rt.block_on(self.store.insert_point(self.job, self.fence, p)) {
+            Ok(()) => {
+                (self.on_point)(p);
+                Ok(())
+            }
+            Err(e) => {
+                let msg = e.to_string();
+                self.failure = Some(e);
+                Err(msg)
+            }
+        }
+    }
+
+    fn cancelled(&self) -> bool {
+        self.cancel.load(Ordering::Relaxed)
+    }
+}
+
+/// Runs (or resumes) job `job` held with `fence` until its continuation stops. Blocks: call it
+/// from an OS thread, never from a tokio worker. `rt` is used only for the store's I/O.
+pub fn run_job(store: &Store, rt: &Handle, job: &str, fence: i64, cancel: Arc<AtomicBool>, on_point: OnPoint<'_>) -> Result<StopReason, RunError> {
+    let row = rt.block_on(store.job(job))?;
+    let mut spec = JobSpec::from_json(&row.spec).map_err(|e| RunError::Spec(e.to_string()))?;
+    if let Some(mp) = row.max_points {
+        spec.continuation.max_points = mp as usize;
+    }
+    if let Some(e) = row.max_energy_j {
+        spec.continuation.max_energy_j = Some(e);
+    }
+    let model = build::model(&spec).map_err(|e| RunError::Spec(e.to_string()))?;
+    let settings = build::settings(&spec);
+    let resume = rt.block_on(store.last_checkpoint(job))?;
+    let (checkpoint, done) = match resume {
+        Some((cp, n)) => (Some(cp), n as usize),
+        None => (None, 0),
+    };
+    let mut sink = StoreSink { store, rt, job, fence, cancel: &cancel, on_point, failure: None };
+    let mut engine = Continuation::new(model.as_ref(), settings);
+    match engine.run(checkpoint, done, &mut sink) {
+        Ok(stop) => Ok(stop),
+        Err(EngineError::Sink(msg)) => Err(match sink.failure.take() {
+            Some(e) => RunError::Store(e),
+            None => RunError::Engine(EngineError::Sink(msg)),
+        }),
+        Err(e) => Err(RunError::Engine(e)),
+    }
+}
+
+/// Validates what the engine needs beyond the spec's own checks.
+pub fn check_runnable(spec: &JobSpec) -> Result<(), super::SpecError> {
+    if spec.integration.rho_inf != 1.0 {
+        return Err(super::SpecError {
+            field: "integration.rho_inf".into(),
+            message: "NNM continuation needs 1 (with numerical dissipation no periodic orbit exists)".into(),
+        });
+    }
+    build::model(spec).map(|_| ())
+}

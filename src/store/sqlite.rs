@@ -1,0 +1,371 @@
+//! The SQLite store (sqlx, runtime queries; schema in `migrations/`).
+//!
+//! Durability rules (crate-notes.md, held under 45 kill -9 runs): WAL, `synchronous=FULL`,
+//! `busy_timeout`, and every write transaction opened with `BEGIN IMMEDIATE` (a deferred
+//! transaction that reads then writes fails at once with SQLITE_BUSY under a concurrent
+//! writer). One transaction per point holds the point, the job's progress and an event, so a
+//! crash leaves either all three or none. Writers present the job's fence: a worker whose lease
+//! was taken over cannot write.
+
+use super::checkpoint;
+use crate::nnm::{BranchPoint, Checkpoint};
+use serde::Serialize;
+use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
+use sqlx::{Row, SqlitePool};
+use std::str::FromStr;
+use std::time::Duration;
+
+#[derive(Debug, thiserror::Error)]
+pub enum StoreError {
+    #[error("database: {0}")]
+    Db(#[from] sqlx::Error),
+    #[error("migration: {0}")]
+    Migrate(#[from] sqlx::migrate::MigrateError),
+    #[error("no job {0}")]
+    NoSuchJob(String),
+    #[error("job {job} is no longer ours (fence {fence} is stale or the job left state running)")]
+    Fenced { job: String, fence: i64 },
+    #[error("point {seq} out of order: job {job} has {stored} points")]
+    OutOfOrder { job: String, seq: u64, stored: i64 },
+    #[error("corrupt stored data: {0}")]
+    Corrupt(String),
+}
+
+impl StoreError {
+    /// Disk full or database over `max_page_count`: room may be made and the job resumed.
+    pub fn is_storage_full(&self) -> bool {
+        match self {
+            StoreError::Db(sqlx::Error::Database(e)) => {
+                let m = e.message().to_ascii_lowercase();
+                m.contains("full") || e.code().is_some_and(|c| c == "13")
+            }
+            _ => false,
+        }
+    }
+}
+
+/// A job as stored.
+#[derive(Clone, Debug, Serialize)]
+pub struct JobRow {
+    pub id: String,
+    pub name: String,
+    pub state: String,
+    pub created_at: String,
+    pub updated_at: String,
+    pub points: i64,
+    pub stop_reason: Option<String>,
+    pub error: Option<String>,
+    pub attempts: i64,
+    #[serde(skip)]
+    pub spec: String,
+    #[serde(skip)]
+    pub fence: i64,
+    pub max_points: Option<i64>,
+    pub max_energy_j: Option<f64>,
+}
+
+/// A stored point, as `lienm points` and the API show it.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct PointRow {
+    pub seq: i64,
+    pub frequency_hz: f64,
+    pub period_s: f64,
+    pub energy_j: f64,
+    pub probes: Vec<ProbeValue>,
+    pub stable: bool,
+    pub fold: bool,
+    pub iterations: i64,
+    pub residual: f64,
+    pub step: f64,
+}
+
+#[derive(Clone, Debug, Serialize, PartialEq, serde::Deserialize)]
+pub struct ProbeValue {
+    pub transverse: f64,
+    pub axial: f64,
+}
+
+/// RFC 3339 UTC timestamp with milliseconds (no date crate needed for this one format).
+pub fn now_rfc3339() -> String {
+    let d = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap_or_default();
+    let secs = d.as_secs() as i64;
+    let (days, rem) = (secs.div_euclid(86400), secs.rem_euclid(86400));
+    // civil-from-days (Howard Hinnant's algorithm)
+    let z = days + 719468;
+    let era = z.div_euclid(146097);
+    let doe = z - era * 146097;
+    let yoe = (doe - doe / 1460 + doe / 36524 - doe / 146096) / 365;
+    let y = yoe + era * 400;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let day = doy - (153 * mp + 2) / 5 + 1;
+    let month = if mp < 10 { mp + 3 } else { mp - 9 };
+    let year = if month <= 2 { y + 1 } else { y };
+    format!("{year:04}-{month:02}-{day:02}T{:02}:{:02}:{:02}.{:03}Z", rem / 3600, rem % 3600 / 60, rem % 60, d.subsec_millis())
+}
+
+#[derive(Clone, Debug)]
+pub struct Store {
+    pub pool: SqlitePool,
+}
+
+fn job_from_row(r: &sqlx::sqlite::SqliteRow) -> Result<JobRow, sqlx::Error> {
+    Ok(JobRow {
+        id: r.try_get("id")?,
+        name: r.try_get("name")?,
+        state: r.try_get("state")?,
+        created_at: r.try_get("created_at")?,
+        updated_at: r.try_get("updated_at")?,
+        points: r.try_get("points")?,
+        stop_reason: r.try_get("stop_reason")?,
+        error: r.try_get("error")?,
+        attempts: r.try_get("attempts")?,
+        spec: r.try_get("spec")?,
+        fence: r.try_get("fence")?,
+        max_points: r.try_get("max_points")?,
+        max_energy_j: r.try_get("max_energy_j")?,
+    })
+}
+
+impl Store {
+    /// Opens (creating if needed) the database file and applies the migrations.
+    pub async fn open(path: &str) -> Result<Store, StoreError> {
+        let opts = SqliteConnectOptions::from_str(&format!("sqlite://{path}"))?
+            .create_if_missing(true)
+            .journal_mode(SqliteJournalMode::Wal)
+            .synchronous(SqliteSynchronous::Full)
+            .busy_timeout(Duration::from_secs(10))
+            .foreign_keys(true);
+        let pool = SqlitePoolOptions::new().max_connections(4).connect_with(opts).await?;
+        sqlx::migrate!("./migrations").run(&pool).await?;
+        Ok(Store { pool })
+    }
+
+    /// Inserts a new job in `state`.
+    pub async fn create_job(&self, id: &str, name: &str, spec_json: &str, state: &str, idempotency: Option<(&str, &str)>) -> Result<JobRow, StoreError> {
+        let now = now_rfc3339();
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        sqlx::query("INSERT INTO jobs (id, name, spec, state, created_at, updated_at, idempotency_key, body_sha256) VALUES (?, ?, ?, ?, ?, ?, ?, ?)")
+            .bind(id)
+            .bind(name)
+            .bind(spec_json)
+            .bind(state)
+            .bind(&now)
+            .bind(&now)
+            .bind(idempotency.map(|k| k.0))
+            .bind(idempotency.map(|k| k.1))
+            .execute(&mut *tx)
+            .await?;
+        Self::event(&mut tx, id, "state", None, &serde_json::json!({ "state": state })).await?;
+        tx.commit().await?;
+        self.job(id).await
+    }
+
+    async fn event(tx: &mut sqlx::Transaction<'_, sqlx::Sqlite>, job: &str, kind: &str, seq: Option<i64>, data: &serde_json::Value) -> Result<(), StoreError> {
+        sqlx::query("INSERT INTO events (job_id, kind, seq, data, at) VALUES (?, ?, ?, ?, ?)")
+            .bind(job)
+            .bind(kind)
+            .bind(seq)
+            .bind(data.to_string())
+            .bind(now_rfc3339())
+            .execute(&mut **tx)
+            .await?;
+        Ok(())
+    }
+
+    pub async fn job(&self, id: &str) -> Result<JobRow, StoreError> {
+        let row = sqlx::query("SELECT * FROM jobs WHERE id = ?").bind(id).fetch_optional(&self.pool).await?;
+        match row {
+            Some(r) => Ok(job_from_row(&r)?),
+            None => Err(StoreError::NoSuchJob(id.to_string())),
+        }
+    }
+
+    /// Compare-and-set of the state; returns whether it happened.
+    pub async fn transition(&self, id: &str, from: &[&str], to: &str, stop_reason: Option<&str>, error: Option<&str>) -> Result<bool, StoreError> {
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let row = sqlx::query("SELECT state FROM jobs WHERE id = ?").bind(id).fetch_optional(&mut *tx).await?;
+        let Some(row) = row else { return Err(StoreError::NoSuchJob(id.to_string())) };
+        let state: String = row.try_get("state")?;
+        if !from.contains(&state.as_str()) {
+            return Ok(false);
+        }
+        sqlx::query("UPDATE jobs SET state = ?, stop_reason = COALESCE(?, stop_reason), error = ?, updated_at = ? WHERE id = ?")
+            .bind(to)
+            .bind(stop_reason)
+            .bind(error)
+            .bind(now_rfc3339())
+            .bind(id)
+            .execute(&mut *tx)
+            .await?;
+        Self::event(&mut tx, id, "state", None, &serde_json::json!({ "state": to, "stop_reason": stop_reason, "error": error })).await?;
+        tx.commit().await?;
+        Ok(true)
+    }
+
+    /// Claims a job for a worker: `queued|interrupted -> running`, bumps the fence and the
+    /// attempt count, sets the lease. Returns the new fence, or None when the job was not
+    /// claimable.
+    pub async fn claim(&self, id: &str, owner: &str, lease_ms: i64) -> Result<Option<i64>, StoreError> {
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let r = sqlx::query(
+            "UPDATE jobs SET state = 'running', fence = fence + 1, attempts = attempts + 1, lease_owner = ?, lease_until_ms = ?, updated_at = ?, error = NULL \
+             WHERE id = ? AND state IN ('queued', 'interrupted') RETURNING fence",
+        )
+        .bind(owner)
+        .bind(unix_ms() + lease_ms)
+        .bind(now_rfc3339())
+        .bind(id)
+        .fetch_optional(&mut *tx)
+        .await?;
+        let Some(r) = r else { return Ok(None) };
+        let fence: i64 = r.try_get("fence")?;
+        Self::event(&mut tx, id, "state", None, &serde_json::json!({ "state": "running" })).await?;
+        tx.commit().await?;
+        Ok(Some(fence))
+    }
+
+    /// Stores a point with its checkpoint, the job's progress and an event, in one
+    /// transaction. The point's seq must be the job's point count (no gap, no duplicate) and
+    /// the fence must be current.
+    pub async fn insert_point(&self, job: &str, fence: i64, p: &BranchPoint) -> Result<(), StoreError> {
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let row = sqlx::query("SELECT points, fence, state FROM jobs WHERE id = ?").bind(job).fetch_optional(&mut *tx).await?;
+        let Some(row) = row else { return Err(StoreError::NoSuchJob(job.to_string())) };
+        let (stored, current, state): (i64, i64, String) = (row.try_get("points")?, row.try_get("fence")?, row.try_get("state")?);
+        if current != fence || !(state == "running" || state == "cancelling") {
+            return Err(StoreError::Fenced { job: job.to_string(), fence });
+        }
+        if stored != p.seq as i64 {
+            return Err(StoreError::OutOfOrder { job: job.to_string(), seq: p.seq, stored });
+        }
+        let probes: Vec<ProbeValue> = p.probes.iter().map(|v| ProbeValue { transverse: v[0], axial: v[1] }).collect();
+        let mu: Vec<f64> = p.multipliers.iter().flat_map(|z| [z[0], z[1]]).collect();
+        sqlx::query(
+            "INSERT INTO points (job_id, seq, period_s, frequency_hz, energy_j, stable, fold, iterations, residual, step, probes, multipliers, checkpoint) \
+             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+        )
+        .bind(job)
+        .bind(p.seq as i64)
+        .bind(p.period_s)
+        .bind(p.frequency_hz)
+        .bind(p.energy_j)
+        .bind(p.stable)
+        .bind(p.fold)
+        .bind(p.iterations as i64)
+        .bind(p.residual)
+        .bind(p.step)
+        .bind(serde_json::to_string(&probes).expect("plain numbers"))
+        .bind(checkpoint::f64s_to_bytes(&mu))
+        .bind(checkpoint::encode(&p.checkpoint))
+        .execute(&mut *tx)
+        .await?;
+        sqlx::query("UPDATE jobs SET points = points + 1, updated_at = ?, lease_until_ms = ? WHERE id = ?")
+            .bind(now_rfc3339())
+            .bind(unix_ms() + 60_000)
+            .bind(job)
+            .execute(&mut *tx)
+            .await?;
+        Self::event(&mut tx, job, "point", Some(p.seq as i64), &serde_json::json!({ "seq": p.seq, "frequency_hz": p.frequency_hz, "energy_j": p.energy_j })).await?;
+        tx.commit().await?;
+        Ok(())
+    }
+
+    /// Ends a job the worker holds (fence checked): `running|cancelling -> state`.
+    pub async fn finish(&self, job: &str, fence: i64, state: &str, stop_reason: Option<&str>, error: Option<&str>) -> Result<bool, StoreError> {
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let r = sqlx::query(
+            "UPDATE jobs SET state = ?, stop_reason = ?, error = ?, lease_owner = NULL, lease_until_ms = NULL, updated_at = ? \
+             WHERE id = ? AND fence = ? AND state IN ('running', 'cancelling')",
+        )
+        .bind(state)
+        .bind(stop_reason)
+        .bind(error)
+        .bind(now_rfc3339())
+        .bind(job)
+        .bind(fence)
+        .execute(&mut *tx)
+        .await?;
+        if r.rows_affected() == 0 {
+            return Ok(false);
+        }
+        Self::event(&mut tx, job, "state", None, &serde_json::json!({ "state": state, "stop_reason": stop_reason, "error": error })).await?;
+        tx.commit().await?;
+        Ok(true)
+    }
+
+    /// Raises the stopping limits of a job for its next run (never its physics).
+    pub async fn raise_limits(&self, job: &str, max_points: Option<i64>, max_energy_j: Option<f64>) -> Result<(), StoreError> {
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        sqlx::query("UPDATE jobs SET max_points = COALESCE(?, max_points), max_energy_j = COALESCE(?, max_energy_j), updated_at = ? WHERE id = ?")
+            .bind(max_points)
+            .bind(max_energy_j)
+            .bind(now_rfc3339())
+            .bind(job)
+            .execute(&mut *tx)
+            .await?;
+        tx.commit().await?;
+        Ok(())
+    }
+
+    /// The checkpoint of the job's last point and the number of points.
+    pub async fn last_checkpoint(&self, job: &str) -> Result<Option<(Checkpoint, i64)>, StoreError> {
+        let row = sqlx::query("SELECT seq, checkpoint FROM points WHERE job_id = ? ORDER BY seq DESC LIMIT 1").bind(job).fetch_optional(&self.pool).await?;
+        match row {
+            None => Ok(None),
+            Some(r) => {
+                let seq: i64 = r.try_get("seq")?;
+                let blob: Vec<u8> = r.try_get("checkpoint")?;
+                let cp = checkpoint::decode(&blob).map_err(StoreError::Corrupt)?;
+                Ok(Some((cp, seq + 1)))
+            }
+        }
+    }
+
+    /// Points with `seq > after_seq`, at most `limit`.
+    pub async fn points(&self, job: &str, after_seq: i64, limit: i64) -> Result<Vec<PointRow>, StoreError> {
+        let rows = sqlx::query("SELECT * FROM points WHERE job_id = ? AND seq > ? ORDER BY seq LIMIT ?").bind(job).bind(after_seq).bind(limit).fetch_all(&self.pool).await?;
+        rows.iter()
+            .map(|r| {
+                let probes: String = r.try_get("probes")?;
+                Ok(PointRow {
+                    seq: r.try_get("seq")?,
+                    frequency_hz: r.try_get("frequency_hz")?,
+                    period_s: r.try_get("period_s")?,
+                    energy_j: r.try_get("energy_j")?,
+                    probes: serde_json::from_str(&probes).map_err(|e| StoreError::Corrupt(e.to_string()))?,
+                    stable: r.try_get("stable")?,
+                    fold: r.try_get("fold")?,
+                    iterations: r.try_get("iterations")?,
+                    residual: r.try_get("residual")?,
+                    step: r.try_get("step")?,
+                })
+            })
+            .collect()
+    }
+
+    /// Raw checkpoint blobs of a job in seq order (for bit-identity checks).
+    pub async fn checkpoints(&self, job: &str) -> Result<Vec<Vec<u8>>, StoreError> {
+        let rows = sqlx::query("SELECT checkpoint FROM points WHERE job_id = ? ORDER BY seq").bind(job).fetch_all(&self.pool).await?;
+        Ok(rows.iter().map(|r| r.try_get("checkpoint")).collect::<Result<_, _>>()?)
+    }
+}
+
+pub fn unix_ms() -> i64 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_millis() as i64).unwrap_or(0)
+}
+
+/// A job id: 16 hex digits from the clock, the process id and a counter (unique per store in
+/// practice; the primary key rejects the impossible collision).
+pub fn new_job_id() -> String {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static COUNTER: AtomicU64 = AtomicU64::new(0);
+    let t = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos() as u64).unwrap_or(0);
+    let c = COUNTER.fetch_add(1, Ordering::Relaxed);
+    let mut x = t ^ (u64::from(std::process::id()) << 32) ^ c.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    // splitmix64 finaliser: spread the bits
+    x = (x ^ (x >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    x = (x ^ (x >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    x ^= x >> 31;
+    format!("{x:016x}")
+}
