@@ -86,3 +86,53 @@ fn simulate_reports_period_and_energy() {
     assert_eq!(code, 2);
     assert!(err.contains("--amplitude"));
 }
+
+fn temp_db(tag: &str) -> String {
+    let dir = std::env::temp_dir().join(format!("lienm-test-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join("lienm.db").to_string_lossy().into_owned()
+}
+
+/// `lienm run` stores every point in a real SQLite file; `lienm points` reads them back with the
+/// interface's fields; `lienm resume` continues at the next seq with a larger limit.
+#[test]
+fn run_points_and_resume_through_a_real_sqlite_file() {
+    let db = temp_db("run");
+    let mut spec: serde_json::Value = serde_json::from_str(include_str!("../jobs/cc-nnm1-se2.json")).unwrap();
+    spec["beam"]["elements"] = 6.into();
+    spec["integration"]["steps_per_period"] = 64.into();
+    spec["continuation"] = serde_json::json!({ "max_points": 4, "initial_step": 0.1 });
+    let (code, out, err) = lienm(&["run", "-", "--db", &db, "--json"], Some(&spec.to_string()));
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["points"], 4);
+    assert_eq!(v["stop_reason"], "max_points");
+    assert!(err.contains("point    3"), "progress on stderr: {err}");
+    let job = v["job_id"].as_str().unwrap().to_string();
+    let (code, out, err) = lienm(&["resume", &job, "--db", &db, "--max-points", "6", "--json"], None);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["points"], 6);
+    let (code, out, err) = lienm(&["points", &job, "--db", &db, "--json"], None);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let pts = v["points"].as_array().unwrap();
+    assert_eq!(pts.len(), 6);
+    for (i, p) in pts.iter().enumerate() {
+        assert_eq!(p["seq"], i);
+        for f in ["frequency_hz", "period_s", "energy_j"] {
+            assert!(p[f].as_f64().unwrap() > 0.0, "{f}");
+        }
+        assert!(p["probes"][0]["transverse"].as_f64().unwrap() > 0.0);
+        assert!(p["probes"][0]["axial"].as_f64().is_some());
+        assert!(p["stable"].is_boolean());
+    }
+    let (code, _, err) = lienm(&["points", "nosuchjob", "--db", &db], None);
+    assert_eq!(code, 2, "{err}");
+    // continuation needs rho_inf = 1
+    spec["integration"]["rho_inf"] = 0.8.into();
+    let (code, _, err) = lienm(&["run", "-", "--db", &db], Some(&spec.to_string()));
+    assert_eq!(code, 2);
+    assert!(err.contains("integration.rho_inf"), "{err}");
+}

@@ -73,3 +73,70 @@ fn clamped_clamped_nnm1_hardens_from_the_linear_mode() {
     near_one.sort_by(f64::total_cmp);
     assert!(near_one[1] < 1e-3, "two multipliers at +1: {:?}", &near_one[..3]);
 }
+
+fn small_settings(max_points: usize) -> Settings {
+    Settings { steps_per_period: 64, max_points, initial_step: 0.1, max_step: 0.4, ..Settings::default() }
+}
+
+/// Resuming from a stored checkpoint gives bit-identical points: the engine carries no state
+/// outside the checkpoint.
+#[test]
+fn resume_from_a_checkpoint_is_bit_identical() {
+    let m = cc_model(6, "lumped");
+    let mut whole = Collect { points: vec![] };
+    Continuation::new(m.as_ref(), small_settings(8)).run(None, 0, &mut whole).unwrap();
+    let mut first = Collect { points: vec![] };
+    Continuation::new(m.as_ref(), small_settings(4)).run(None, 0, &mut first).unwrap();
+    let cp = crate::store::checkpoint::decode(&crate::store::checkpoint::encode(&first.points[3].checkpoint)).unwrap();
+    let mut rest = Collect { points: vec![] };
+    Continuation::new(m.as_ref(), small_settings(8)).run(Some(cp), 4, &mut rest).unwrap();
+    let joined: Vec<_> = first.points.iter().chain(&rest.points).collect();
+    assert_eq!(joined.len(), 8);
+    for (a, b) in joined.iter().zip(&whole.points) {
+        assert_eq!(crate::store::checkpoint::encode(&a.checkpoint), crate::store::checkpoint::encode(&b.checkpoint), "seq {}", a.seq);
+        assert_eq!(a.frequency_hz.to_bits(), b.frequency_hz.to_bits());
+        assert_eq!(**a, *b);
+    }
+}
+
+/// A corrector that fails halves the step; at the minimum step the branch stops with a
+/// reason; a predictor so far off that the time integrator's Newton fails inside the orbit is
+/// rejected like a corrector failure. Nothing panics.
+#[test]
+fn failures_halve_the_step_and_stop_cleanly_at_the_minimum() {
+    let m = cc_model(6, "lumped");
+    let mut sink = Collect { points: vec![] };
+    let mut c = Continuation::new(m.as_ref(), small_settings(3));
+    c.run(None, 0, &mut sink).unwrap();
+    let cp = sink.points.last().unwrap().checkpoint.clone();
+    // a huge step: the orbit integration or the corrector fails until the step is small enough
+    let mut huge = cp.clone();
+    huge.step = 400.0;
+    let p = c.step_from(&huge, &mut sink).unwrap().unwrap().unwrap();
+    assert!(p.step < 400.0 && p.step >= 400.0 / 2f64.powi(20), "accepted step {}", p.step);
+    assert!((p.step / 400.0).log2().fract().abs() < 1e-12, "a halving of 400: {}", p.step);
+    // one corrector iteration allowed and a minimum step of 0.2: the step is halved from 0.5
+    // to 0.25, fails again, and 0.125 is below the minimum
+    let mut strict = Continuation::new(m.as_ref(), Settings { max_iterations: 1, tolerance: 1e-14, min_step: 0.2, ..small_settings(10) });
+    let mut start = cp.clone();
+    start.step = 0.5;
+    assert_eq!(strict.step_from(&start, &mut sink).unwrap(), Err(StopReason::MinStep));
+}
+
+/// A long branch: hundreds of points on a coarse model, each converged, energy increasing.
+#[test]
+fn a_branch_of_several_hundred_points() {
+    let m = cc_model(4, "lumped");
+    let settings = Settings { steps_per_period: 32, max_points: 300, initial_step: 0.05, max_step: 0.05, ..Settings::default() };
+    let mut sink = Collect { points: vec![] };
+    let stop = Continuation::new(m.as_ref(), settings).run(None, 0, &mut sink).unwrap();
+    assert_eq!(stop, StopReason::MaxPoints);
+    assert_eq!(sink.points.len(), 300);
+    for (i, p) in sink.points.iter().enumerate() {
+        assert_eq!(p.seq, i as u64);
+        assert!(p.residual < 1e-8);
+    }
+    let last = sink.points.last().unwrap();
+    assert!(last.probes[0][0] > 2.0, "mid-span amplitude reached {} thicknesses", last.probes[0][0]);
+    assert!(sink.points.windows(2).all(|w| w[1].energy_j > w[0].energy_j));
+}
