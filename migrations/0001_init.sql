@@ -30,6 +30,7 @@ CREATE TABLE points (
     energy_j      REAL NOT NULL,
     stable        INTEGER NOT NULL,
     fold          INTEGER NOT NULL,
+    interaction   TEXT,                          -- e.g. "5:1 with NNM3", labelled at folds
     iterations    INTEGER NOT NULL,
     residual      REAL NOT NULL,
     step          REAL NOT NULL,

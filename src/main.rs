@@ -218,6 +218,9 @@ fn drive(rt: &tokio::runtime::Runtime, store: &Store, job: &str, fence: i64, as_
             if p.stable { "" } else { "  unstable" },
             if p.fold { "  fold" } else { "" }
         );
+        if let Some(i) = &p.interaction {
+            eprintln!("             interaction: {i} ({:.1} % of the energy)", 100.0 * p.interaction_share);
+        }
     };
     let outcome = lienm::job::runner::run_job(store, rt.handle(), job, fence, cancel, &mut on_point);
     let (state, stop, error) = match &outcome {

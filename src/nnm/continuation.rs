@@ -9,7 +9,8 @@
 
 use super::shooting::{Evaluation, Shooter, norm};
 use crate::floquet;
-use crate::integrate::{Columns, IntegrateError, Observer, ProbeRecorder, Silent, State};
+use super::harmonics::{ModalRecorder, interaction};
+use crate::integrate::{Both, Columns, IntegrateError, Observer, ProbeRecorder, Silent, State};
 use crate::linalg::dense::lstsq_min_norm;
 use crate::modal;
 use crate::model::Model;
@@ -106,6 +107,10 @@ pub struct BranchPoint {
     pub step: f64,
     /// the branch turned back in frequency between the previous point and this one
     pub fold: bool,
+    /// strongest internal resonance of the orbit, e.g. "5:1 with NNM3" (labelled at folds)
+    pub interaction: Option<String>,
+    /// energy share of the secondary mode at that harmonic
+    pub interaction_share: f64,
     pub checkpoint: Checkpoint,
 }
 
@@ -185,12 +190,23 @@ pub struct Continuation<'m> {
     pub model: &'m dyn Model,
     pub settings: Settings,
     shooter: Shooter<'m>,
+    /// linear modes (for the start and for labelling interactions)
+    modes: Vec<modal::Mode>,
+    /// modal coordinates over the last finished orbit
+    last_modal: Vec<Vec<f64>>,
 }
 
 impl<'m> Continuation<'m> {
     pub fn new(model: &'m dyn Model, settings: Settings) -> Self {
         let shooter = Shooter::new(model, settings.steps_per_period, settings.rho_inf);
-        Continuation { model, settings, shooter }
+        Continuation { model, settings, shooter, modes: Vec::new(), last_modal: Vec::new() }
+    }
+
+    fn modes(&mut self) -> Result<&[modal::Mode], EngineError> {
+        if self.modes.is_empty() {
+            self.modes = modal::linear_modes(self.model).map_err(|e| EngineError::Modes(e.to_string()))?;
+        }
+        Ok(&self.modes)
     }
 
     /// Scaled least-squares solve of the bordered system `[W J D; border] Δy = [W rhs; b]`
@@ -289,9 +305,12 @@ impl<'m> Continuation<'m> {
     ) -> Result<Option<(BranchPoint, Evaluation)>, EngineError> {
         let n = self.model.ndof();
         let zero = vec![0.0; n];
+        self.modes()?;
         let mut probes = ProbeRecorder::new(self.model, self.settings.probes.clone());
+        let mut modal = ModalRecorder::new(self.model, &self.modes);
         let ev = {
-            let mut obs = Cancellable { sink: &*sink, inner: &mut probes };
+            let mut both = Both(&mut probes, &mut modal);
+            let mut obs = Cancellable { sink: &*sink, inner: &mut both };
             match self.shooter.evaluate(&q_base, &zero, period, Some(Columns::ALL), &mut obs) {
                 Ok(ev) => ev,
                 Err(IntegrateError::Cancelled) => return Ok(None),
@@ -327,9 +346,20 @@ impl<'m> Continuation<'m> {
             residual,
             step,
             fold: false,
+            interaction: None,
+            interaction_share: 0.0,
             checkpoint: Checkpoint { seq, q_base, period_s: period, tangent, step: 0.0, period_scale_s: t_ref },
         };
+        self.last_modal = modal.samples;
         Ok(Some((point, ev)))
+    }
+
+    /// Labels the interaction of the point just finished (its modal samples are kept).
+    fn label(&self, p: &mut BranchPoint) {
+        if let Some(i) = interaction(&self.last_modal, &self.modes, self.settings.mode, p.frequency_hz) {
+            p.interaction = Some(i.label());
+            p.interaction_share = i.share;
+        }
     }
 
     fn next_step(&self, step: f64, iterations: usize) -> f64 {
@@ -343,8 +373,8 @@ impl<'m> Continuation<'m> {
     pub fn start(&mut self, sink: &mut dyn Sink) -> Result<Option<BranchPoint>, EngineError> {
         let model = self.model;
         let n = model.ndof();
-        let modes = modal::linear_modes(model).map_err(|e| EngineError::Modes(e.to_string()))?;
-        let mode = modes.get(self.settings.mode - 1).ok_or(EngineError::NoSuchMode(self.settings.mode, modes.len()))?;
+        let count = self.modes()?.len();
+        let mode = self.modes.get(self.settings.mode - 1).ok_or(EngineError::NoSuchMode(self.settings.mode, count))?.clone();
         let scale = crate::simulate::transverse_scale(model, &mode.shape, self.settings.start_amplitude_m);
         let q_start = model.displaced(&mode.shape, scale);
         let mut qbar = vec![0.0; n];
@@ -403,6 +433,9 @@ impl<'m> Continuation<'m> {
                         return Ok(Err(StopReason::Cancelled));
                     };
                     p.fold = (p.checkpoint.tangent[n] > 0.0) != (cp.tangent[n] > 0.0);
+                    if p.fold {
+                        self.label(&mut p);
+                    }
                     p.checkpoint.step = self.next_step(z, iterations);
                     return Ok(Ok(Some(p)));
                 }

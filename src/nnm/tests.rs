@@ -140,3 +140,99 @@ fn a_branch_of_several_hundred_points() {
     assert!(last.probes[0][0] > 2.0, "mid-span amplitude reached {} thicknesses", last.probes[0][0]);
     assert!(sink.points.windows(2).all(|w| w[1].energy_j > w[0].energy_j));
 }
+
+/// Independent reference for the small-amplitude backbone: the single-mode Galerkin model of
+/// the clamped-clamped Euler-Bernoulli beam with axial stretching (Woinowsky-Krieger 1950;
+/// Nayfeh & Mook 1979, §7): `w = a φ(x)`, `m ä + k a + k₃ a³ = 0` with `m = ρA∫φ²`,
+/// `k = EI∫φ''²`, `k₃ = EA/(2L) (∫φ'²)²`, whose harmonic-balance backbone is
+/// `(ω/ω₀)² = 1 + (3/4)(k₃/k) a²`. φ is the exact first clamped-clamped mode, max 1 at mid-span,
+/// so a is the mid-span amplitude.
+#[test]
+fn clamped_clamped_backbone_slope_matches_the_galerkin_model() {
+    // Galerkin coefficient by quadrature of the exact mode shape
+    let bl = 4.730040744862704f64;
+    let sigma = (bl.cosh() - bl.cos()) / (bl.sinh() - bl.sin());
+    let (len, n) = (1.0f64, 20000);
+    let phi = |x: f64| {
+        let b = bl * x / len;
+        (b.cosh() - b.cos()) - sigma * (b.sinh() - b.sin())
+    };
+    let d1 = |x: f64| {
+        let b = bl * x / len;
+        bl / len * ((b.sinh() + b.sin()) - sigma * (b.cosh() - b.cos()))
+    };
+    let d2 = |x: f64| {
+        let b = bl * x / len;
+        (bl / len).powi(2) * ((b.cosh() + b.cos()) - sigma * (b.sinh() + b.sin()))
+    };
+    let pmax = phi(0.5 * len);
+    let (mut i1, mut i2) = (0.0, 0.0);
+    for k in 0..n {
+        let x = (k as f64 + 0.5) * len / n as f64;
+        i1 += (d1(x) / pmax).powi(2) * len / n as f64;
+        i2 += (d2(x) / pmax).powi(2) * len / n as f64;
+    }
+    let (e, a, i, h) = (2.1e11, 1e-4, 0.01f64.powi(4) / 12.0, 0.01);
+    let k = e * i * i2;
+    let k3 = e * a / (2.0 * len) * i1 * i1;
+    let slope = 0.75 * k3 / k * h * h; // per (amplitude / thickness)²
+
+    let m = cc_model(20, "lumped");
+    let settings = Settings { steps_per_period: 128, max_points: 40, initial_step: 0.05, max_step: 0.1, ..Settings::default() };
+    let mut sink = Collect { points: vec![] };
+    let mut c = Continuation::new(m.as_ref(), settings);
+    let mut samples = Vec::new();
+    let p0 = c.start(&mut sink).unwrap().unwrap();
+    let f0 = p0.frequency_hz;
+    let mut cp = p0.checkpoint.clone();
+    while samples.len() < 40 {
+        let p = c.step_from(&cp, &mut sink).unwrap().unwrap().unwrap();
+        let amp = p.probes[0][0];
+        if amp > 0.3 {
+            break;
+        }
+        if amp > 0.1 {
+            samples.push(((p.frequency_hz / f0).powi(2) - 1.0) / (amp * amp));
+        }
+        cp = p.checkpoint;
+    }
+    assert!(samples.len() >= 3, "{} samples", samples.len());
+    let measured = samples.iter().sum::<f64>() / samples.len() as f64;
+    let rel = (measured - slope) / slope;
+    eprintln!("backbone slope: lienm {measured:.5}, Galerkin {slope:.5} ({:+.2}%)", 100.0 * rel);
+    assert!(rel.abs() < 0.05, "lienm {measured} vs Galerkin {slope}");
+}
+
+/// The 5:1 internal resonance of NNM1 with NNM3 on the clamped-clamped beam: the branch turns
+/// back in frequency (two folds), the folds are labelled "5:1 with NNM3", and the branch comes
+/// out of the tongue and continues to a mid-span amplitude of 3 thicknesses. (10 elements and
+/// 64 steps keep the 600-point branch within a test's budget; the paper's 30-element run is
+/// `jobs/cc-nnm1-se2.json`.)
+#[test]
+fn clamped_clamped_nnm1_crosses_the_5_to_1_tongue_with_nnm3() {
+    let m = cc_model(10, "lumped");
+    let settings = Settings { steps_per_period: 64, max_points: 800, initial_step: 0.05, max_step: 0.1, ..Settings::default() };
+    let mut c = Continuation::new(m.as_ref(), settings);
+    let mut sink = Collect { points: vec![] };
+    let mut cp = c.start(&mut sink).unwrap().unwrap().checkpoint;
+    let mut folds = Vec::new();
+    let mut last = None;
+    for _ in 0..800 {
+        let p = c.step_from(&cp, &mut sink).unwrap().unwrap().unwrap();
+        assert!(p.residual < 1e-8);
+        if p.fold {
+            folds.push((p.seq, p.frequency_hz, p.interaction.clone()));
+        }
+        cp = p.checkpoint.clone();
+        let done = p.probes[0][0] >= 3.0;
+        last = Some(p);
+        if done {
+            break;
+        }
+    }
+    let last = last.unwrap();
+    eprintln!("folds {folds:?}; last point {} at {:.3} thicknesses, {:.2} Hz", last.seq, last.probes[0][0], last.frequency_hz);
+    assert!(last.probes[0][0] >= 3.0, "stopped at {} thicknesses", last.probes[0][0]);
+    assert!(folds.len() >= 2, "a tongue has two folds: {folds:?}");
+    assert!(folds.iter().all(|f| f.2.as_deref() == Some("5:1 with NNM3")), "{folds:?}");
+}

@@ -74,6 +74,8 @@ pub struct PointRow {
     pub probes: Vec<ProbeValue>,
     pub stable: bool,
     pub fold: bool,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub interaction: Option<String>,
     pub iterations: i64,
     pub residual: f64,
     pub step: f64,
@@ -242,8 +244,8 @@ impl Store {
         let probes: Vec<ProbeValue> = p.probes.iter().map(|v| ProbeValue { transverse: v[0], axial: v[1] }).collect();
         let mu: Vec<f64> = p.multipliers.iter().flat_map(|z| [z[0], z[1]]).collect();
         sqlx::query(
-            "INSERT INTO points (job_id, seq, period_s, frequency_hz, energy_j, stable, fold, iterations, residual, step, probes, multipliers, checkpoint) \
-             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+            "INSERT INTO points (job_id, seq, period_s, frequency_hz, energy_j, stable, fold, interaction, iterations, residual, step, probes, multipliers, checkpoint) \
+             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
         )
         .bind(job)
         .bind(p.seq as i64)
@@ -252,6 +254,7 @@ impl Store {
         .bind(p.energy_j)
         .bind(p.stable)
         .bind(p.fold)
+        .bind(p.interaction.as_deref())
         .bind(p.iterations as i64)
         .bind(p.residual)
         .bind(p.step)
@@ -336,6 +339,7 @@ impl Store {
                     probes: serde_json::from_str(&probes).map_err(|e| StoreError::Corrupt(e.to_string()))?,
                     stable: r.try_get("stable")?,
                     fold: r.try_get("fold")?,
+                    interaction: r.try_get("interaction")?,
                     iterations: r.try_get("iterations")?,
                     residual: r.try_get("residual")?,
                     step: r.try_get("step")?,
