@@ -16,7 +16,7 @@ CREATE TABLE jobs (
     lease_until_ms  INTEGER,
     fence           INTEGER NOT NULL DEFAULT 0,  -- bumped at every claim; a write must present it
     idempotency_key TEXT UNIQUE,
-    body_sha256     TEXT,
+    body_sha256     TEXT,                        -- SHA-256 of the submitted body, hex
     max_points      INTEGER,                     -- stopping limits raised by a resume
     max_energy_j    REAL
 );

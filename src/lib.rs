@@ -16,3 +16,4 @@ pub mod simulate;
 pub mod floquet;
 pub mod nnm;
 pub mod store;
+pub mod server;

@@ -69,6 +69,22 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// The HTTP service: queue, workers, SQLite checkpoints (see README)
+    Serve {
+        #[arg(long, default_value = "lienm.db")]
+        db: String,
+        #[arg(long, default_value = "127.0.0.1:8080")]
+        bind: String,
+        /// worker threads (each runs one job)
+        #[arg(long, default_value_t = 1)]
+        workers: usize,
+        /// require `Authorization: Bearer TOKEN`
+        #[arg(long, env = "LIENM_TOKEN")]
+        token: Option<String>,
+        /// how often a job interrupted by a crash is requeued before it fails
+        #[arg(long, default_value_t = 3)]
+        max_attempts: i64,
+    },
     /// Static equilibrium under the spec's end `loads`
     Static {
         spec: String,
@@ -294,7 +310,19 @@ fn points(job: &str, db: &str, as_json: bool) -> Result<(), Failure> {
     Ok(())
 }
 
+fn serve(cfg: lienm::server::Config) -> Result<(), Failure> {
+    if !(1..=64).contains(&cfg.workers) {
+        return Err(Failure::input("--workers: must be between 1 and 64"));
+    }
+    let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().map_err(|e| Failure::run(e.to_string()))?;
+    rt.block_on(lienm::server::serve(cfg)).map_err(Failure::run)
+}
+
 fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")))
+        .with_writer(std::io::stderr)
+        .init();
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Modes { spec, count, json } => modes(&spec, count, json),
@@ -303,6 +331,7 @@ fn main() -> ExitCode {
         Command::Run { spec, db, json } => run(&spec, &db, json),
         Command::Resume { job, db, max_points, max_energy_j, json } => resume(&job, &db, max_points, max_energy_j, json),
         Command::Points { job, db, json } => points(&job, &db, json),
+        Command::Serve { db, bind, workers, token, max_attempts } => serve(lienm::server::Config { db, bind, workers, token, max_attempts }),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

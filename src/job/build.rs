@@ -26,7 +26,7 @@ pub fn se2_beam(spec: &JobSpec) -> SeBeam {
 pub fn model(spec: &JobSpec) -> Result<Box<dyn Model>, SpecError> {
     match spec.model.kind {
         ModelKind::Se2 => Ok(Box::new(se2_beam(spec))),
-        other => Err(SpecError { field: "model.kind".into(), message: format!("{other:?} is not available yet") }),
+        other => Err(SpecError::new("model.kind", format!("{other:?} is not available yet"))),
     }
 }
 
@@ -47,6 +47,7 @@ pub fn settings(spec: &JobSpec) -> Settings {
         max_energy_j: c.max_energy_j,
         min_frequency_hz: c.min_frequency_hz,
         max_frequency_hz: c.max_frequency_hz,
+        max_probe_amplitude: c.max_probe_amplitude,
         initial_step: c.initial_step,
         min_step: c.min_step,
         max_step: c.max_step,

@@ -92,10 +92,7 @@ pub fn run_job(store: &Store, rt: &Handle, job: &str, fence: i64, cancel: Arc<At
 /// Validates what the engine needs beyond the spec's own checks.
 pub fn check_runnable(spec: &JobSpec) -> Result<(), super::SpecError> {
     if spec.integration.rho_inf != 1.0 {
-        return Err(super::SpecError {
-            field: "integration.rho_inf".into(),
-            message: "NNM continuation needs 1 (with numerical dissipation no periodic orbit exists)".into(),
-        });
+        return Err(super::SpecError::new("integration.rho_inf", "NNM continuation needs 1 (with numerical dissipation no periodic orbit exists)"));
     }
     build::model(spec).map(|_| ())
 }

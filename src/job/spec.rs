@@ -23,11 +23,13 @@ pub struct SpecError {
     /// JSON path of the field, e.g. `beam.section.area_m2` (`.` for the document itself)
     pub field: String,
     pub message: String,
+    /// the document is not JSON at all (HTTP 400), rather than a JSON spec with a bad field (422)
+    pub syntax: bool,
 }
 
 impl SpecError {
-    fn new(field: &str, message: impl Into<String>) -> Self {
-        SpecError { field: field.to_string(), message: message.into() }
+    pub fn new(field: &str, message: impl Into<String>) -> Self {
+        SpecError { field: field.to_string(), message: message.into(), syntax: false }
     }
 }
 
@@ -209,6 +211,9 @@ pub struct ContinuationSpec {
     pub min_frequency_hz: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub max_frequency_hz: Option<f64>,
+    /// stop once the first probe's transverse amplitude reaches this many thicknesses
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_probe_amplitude: Option<f64>,
     /// first pseudo-arclength step, in scaled unknowns (q̄ / thickness, T / T_linear)
     #[serde(default = "default_initial_step")]
     pub initial_step: f64,
@@ -256,6 +261,7 @@ impl Default for ContinuationSpec {
             max_energy_j: None,
             min_frequency_hz: None,
             max_frequency_hz: None,
+            max_probe_amplitude: None,
             initial_step: default_initial_step(),
             min_step: default_min_step(),
             max_step: default_max_step(),
@@ -298,8 +304,9 @@ impl JobSpec {
         let spec: JobSpec = serde_path_to_error::deserialize(de).map_err(|e| {
             let path = e.path().to_string();
             let inner = e.into_inner();
+            let syntax = matches!(inner.classify(), serde_json::error::Category::Syntax | serde_json::error::Category::Eof | serde_json::error::Category::Io);
             let field = if path.is_empty() { ".".to_string() } else { path };
-            SpecError { field, message: inner.to_string() }
+            SpecError { field, message: inner.to_string(), syntax }
         })?;
         spec.validate()?;
         Ok(spec)
@@ -365,6 +372,9 @@ impl JobSpec {
         }
         if let Some(f) = c.max_frequency_hz {
             positive("continuation.max_frequency_hz", f)?;
+        }
+        if let Some(a) = c.max_probe_amplitude {
+            positive("continuation.max_probe_amplitude", a)?;
         }
         positive("continuation.initial_step", c.initial_step)?;
         positive("continuation.min_step", c.min_step)?;

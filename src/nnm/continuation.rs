@@ -31,6 +31,8 @@ pub struct Settings {
     pub max_energy_j: Option<f64>,
     pub min_frequency_hz: Option<f64>,
     pub max_frequency_hz: Option<f64>,
+    /// stop when the first probe's transverse amplitude reaches this (in length scales)
+    pub max_probe_amplitude: Option<f64>,
     /// first pseudo-arclength step, in scaled units (q̄ / thickness, T / T_linear)
     pub initial_step: f64,
     pub min_step: f64,
@@ -58,6 +60,7 @@ impl Default for Settings {
             max_energy_j: None,
             min_frequency_hz: None,
             max_frequency_hz: None,
+            max_probe_amplitude: None,
             initial_step: 0.05,
             min_step: 1e-5,
             max_step: 0.5,
@@ -121,6 +124,7 @@ pub enum StopReason {
     MaxEnergy,
     MinFrequency,
     MaxFrequency,
+    MaxProbeAmplitude,
     /// the corrector failed down to the minimum step
     MinStep,
     Cancelled,
@@ -133,6 +137,7 @@ impl StopReason {
             StopReason::MaxEnergy => "max_energy",
             StopReason::MinFrequency => "min_frequency",
             StopReason::MaxFrequency => "max_frequency",
+            StopReason::MaxProbeAmplitude => "max_probe_amplitude",
             StopReason::MinStep => "min_step",
             StopReason::Cancelled => "cancelled",
         }
@@ -496,6 +501,8 @@ impl<'m> Continuation<'m> {
             Some(StopReason::MinFrequency)
         } else if s.max_frequency_hz.is_some_and(|f| p.frequency_hz >= f) {
             Some(StopReason::MaxFrequency)
+        } else if s.max_probe_amplitude.is_some_and(|a| p.probes.first().is_some_and(|v| v[0] >= a)) {
+            Some(StopReason::MaxProbeAmplitude)
         } else if count >= s.max_points {
             Some(StopReason::MaxPoints)
         } else {

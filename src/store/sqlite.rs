@@ -297,6 +297,89 @@ impl Store {
         Ok(true)
     }
 
+    /// The job submitted with an idempotency key, if any.
+    pub async fn job_by_key(&self, key: &str) -> Result<Option<(JobRow, Option<String>)>, StoreError> {
+        let row = sqlx::query("SELECT * FROM jobs WHERE idempotency_key = ?").bind(key).fetch_optional(&self.pool).await?;
+        match row {
+            Some(r) => {
+                let hash: Option<String> = r.try_get("body_sha256")?;
+                Ok(Some((job_from_row(&r)?, hash)))
+            }
+            None => Ok(None),
+        }
+    }
+
+    /// Jobs in submission order after the cursor (a rowid), optionally of one state.
+    pub async fn list_jobs(&self, state: Option<&str>, after: i64, limit: i64) -> Result<Vec<(i64, JobRow)>, StoreError> {
+        let rows = sqlx::query("SELECT rowid AS cursor, * FROM jobs WHERE rowid > ? AND (? IS NULL OR state = ?) ORDER BY rowid LIMIT ?")
+            .bind(after)
+            .bind(state)
+            .bind(state)
+            .bind(limit)
+            .fetch_all(&self.pool)
+            .await?;
+        rows.iter().map(|r| Ok((r.try_get("cursor")?, job_from_row(r)?))).collect()
+    }
+
+    /// The oldest job a worker may claim: queued, or interrupted within the attempt budget.
+    pub async fn next_claimable(&self, max_attempts: i64) -> Result<Option<String>, StoreError> {
+        let row = sqlx::query("SELECT id FROM jobs WHERE state = 'queued' OR (state = 'interrupted' AND attempts < ?) ORDER BY rowid LIMIT 1")
+            .bind(max_attempts)
+            .fetch_optional(&self.pool)
+            .await?;
+        Ok(match row {
+            Some(r) => Some(r.try_get("id")?),
+            None => None,
+        })
+    }
+
+    /// Start-up recovery: jobs a dead process left `running` become `interrupted` (requeued by
+    /// the workers within the attempt budget); `cancelling` ones become `cancelled`. Jobs over
+    /// the budget fail. Returns how many were interrupted.
+    pub async fn recover(&self, max_attempts: i64) -> Result<u64, StoreError> {
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let now = now_rfc3339();
+        let ids: Vec<String> = sqlx::query("SELECT id FROM jobs WHERE state IN ('running', 'cancelling')").fetch_all(&mut *tx).await?.iter().map(|r| r.try_get("id")).collect::<Result<_, _>>()?;
+        let r = sqlx::query("UPDATE jobs SET state = 'interrupted', lease_owner = NULL, lease_until_ms = NULL, updated_at = ? WHERE state = 'running'").bind(&now).execute(&mut *tx).await?;
+        sqlx::query("UPDATE jobs SET state = 'cancelled', stop_reason = 'cancelled', lease_owner = NULL, updated_at = ? WHERE state = 'cancelling'").bind(&now).execute(&mut *tx).await?;
+        sqlx::query("UPDATE jobs SET state = 'failed', error = 'interrupted too often (attempt budget spent)', updated_at = ? WHERE state = 'interrupted' AND attempts >= ?")
+            .bind(&now)
+            .bind(max_attempts)
+            .execute(&mut *tx)
+            .await?;
+        for id in &ids {
+            Self::event(&mut tx, id, "state", None, &serde_json::json!({ "state": "interrupted" })).await?;
+        }
+        tx.commit().await?;
+        Ok(r.rows_affected())
+    }
+
+    /// Events of a job after `after_id`.
+    pub async fn events(&self, job: &str, after_id: i64, limit: i64) -> Result<Vec<(i64, String, String)>, StoreError> {
+        let rows = sqlx::query("SELECT id, kind, data FROM events WHERE job_id = ? AND id > ? ORDER BY id LIMIT ?").bind(job).bind(after_id).bind(limit).fetch_all(&self.pool).await?;
+        rows.iter().map(|r| Ok((r.try_get("id")?, r.try_get("kind")?, r.try_get("data")?))).collect()
+    }
+
+    /// One point in full: the row, its Floquet multipliers and its checkpoint.
+    pub async fn point(&self, job: &str, seq: i64) -> Result<Option<(PointRow, Vec<[f64; 2]>, Checkpoint)>, StoreError> {
+        let rows = self.points(job, seq - 1, 1).await?;
+        let Some(p) = rows.into_iter().next().filter(|p| p.seq == seq) else { return Ok(None) };
+        let r = sqlx::query("SELECT multipliers, checkpoint FROM points WHERE job_id = ? AND seq = ?").bind(job).bind(seq).fetch_one(&self.pool).await?;
+        let mu: Vec<u8> = r.try_get("multipliers")?;
+        let cp: Vec<u8> = r.try_get("checkpoint")?;
+        let mu = checkpoint::bytes_to_f64s(&mu).map_err(StoreError::Corrupt)?;
+        let cp = checkpoint::decode(&cp).map_err(StoreError::Corrupt)?;
+        Ok(Some((p, mu.chunks_exact(2).map(|c| [c[0], c[1]]).collect(), cp)))
+    }
+
+    /// A user's resume restarts the attempt budget.
+    pub async fn reset_attempts(&self, job: &str) -> Result<(), StoreError> {
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        sqlx::query("UPDATE jobs SET attempts = 0 WHERE id = ?").bind(job).execute(&mut *tx).await?;
+        tx.commit().await?;
+        Ok(())
+    }
+
     /// Raises the stopping limits of a job for its next run (never its physics).
     pub async fn raise_limits(&self, job: &str, max_points: Option<i64>, max_energy_j: Option<f64>) -> Result<(), StoreError> {
         let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;

@@ -1,0 +1,78 @@
+//! Workers: OS threads (never tokio's: one orbit is seconds of CPU) that claim queued jobs,
+//! run them through the same runner as `lienm run`, and record how they ended.
+
+use super::AppState;
+use crate::job::runner::{RunError, run_job};
+use crate::nnm::StopReason;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+use tokio::runtime::Handle;
+
+/// Loops until shutdown: claim the oldest claimable job, run it, repeat; sleep on the
+/// wake-up signal when there is nothing to do.
+pub fn worker_loop(index: usize, rt: Handle, state: Arc<AppState>) {
+    let owner = format!("worker-{index}-{}", std::process::id());
+    while !state.shutdown.load(Ordering::Relaxed) {
+        let next = rt.block_on(state.store.next_claimable(state.max_attempts));
+        let id = match next {
+            Ok(Some(id)) => id,
+            Ok(None) => {
+                state.wait_for_work(Duration::from_millis(250));
+                continue;
+            }
+            Err(e) => {
+                tracing::error!(error = %e, "worker cannot read the queue");
+                std::thread::sleep(Duration::from_millis(500));
+                continue;
+            }
+        };
+        let fence = match rt.block_on(state.store.claim(&id, &owner, 60_000)) {
+            Ok(Some(f)) => f,
+            Ok(None) => continue, // another worker won the compare-and-set
+            Err(e) => {
+                tracing::error!(job = %id, error = %e, "claim failed");
+                continue;
+            }
+        };
+        run_one(&rt, &state, &id, fence);
+    }
+}
+
+fn run_one(rt: &Handle, state: &AppState, id: &str, fence: i64) {
+    let span = tracing::info_span!("job", id = %id, fence);
+    let _g = span.enter();
+    let flag = Arc::new(AtomicBool::new(false));
+    state.cancel_flags.lock().expect("lock").insert(id.to_string(), flag.clone());
+    // a cancel that raced the claim
+    if let Ok(row) = rt.block_on(state.store.job(id)) {
+        if row.state == "cancelling" {
+            flag.store(true, Ordering::Relaxed);
+        }
+    }
+    if state.shutdown.load(Ordering::Relaxed) {
+        flag.store(true, Ordering::Relaxed);
+    }
+    tracing::info!("started");
+    let mut on_point = |p: &crate::nnm::BranchPoint| tracing::debug!(seq = p.seq, f = p.frequency_hz, "point");
+    let outcome = run_job(&state.store, rt, id, fence, flag.clone(), &mut on_point);
+    state.cancel_flags.lock().expect("lock").remove(id);
+    let user_cancelled = rt.block_on(state.store.job(id)).map(|r| r.state == "cancelling").unwrap_or(false);
+    let (to, stop, error): (&str, Option<&str>, Option<String>) = match &outcome {
+        Ok(StopReason::Cancelled) if user_cancelled => ("cancelled", Some("cancelled"), None),
+        // stopped by shutdown: resumed automatically at the next start
+        Ok(StopReason::Cancelled) => ("interrupted", None, None),
+        Ok(stop) => ("succeeded", Some(stop.as_str()), None),
+        Err(RunError::Store(crate::store::StoreError::Fenced { .. })) => {
+            tracing::warn!("fenced off: another worker holds the job");
+            return;
+        }
+        Err(e) if e.is_storage_full() => ("failed", None, Some(format!("storage full: {e}; make room and resume the job"))),
+        Err(e) => ("failed", None, Some(e.to_string())),
+    };
+    match rt.block_on(state.store.finish(id, fence, to, stop, error.as_deref())) {
+        Ok(true) => tracing::info!(state = to, stop = stop.unwrap_or(""), error = error.as_deref().unwrap_or(""), "finished"),
+        Ok(false) => tracing::warn!("job changed hands before it finished"),
+        Err(e) => tracing::error!(error = %e, "could not record the end of the job"),
+    }
+}
