@@ -84,6 +84,9 @@ enum Command {
         /// how often a job interrupted by a crash is requeued before it fails
         #[arg(long, default_value_t = 3)]
         max_attempts: i64,
+        /// cap the database file at this many pages (4 KiB each): a quota
+        #[arg(long)]
+        max_db_pages: Option<u64>,
     },
     /// Static equilibrium under the spec's end `loads`
     Static {
@@ -331,7 +334,7 @@ fn main() -> ExitCode {
         Command::Run { spec, db, json } => run(&spec, &db, json),
         Command::Resume { job, db, max_points, max_energy_j, json } => resume(&job, &db, max_points, max_energy_j, json),
         Command::Points { job, db, json } => points(&job, &db, json),
-        Command::Serve { db, bind, workers, token, max_attempts } => serve(lienm::server::Config { db, bind, workers, token, max_attempts }),
+        Command::Serve { db, bind, workers, token, max_attempts, max_db_pages } => serve(lienm::server::Config { db, bind, workers, token, max_attempts, max_db_pages }),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -36,6 +36,8 @@ pub struct Config {
     pub token: Option<String>,
     /// how often an interrupted job is requeued before it fails
     pub max_attempts: i64,
+    /// cap on the database size in pages (quota)
+    pub max_db_pages: Option<u64>,
 }
 
 /// Shared by the HTTP handlers and the workers.
@@ -397,7 +399,7 @@ pub fn router(state: Shared) -> Router {
 /// the workers, serves HTTP, and on a signal stops the workers at their next step boundary
 /// (their jobs become `interrupted` and resume at the next start).
 pub async fn serve(cfg: Config) -> Result<(), String> {
-    let store = Store::open(&cfg.db).await.map_err(|e| format!("{}: {e}", cfg.db))?;
+    let store = Store::open_with_limit(&cfg.db, cfg.max_db_pages).await.map_err(|e| format!("{}: {e}", cfg.db))?;
     let recovered = store.recover(cfg.max_attempts).await.map_err(|e| e.to_string())?;
     if recovered > 0 {
         tracing::warn!(recovered, "jobs left running by a previous process are requeued");

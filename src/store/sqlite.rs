@@ -132,12 +132,21 @@ fn job_from_row(r: &sqlx::sqlite::SqliteRow) -> Result<JobRow, sqlx::Error> {
 impl Store {
     /// Opens (creating if needed) the database file and applies the migrations.
     pub async fn open(path: &str) -> Result<Store, StoreError> {
-        let opts = SqliteConnectOptions::from_str(&format!("sqlite://{path}"))?
+        Self::open_with_limit(path, None).await
+    }
+
+    /// As [`Store::open`], with an optional cap on the database size in pages (a quota; also how
+    /// a full disk is simulated in tests).
+    pub async fn open_with_limit(path: &str, max_pages: Option<u64>) -> Result<Store, StoreError> {
+        let mut opts = SqliteConnectOptions::from_str(&format!("sqlite://{path}"))?
             .create_if_missing(true)
             .journal_mode(SqliteJournalMode::Wal)
             .synchronous(SqliteSynchronous::Full)
             .busy_timeout(Duration::from_secs(10))
             .foreign_keys(true);
+        if let Some(p) = max_pages {
+            opts = opts.pragma("max_page_count", p.to_string());
+        }
         let pool = SqlitePoolOptions::new().max_connections(4).connect_with(opts).await?;
         sqlx::migrate!("./migrations").run(&pool).await?;
         Ok(Store { pool })

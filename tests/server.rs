@@ -1,0 +1,328 @@
+//! The service end to end: the real `lienm` binary over loopback with a real SQLite file.
+//! Jobs are tiny clamped-clamped beams (4 elements, 32 steps per period) so that a branch of
+//! dozens of points takes about a second; the engine is the real one.
+
+use lienm::store::Store;
+use serde_json::{Value, json};
+use std::io::{BufRead, BufReader};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+struct Server {
+    child: Child,
+    base: String,
+}
+
+impl Server {
+    fn start(db: &str, extra: &[&str]) -> Server {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_lienm"))
+            .args(["serve", "--db", db, "--bind", "127.0.0.1:0"])
+            .args(extra)
+            .env("RUST_LOG", "warn")
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        let mut line = String::new();
+        BufReader::new(child.stdout.take().unwrap()).read_line(&mut line).unwrap();
+        let base = line.trim().strip_prefix("lienm: listening on ").unwrap_or_else(|| panic!("unexpected first line {line:?}")).to_string();
+        Server { child, base }
+    }
+
+    fn kill9(mut self) {
+        self.child.kill().unwrap(); // SIGKILL
+        self.child.wait().unwrap();
+    }
+
+    fn url(&self, path: &str) -> String {
+        format!("{}{path}", self.base)
+    }
+}
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn temp_db(tag: &str) -> String {
+    let dir = std::env::temp_dir().join(format!("lienm-srv-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join("lienm.db").to_string_lossy().into_owned()
+}
+
+fn tiny_spec(points: usize) -> Value {
+    let mut spec: Value = serde_json::from_str(include_str!("../jobs/cc-nnm1-se2.json")).unwrap();
+    spec["beam"]["elements"] = 4.into();
+    spec["integration"]["steps_per_period"] = 32.into();
+    spec["continuation"] = json!({ "max_points": points, "initial_step": 0.05, "max_step": 0.1 });
+    spec
+}
+
+/// Checkpoints of a job as stored (bit-exact blobs).
+async fn checkpoints(db: &str, job: &str) -> Vec<Vec<u8>> {
+    let store = Store::open(db).await.unwrap();
+    let c = store.checkpoints(job).await.unwrap();
+    store.pool.close().await;
+    c
+}
+
+/// The uninterrupted branch of `spec`, by `lienm run`.
+async fn reference(spec: &Value, tag: &str) -> Vec<Vec<u8>> {
+    let db = temp_db(tag);
+    let mut child = Command::new(env!("CARGO_BIN_EXE_lienm")).args(["run", "-", "--db", &db, "--json"]).stdin(Stdio::piped()).stdout(Stdio::piped()).stderr(Stdio::null()).spawn().unwrap();
+    std::io::Write::write_all(&mut child.stdin.take().unwrap(), spec.to_string().as_bytes()).unwrap();
+    let out = child.wait_with_output().unwrap();
+    assert!(out.status.success());
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    checkpoints(&db, v["job_id"].as_str().unwrap()).await
+}
+
+async fn submit(c: &reqwest::Client, s: &Server, spec: &Value, key: Option<&str>) -> (u16, Value) {
+    let mut r = c.post(s.url("/v1/jobs")).header("content-type", "application/json").body(spec.to_string());
+    if let Some(k) = key {
+        r = r.header("Idempotency-Key", k);
+    }
+    let resp = r.send().await.unwrap();
+    let code = resp.status().as_u16();
+    (code, resp.json().await.unwrap_or(Value::Null))
+}
+
+async fn job(c: &reqwest::Client, s: &Server, id: &str) -> Value {
+    c.get(s.url(&format!("/v1/jobs/{id}"))).send().await.unwrap().json().await.unwrap()
+}
+
+async fn wait_for(c: &reqwest::Client, s: &Server, id: &str, what: impl Fn(&Value) -> bool, timeout: Duration) -> Value {
+    let t0 = Instant::now();
+    loop {
+        let j = job(c, s, id).await;
+        if what(&j) {
+            return j;
+        }
+        assert!(t0.elapsed() < timeout, "timed out waiting on job {id}: {j}");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+}
+
+async fn integrity_ok(db: &str) {
+    let store = Store::open(db).await.unwrap();
+    let row: (String,) = sqlx::query_as("PRAGMA integrity_check").fetch_one(&store.pool).await.unwrap();
+    assert_eq!(row.0, "ok");
+    store.pool.close().await;
+}
+
+async fn seqs(c: &reqwest::Client, s: &Server, id: &str) -> Vec<i64> {
+    let v: Value = c.get(s.url(&format!("/v1/jobs/{id}/points"))).send().await.unwrap().json().await.unwrap();
+    v["points"].as_array().unwrap().iter().map(|p| p["seq"].as_i64().unwrap()).collect()
+}
+
+/// kill -9 of the server at several pseudo-random moments of a branch, restarting each time:
+/// the job is requeued on start-up, the final branch is bit-identical to an uninterrupted run,
+/// seqs are contiguous with no duplicate, and the database passes `integrity_check`.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn kill_nine_at_random_moments_then_the_branch_is_bit_identical() {
+    let spec = tiny_spec(400);
+    let want = reference(&spec, "kill-ref").await;
+    assert_eq!(want.len(), 400);
+    let db = temp_db("kill");
+    let c = reqwest::Client::new();
+    let mut s = Server::start(&db, &["--max-attempts", "100"]);
+    let (code, j) = submit(&c, &s, &spec, None).await;
+    assert_eq!(code, 201, "{j}");
+    let id = j["id"].as_str().unwrap().to_string();
+    // deterministic "random" delays (LCG), 60..360 ms
+    let mut x: u64 = 12345;
+    let mut kills = 0;
+    for _ in 0..6 {
+        x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        tokio::time::sleep(Duration::from_millis(60 + (x >> 33) % 300)).await;
+        if job(&c, &s, &id).await["state"] == "succeeded" {
+            break;
+        }
+        s.kill9();
+        kills += 1;
+        s = Server::start(&db, &["--max-attempts", "100"]);
+    }
+    let done = wait_for(&c, &s, &id, |j| j["state"] == "succeeded", Duration::from_secs(120)).await;
+    assert_eq!(done["progress"]["points"], 400);
+    assert!(kills >= 2, "the branch finished before the server could be killed twice");
+    assert_eq!(seqs(&c, &s, &id).await, (0..400).collect::<Vec<_>>());
+    drop(s);
+    assert!(checkpoints(&db, &id).await == want, "resumed branch differs from the uninterrupted one");
+    integrity_ok(&db).await;
+}
+
+/// Cancel while queued, while running, twice; resume after a cancel continues at the next seq
+/// and ends with the uninterrupted branch.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn cancel_queued_running_twice_and_resume() {
+    let db = temp_db("cancel");
+    let c = reqwest::Client::new();
+    let s = Server::start(&db, &["--workers", "1"]);
+    let long = tiny_spec(60);
+    let (_, a) = submit(&c, &s, &long, None).await;
+    let a = a["id"].as_str().unwrap().to_string();
+    let (_, b) = submit(&c, &s, &tiny_spec(5), None).await;
+    let b = b["id"].as_str().unwrap().to_string();
+    // B waits behind A on the single worker: cancel it while queued
+    let r = c.post(s.url(&format!("/v1/jobs/{b}/cancel"))).send().await.unwrap();
+    assert_eq!(r.status().as_u16(), 202);
+    assert_eq!(job(&c, &s, &b).await["state"], "cancelled");
+    // A: cancel while running, twice
+    wait_for(&c, &s, &a, |j| j["state"] == "running" && j["progress"]["points"].as_i64().unwrap() >= 3, Duration::from_secs(60)).await;
+    for _ in 0..2 {
+        let r = c.post(s.url(&format!("/v1/jobs/{a}/cancel"))).send().await.unwrap();
+        assert_eq!(r.status().as_u16(), 202);
+    }
+    let j = wait_for(&c, &s, &a, |j| j["state"] == "cancelled", Duration::from_secs(30)).await;
+    let stopped_at = j["progress"]["points"].as_i64().unwrap();
+    assert!(stopped_at < 60, "cancel came too late");
+    assert_eq!(c.post(s.url(&format!("/v1/jobs/{a}/cancel"))).send().await.unwrap().status().as_u16(), 202);
+    // resume continues at the next seq
+    let r = c.post(s.url(&format!("/v1/jobs/{a}/resume"))).send().await.unwrap();
+    assert_eq!(r.status().as_u16(), 202);
+    wait_for(&c, &s, &a, |j| j["state"] == "succeeded", Duration::from_secs(60)).await;
+    assert_eq!(seqs(&c, &s, &a).await, (0..60).collect::<Vec<_>>());
+    // a finished job cannot be cancelled; resume may only raise limits
+    assert_eq!(c.post(s.url(&format!("/v1/jobs/{a}/cancel"))).send().await.unwrap().status().as_u16(), 409);
+    let r = c.post(s.url(&format!("/v1/jobs/{a}/resume"))).header("content-type", "application/json").body(r#"{"max_points": 10}"#).send().await.unwrap();
+    assert_eq!(r.status().as_u16(), 422);
+    drop(s);
+    let want = reference(&long, "cancel-ref").await;
+    assert!(checkpoints(&db, &a).await == want);
+}
+
+/// 120 concurrent submissions from 4 clients: distinct keys give distinct jobs, the same key
+/// and body the same job, the same key with another body 409.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn concurrent_submissions_with_and_without_idempotency_keys() {
+    let db = temp_db("idem");
+    let s = Server::start(&db, &["--workers", "1"]);
+    let base = s.base.clone();
+    let mut tasks = Vec::new();
+    for client in 0..4 {
+        let base = base.clone();
+        tasks.push(tokio::spawn(async move {
+            let c = reqwest::Client::new();
+            let srv = Server { child: Command::new("true").spawn().unwrap(), base };
+            let mut out = Vec::new();
+            for i in 0..30 {
+                let (key, spec) = match i % 3 {
+                    0 => (Some(format!("distinct-{client}-{i}")), tiny_spec(1)),
+                    1 => (Some(format!("shared-{i}")), tiny_spec(1)),
+                    _ => (None, tiny_spec(1)),
+                };
+                let (code, j) = submit(&c, &srv, &spec, key.as_deref()).await;
+                out.push((key, code, j["id"].as_str().map(str::to_string)));
+            }
+            out
+        }));
+    }
+    let mut all = Vec::new();
+    for t in tasks {
+        all.extend(t.await.unwrap());
+    }
+    assert_eq!(all.len(), 120);
+    let mut ids = std::collections::HashMap::<String, String>::new();
+    let mut distinct = std::collections::HashSet::new();
+    for (key, code, id) in &all {
+        assert!(*code == 201 || *code == 200, "{code}");
+        let id = id.clone().unwrap();
+        distinct.insert(id.clone());
+        if let Some(k) = key {
+            if let Some(prev) = ids.insert(k.clone(), id.clone()) {
+                assert_eq!(prev, id, "key {k} gave two jobs");
+            }
+        }
+    }
+    // 40 distinct-key + 10 shared keys + 40 keyless
+    assert_eq!(distinct.len(), 40 + 10 + 40);
+    let c = reqwest::Client::new();
+    let (code, j) = submit(&c, &s, &tiny_spec(2), Some("shared-1")).await;
+    assert_eq!(code, 409, "{j}");
+    assert_eq!(j["field"], "Idempotency-Key");
+}
+
+/// Bad input never yields a 5xx or a queued job.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn bad_input_matrix() {
+    let db = temp_db("bad");
+    let s = Server::start(&db, &[]);
+    let c = reqwest::Client::new();
+    let good = tiny_spec(1).to_string();
+    let mut unknown = tiny_spec(1);
+    unknown["beam"]["colour"] = "red".into();
+    let mut range = tiny_spec(1);
+    range["beam"]["elements"] = 0.into();
+    let mut huge = tiny_spec(1);
+    huge["beam"]["elements"] = 1_000_000.into();
+    let big = format!("{{\"name\": \"{}\"}}", "x".repeat(300 * 1024));
+    let cases: Vec<(&str, String, u16, Option<&str>)> = vec![
+        ("application/json", "{ not json".into(), 400, None),
+        ("application/json", "".into(), 400, None),
+        ("application/json", unknown.to_string(), 422, Some("beam.colour")),
+        ("application/json", range.to_string(), 422, Some("beam.elements")),
+        ("application/json", huge.to_string(), 422, Some("beam.elements")),
+        ("application/json", big, 413, None),
+        ("text/plain", good.clone(), 415, None),
+        ("application/x-www-form-urlencoded", good, 415, None),
+    ];
+    for (ct, body, want, field) in cases {
+        let r = c.post(s.url("/v1/jobs")).header("content-type", ct).body(body).send().await.unwrap();
+        let code = r.status().as_u16();
+        let ctype = r.headers().get("content-type").map(|v| v.to_str().unwrap().to_string());
+        let v: Value = r.json().await.unwrap();
+        assert_eq!(code, want, "{ct}: {v}");
+        assert_eq!(ctype.as_deref(), Some("application/problem+json"));
+        if let Some(f) = field {
+            assert_eq!(v["field"], f, "{v}");
+        }
+    }
+    let v: Value = c.get(s.url("/v1/jobs")).send().await.unwrap().json().await.unwrap();
+    assert_eq!(v["jobs"].as_array().unwrap().len(), 0, "a bad submission queued a job");
+    assert_eq!(c.get(s.url("/v1/jobs/nope")).send().await.unwrap().status().as_u16(), 404);
+    assert_eq!(c.get(s.url("/v1/jobs?limit=0")).send().await.unwrap().status().as_u16(), 422);
+    assert_eq!(c.get(s.url("/v1/jobs?state=sleeping")).send().await.unwrap().status().as_u16(), 422);
+    assert_eq!(c.get(s.url("/v1/healthz")).send().await.unwrap().status().as_u16(), 200);
+}
+
+/// Storage full (max_page_count): the job fails with a storage error and its points are
+/// intact; after room is made, resume completes it. A database locked by another connection
+/// makes the writer wait: nothing is lost or duplicated.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn storage_full_then_resume_and_a_locked_database() {
+    let spec = tiny_spec(40);
+    let want = reference(&spec, "full-ref").await;
+    let db = temp_db("full");
+    let c = reqwest::Client::new();
+    {
+        let s = Server::start(&db, &["--max-db-pages", "14"]);
+        let (code, j) = submit(&c, &s, &spec, None).await;
+        assert_eq!(code, 201, "{j}");
+        let id = j["id"].as_str().unwrap().to_string();
+        let j = wait_for(&c, &s, &id, |j| j["state"] == "failed" || j["state"] == "succeeded", Duration::from_secs(60)).await;
+        assert_eq!(j["state"], "failed", "the quota was not reached: {j}");
+        assert!(j["error"].as_str().unwrap().contains("storage full"), "{j}");
+        let n = j["progress"]["points"].as_i64().unwrap();
+        assert!(n > 0 && n < 40);
+        assert_eq!(seqs(&c, &s, &id).await, (0..n).collect::<Vec<_>>());
+        drop(s);
+        // room made: restart without the quota, resume
+        let s = Server::start(&db, &[]);
+        assert_eq!(c.post(s.url(&format!("/v1/jobs/{id}/resume"))).send().await.unwrap().status().as_u16(), 202);
+        // meanwhile another connection holds the write lock for 1.5 s
+        let locker = Store::open(&db).await.unwrap();
+        let mut tx = locker.pool.begin_with("BEGIN IMMEDIATE").await.unwrap();
+        sqlx::query("UPDATE jobs SET updated_at = updated_at WHERE id = ?").bind(&id).execute(&mut *tx).await.unwrap();
+        tokio::time::sleep(Duration::from_millis(1500)).await;
+        tx.commit().await.unwrap();
+        locker.pool.close().await;
+        wait_for(&c, &s, &id, |j| j["state"] == "succeeded", Duration::from_secs(60)).await;
+        assert_eq!(seqs(&c, &s, &id).await, (0..40).collect::<Vec<_>>());
+        drop(s);
+        assert!(checkpoints(&db, &id).await == want);
+    }
+    integrity_ok(&db).await;
+}
