@@ -359,9 +359,11 @@ impl<'m> Continuation<'m> {
         Ok(Some((point, ev)))
     }
 
-    /// Labels the interaction of the point just finished (its modal samples are kept).
+    /// Labels the interaction of the point just finished (its modal samples are kept). A fold
+    /// whose strongest near-resonant content holds under 1 % of the energy is a turning point
+    /// of the backbone itself, not a tongue: it stays unlabelled.
     fn label(&self, p: &mut BranchPoint) {
-        if let Some(i) = interaction(&self.last_modal, &self.modes, self.settings.mode, p.frequency_hz) {
+        if let Some(i) = interaction(&self.last_modal, &self.modes, self.settings.mode, p.frequency_hz).filter(|i| i.share >= 0.01) {
             p.interaction = Some(i.label());
             p.interaction_share = i.share;
         }

@@ -1,0 +1,22 @@
+# Multi-stage build of the lienm service. SQLite is compiled into the binary (libsqlite3-sys,
+# bundled), so the runtime image needs no database package.
+# Note: this machine has no Docker engine; the file is written for CI/CD elsewhere and was not
+# built here.
+FROM rust:1.95-bookworm AS build
+WORKDIR /src
+COPY Cargo.toml Cargo.lock rust-toolchain.toml ./
+COPY src src
+COPY migrations migrations
+COPY jobs jobs
+COPY examples examples
+RUN cargo build --release --locked --bin lienm
+
+FROM debian:bookworm-slim
+RUN useradd --system --home /data lienm && mkdir -p /data && chown lienm /data
+COPY --from=build /src/target/release/lienm /usr/local/bin/lienm
+COPY --from=build /src/jobs /opt/lienm/jobs
+USER lienm
+WORKDIR /data
+EXPOSE 8080
+# inside a container the service must listen beyond loopback; set LIENM_TOKEN to require a bearer token
+ENTRYPOINT ["lienm", "serve", "--db", "/data/lienm.db", "--bind", "0.0.0.0:8080"]
