@@ -125,3 +125,25 @@ mod tests {
         within(lumped, 3928.0, 0.015, "lumped vs the paper");
     }
 }
+
+#[cfg(test)]
+mod vk_tests {
+    use super::*;
+    use crate::job::{JobSpec, build};
+
+    /// The von Karman model's linear frequencies are the classical Hermite Euler-Bernoulli FE
+    /// (consistent mass, no rotary inertia): clamped-clamped, 30 elements, mode 1 53.17 Hz and
+    /// mode 13 3671.7 Hz (the paper quotes 3672 Hz); mode 10 is the first axial mode.
+    #[test]
+    fn von_karman_frequencies_are_the_hermite_fe_ones() {
+        let spec = JobSpec::from_json(include_str!("../jobs/cc-nnm1-vk.json")).unwrap();
+        let m = linear_modes(build::model(&spec).unwrap().as_ref()).unwrap();
+        assert!((m[0].frequency_hz - 53.17).abs() < 0.01, "{}", m[0].frequency_hz);
+        assert!((m[12].frequency_hz - 3671.7).abs() < 0.1, "{}", m[12].frequency_hz);
+        assert_eq!(m[9].kind, ModeKind::Axial);
+        let cant = JobSpec::from_json(include_str!("../jobs/cantilever-nnm1-vk.json")).unwrap();
+        let c = linear_modes(build::model(&cant).unwrap().as_ref()).unwrap();
+        assert_eq!(c[7].kind, ModeKind::Axial, "cantilever mode 8 is axial in both models");
+        assert!((c[0].frequency_hz - 8.36).abs() < 0.01);
+    }
+}

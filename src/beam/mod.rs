@@ -5,6 +5,7 @@ pub mod geometry;
 pub mod mass;
 pub mod se_beam;
 pub mod se_element;
+pub mod vk;
 
 pub use geometry::{DofMap, Geometry, Support};
 pub use mass::{MassKind, SectionInertia};

@@ -1,6 +1,7 @@
 //! From a validated spec to a model: the one place that knows how spec fields map to physics.
 
-use super::spec::{JobSpec, ModelKind, SpecError};
+use super::spec::{JobSpec, MembraneQuadrature, ModelKind, SpecError};
+use crate::beam::vk::{VkBeam, VkParams};
 use crate::beam::{BeamParams, Geometry, SeBeam, SectionInertia, SectionStiffness};
 use crate::model::Model;
 use crate::nnm::Settings;
@@ -17,8 +18,30 @@ pub fn se2_beam(spec: &JobSpec) -> SeBeam {
         start: b.supports.start,
         end: b.supports.end,
         stiffness: SectionStiffness { ea: e * a, gas: b.section.shear_factor * spec.shear_modulus_pa() * a, ei: e * i },
-        inertia: SectionInertia { rho_a: rho * a, rho_i: if spec.model.rotary_inertia { rho * i } else { 0.0 } },
+        inertia: SectionInertia { rho_a: rho * a, rho_i: if spec.model.rotary_inertia.unwrap_or(true) { rho * i } else { 0.0 } },
         mass: spec.model.mass,
+    })
+}
+
+/// The von Karman beam of a spec (membrane rule `reduced` = 1 Gauss point unless `full` = 5).
+pub fn vk_beam(spec: &JobSpec) -> VkBeam {
+    let b = &spec.beam;
+    let e = b.material.youngs_modulus_pa;
+    let rho = b.material.density_kg_m3;
+    let (a, i) = (b.section.area_m2, b.section.second_moment_m4);
+    let geometry = if b.rise_m > 0.0 { Geometry::arch(b.length_m, b.rise_m, b.elements) } else { Geometry::straight(b.length_m, b.elements) };
+    VkBeam::new(VkParams {
+        geometry,
+        start: b.supports.start,
+        end: b.supports.end,
+        ea: e * a,
+        ei: e * i,
+        rho_a: rho * a,
+        rho_i: if spec.model.rotary_inertia.unwrap_or(false) { rho * i } else { 0.0 },
+        membrane_points: match spec.model.membrane_quadrature.unwrap_or_default() {
+            MembraneQuadrature::Reduced => 1,
+            MembraneQuadrature::Full => 5,
+        },
     })
 }
 
@@ -26,6 +49,7 @@ pub fn se2_beam(spec: &JobSpec) -> SeBeam {
 pub fn model(spec: &JobSpec) -> Result<Box<dyn Model>, SpecError> {
     match spec.model.kind {
         ModelKind::Se2 => Ok(Box::new(se2_beam(spec))),
+        ModelKind::VonKarman => Ok(Box::new(vk_beam(spec))),
         other => Err(SpecError::new("model.kind", format!("{other:?} is not available yet"))),
     }
 }

@@ -116,7 +116,7 @@ pub enum ModelKind {
     Se2,
     /// spatial beam on SE(3) (not yet available)
     Se3,
-    /// von Karman Euler-Bernoulli reference beam on R^n (not yet available)
+    /// von Karman Euler-Bernoulli reference beam on R^n
     VonKarman,
 }
 
@@ -137,21 +137,18 @@ pub struct ModelSpec {
     /// mass discretisation of the SE(2) element (default `lumped`)
     #[serde(default)]
     pub mass: MassKind,
-    /// include the rotary inertia ρI of the cross-sections (default true)
-    #[serde(default = "yes")]
-    pub rotary_inertia: bool,
+    /// include the rotary inertia ρI of the cross-sections (default: true for se2, false for
+    /// von_karman, the classical Euler-Bernoulli model)
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rotary_inertia: Option<bool>,
     /// von Karman only: membrane integration rule
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub membrane_quadrature: Option<MembraneQuadrature>,
 }
 
-fn yes() -> bool {
-    true
-}
-
 impl Default for ModelSpec {
     fn default() -> Self {
-        ModelSpec { kind: ModelKind::Se2, mass: MassKind::Lumped, rotary_inertia: true, membrane_quadrature: None }
+        ModelSpec { kind: ModelKind::Se2, mass: MassKind::Lumped, rotary_inertia: None, membrane_quadrature: None }
     }
 }
 
@@ -339,7 +336,7 @@ impl JobSpec {
                 if self.model.membrane_quadrature.is_some() {
                     return Err(SpecError::new("model.membrane_quadrature", "applies to model.kind = \"von_karman\" only"));
                 }
-                if !self.model.rotary_inertia {
+                if self.model.rotary_inertia == Some(false) {
                     return Err(SpecError::new(
                         "model.rotary_inertia",
                         "false makes the SE(2) mass matrix singular (massless rotations); only the von Karman model can drop it",
@@ -350,7 +347,9 @@ impl JobSpec {
                 return Err(SpecError::new("model.kind", "\"se3\" is not available yet: the paper's planar scenes run on \"se2\""));
             }
             ModelKind::VonKarman => {
-                return Err(SpecError::new("model.kind", "\"von_karman\" is not available yet"));
+                if self.model.mass != MassKind::Lumped {
+                    return Err(SpecError::new("model.mass", "applies to model.kind = \"se2\" only (von Karman uses the consistent Hermite mass)"));
+                }
             }
         }
         within("nnm.mode", self.nnm.mode, 1, caps::MAX_MODE)?;

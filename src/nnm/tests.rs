@@ -236,3 +236,64 @@ fn clamped_clamped_nnm1_crosses_the_5_to_1_tongue_with_nnm3() {
     assert!(folds.len() >= 2, "a tongue has two folds: {folds:?}");
     assert!(folds.iter().all(|f| f.2.as_deref() == Some("5:1 with NNM3")), "{folds:?}");
 }
+
+fn model_of(text: &str, ne: usize, edit: impl Fn(&mut JobSpec)) -> Box<dyn Model> {
+    let mut spec = JobSpec::from_json(text).unwrap();
+    spec.beam.elements = ne;
+    edit(&mut spec);
+    build::model(&spec).unwrap()
+}
+
+/// Frequency at a given mid-span amplitude, by linear interpolation along a branch.
+fn frequency_at(points: &[BranchPoint], amp: f64) -> f64 {
+    for w in points.windows(2) {
+        let (a0, a1) = (w[0].probes[0][0], w[1].probes[0][0]);
+        if a0 <= amp && amp <= a1 {
+            let t = (amp - a0) / (a1 - a0);
+            return w[0].frequency_hz + t * (w[1].frequency_hz - w[0].frequency_hz);
+        }
+    }
+    panic!("amplitude {amp} not reached (last {})", points.last().unwrap().probes[0][0]);
+}
+
+fn branch(m: &dyn Model, steps: usize, points: usize, max_step: f64) -> Vec<BranchPoint> {
+    let settings = Settings { steps_per_period: steps, max_points: points, initial_step: 0.05, max_step, ..Settings::default() };
+    let mut sink = Collect { points: vec![] };
+    Continuation::new(m, settings).run(None, 0, &mut sink).unwrap();
+    sink.points
+}
+
+/// Clamped-clamped NNM1: the von Karman and SE(2) backbones agree within 1 % (paper §4.1),
+/// here up to half a thickness on 10 elements (the 30-element comparison to 2 thicknesses is
+/// in the note on issue 5).
+#[test]
+fn von_karman_and_se2_backbones_agree_on_the_clamped_clamped_beam() {
+    let se = model_of(include_str!("../../jobs/cc-nnm1-se2.json"), 10, |_| {});
+    let vk = model_of(include_str!("../../jobs/cc-nnm1-vk.json"), 10, |_| {});
+    let a = branch(se.as_ref(), 128, 40, 0.1);
+    let b = branch(vk.as_ref(), 128, 40, 0.1);
+    for amp in [0.1, 0.3, 0.5] {
+        let (fs, fv) = (frequency_at(&a, amp), frequency_at(&b, amp));
+        let f0 = a[0].frequency_hz;
+        eprintln!("amplitude {amp}: SE(2) {fs:.4} Hz, von Karman {fv:.4} Hz");
+        // compare the nonlinear shifts relative to each model's own linear frequency
+        let (ss, sv) = (fs / f0 - 1.0, fv / b[0].frequency_hz - 1.0);
+        assert!(((1.0 + ss) / (1.0 + sv) - 1.0).abs() < 0.01);
+    }
+}
+
+/// Cantilever NNM1 with the von Karman model softens with the reduced membrane rule and
+/// stiffens with the full rule (paper §4.5).
+#[test]
+fn von_karman_cantilever_softens_with_reduced_and_stiffens_with_full_integration() {
+    for (rule, softens) in [("reduced", true), ("full", false)] {
+        let m = model_of(include_str!("../../jobs/cantilever-nnm1-vk.json"), 10, |s| {
+            s.model.membrane_quadrature = Some(serde_json::from_str(&format!("\"{rule}\"")).unwrap());
+        });
+        let pts = branch(m.as_ref(), 128, 30, 1.0);
+        let (first, last) = (&pts[0], pts.last().unwrap());
+        eprintln!("{rule}: {:.5} Hz -> {:.5} Hz at a tip amplitude of {:.2} thicknesses", first.frequency_hz, last.frequency_hz, last.probes[0][0]);
+        assert!(last.probes[0][0] > 1.0);
+        assert_eq!(last.frequency_hz < first.frequency_hz, softens, "{rule}");
+    }
+}
