@@ -17,3 +17,4 @@ pub mod floquet;
 pub mod nnm;
 pub mod store;
 pub mod server;
+pub mod plot;

@@ -69,6 +69,20 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// SVG figures of stored branches: fep, amplitude, history, phase, spectrum, shape
+    Plot {
+        #[arg(required = true)]
+        jobs: Vec<String>,
+        #[arg(long, default_value = "fep")]
+        kind: String,
+        /// point of the orbit plots (history, phase, spectrum, shape); default: the last point
+        #[arg(long)]
+        seq: Option<i64>,
+        #[arg(long)]
+        out: String,
+        #[arg(long, default_value = "lienm.db")]
+        db: String,
+    },
     /// The HTTP service: queue, workers, SQLite checkpoints (see README)
     Serve {
         #[arg(long, default_value = "lienm.db")]
@@ -214,7 +228,7 @@ fn open_store(rt: &tokio::runtime::Runtime, db: &str) -> Result<Store, Failure> 
 }
 
 /// Drives a claimed job to its end on this thread and records the outcome.
-fn drive(rt: &tokio::runtime::Runtime, store: &Store, job: &str, fence: i64, as_json: bool) -> Result<(), Failure> {
+fn drive(rt: &tokio::runtime::Runtime, store: &Store, db: &str, job: &str, fence: i64, as_json: bool) -> Result<(), Failure> {
     let cancel = Arc::new(AtomicBool::new(false));
     let flag = cancel.clone();
     rt.spawn(async move {
@@ -254,6 +268,18 @@ fn drive(rt: &tokio::runtime::Runtime, store: &Store, job: &str, fence: i64, as_
     } else {
         println!("job {job}: {} points, {} ({})", row.points, row.state, row.stop_reason.as_deref().or(row.error.as_deref()).unwrap_or(""));
     }
+    if row.points > 0 {
+        // next to the database, so that runs in one folder keep their figures together
+        let dir = std::path::Path::new(db).parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(std::path::Path::new("."));
+        let out = dir.join(format!("lienm-{job}-fep.svg")).to_string_lossy().into_owned();
+        match rt.block_on(lienm::plot::render(store, &[job.to_string()], "fep", None)) {
+            Ok(svg) => match std::fs::write(&out, svg) {
+                Ok(()) => eprintln!("frequency-energy plot: {out}"),
+                Err(e) => eprintln!("lienm: {out}: {e}"),
+            },
+            Err(e) => eprintln!("lienm: plot: {}", e.message),
+        }
+    }
     match outcome {
         Ok(_) => Ok(()),
         Err(e) => Err(Failure::run(format!("job {job} failed: {e}"))),
@@ -270,7 +296,7 @@ fn run(path: &str, db: &str, as_json: bool) -> Result<(), Failure> {
     rt.block_on(store.create_job(&id, &spec.name, &spec_json, "queued", None)).map_err(|e| Failure::run(e.to_string()))?;
     let fence = rt.block_on(store.claim(&id, "cli", 60_000)).map_err(|e| Failure::run(e.to_string()))?.expect("a new job is claimable");
     eprintln!("job {id} ({}) in {db}", spec.name);
-    drive(&rt, &store, &id, fence, as_json)
+    drive(&rt, &store, db, &id, fence, as_json)
 }
 
 fn resume(job: &str, db: &str, max_points: Option<usize>, max_energy_j: Option<f64>, as_json: bool) -> Result<(), Failure> {
@@ -293,7 +319,7 @@ fn resume(job: &str, db: &str, max_points: Option<usize>, max_energy_j: Option<f
     let Some(fence) = rt.block_on(store.claim(job, "cli", 60_000)).map_err(|e| Failure::run(e.to_string()))? else {
         return Err(Failure::input(format!("job {job} is {} and cannot be resumed", row.state)));
     };
-    drive(&rt, &store, job, fence, as_json)
+    drive(&rt, &store, db, job, fence, as_json)
 }
 
 fn points(job: &str, db: &str, as_json: bool) -> Result<(), Failure> {
@@ -310,6 +336,15 @@ fn points(job: &str, db: &str, as_json: bool) -> Result<(), Failure> {
             println!("{:>5} {:>12.5} {:>12.6e} {:>12.5e} {:>10.5} {:>6} {:>5}", p.seq, p.frequency_hz, p.period_s, p.energy_j, pr, p.stable, p.fold);
         }
     }
+    Ok(())
+}
+
+fn plot(jobs: &[String], kind: &str, seq: Option<i64>, out: &str, db: &str) -> Result<(), Failure> {
+    let rt = runtime()?;
+    let store = open_store(&rt, db)?;
+    let svg = rt.block_on(lienm::plot::render(&store, jobs, kind, seq)).map_err(|e| if e.input { Failure::input(e.message) } else { Failure::run(e.message) })?;
+    std::fs::write(out, svg).map_err(|e| Failure::run(format!("{out}: {e}")))?;
+    eprintln!("wrote {out}");
     Ok(())
 }
 
@@ -334,6 +369,7 @@ fn main() -> ExitCode {
         Command::Run { spec, db, json } => run(&spec, &db, json),
         Command::Resume { job, db, max_points, max_energy_j, json } => resume(&job, &db, max_points, max_energy_j, json),
         Command::Points { job, db, json } => points(&job, &db, json),
+        Command::Plot { jobs, kind, seq, out, db } => plot(&jobs, &kind, seq, &out, &db),
         Command::Serve { db, bind, workers, token, max_attempts, max_db_pages } => serve(lienm::server::Config { db, bind, workers, token, max_attempts, max_db_pages }),
     };
     match result {

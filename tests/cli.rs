@@ -136,3 +136,30 @@ fn run_points_and_resume_through_a_real_sqlite_file() {
     assert_eq!(code, 2);
     assert!(err.contains("integration.rho_inf"), "{err}");
 }
+
+/// Every plot kind renders well-formed SVG from a stored branch.
+#[test]
+fn plot_kinds_render_from_a_stored_branch() {
+    let db = temp_db("plot");
+    let mut spec: serde_json::Value = serde_json::from_str(include_str!("../jobs/cc-nnm1-se2.json")).unwrap();
+    spec["beam"]["elements"] = 6.into();
+    spec["integration"]["steps_per_period"] = 64.into();
+    spec["continuation"] = serde_json::json!({ "max_points": 5, "initial_step": 0.1 });
+    let (code, out, err) = lienm(&["run", "-", "--db", &db, "--json"], Some(&spec.to_string()));
+    assert_eq!(code, 0, "{err}");
+    let job = serde_json::from_str::<serde_json::Value>(&out).unwrap()["job_id"].as_str().unwrap().to_string();
+    for kind in ["fep", "amplitude", "history", "phase", "spectrum", "shape"] {
+        let file = std::path::Path::new(&db).with_file_name(format!("{kind}.svg"));
+        let (code, _, err) = lienm(&["plot", &job, "--db", &db, "--kind", kind, "--out", file.to_str().unwrap()], None);
+        assert_eq!(code, 0, "{kind}: {err}");
+        let svg = std::fs::read_to_string(&file).unwrap();
+        assert!(svg.starts_with("<?xml") && svg.trim_end().ends_with("</svg>"), "{kind}");
+        assert_eq!(svg.matches("<svg").count(), svg.matches("</svg>").count());
+        assert!(svg.contains("class=\"series\"") || svg.contains("class=\"point\""), "{kind} has no data");
+    }
+    let (code, _, err) = lienm(&["plot", &job, "--db", &db, "--kind", "pie", "--out", "/dev/null"], None);
+    assert_eq!(code, 2, "{err}");
+    // `lienm run` wrote its own frequency-energy plot next to the database
+    let own = std::path::Path::new(&db).with_file_name(format!("lienm-{job}-fep.svg"));
+    assert!(own.exists());
+}

@@ -300,7 +300,41 @@ async fn points(State(st): State<Shared>, headers: HeaderMap, Path(id): Path<Str
     st.store.job(&id).await?;
     let pts = st.store.points(&id, q.after_seq.unwrap_or(-1), limit).await?;
     let next = if pts.len() as i64 == limit { pts.last().map(|p| p.seq) } else { None };
+    let accept = headers.get(header::ACCEPT).and_then(|v| v.to_str().ok()).unwrap_or("");
+    let typed = |ct: &'static str, body: String| {
+        let mut r = (StatusCode::OK, body).into_response();
+        r.headers_mut().insert(header::CONTENT_TYPE, HeaderValue::from_static(ct));
+        r
+    };
+    if accept.contains("text/csv") {
+        return Ok(typed("text/csv", crate::plot::export::csv(&pts)));
+    }
+    if accept.contains("application/x-ndjson") {
+        return Ok(typed("application/x-ndjson", crate::plot::export::ndjson(&pts)));
+    }
     Ok(Json(json!({ "points": pts, "next_after_seq": next })).into_response())
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PlotQuery {
+    seq: Option<i64>,
+}
+
+/// `GET /v1/jobs/{id}/plots/{kind}.svg`
+async fn plot(State(st): State<Shared>, headers: HeaderMap, Path((id, file)): Path<(String, String)>, q: Result<Query<PlotQuery>, axum::extract::rejection::QueryRejection>) -> Res {
+    authorised(&st, &headers)?;
+    let Query(q) = q.map_err(|e| Problem::new(StatusCode::UNPROCESSABLE_ENTITY, "invalid query", e.body_text()))?;
+    let Some(kind) = file.strip_suffix(".svg") else {
+        return Err(Problem::new(StatusCode::NOT_FOUND, "not found", "plots are served as {kind}.svg"));
+    };
+    st.store.job(&id).await?;
+    let svg = crate::plot::render(&st.store, &[id], kind, q.seq).await.map_err(|e| {
+        if e.input { Problem::new(StatusCode::UNPROCESSABLE_ENTITY, "invalid plot request", e.message).field("kind") } else { Problem::new(StatusCode::INTERNAL_SERVER_ERROR, "plot", e.message) }
+    })?;
+    let mut r = (StatusCode::OK, svg).into_response();
+    r.headers_mut().insert(header::CONTENT_TYPE, HeaderValue::from_static("image/svg+xml"));
+    Ok(r)
 }
 
 #[derive(Deserialize)]
@@ -391,6 +425,7 @@ pub fn router(state: Shared) -> Router {
         .route("/v1/jobs/{id}/points", get(points))
         .route("/v1/jobs/{id}/points/{seq}", get(point))
         .route("/v1/jobs/{id}/events", get(events))
+        .route("/v1/jobs/{id}/plots/{file}", get(plot))
         .fallback(not_found)
         .with_state(state)
 }

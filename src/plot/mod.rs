@@ -1,0 +1,257 @@
+//! Figures of the paper from stored branches: frequency-energy (Figs. 2a, 3a, 5a, 7, 10, 12),
+//! amplitude-frequency (2b, 3b, 5b), time history and phase portrait of a probe over one period
+//! (4, 6, 8, 9a, 14), harmonic spectrum (9b) and deformed shapes (11, 13). Several jobs overlay
+//! in one figure (SE(2) against von Karman).
+
+pub mod export;
+pub mod svg;
+
+use crate::job::history::History;
+use crate::store::PointRow;
+use rustfft::{FftPlanner, num_complex::Complex};
+use svg::{Axis, COLOURS, Figure, Scale};
+
+/// One branch to draw.
+pub struct Branch<'a> {
+    pub name: &'a str,
+    pub points: &'a [PointRow],
+}
+
+/// Frequency against energy on a log axis; stable points filled, unstable open; folds
+/// labelled with their interaction.
+pub fn frequency_energy(title: &str, branches: &[Branch]) -> String {
+    let x = Axis::fit("energy (J)", Scale::Log10, branches.iter().flat_map(|b| b.points.iter().map(|p| p.energy_j)));
+    let y = Axis::fit("frequency (Hz)", Scale::Linear, branches.iter().flat_map(|b| b.points.iter().map(|p| p.frequency_hz)));
+    let mut f = Figure::new(title, x, y);
+    for (i, b) in branches.iter().enumerate() {
+        let c = COLOURS[i % COLOURS.len()];
+        let pts: Vec<(f64, f64)> = b.points.iter().map(|p| (p.energy_j, p.frequency_hz)).collect();
+        f.line(&pts, c, 1.2, i % 2 == 1);
+        let stable: Vec<_> = b.points.iter().filter(|p| p.stable).map(|p| (p.energy_j, p.frequency_hz)).collect();
+        let unstable: Vec<_> = b.points.iter().filter(|p| !p.stable).map(|p| (p.energy_j, p.frequency_hz)).collect();
+        f.markers(&stable, c, true);
+        f.markers(&unstable, c, false);
+        for p in b.points.iter().filter(|p| p.fold) {
+            if let Some(label) = &p.interaction {
+                f.label(p.energy_j, p.frequency_hz, label);
+            }
+        }
+        f.legend(&format!("{} (filled: stable)", b.name), c, i % 2 == 1);
+    }
+    f.finish()
+}
+
+/// Largest transverse amplitude of the first probe (in thicknesses) against frequency.
+pub fn amplitude_frequency(title: &str, branches: &[Branch]) -> String {
+    let amp = |p: &PointRow| p.probes.first().map_or(f64::NAN, |v| v.transverse);
+    let x = Axis::fit("frequency (Hz)", Scale::Linear, branches.iter().flat_map(|b| b.points.iter().map(|p| p.frequency_hz)));
+    let y = Axis::fit("max |transverse displacement| / thickness", Scale::Linear, branches.iter().flat_map(|b| b.points.iter().map(amp)));
+    let mut f = Figure::new(title, x, y);
+    for (i, b) in branches.iter().enumerate() {
+        let c = COLOURS[i % COLOURS.len()];
+        let pts: Vec<_> = b.points.iter().map(|p| (p.frequency_hz, amp(p))).collect();
+        f.line(&pts, c, 1.2, i % 2 == 1);
+        f.legend(b.name, c, i % 2 == 1);
+    }
+    f.finish()
+}
+
+/// One orbit to draw.
+pub struct Orbit<'a> {
+    pub name: &'a str,
+    pub history: &'a History,
+}
+
+/// Transverse displacement of the first probe over one period (t/T).
+pub fn time_history(title: &str, orbits: &[Orbit]) -> String {
+    let x = Axis { label: "t / T".into(), scale: Scale::Linear, min: 0.0, max: 1.0 };
+    let y = Axis::fit("transverse displacement / thickness", Scale::Linear, orbits.iter().flat_map(|o| o.history.probes[0].transverse.iter().copied()));
+    let mut f = Figure::new(title, x, y);
+    for (i, o) in orbits.iter().enumerate() {
+        let c = COLOURS[i % COLOURS.len()];
+        let h = o.history;
+        let pts: Vec<_> = h.t_s.iter().zip(&h.probes[0].transverse).map(|(t, w)| (t / h.period_s, *w)).collect();
+        f.line(&pts, c, 1.5, i % 2 == 1);
+        f.legend(o.name, c, i % 2 == 1);
+    }
+    f.finish()
+}
+
+/// Central-difference velocity of a periodic sampled signal (the last sample closes the period).
+fn periodic_derivative(v: &[f64], dt: f64) -> Vec<f64> {
+    let n = v.len().saturating_sub(1);
+    (0..=n).map(|i| (v[(i + 1) % n.max(1)] - v[(i + n - 1) % n.max(1)]) / (2.0 * dt)).collect()
+}
+
+/// Phase portrait of the first probe: displacement against velocity (per thickness, per second).
+pub fn phase_portrait(title: &str, orbits: &[Orbit]) -> String {
+    let data: Vec<Vec<(f64, f64)>> = orbits
+        .iter()
+        .map(|o| {
+            let h = o.history;
+            let dt = h.period_s / (h.t_s.len() - 1) as f64;
+            let w = &h.probes[0].transverse;
+            w.iter().copied().zip(periodic_derivative(w, dt)).collect()
+        })
+        .collect();
+    let x = Axis::fit("transverse displacement / thickness", Scale::Linear, data.iter().flatten().map(|p| p.0));
+    let y = Axis::fit("velocity / thickness (1/s)", Scale::Linear, data.iter().flatten().map(|p| p.1));
+    let mut f = Figure::new(title, x, y);
+    for (i, (o, d)) in orbits.iter().zip(&data).enumerate() {
+        let c = COLOURS[i % COLOURS.len()];
+        f.line(d, c, 1.5, i % 2 == 1);
+        f.legend(o.name, c, i % 2 == 1);
+    }
+    f.finish()
+}
+
+/// Harmonic amplitudes of the first probe's transverse displacement (log scale).
+pub fn spectrum(title: &str, orbits: &[Orbit]) -> String {
+    let spectra: Vec<Vec<(f64, f64)>> = orbits
+        .iter()
+        .map(|o| {
+            let w = &o.history.probes[0].transverse;
+            let n = w.len() - 1;
+            let mut buf: Vec<Complex<f64>> = w[..n].iter().map(|v| Complex::new(*v, 0.0)).collect();
+            FftPlanner::<f64>::new().plan_fft_forward(n).process(&mut buf);
+            (1..=n.min(64).min(n / 2)).map(|j| (j as f64 / o.history.period_s, 2.0 * buf[j].norm() / n as f64)).collect()
+        })
+        .collect();
+    let x = Axis::fit("frequency (Hz)", Scale::Linear, spectra.iter().flatten().map(|p| p.0));
+    let y = Axis::fit("harmonic amplitude / thickness", Scale::Log10, spectra.iter().flatten().map(|p| p.1).filter(|a| *a > 1e-9));
+    let mut f = Figure::new(title, x, y);
+    for (i, (o, s)) in orbits.iter().zip(&spectra).enumerate() {
+        let c = COLOURS[i % COLOURS.len()];
+        let pts: Vec<_> = s.iter().copied().filter(|p| p.1 > 1e-9).collect();
+        f.markers(&pts, c, true);
+        for &(fx, a) in &pts {
+            f.line(&[(fx, y_floor(a)), (fx, a)], c, 1.0, false);
+        }
+        f.legend(o.name, c, false);
+    }
+    f.finish()
+}
+
+fn y_floor(a: f64) -> f64 {
+    a * 1e-3
+}
+
+/// Deformed shapes at 8 instants of one orbit, true scale.
+pub fn shapes(title: &str, orbits: &[Orbit]) -> String {
+    let all = || orbits.iter().flat_map(|o| o.history.shapes.iter().flatten());
+    let x = Axis::fit("x (m)", Scale::Linear, all().map(|p| p[0]));
+    let mut y = Axis::fit("y (m)", Scale::Linear, all().map(|p| p[1]));
+    // true scale: the y span follows the x span (plot area 656 x 400 px)
+    let xspan = x.max - x.min;
+    let want = xspan * 400.0 / 656.0;
+    if want > y.max - y.min {
+        let mid = 0.5 * (y.max + y.min);
+        y.min = mid - want / 2.0;
+        y.max = mid + want / 2.0;
+    }
+    let mut f = Figure::new(title, x, y);
+    for (i, o) in orbits.iter().enumerate() {
+        let c = COLOURS[i % COLOURS.len()];
+        let n = o.history.shapes.len().saturating_sub(1).max(1);
+        for k in 0..8 {
+            let s = &o.history.shapes[k * n / 8];
+            let pts: Vec<_> = s.iter().map(|p| (p[0], p[1])).collect();
+            f.line(&pts, c, 1.2, i % 2 == 1);
+        }
+        f.legend(o.name, c, i % 2 == 1);
+    }
+    f.finish()
+}
+
+/// A plot request that could not be served.
+#[derive(Debug)]
+pub struct PlotError {
+    pub message: String,
+    /// the request was wrong (unknown kind, job or point), not the computation
+    pub input: bool,
+}
+
+pub const KINDS: [&str; 6] = ["fep", "amplitude", "history", "phase", "spectrum", "shape"];
+
+/// Renders `kind` for stored jobs (overlaid), reading the store and recomputing orbits as needed.
+pub async fn render(store: &crate::store::Store, jobs: &[String], kind: &str, seq: Option<i64>) -> Result<String, PlotError> {
+    let bad = |m: String| PlotError { message: m, input: true };
+    if !KINDS.contains(&kind) {
+        return Err(bad(format!("kind must be one of {KINDS:?}, got {kind:?}")));
+    }
+    let mut rows = Vec::new();
+    for j in jobs {
+        let job = store.job(j).await.map_err(|e| bad(e.to_string()))?;
+        let pts = store.points(j, -1, i64::MAX).await.map_err(|e| PlotError { message: e.to_string(), input: false })?;
+        if pts.is_empty() {
+            return Err(bad(format!("job {j} has no points yet")));
+        }
+        rows.push((job, pts));
+    }
+    let title = rows.iter().map(|(j, _)| j.name.as_str()).collect::<Vec<_>>().join(" | ");
+    match kind {
+        "fep" | "amplitude" => {
+            let branches: Vec<Branch> = rows.iter().map(|(j, p)| Branch { name: &j.name, points: p }).collect();
+            Ok(if kind == "fep" { frequency_energy(&title, &branches) } else { amplitude_frequency(&title, &branches) })
+        }
+        _ => {
+            let mut histories = Vec::new();
+            for (job, pts) in &rows {
+                let s = seq.unwrap_or(pts.last().expect("non-empty").seq);
+                let Some((_, _, cp)) = store.point(&job.id, s).await.map_err(|e| PlotError { message: e.to_string(), input: false })? else {
+                    return Err(bad(format!("job {} has no point {s}", job.id)));
+                };
+                let spec = crate::job::JobSpec::from_json(&job.spec).map_err(|e| PlotError { message: e.to_string(), input: false })?;
+                let h = tokio::task::spawn_blocking(move || crate::job::history::orbit_history(&spec, &cp))
+                    .await
+                    .map_err(|e| PlotError { message: e.to_string(), input: false })?
+                    .map_err(|e| PlotError { message: e, input: false })?;
+                histories.push((format!("{} (point {s})", job.name), h));
+            }
+            let orbits: Vec<Orbit> = histories.iter().map(|(n, h)| Orbit { name: n, history: h }).collect();
+            Ok(match kind {
+                "history" => time_history(&title, &orbits),
+                "phase" => phase_portrait(&title, &orbits),
+                "spectrum" => spectrum(&title, &orbits),
+                _ => shapes(&title, &orbits),
+            })
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::store::sqlite::ProbeValue;
+
+    fn row(seq: i64, e: f64, f: f64, fold: bool) -> PointRow {
+        PointRow {
+            seq,
+            frequency_hz: f,
+            period_s: 1.0 / f,
+            energy_j: e,
+            probes: vec![ProbeValue { transverse: e.sqrt(), axial: 0.0 }],
+            stable: seq % 2 == 0,
+            fold,
+            interaction: fold.then(|| "5:1 with NNM3".to_string()),
+            iterations: 2,
+            residual: 1e-9,
+            step: 0.1,
+        }
+    }
+
+    #[test]
+    fn frequency_energy_plot_is_well_formed_and_contains_its_data() {
+        let pts: Vec<PointRow> = (0..20).map(|i| row(i, 1e-4 * 2f64.powi(i as i32), 53.0 + i as f64 * 0.4, i == 10)).collect();
+        let s = frequency_energy("cc NNM1", &[Branch { name: "SE(2)", points: &pts }, Branch { name: "von Karman", points: &pts[..10] }]);
+        assert!(s.starts_with("<?xml") && s.trim_end().ends_with("</svg>"));
+        assert_eq!(s.matches("<svg").count(), s.matches("</svg>").count());
+        assert_eq!(s.matches("class=\"point\"").count(), 30);
+        assert!(s.contains("5:1 with NNM3") && s.contains("energy (J)") && s.contains("frequency (Hz)") && s.contains("von Karman"));
+        // every marker lies inside the plot area
+        for cap in s.split("class=\"point\" cx=\"").skip(1) {
+            let cx: f64 = cap.split('"').next().unwrap().parse().unwrap();
+            assert!((80.0..=736.0).contains(&cx), "{cx}");
+        }
+    }
+}
