@@ -286,6 +286,11 @@ async fn bad_input_matrix() {
     assert_eq!(c.get(s.url("/v1/jobs?limit=0")).send().await.unwrap().status().as_u16(), 422);
     assert_eq!(c.get(s.url("/v1/jobs?state=sleeping")).send().await.unwrap().status().as_u16(), 422);
     assert_eq!(c.get(s.url("/v1/healthz")).send().await.unwrap().status().as_u16(), 200);
+    // the generated OpenAPI document lists every route
+    let doc: Value = c.get(s.url("/v1/openapi.json")).send().await.unwrap().json().await.unwrap();
+    for path in ["/v1/jobs", "/v1/jobs/{id}", "/v1/jobs/{id}/cancel", "/v1/jobs/{id}/resume", "/v1/jobs/{id}/points", "/v1/jobs/{id}/points/{seq}", "/v1/jobs/{id}/events", "/v1/jobs/{id}/plots/{kind}.svg", "/v1/healthz"] {
+        assert!(doc["paths"].get(path).is_some(), "openapi.json lacks {path}");
+    }
 }
 
 /// Storage full (max_page_count): the job fails with a storage error and its points are

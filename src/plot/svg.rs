@@ -106,13 +106,15 @@ pub struct Figure {
     bottom: f64,
     body: String,
     legend: Vec<(String, String, bool)>,
+    /// positions of the labels placed so far (a label that would overprint one is skipped)
+    labels: Vec<(f64, f64)>,
 }
 
 pub const COLOURS: [&str; 6] = ["#d95f02", "#1b1b1b", "#1f78b4", "#33a02c", "#6a3d9a", "#b15928"];
 
 impl Figure {
     pub fn new(title: &str, x: Axis, y: Axis) -> Figure {
-        Figure { title: title.into(), x, y, w: 760.0, h: 500.0, left: 80.0, right: 24.0, top: 40.0, bottom: 60.0, body: String::new(), legend: vec![] }
+        Figure { title: title.into(), x, y, w: 760.0, h: 500.0, left: 80.0, right: 24.0, top: 40.0, bottom: 60.0, body: String::new(), legend: vec![], labels: vec![] }
     }
 
     pub fn px(&self, v: f64) -> f64 {
@@ -157,6 +159,11 @@ impl Figure {
     /// A text label anchored at a data point.
     pub fn label(&mut self, x: f64, y: f64, text: &str) {
         if self.visible(x, y) {
+            let (lx, ly) = (self.px(x), self.py(y));
+            if self.labels.iter().any(|(a, b)| (a - lx).abs() < 110.0 && (b - ly).abs() < 13.0) {
+                return;
+            }
+            self.labels.push((lx, ly));
             // labels near the right edge are anchored at their end so they stay inside
             let (px, anchor) = if self.px(x) > self.w - self.right - 120.0 { (self.px(x) - 5.0, "end") } else { (self.px(x) + 5.0, "start") };
             let _ = write!(self.body, r#"<text class="label" x="{px:.2}" y="{:.2}" font-size="11" text-anchor="{anchor}">{}</text>"#, self.py(y) - 5.0, esc(text));

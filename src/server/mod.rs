@@ -144,6 +144,11 @@ fn spec_problem(e: crate::job::SpecError) -> Problem {
     }
 }
 
+#[utoipa::path(post, path = "/v1/jobs", tag = "jobs",
+    request_body(content = String, content_type = "application/json", description = "job spec (interface.md); optional header Idempotency-Key"),
+    responses((status = 201, description = "job queued"), (status = 200, description = "same Idempotency-Key and body: the existing job"),
+        (status = 400, description = "malformed JSON"), (status = 409, description = "Idempotency-Key reused with another body"),
+        (status = 413, description = "body over 256 KiB"), (status = 415, description = "not application/json"), (status = 422, description = "invalid field, named in `field`")))]
 async fn submit(State(st): State<Shared>, req: Request) -> Res {
     authorised(&st, req.headers())?;
     let (headers, body) = read_json_body(req).await?;
@@ -192,6 +197,9 @@ struct ListQuery {
 
 const STATES: [&str; 7] = ["queued", "running", "cancelling", "cancelled", "interrupted", "succeeded", "failed"];
 
+#[utoipa::path(get, path = "/v1/jobs", tag = "jobs",
+    params(("state" = Option<String>, Query, description = "filter by state"), ("cursor" = Option<i64>, Query, description = "next_cursor of the previous page"), ("limit" = Option<i64>, Query, description = "1..=1000, default 100")),
+    responses((status = 200, description = "{jobs, next_cursor}"), (status = 422, description = "bad query")))]
 async fn list(State(st): State<Shared>, headers: HeaderMap, q: Result<Query<ListQuery>, axum::extract::rejection::QueryRejection>) -> Res {
     authorised(&st, &headers)?;
     let Query(q) = q.map_err(|e| Problem::new(StatusCode::UNPROCESSABLE_ENTITY, "invalid query", e.body_text()))?;
@@ -209,11 +217,15 @@ async fn list(State(st): State<Shared>, headers: HeaderMap, q: Result<Query<List
     Ok(Json(json!({ "jobs": rows.iter().map(|r| job_json(&r.1)).collect::<Vec<_>>(), "next_cursor": next })).into_response())
 }
 
+#[utoipa::path(get, path = "/v1/jobs/{id}", tag = "jobs", params(("id" = String, Path)),
+    responses((status = 200, description = "state, progress, stop reason or error"), (status = 404, description = "no such job")))]
 async fn status(State(st): State<Shared>, headers: HeaderMap, Path(id): Path<String>) -> Res {
     authorised(&st, &headers)?;
     Ok(Json(job_json(&st.store.job(&id).await?)).into_response())
 }
 
+#[utoipa::path(post, path = "/v1/jobs/{id}/cancel", tag = "jobs", params(("id" = String, Path)),
+    responses((status = 202, description = "cancelled, or cancelling at the next time step; idempotent"), (status = 409, description = "job already ended")))]
 async fn cancel(State(st): State<Shared>, headers: HeaderMap, Path(id): Path<String>) -> Res {
     authorised(&st, &headers)?;
     let job = st.store.job(&id).await?;
@@ -243,6 +255,9 @@ struct ResumeBody {
     max_energy_j: Option<f64>,
 }
 
+#[utoipa::path(post, path = "/v1/jobs/{id}/resume", tag = "jobs", params(("id" = String, Path)),
+    request_body(content = String, content_type = "application/json", description = "optional {max_points, max_energy_j}: limits may only grow"),
+    responses((status = 202, description = "queued to continue from the last checkpoint"), (status = 409, description = "job is active"), (status = 422, description = "a limit would shrink")))]
 async fn resume(State(st): State<Shared>, req: Request) -> Res {
     authorised(&st, req.headers())?;
     let id = req.uri().path().trim_start_matches("/v1/jobs/").trim_end_matches("/resume").to_string();
@@ -290,6 +305,9 @@ struct PointsQuery {
     limit: Option<i64>,
 }
 
+#[utoipa::path(get, path = "/v1/jobs/{id}/points", tag = "points",
+    params(("id" = String, Path), ("after_seq" = Option<i64>, Query), ("limit" = Option<i64>, Query, description = "1..=1000")),
+    responses((status = 200, description = "JSON {points, next_after_seq}; text/csv or application/x-ndjson on Accept")))]
 async fn points(State(st): State<Shared>, headers: HeaderMap, Path(id): Path<String>, q: Result<Query<PointsQuery>, axum::extract::rejection::QueryRejection>) -> Res {
     authorised(&st, &headers)?;
     let Query(q) = q.map_err(|e| Problem::new(StatusCode::UNPROCESSABLE_ENTITY, "invalid query", e.body_text()))?;
@@ -322,6 +340,9 @@ struct PlotQuery {
 }
 
 /// `GET /v1/jobs/{id}/plots/{kind}.svg`
+#[utoipa::path(get, path = "/v1/jobs/{id}/plots/{kind}.svg", tag = "plots",
+    params(("id" = String, Path), ("kind" = String, Path, description = "fep, amplitude, history, phase, spectrum or shape"), ("seq" = Option<i64>, Query, description = "point of the orbit plots")),
+    responses((status = 200, description = "image/svg+xml"), (status = 422, description = "unknown kind or point")))]
 async fn plot(State(st): State<Shared>, headers: HeaderMap, Path((id, file)): Path<(String, String)>, q: Result<Query<PlotQuery>, axum::extract::rejection::QueryRejection>) -> Res {
     authorised(&st, &headers)?;
     let Query(q) = q.map_err(|e| Problem::new(StatusCode::UNPROCESSABLE_ENTITY, "invalid query", e.body_text()))?;
@@ -343,6 +364,9 @@ struct PointQuery {
     history: Option<bool>,
 }
 
+#[utoipa::path(get, path = "/v1/jobs/{id}/points/{seq}", tag = "points",
+    params(("id" = String, Path), ("seq" = i64, Path), ("history" = Option<bool>, Query, description = "recompute the orbit's time history")),
+    responses((status = 200, description = "the point, its Floquet multipliers, optionally its history"), (status = 404, description = "no such point")))]
 async fn point(State(st): State<Shared>, headers: HeaderMap, Path((id, seq)): Path<(String, i64)>, q: Result<Query<PointQuery>, axum::extract::rejection::QueryRejection>) -> Res {
     authorised(&st, &headers)?;
     let Query(q) = q.map_err(|e| Problem::new(StatusCode::UNPROCESSABLE_ENTITY, "invalid query", e.body_text()))?;
@@ -365,6 +389,8 @@ async fn point(State(st): State<Shared>, headers: HeaderMap, Path((id, seq)): Pa
 
 /// Server-sent events: every stored event of the job after `Last-Event-ID`, then new ones as
 /// they are committed; the stream ends after the job reaches a terminal state.
+#[utoipa::path(get, path = "/v1/jobs/{id}/events", tag = "jobs", params(("id" = String, Path)),
+    responses((status = 200, description = "text/event-stream: state changes and points; honours Last-Event-ID")))]
 async fn events(State(st): State<Shared>, headers: HeaderMap, Path(id): Path<String>) -> Res {
     authorised(&st, &headers)?;
     st.store.job(&id).await?;
@@ -407,8 +433,25 @@ fn tokio_stream_from(mut rx: tokio::sync::mpsc::Receiver<Result<String, std::io:
     futures_util::stream::poll_fn(move |cx| rx.poll_recv(cx))
 }
 
+#[utoipa::path(get, path = "/v1/healthz", tag = "service", responses((status = 200, description = "{status: ok}")))]
 async fn healthz() -> Response {
     Json(json!({ "status": "ok" })).into_response()
+}
+
+/// The OpenAPI document, generated from the route annotations.
+#[derive(utoipa::OpenApi)]
+#[openapi(
+    info(title = "lienm", description = "Nonlinear normal modes of flexible beams: a batch job service. Errors are application/problem+json."),
+    paths(submit, list, status, cancel, resume, points, point, plot, events, healthz, openapi)
+)]
+pub struct ApiDoc;
+
+#[utoipa::path(get, path = "/v1/openapi.json", tag = "service", responses((status = 200, description = "this document")))]
+async fn openapi() -> Response {
+    use utoipa::OpenApi;
+    let mut r = (StatusCode::OK, ApiDoc::openapi().to_json().expect("document serialises")).into_response();
+    r.headers_mut().insert(header::CONTENT_TYPE, HeaderValue::from_static("application/json"));
+    r
 }
 
 async fn not_found() -> Problem {
@@ -418,6 +461,7 @@ async fn not_found() -> Problem {
 pub fn router(state: Shared) -> Router {
     Router::new()
         .route("/v1/healthz", get(healthz))
+        .route("/v1/openapi.json", get(openapi))
         .route("/v1/jobs", post(submit).get(list))
         .route("/v1/jobs/{id}", get(status))
         .route("/v1/jobs/{id}/cancel", post(cancel))

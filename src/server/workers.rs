@@ -54,9 +54,30 @@ fn run_one(rt: &Handle, state: &AppState, id: &str, fence: i64) {
         flag.store(true, Ordering::Relaxed);
     }
     tracing::info!("started");
+    // heartbeat: renew the lease every 10 s while the job runs (a point of a large model can
+    // take longer than the lease); it stops with the job, and a stale fence renews nothing
+    let done = Arc::new(AtomicBool::new(false));
+    let beat = {
+        let (done, store, rt, id) = (done.clone(), state.store.clone(), rt.clone(), id.to_string());
+        std::thread::spawn(move || {
+            while !done.load(Ordering::Relaxed) {
+                for _ in 0..100 {
+                    if done.load(Ordering::Relaxed) {
+                        return;
+                    }
+                    std::thread::sleep(Duration::from_millis(100));
+                }
+                if let Err(e) = rt.block_on(store.renew_lease(&id, fence, 60_000)) {
+                    tracing::warn!(error = %e, "lease renewal failed");
+                }
+            }
+        })
+    };
     let mut on_point = |p: &crate::nnm::BranchPoint| tracing::debug!(seq = p.seq, f = p.frequency_hz, "point");
     let outcome = run_job(&state.store, rt, id, fence, flag.clone(), &mut on_point);
     state.cancel_flags.lock().expect("lock").remove(id);
+    done.store(true, Ordering::Relaxed);
+    let _ = beat.join();
     let user_cancelled = rt.block_on(state.store.job(id)).map(|r| r.state == "cancelling").unwrap_or(false);
     let (to, stop, error): (&str, Option<&str>, Option<String>) = match &outcome {
         Ok(StopReason::Cancelled) if user_cancelled => ("cancelled", Some("cancelled"), None),

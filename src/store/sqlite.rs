@@ -381,6 +381,19 @@ impl Store {
         Ok(Some((p, mu.chunks_exact(2).map(|c| [c[0], c[1]]).collect(), cp)))
     }
 
+    /// Extends the lease of a job held with `fence` (no-op for a stale fence).
+    pub async fn renew_lease(&self, job: &str, fence: i64, lease_ms: i64) -> Result<bool, StoreError> {
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let r = sqlx::query("UPDATE jobs SET lease_until_ms = ? WHERE id = ? AND fence = ? AND state IN ('running', 'cancelling')")
+            .bind(unix_ms() + lease_ms)
+            .bind(job)
+            .bind(fence)
+            .execute(&mut *tx)
+            .await?;
+        tx.commit().await?;
+        Ok(r.rows_affected() == 1)
+    }
+
     /// A user's resume restarts the attempt budget.
     pub async fn reset_attempts(&self, job: &str) -> Result<(), StoreError> {
         let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
