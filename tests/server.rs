@@ -331,3 +331,31 @@ async fn storage_full_then_resume_and_a_locked_database() {
     }
     integrity_ok(&db).await;
 }
+
+/// With a bearer token the API refuses anonymous calls (healthz stays open); the event stream
+/// replays a job's events and honours Last-Event-ID.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn bearer_token_and_server_sent_events_with_last_event_id() {
+    let db = temp_db("sse");
+    let s = Server::start(&db, &["--token", "s3cret"]);
+    let c = reqwest::Client::new();
+    assert_eq!(c.get(s.url("/v1/healthz")).send().await.unwrap().status().as_u16(), 200);
+    let r = c.post(s.url("/v1/jobs")).header("content-type", "application/json").body(tiny_spec(3).to_string()).send().await.unwrap();
+    assert_eq!(r.status().as_u16(), 401);
+    let r = c.post(s.url("/v1/jobs")).header("content-type", "application/json").bearer_auth("wrong").body(tiny_spec(3).to_string()).send().await.unwrap();
+    assert_eq!(r.status().as_u16(), 401);
+    let r = c.post(s.url("/v1/jobs")).header("content-type", "application/json").bearer_auth("s3cret").body(tiny_spec(3).to_string()).send().await.unwrap();
+    assert_eq!(r.status().as_u16(), 201);
+    let id = r.json::<Value>().await.unwrap()["id"].as_str().unwrap().to_string();
+    // the stream ends once the job has ended and every event was sent
+    let body = c.get(s.url(&format!("/v1/jobs/{id}/events"))).bearer_auth("s3cret").timeout(Duration::from_secs(60)).send().await.unwrap().text().await.unwrap();
+    let ids: Vec<i64> = body.lines().filter_map(|l| l.strip_prefix("id: ")).map(|v| v.parse().unwrap()).collect();
+    let points = body.lines().filter(|l| *l == "event: point").count();
+    assert_eq!(points, 3, "{body}");
+    assert!(body.contains("\"state\":\"succeeded\""), "{body}");
+    assert!(ids.windows(2).all(|w| w[0] < w[1]));
+    // resume the stream after the second event: exactly the later ones come back
+    let later = c.get(s.url(&format!("/v1/jobs/{id}/events"))).bearer_auth("s3cret").header("Last-Event-ID", ids[1].to_string()).send().await.unwrap().text().await.unwrap();
+    let later_ids: Vec<i64> = later.lines().filter_map(|l| l.strip_prefix("id: ")).map(|v| v.parse().unwrap()).collect();
+    assert_eq!(later_ids, ids[2..].to_vec());
+}
