@@ -258,9 +258,8 @@ struct ResumeBody {
 #[utoipa::path(post, path = "/v1/jobs/{id}/resume", tag = "jobs", params(("id" = String, Path)),
     request_body(content = String, content_type = "application/json", description = "optional {max_points, max_energy_j}: limits may only grow"),
     responses((status = 202, description = "queued to continue from the last checkpoint"), (status = 409, description = "job is active"), (status = 422, description = "a limit would shrink")))]
-async fn resume(State(st): State<Shared>, req: Request) -> Res {
+async fn resume(State(st): State<Shared>, Path(id): Path<String>, req: Request) -> Res {
     authorised(&st, req.headers())?;
-    let id = req.uri().path().trim_start_matches("/v1/jobs/").trim_end_matches("/resume").to_string();
     let has_body = req.headers().get(header::CONTENT_LENGTH).and_then(|v| v.to_str().ok()).is_some_and(|v| v != "0");
     let body: ResumeBody = if has_body {
         let (_, bytes) = read_json_body(req).await?;
