@@ -125,6 +125,19 @@ impl DofMap {
     }
 }
 
+/// Adds a 6x6 element matrix (dofs `[A; B]`) into a free-dof band matrix; rows and columns of
+/// fixed components (`None`) are dropped.
+pub fn scatter_matrix(map: &[Option<usize>; 6], ke: &nalgebra::Matrix6<f64>, k: &mut crate::linalg::BandMatrix) {
+    for (c, j) in map.iter().enumerate() {
+        let Some(j) = j else { continue };
+        for (r, i) in map.iter().enumerate() {
+            if let Some(i) = i {
+                k.add(*i, *j, ke[(r, c)]);
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -1,7 +1,7 @@
 //! The assembled SE(2) beam: nodes on SE(2) (3 dofs each), fixed components removed, element
 //! forces, tangents and inertia scattered into banded free-dof matrices. Implements [`Model`].
 
-use super::geometry::{DofMap, Geometry, Support};
+use super::geometry::{DofMap, Geometry, Support, scatter_matrix};
 use super::mass::{ConsistentInertia, MassKind, SectionInertia, gyroscopic_density};
 use super::se_element::{Mat6, SectionStiffness, SeElement, Vec6, relative};
 use crate::lie::se2::{self, Mat3, Se2, Vec3};
@@ -139,17 +139,6 @@ fn scatter_vector(map: &[Option<usize>; 6], ge: &Vec6, g: &mut [f64]) {
     for (r, i) in map.iter().enumerate() {
         if let Some(i) = i {
             g[*i] += ge[r];
-        }
-    }
-}
-
-fn scatter_matrix(map: &[Option<usize>; 6], ke: &Mat6, k: &mut BandMatrix) {
-    for (c, j) in map.iter().enumerate() {
-        let Some(j) = j else { continue };
-        for (r, i) in map.iter().enumerate() {
-            if let Some(i) = i {
-                k.add(*i, *j, ke[(r, c)]);
-            }
         }
     }
 }

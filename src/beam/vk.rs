@@ -13,7 +13,7 @@
 //! chord angle ψ_e (formulation.md §6.3 option (a)); the reference state is stress free because
 //! the strains are measured from it.
 
-use super::geometry::{DofMap, Geometry, Support};
+use super::geometry::{DofMap, Geometry, Support, scatter_matrix};
 use crate::linalg::BandMatrix;
 use crate::model::{DofRole, Model, NodalBlocks, NodalOp};
 use nalgebra::{Matrix6, Vector6};
@@ -124,7 +124,7 @@ impl VkBeam {
             let me = element_mass(e.l, p.rho_a, p.rho_i);
             let t = rotation(e);
             let mg = t.transpose() * me * t;
-            beam.scatter_matrix(e, &mg, &mut mass);
+            scatter_matrix(&beam.map(e), &mg, &mut mass);
         }
         beam.mass = mass;
         beam
@@ -132,18 +132,6 @@ impl VkBeam {
 
     fn map(&self, e: &Element) -> [Option<usize>; 6] {
         self.dofs.element(e.a, e.b)
-    }
-
-    fn scatter_matrix(&self, e: &Element, ke: &M6, k: &mut BandMatrix) {
-        let map = self.map(e);
-        for (c, j) in map.iter().enumerate() {
-            let Some(j) = j else { continue };
-            for (r, i) in map.iter().enumerate() {
-                if let Some(i) = i {
-                    k.add(*i, *j, ke[(r, c)]);
-                }
-            }
-        }
     }
 
     /// Global element displacements `[u1, w1, θ1, u2, w2, θ2]` from a configuration.
@@ -315,7 +303,7 @@ impl Model for VkBeam {
             }
             if let Some(k) = kt.as_deref_mut() {
                 let kg = t.transpose() * kl * t;
-                self.scatter_matrix(e, &kg, k);
+                scatter_matrix(&self.map(e), &kg, k);
             }
         }
     }
