@@ -35,11 +35,131 @@ pub enum StaticError {
     LoadOnFixedNode,
 }
 
-/// Applies `load` to the last node in `steps` equal increments. An increment whose Newton
+/// Static equilibrium under an end load: a cantilever (clamped start, free end) is solved in
+/// its element strains ([`solve_cantilever_intrinsic`]), any other support in nodal unknowns
+/// ([`solve_end_load_nodal`]).
+pub fn solve_end_load(beam: &SeBeam, load: EndLoad, steps: usize) -> Result<StaticSolution, StaticError> {
+    let n = beam.dofs.node_dofs.len();
+    let clamped_root = beam.dofs.node_dofs[0].iter().all(Option::is_none);
+    let free_rest = beam.dofs.node_dofs[1..].iter().all(|d| d.iter().all(Option::is_some));
+    if n >= 2 && clamped_root && free_rest {
+        solve_cantilever_intrinsic(beam, load, steps)
+    } else {
+        solve_end_load_nodal(beam, load, steps)
+    }
+}
+
+/// A cantilever in intrinsic unknowns: the relative configurations `d_e` of its elements, with
+/// `q_{e+1} = q_e ∘ exp(d_e)` from the clamped root. The strain energy is then exactly quadratic,
+/// `W = Σ (1/2l)(d_e - d0_e)ᵀ K_c (d_e - d0_e)`, and the nodal chart's singularity at a relative
+/// rotation of 2π (V(2π) = 0: one element closed into a circle) is gone. Equilibrium:
+/// `K_c (d_e - d0_e)/l = (Ad_{g_e^{-1}} T(d_e))ᵀ w`, `g_e = q_{e+1}^{-1} q_tip`, w the end load in
+/// the tip frame. A pure end moment makes this linear (one Newton step per increment); the
+/// Jacobian of the load term is taken by central differences of that exact expression (dense:
+/// O(n³) per iteration, meant for cantilevers of up to a few hundred elements).
+pub fn solve_cantilever_intrinsic(beam: &SeBeam, load: EndLoad, steps: usize) -> Result<StaticSolution, StaticError> {
+    use crate::lie::se2::{self, Se2, Vec3};
+    let els = &beam.elements;
+    let ne = els.len();
+    let k = beam.stiffness;
+    let root = beam.geometry.nodes[0];
+    let chain = |d: &[Vec3]| {
+        let mut q = Vec::with_capacity(ne + 1);
+        q.push(root);
+        for e in 0..ne {
+            let next = q[e].plus(&d[e]);
+            q.push(next);
+        }
+        q
+    };
+    // gradient of the potential at load level s
+    let gradient = |d: &[Vec3], s: f64| -> Vec<f64> {
+        let q = chain(d);
+        let tip: Se2 = q[ne];
+        let fl = rot(tip.theta).transpose() * (s * Vector2::new(load.force_n[0], load.force_n[1]));
+        let w = Vec3::new(fl.x, fl.y, s * load.moment_nm);
+        let mut g = Vec::with_capacity(3 * ne);
+        for e in 0..ne {
+            let ge = q[e + 1].between(&tip);
+            let a = se2::adjoint(&ge.inverse()) * se2::tangent(&d[e]);
+            let strain = d[e] - els[e].d0;
+            let sigma = Vec3::new(k.ea * strain[0], k.gas * strain[1], k.ei * strain[2]) / els[e].l;
+            let r = sigma - a.transpose() * w;
+            g.extend_from_slice(&[r[0], r[1], r[2]]);
+        }
+        g
+    };
+    let n = 3 * ne;
+    let mut d: Vec<Vec3> = els.iter().map(|e| e.d0).collect();
+    let mut iterations = Vec::with_capacity(steps);
+    for step in 1..=steps {
+        let s = step as f64 / steps as f64;
+        let mut it = 0;
+        loop {
+            let g = gradient(&d, s);
+            // force scale: the section forces and the applied load
+            let scale = (0..ne)
+                .map(|e| {
+                    let st = (d[e] - els[e].d0) / els[e].l;
+                    (k.ea * st[0]).abs().max((k.gas * st[1]).abs()).max((k.ei * st[2]).abs())
+                })
+                .fold(s * load.moment_nm.abs().max(load.force_n[0].hypot(load.force_n[1])), f64::max);
+            let res = g.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            if !res.is_finite() {
+                return Err(StaticError::NoConvergence { step, steps, iterations: it, residual: res });
+            }
+            if res <= 1e-10 * scale.max(1e-300) {
+                break;
+            }
+            if it == 60 {
+                return Err(StaticError::NoConvergence { step, steps, iterations: it, residual: res });
+            }
+            // Jacobian: exact material part K_c/l (block diagonal) + central differences of the load term
+            let mut jac = vec![0.0; n * n];
+            for j in 0..n {
+                let (e, c) = (j / 3, j % 3);
+                let h = 1e-7 * (1.0 + d[e][c].abs());
+                let mut dp = d.clone();
+                dp[e][c] += h;
+                let gp = gradient(&dp, s);
+                let mut dm = d.clone();
+                dm[e][c] -= h;
+                let gm = gradient(&dm, s);
+                for i in 0..n {
+                    jac[j * n + i] = (gp[i] - gm[i]) / (2.0 * h);
+                }
+            }
+            let dx = crate::linalg::dense::solve_square(&jac, n, &g);
+            if dx.iter().any(|v| !v.is_finite()) {
+                return Err(StaticError::NoConvergence { step, steps, iterations: it, residual: res });
+            }
+            for e in 0..ne {
+                for c in 0..3 {
+                    d[e][c] -= dx[3 * e + c];
+                }
+            }
+            it += 1;
+            if dx.iter().fold(0.0f64, |m, v| m.max(v.abs())) < 1e-15 {
+                break;
+            }
+        }
+        iterations.push(it);
+    }
+    let q = chain(&d);
+    let mut out = vec![0.0; beam.config_len()];
+    for (i, h) in q.iter().enumerate() {
+        out[3 * i] = h.x;
+        out[3 * i + 1] = h.y;
+        out[3 * i + 2] = h.theta;
+    }
+    Ok(StaticSolution { q: out, iterations })
+}
+
+/// Load-stepped Newton in nodal unknowns, for any supports. An increment whose Newton
 /// iteration fails is bisected (up to 10 times) before the solver gives up. Full Newton steps
 /// are taken: a line search on the residual or on the potential energy rejects the very first
 /// (linear) step of a large rotation, whose spurious axial stretch raises both, and stalls.
-pub fn solve_end_load(beam: &SeBeam, load: EndLoad, steps: usize) -> Result<StaticSolution, StaticError> {
+pub fn solve_end_load_nodal(beam: &SeBeam, load: EndLoad, steps: usize) -> Result<StaticSolution, StaticError> {
     let tip = beam.dofs.node_dofs.len() - 1;
     if beam.dofs.node_dofs[tip].iter().all(Option::is_none) {
         return Err(StaticError::LoadOnFixedNode);
@@ -189,7 +309,7 @@ mod tests {
     /// for any mesh).
     #[test]
     fn pure_bending_closes_the_circle() {
-        for ne in [10, 30] {
+        for ne in [1, 10, 30] {
             let b = cantilever(ne);
             let m = 2.0 * PI * b.stiffness.ei / 1.0;
             let sol = solve_end_load(&b, EndLoad { force_n: [0.0, 0.0], moment_nm: m }, 40).unwrap();
@@ -205,20 +325,34 @@ mod tests {
         }
     }
 
-    /// One element rolled by a fraction f of the full circle: its tip lies exactly on the
-    /// circle, at `exp((L, 0, 2πf))`. At f = 1 the nodal chart itself is singular (V(2π) = 0:
-    /// every axial strain maps to the same closed configuration), so one element is checked up
-    /// to f = 0.99 (see the note on issue 2).
+    /// One element rolled by exactly 2πEI/L closes into the circle too: in intrinsic unknowns the
+    /// nodal chart's singularity at 2π (V(2π) = 0) does not arise. The nodal solver is checked
+    /// up to 0.99 of the circle against `exp((L, 0, 2πf))`.
     #[test]
     fn one_element_rolls_onto_the_exact_circle() {
         let b = cantilever(1);
+        let sol = solve_end_load(&b, EndLoad { force_n: [0.0, 0.0], moment_nm: 2.0 * PI * b.stiffness.ei }, 40).unwrap();
+        let gap = sol.q[3].hypot(sol.q[4]);
+        assert!(gap < 1e-8, "gap {gap:e}");
+        assert!((sol.q[5] - 2.0 * PI).abs() < 1e-9, "tip rotation {} ({:e} off)", sol.q[5], sol.q[5] - 2.0 * PI);
         for f in [0.5, 0.9, 0.99] {
             let m = f * 2.0 * PI * b.stiffness.ei;
-            let sol = solve_end_load(&b, EndLoad { force_n: [0.0, 0.0], moment_nm: m }, 40).unwrap();
+            let sol = solve_end_load_nodal(&b, EndLoad { force_n: [0.0, 0.0], moment_nm: m }, 40).unwrap();
             let want = crate::lie::se2::Se2::exp(&crate::lie::se2::Vec3::new(1.0, 0.0, 2.0 * PI * f));
             let t = &sol.q[3..6];
             assert!((t[0] - want.x).abs() < 1e-9 && (t[1] - want.y).abs() < 1e-9, "f = {f}: {t:?} vs {want:?}");
         }
+    }
+
+    /// Both solvers agree on a large tip-load deflection (the nodal one on the cantilever too).
+    #[test]
+    fn nodal_and_intrinsic_solvers_agree() {
+        let b = cantilever(10);
+        let load = EndLoad { force_n: [0.0, -6.0 * b.stiffness.ei], moment_nm: 0.3 * b.stiffness.ei };
+        let a = solve_cantilever_intrinsic(&b, load, 10).unwrap();
+        let c = solve_end_load_nodal(&b, load, 10).unwrap();
+        let diff = a.q.iter().zip(&c.q).fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+        assert!(diff < 1e-9, "max difference {diff:e}");
     }
 
     /// Mattiasson (1981) elastica, cantilever under a dead tip load P, k = PL²/EI.
