@@ -82,6 +82,9 @@ enum Command {
         out: String,
         #[arg(long, default_value = "lienm.db")]
         db: String,
+        /// fep only: another job's branch with its frequency divided by K, as JOB:K (repeatable)
+        #[arg(long)]
+        divided: Vec<String>,
     },
     /// The HTTP service: queue, workers, SQLite checkpoints (see README)
     Serve {
@@ -339,10 +342,15 @@ fn points(job: &str, db: &str, as_json: bool) -> Result<(), Failure> {
     Ok(())
 }
 
-fn plot(jobs: &[String], kind: &str, seq: Option<i64>, out: &str, db: &str) -> Result<(), Failure> {
+fn plot(jobs: &[String], kind: &str, seq: Option<i64>, out: &str, db: &str, divided: &[String]) -> Result<(), Failure> {
+    let mut div = Vec::new();
+    for d in divided {
+        let parsed = d.rsplit_once(':').and_then(|(j, k)| k.parse::<u32>().ok().map(|k| (j.to_string(), k)));
+        div.push(parsed.ok_or_else(|| Failure::input(format!("--divided: expected JOB:K, got {d:?}")))?);
+    }
     let rt = runtime()?;
     let store = open_store(&rt, db)?;
-    let svg = rt.block_on(lienm::plot::render(&store, jobs, kind, seq)).map_err(|e| if e.input { Failure::input(e.message) } else { Failure::run(e.message) })?;
+    let svg = rt.block_on(lienm::plot::render_with(&store, jobs, kind, seq, &div)).map_err(|e| if e.input { Failure::input(e.message) } else { Failure::run(e.message) })?;
     std::fs::write(out, svg).map_err(|e| Failure::run(format!("{out}: {e}")))?;
     eprintln!("wrote {out}");
     Ok(())
@@ -369,7 +377,7 @@ fn main() -> ExitCode {
         Command::Run { spec, db, json } => run(&spec, &db, json),
         Command::Resume { job, db, max_points, max_energy_j, json } => resume(&job, &db, max_points, max_energy_j, json),
         Command::Points { job, db, json } => points(&job, &db, json),
-        Command::Plot { jobs, kind, seq, out, db } => plot(&jobs, &kind, seq, &out, &db),
+        Command::Plot { jobs, kind, seq, out, db, divided } => plot(&jobs, &kind, seq, &out, &db, &divided),
         Command::Serve { db, bind, workers, token, max_attempts, max_db_pages } => serve(lienm::server::Config { db, bind, workers, token, max_attempts, max_db_pages }),
     };
     match result {

@@ -17,12 +17,25 @@ pub struct Branch<'a> {
     pub points: &'a [PointRow],
 }
 
+/// Another mode's backbone drawn with its frequency divided by a harmonic (Fig. 3a's grey
+/// lines): where it crosses a branch, that harmonic of the branch meets the other mode.
+pub struct Divided<'a> {
+    pub name: &'a str,
+    pub points: &'a [PointRow],
+    pub harmonic: u32,
+}
+
 /// Frequency against energy on a log axis; stable points filled, unstable open; folds
-/// labelled with their interaction.
-pub fn frequency_energy(title: &str, branches: &[Branch]) -> String {
+/// labelled with their interaction; optional divided backbones of other modes in grey.
+pub fn frequency_energy(title: &str, branches: &[Branch], divided: &[Divided]) -> String {
     let x = Axis::fit("energy (J)", Scale::Log10, branches.iter().flat_map(|b| b.points.iter().map(|p| p.energy_j)));
     let y = Axis::fit("frequency (Hz)", Scale::Linear, branches.iter().flat_map(|b| b.points.iter().map(|p| p.frequency_hz)));
     let mut f = Figure::new(title, x, y);
+    for d in divided {
+        let pts: Vec<(f64, f64)> = d.points.iter().map(|p| (p.energy_j, p.frequency_hz / f64::from(d.harmonic))).collect();
+        f.line(&pts, "#9a9a9a", 1.0, true);
+        f.legend(&format!("{} / {}", d.name, d.harmonic), "#9a9a9a", true);
+    }
     for (i, b) in branches.iter().enumerate() {
         let c = COLOURS[i % COLOURS.len()];
         let pts: Vec<(f64, f64)> = b.points.iter().map(|p| (p.energy_j, p.frequency_hz)).collect();
@@ -124,16 +137,13 @@ pub fn spectrum(title: &str, orbits: &[Orbit]) -> String {
         let c = COLOURS[i % COLOURS.len()];
         let pts: Vec<_> = s.iter().copied().filter(|p| p.1 > 1e-9).collect();
         f.markers(&pts, c, true);
+        let floor = f.y.min;
         for &(fx, a) in &pts {
-            f.line(&[(fx, y_floor(a)), (fx, a)], c, 1.0, false);
+            f.line(&[(fx, floor), (fx, a)], c, 1.0, false);
         }
         f.legend(o.name, c, false);
     }
     f.finish()
-}
-
-fn y_floor(a: f64) -> f64 {
-    a * 1e-3
 }
 
 /// Deformed shapes at 8 instants of one orbit, true scale.
@@ -175,6 +185,11 @@ pub const KINDS: [&str; 6] = ["fep", "amplitude", "history", "phase", "spectrum"
 
 /// Renders `kind` for stored jobs (overlaid), reading the store and recomputing orbits as needed.
 pub async fn render(store: &crate::store::Store, jobs: &[String], kind: &str, seq: Option<i64>) -> Result<String, PlotError> {
+    render_with(store, jobs, kind, seq, &[]).await
+}
+
+/// [`render`], with other jobs' branches divided by a harmonic on the frequency-energy plot.
+pub async fn render_with(store: &crate::store::Store, jobs: &[String], kind: &str, seq: Option<i64>, divided: &[(String, u32)]) -> Result<String, PlotError> {
     let bad = |m: String| PlotError { message: m, input: true };
     if !KINDS.contains(&kind) {
         return Err(bad(format!("kind must be one of {KINDS:?}, got {kind:?}")));
@@ -192,7 +207,17 @@ pub async fn render(store: &crate::store::Store, jobs: &[String], kind: &str, se
     match kind {
         "fep" | "amplitude" => {
             let branches: Vec<Branch> = rows.iter().map(|(j, p)| Branch { name: &j.name, points: p }).collect();
-            Ok(if kind == "fep" { frequency_energy(&title, &branches) } else { amplitude_frequency(&title, &branches) })
+            let mut others = Vec::new();
+            for (j, k) in divided {
+                if *k == 0 {
+                    return Err(bad("the harmonic of a divided backbone must be at least 1".into()));
+                }
+                let job = store.job(j).await.map_err(|e| bad(e.to_string()))?;
+                let pts = store.points(j, -1, i64::MAX).await.map_err(|e| PlotError { message: e.to_string(), input: false })?;
+                others.push((job.name, pts, *k));
+            }
+            let div: Vec<Divided> = others.iter().map(|(n, p, k)| Divided { name: n, points: p, harmonic: *k }).collect();
+            Ok(if kind == "fep" { frequency_energy(&title, &branches, &div) } else { amplitude_frequency(&title, &branches) })
         }
         _ => {
             let mut histories = Vec::new();
@@ -243,7 +268,8 @@ mod tests {
     #[test]
     fn frequency_energy_plot_is_well_formed_and_contains_its_data() {
         let pts: Vec<PointRow> = (0..20).map(|i| row(i, 1e-4 * 2f64.powi(i as i32), 53.0 + i as f64 * 0.4, i == 10)).collect();
-        let s = frequency_energy("cc NNM1", &[Branch { name: "SE(2)", points: &pts }, Branch { name: "von Karman", points: &pts[..10] }]);
+        let s = frequency_energy("cc NNM1", &[Branch { name: "SE(2)", points: &pts }, Branch { name: "von Karman", points: &pts[..10] }], &[Divided { name: "NNM13", points: &pts, harmonic: 17 }]);
+        assert!(s.contains("NNM13 / 17"));
         assert!(s.starts_with("<?xml") && s.trim_end().ends_with("</svg>"));
         assert_eq!(s.matches("<svg").count(), s.matches("</svg>").count());
         assert_eq!(s.matches("class=\"point\"").count(), 30);
