@@ -369,16 +369,16 @@ impl Store {
         rows.iter().map(|r| Ok((r.try_get("id")?, r.try_get("kind")?, r.try_get("data")?))).collect()
     }
 
-    /// One point in full: the row, its Floquet multipliers and its checkpoint.
+    /// One point in full: the row, its Floquet multipliers and its checkpoint (one query).
     pub async fn point(&self, job: &str, seq: i64) -> Result<Option<(PointRow, Vec<[f64; 2]>, Checkpoint)>, StoreError> {
-        let rows = self.points(job, seq - 1, 1).await?;
-        let Some(p) = rows.into_iter().next().filter(|p| p.seq == seq) else { return Ok(None) };
-        let r = sqlx::query("SELECT multipliers, checkpoint FROM points WHERE job_id = ? AND seq = ?").bind(job).bind(seq).fetch_one(&self.pool).await?;
+        let Some(r) = sqlx::query("SELECT * FROM points WHERE job_id = ? AND seq = ?").bind(job).bind(seq).fetch_optional(&self.pool).await? else {
+            return Ok(None);
+        };
         let mu: Vec<u8> = r.try_get("multipliers")?;
         let cp: Vec<u8> = r.try_get("checkpoint")?;
         let mu = checkpoint::bytes_to_f64s(&mu).map_err(StoreError::Corrupt)?;
         let cp = checkpoint::decode(&cp).map_err(StoreError::Corrupt)?;
-        Ok(Some((p, mu.chunks_exact(2).map(|c| [c[0], c[1]]).collect(), cp)))
+        Ok(Some((point_from_row(&r)?, mu.chunks_exact(2).map(|c| [c[0], c[1]]).collect(), cp)))
     }
 
     /// Extends the lease of a job held with `fence` (no-op for a stale fence).
@@ -433,24 +433,7 @@ impl Store {
     /// Points with `seq > after_seq`, at most `limit`.
     pub async fn points(&self, job: &str, after_seq: i64, limit: i64) -> Result<Vec<PointRow>, StoreError> {
         let rows = sqlx::query("SELECT * FROM points WHERE job_id = ? AND seq > ? ORDER BY seq LIMIT ?").bind(job).bind(after_seq).bind(limit).fetch_all(&self.pool).await?;
-        rows.iter()
-            .map(|r| {
-                let probes: String = r.try_get("probes")?;
-                Ok(PointRow {
-                    seq: r.try_get("seq")?,
-                    frequency_hz: r.try_get("frequency_hz")?,
-                    period_s: r.try_get("period_s")?,
-                    energy_j: r.try_get("energy_j")?,
-                    probes: serde_json::from_str(&probes).map_err(|e| StoreError::Corrupt(e.to_string()))?,
-                    stable: r.try_get("stable")?,
-                    fold: r.try_get("fold")?,
-                    interaction: r.try_get("interaction")?,
-                    iterations: r.try_get("iterations")?,
-                    residual: r.try_get("residual")?,
-                    step: r.try_get("step")?,
-                })
-            })
-            .collect()
+        rows.iter().map(point_from_row).collect()
     }
 
     /// Raw checkpoint blobs of a job in seq order (for bit-identity checks).
@@ -458,6 +441,23 @@ impl Store {
         let rows = sqlx::query("SELECT checkpoint FROM points WHERE job_id = ? ORDER BY seq").bind(job).fetch_all(&self.pool).await?;
         Ok(rows.iter().map(|r| r.try_get("checkpoint")).collect::<Result<_, _>>()?)
     }
+}
+
+fn point_from_row(r: &sqlx::sqlite::SqliteRow) -> Result<PointRow, StoreError> {
+    let probes: String = r.try_get("probes")?;
+    Ok(PointRow {
+        seq: r.try_get("seq")?,
+        frequency_hz: r.try_get("frequency_hz")?,
+        period_s: r.try_get("period_s")?,
+        energy_j: r.try_get("energy_j")?,
+        probes: serde_json::from_str(&probes).map_err(|e| StoreError::Corrupt(e.to_string()))?,
+        stable: r.try_get("stable")?,
+        fold: r.try_get("fold")?,
+        interaction: r.try_get("interaction")?,
+        iterations: r.try_get("iterations")?,
+        residual: r.try_get("residual")?,
+        step: r.try_get("step")?,
+    })
 }
 
 pub fn unix_ms() -> i64 {
