@@ -81,6 +81,25 @@ impl NodalBlocks {
         }
     }
 
+    /// `Y = B X` (`add`: `Y += B X`) for `n x m` blocks stored by rows
+    /// (see [`BandMatrix::mul_rows_add`]).
+    pub fn apply_rows(&self, x: &[f64], y: &mut [f64], m: usize, add: bool) {
+        for ((start, k, comps), b) in self.layout.iter().zip(&self.blocks) {
+            for r in 0..*k {
+                let yr = &mut y[(start + r) * m..(start + r + 1) * m];
+                if !add {
+                    yr.fill(0.0);
+                }
+                for c in 0..*k {
+                    let f = b[(comps[r], comps[c])];
+                    if f != 0.0 {
+                        crate::linalg::band::axpy(f, &x[(start + c) * m..(start + c + 1) * m], yr);
+                    }
+                }
+            }
+        }
+    }
+
     /// `out = A B` for a band matrix A whose band holds the product (true for any matrix
     /// assembled over elements: B only mixes the dofs of one node).
     pub fn band_times(&self, a: &BandMatrix, out: &mut BandMatrix) {

@@ -10,6 +10,18 @@
 //! solved by Newton on the increment x with the iteration matrix
 //! `S_t = β' M + γ' C_t + K_t T(x)`, from the predictor `x⁰ = h v_n` (the
 //! acceleration-extrapolating predictor diverges once stiff shear modes are excited).
+//!
+//! The Newton iteration is *simplified* (Hairer-Wanner IV.8): it keeps the factored `S_t` of
+//! the previous step and refactors only when the observed contraction `θ = |Δx_k| / |Δx_{k-1}|`
+//! is slow. Over one step `S_t` changes by O(h) relative, so θ ≈ 0.01-0.05 and a few residual
+//! evaluations (no tangent, no factorisation) replace the 4 full iterations plus the
+//! refactorisation a full Newton needs: the plain period is ~3x cheaper (BENCHMARKS.md). The
+//! stopping test estimates the error left after the last correction, `θ/(1-θ) |Δx|`, instead of
+//! asking for one more iteration. When sensitivities are propagated, `S_t` is refactored once at
+//! the converged state anyway (the derivative recursion needs it exactly there), and that
+//! factorisation is the next step's iteration matrix. Every integration starts by factoring
+//! afresh, so an orbit's result never depends on what the stepper computed before (exact
+//! resume).
 
 use crate::linalg::{BandLu, BandMatrix};
 use crate::model::{Model, NodalBlocks, NodalOp};
@@ -67,14 +79,17 @@ pub enum StepError {
 /// Newton controls of one step.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct NewtonControl {
-    /// stop when `|Δx|∞ ≤ rel_tol |x|∞` (or at an absolute floor of 1e-15)
+    /// stop when the estimated error left, `θ/(1-θ) |Δx|∞` (`|Δx|∞` on the first iteration), is
+    /// at most `rel_tol |x|∞`, or below an absolute floor of 1e-15
     pub rel_tol: f64,
     pub max_iterations: usize,
+    /// refactor `S_t` at the current iterate when the contraction θ exceeds this
+    pub refactor_above: f64,
 }
 
 impl Default for NewtonControl {
     fn default() -> Self {
-        NewtonControl { rel_tol: 1e-12, max_iterations: 25 }
+        NewtonControl { rel_tol: 1e-12, max_iterations: 25, refactor_above: 0.2 }
     }
 }
 
@@ -102,7 +117,14 @@ pub struct Stepper<'m> {
     /// a_n of the last step (its a_{n+1} is in the state)
     pub(crate) a_prev: Vec<f64>,
     pub(crate) has_gyroscopic: bool,
+    /// step size at which `lu` holds a factored `S_t` (NaN: none, e.g. after `initial_state`)
+    lu_h: f64,
+    /// set by the driver when sensitivities follow each step: `S_t`, `K_t`, `C_t`, `T(x)` and
+    /// `Ad_{exp(-x)}` must then be left at the converged state
+    pub(crate) converged_tangents: bool,
     pub newton_iterations: usize,
+    /// factorisations of `S_t` in the last step
+    pub factorisations: usize,
 }
 
 impl<'m> Stepper<'m> {
@@ -131,7 +153,10 @@ impl<'m> Stepper<'m> {
             vd_new: vec![0.0; n],
             a_prev: vec![0.0; n],
             has_gyroscopic: true,
+            lu_h: f64::NAN,
+            converged_tangents: false,
             newton_iterations: 0,
+            factorisations: 0,
         }
     }
 
@@ -141,6 +166,8 @@ impl<'m> Stepper<'m> {
         self.model.internal(q0, &mut self.g, None);
         self.model.gyroscopic(v0, &mut self.gg, None);
         let mut vdot: Vec<f64> = (0..n).map(|i| -self.g[i] - self.gg[i]).collect();
+        // the mass factors replace any S_t: the first step factors afresh
+        self.lu_h = f64::NAN;
         self.lu.factor(self.model.mass())?;
         self.lu.solve_in_place(&mut vdot);
         Ok(State { q: q0.to_vec(), v: v0.to_vec(), a: vdot.clone(), vdot })
@@ -148,8 +175,10 @@ impl<'m> Stepper<'m> {
 
     /// Forms `S_t = β' M + γ' C_t + K_t T(x)` at the current (q_next, v_new) with tangents
     /// assembled into `kt`, `ct`, and factors it.
-    fn factor_iteration_matrix(&mut self, bp: f64, gp: f64) -> Result<(), StepError> {
+    fn factor_iteration_matrix(&mut self, h: f64, bp: f64, gp: f64) -> Result<(), StepError> {
         let model = self.model;
+        self.factorisations += 1;
+        self.lu_h = f64::NAN;
         model.internal(&self.q_next, &mut self.g, Some(&mut self.kt));
         let has_gyr = model.gyroscopic(&self.v_new, &mut self.gg, Some(&mut self.ct));
         self.st.set_lincomb(bp, model.mass(), 0.0, model.mass());
@@ -165,15 +194,23 @@ impl<'m> Stepper<'m> {
             self.st.add_scaled(1.0, &self.kt_t);
         }
         self.lu.factor(&self.st)?;
+        self.lu_h = h;
         Ok(())
+    }
+
+    /// Internal and gyroscopic forces at the current (q_next, v_new), without tangents.
+    fn forces(&mut self) {
+        self.model.internal(&self.q_next, &mut self.g, None);
+        self.model.gyroscopic(&self.v_new, &mut self.gg, None);
     }
 
     /// Advances `s` by one step of size h. On error `s` is left unchanged: a step never
     /// returns a half-converged state.
     ///
-    /// On success the stepper holds, for the sensitivity recursion, the converged increment x,
-    /// `K_t`, `C_t` at the converged state, the LU factors of `S_t` formed there, `Ad_{exp(-x)}`,
-    /// `T(x)`, and the previous pseudo-acceleration a_n (in `a_prev`).
+    /// On success the stepper holds, for the sensitivity recursion, the converged increment x
+    /// and the previous pseudo-acceleration a_n (in `a_prev`); with `converged_tangents` also
+    /// `K_t`, `C_t` at the converged state, the LU factors of `S_t` formed there,
+    /// `Ad_{exp(-x)}` and `T(x)`.
     pub fn step(&mut self, s: &mut State, h: f64) -> Result<(), StepError> {
         let n = self.n;
         let GenAlpha { alpha_m, alpha_f, gamma, beta } = self.scheme;
@@ -188,10 +225,17 @@ impl<'m> Stepper<'m> {
             self.vd_new[i] = ((1.0 - alpha_m) * an1 + alpha_m * s.a[i] - alpha_f * s.vdot[i]) / (1.0 - alpha_f);
         }
         let mut it = 0;
+        self.factorisations = 0;
         let mut prev = f64::INFINITY;
+        // S_t must be refactored before the next iteration (first step, new h, slow contraction)
+        let mut refactor = self.lu_h != h;
         loop {
             model.retract(&s.q, &self.x, &mut self.q_next);
-            self.factor_iteration_matrix(bp, gp)?;
+            if refactor {
+                self.factor_iteration_matrix(h, bp, gp)?;
+            } else {
+                self.forces();
+            }
             // Δx = -S_t^{-1} r,  r = M v̇ + g_gyr(v) + g_int(q)
             for i in 0..n {
                 self.r[i] = -(self.g[i] + self.gg[i]);
@@ -209,21 +253,27 @@ impl<'m> Stepper<'m> {
             if !dnorm.is_finite() || !xnorm.is_finite() {
                 return Err(StepError::NonFinite);
             }
+            // error left after this correction: θ/(1-θ)|Δx| once θ is known (linear
+            // convergence), |Δx| itself on the first iteration
+            let theta = dnorm / prev;
+            let left = if it == 1 || theta >= 1.0 { dnorm } else { dnorm * theta / (1.0 - theta) };
             // converged, or stagnating at round-off (no longer halving, already tiny)
-            if dnorm <= self.control.rel_tol * xnorm || dnorm < 1e-15 || (dnorm < 1e-11 * xnorm && dnorm > 0.5 * prev) {
+            if left <= self.control.rel_tol * xnorm || dnorm < 1e-15 || (dnorm < 1e-11 * xnorm && theta > 0.5) {
                 break;
             }
-            prev = dnorm;
             if it >= self.control.max_iterations {
                 return Err(StepError::NoConvergence { iterations: it, increment: dnorm, relative: dnorm / xnorm.max(1e-300) });
             }
+            refactor = it > 1 && theta > self.control.refactor_above;
+            prev = dnorm;
         }
-        // converged: tangents and the factored S_t at the converged state (the last Newton
-        // factorisation was formed one iterate earlier)
         model.retract(&s.q, &self.x, &mut self.q_next);
-        self.factor_iteration_matrix(bp, gp)?;
-        if !model.is_vector_space() {
-            model.nodal(&self.x, NodalOp::AdjointExpNeg, &mut self.adj);
+        if self.converged_tangents {
+            // tangents and the factored S_t at the converged state, for the sensitivities
+            self.factor_iteration_matrix(h, bp, gp)?;
+            if !model.is_vector_space() {
+                model.nodal(&self.x, NodalOp::AdjointExpNeg, &mut self.adj);
+            }
         }
         for i in 0..n {
             self.a_prev[i] = s.a[i];

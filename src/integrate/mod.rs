@@ -56,6 +56,7 @@ pub fn integrate(
     let h = duration / steps as f64;
     let fail = |step, source| IntegrateError::Step { step, steps, source };
     let mut s = st.initial_state(q0, v0).map_err(|e| fail(0, e))?;
+    st.converged_tangents = sens.is_some();
     let mut sensitivity = match sens {
         Some((cols, qbar)) => Some(Sensitivity::start(st, &s, qbar, cols).map_err(|e| fail(0, e))?),
         None => None,
@@ -72,6 +73,9 @@ pub fn integrate(
             sv.propagate(st, &s, h, steps);
         }
         observer.observe(k, k as f64 * h, &s);
+    }
+    if let Some(sv) = sensitivity.as_mut() {
+        sv.finish();
     }
     Ok(Orbit { end: s, sensitivity, newton_iterations: newton })
 }

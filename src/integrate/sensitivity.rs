@@ -55,17 +55,34 @@ impl Columns {
     }
 }
 
-/// Propagated derivatives `Q, V, V̇, A` (each `n x m`, column-major).
+/// Propagated derivatives `Q, V, V̇, A` (each `n x m`).
+///
+/// While propagating they are stored by rows (row i, all m columns, contiguous), so that every
+/// operation of the recursion is a long vectorisable loop over the columns; [`Self::finish`]
+/// turns `q` and `v` column-major for the callers (the shooting Jacobian, the monodromy).
 #[derive(Clone, Debug)]
 pub struct Sensitivity {
     pub n: usize,
     pub m: usize,
     pub columns: Columns,
+    /// `∂q(T)` column-major `n x m` after [`Self::finish`] (by rows before)
     pub q: Vec<f64>,
+    /// `∂v(T)` column-major `n x m` after [`Self::finish`] (by rows before)
     pub v: Vec<f64>,
-    pub vdot: Vec<f64>,
-    pub a: Vec<f64>,
+    vdot: Vec<f64>,
+    a: Vec<f64>,
     work: Work,
+}
+
+/// Column-major `n x m` to rows (or back, with the dimensions swapped).
+fn transpose(src: &[f64], rows: usize, cols: usize) -> Vec<f64> {
+    let mut out = vec![0.0; rows * cols];
+    for j in 0..cols {
+        for i in 0..rows {
+            out[i * cols + j] = src[j * rows + i];
+        }
+    }
+    out
 }
 
 impl Sensitivity {
@@ -115,15 +132,16 @@ impl Sensitivity {
         let mut mlu = BandLu::new(n, model.half_bandwidth(), model.half_bandwidth());
         mlu.factor(model.mass())?;
         mlu.solve_many_in_place(&mut vdot, m);
-        let z = vec![0.0; n];
-        let work = Work { xp: z.clone(), vp: z.clone(), ra: z.clone(), w: z.clone(), y: z };
+        let z = vec![0.0; n * m];
+        let work = Work { xp: z.clone(), vp: z.clone(), w: z.clone(), y: z };
+        let (q, v, vdot) = (transpose(&q, n, m), transpose(&v, n, m), transpose(&vdot, n, m));
         Ok(Sensitivity { n, m, columns, q, v, a: vdot.clone(), vdot, work })
     }
 
     /// Propagates all columns across the step `st` has just taken (state `s` after the step),
     /// of size h, with N_s = `steps` steps per period (∂h/∂T = 1/N_s).
     pub fn propagate(&mut self, st: &Stepper, s: &State, h: f64, steps: usize) {
-        let n = self.n;
+        let (n, m) = (self.n, self.m);
         let sc = st.scheme;
         let (am, af, gamma, beta) = (sc.alpha_m, sc.alpha_f, sc.gamma, sc.beta);
         let bp = sc.beta_prime(h);
@@ -131,67 +149,72 @@ impl Sensitivity {
         let flat = st.model.is_vector_space();
         let (_, _, per) = self.columns.offsets(n);
         let dhdt = 1.0 / steps as f64;
-        let Work { xp, vp, ra, w, y } = &mut self.work;
-        for j in 0..self.m {
-            let r = j * n..(j + 1) * n;
-            let (qj, vj, vdj, aj) = (&mut self.q[r.clone()], &mut self.v[r.clone()], &mut self.vdot[r.clone()], &mut self.a[r]);
+        let Work { xp, vp, w, y } = &mut self.work;
+        let (q, v, vd, a) = (&mut self.q, &mut self.v, &mut self.vdot, &mut self.a);
+        // r_a = (α_f V̇ - α_m A)/(1-α_m) is kept in `a` (A_n is not needed after x_p, v_p)
+        let (c_ra_vd, c_ra_a) = (af / (1.0 - am), -am / (1.0 - am));
+        for k in 0..n * m {
+            let ra = c_ra_vd * vd[k] + c_ra_a * a[k];
+            xp[k] = h * v[k] + h * h * (0.5 - beta) * a[k] + h * h * beta * ra;
+            vp[k] = v[k] + h * (1.0 - gamma) * a[k] + h * gamma * ra;
+            a[k] = ra;
+        }
+        if let Some(p) = per {
+            // ∂x/∂h = x/h + h(½-β) a_n + hβ a_{n+1};  ∂v/∂h = (1-γ) a_n + γ a_{n+1}
             for i in 0..n {
-                ra[i] = (af * vdj[i] - am * aj[i]) / (1.0 - am);
-                xp[i] = h * vj[i] + h * h * (0.5 - beta) * aj[i] + h * h * beta * ra[i];
-                vp[i] = vj[i] + h * (1.0 - gamma) * aj[i] + h * gamma * ra[i];
-            }
-            if per == Some(j) {
-                // ∂x/∂h = x/h + h(½-β) a_n + hβ a_{n+1};  ∂v/∂h = (1-γ) a_n + γ a_{n+1}
-                for i in 0..n {
-                    let (an, an1) = (st.a_prev[i], s.a[i]);
-                    xp[i] += dhdt * (st.x[i] / h + h * (0.5 - beta) * an + h * beta * an1);
-                    vp[i] += dhdt * ((1.0 - gamma) * an + gamma * an1);
-                }
-            }
-            // w = Ad_{exp(-x)} Q_n + T(x) x_p
-            if flat {
-                for i in 0..n {
-                    w[i] = qj[i] + xp[i];
-                }
-            } else {
-                st.adj.apply(qj, w);
-                st.tan.apply_add(xp, w);
-            }
-            // S_t Y = -β' (C_t v_p + K_t w)
-            y.fill(0.0);
-            st.kt.mul_vec_add(-bp, w, y);
-            if st.has_gyroscopic {
-                st.ct.mul_vec_add(-bp, vp, y);
-            }
-            st.lu.solve_in_place(y);
-            for i in 0..n {
-                vdj[i] = y[i];
-                vj[i] = (gp / bp) * y[i] + vp[i];
-                aj[i] = ((1.0 - af) / (1.0 - am)) * y[i] + ra[i];
-                // reuse x_p for Y/β'
-                xp[i] = y[i] / bp;
-            }
-            // Q_{n+1} = w + T(x) Y/β'
-            if flat {
-                for i in 0..n {
-                    qj[i] = w[i] + xp[i];
-                }
-            } else {
-                st.tan.apply(xp, qj);
-                for i in 0..n {
-                    qj[i] += w[i];
-                }
+                let (an, an1) = (st.a_prev[i], s.a[i]);
+                xp[i * m + p] += dhdt * (st.x[i] / h + h * (0.5 - beta) * an + h * beta * an1);
+                vp[i * m + p] += dhdt * ((1.0 - gamma) * an + gamma * an1);
             }
         }
+        // w = Ad_{exp(-x)} Q_n + T(x) x_p
+        if flat {
+            for k in 0..n * m {
+                w[k] = q[k] + xp[k];
+            }
+        } else {
+            st.adj.apply_rows(q, w, m, false);
+            st.tan.apply_rows(xp, w, m, true);
+        }
+        // S_t Y = -β' (C_t v_p + K_t w)
+        y.fill(0.0);
+        st.kt.mul_rows_add(-bp, w, y, m);
+        if st.has_gyroscopic {
+            st.ct.mul_rows_add(-bp, vp, y, m);
+        }
+        st.lu.solve_rows_in_place(y, m);
+        let (c_v, c_a) = (gp / bp, (1.0 - af) / (1.0 - am));
+        for k in 0..n * m {
+            let yk = y[k];
+            vd[k] = yk;
+            v[k] = c_v * yk + vp[k];
+            a[k] += c_a * yk;
+            // reuse x_p for Y/β'
+            xp[k] = yk / bp;
+        }
+        // Q_{n+1} = w + T(x) Y/β'
+        if flat {
+            for k in 0..n * m {
+                q[k] = w[k] + xp[k];
+            }
+        } else {
+            std::mem::swap(q, w);
+            st.tan.apply_rows(xp, q, m, true);
+        }
+    }
+
+    /// Turns `q` and `v` column-major (once, after the last step).
+    pub fn finish(&mut self) {
+        self.q = transpose(&self.q, self.m, self.n);
+        self.v = transpose(&self.v, self.m, self.n);
     }
 }
 
-/// Per-column scratch of the recursion, allocated once.
+/// Scratch of the recursion (`n x m` by rows each), allocated once.
 #[derive(Clone, Debug)]
 struct Work {
     xp: Vec<f64>,
     vp: Vec<f64>,
-    ra: Vec<f64>,
     w: Vec<f64>,
     y: Vec<f64>,
 }
