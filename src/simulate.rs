@@ -1,7 +1,7 @@
 //! Free vibration from a linear mode (`lienm simulate`): the integrator's acceptance harness
 //! and a quick look at a structure's nonlinear period before tracing its branch.
 
-use crate::integrate::{self, Both, IntegrateError, Observer, ProbeRecorder, State, Stepper};
+use crate::integrate::{self, IntegrateError, Observer, ProbeRecorder, State, Stepper};
 use crate::modal::Mode;
 use crate::model::{DofRole, Model};
 use serde::Serialize;
@@ -15,8 +15,14 @@ pub struct FreeVibration {
     /// period the trapezoidal rule gives a linear oscillator at this step, `π h / atan(ωh/2)`
     pub discrete_linear_period_s: f64,
     pub energy_j: f64,
-    /// `(E(t_end) - E(0)) / E(0)` after whole periods
+    /// `(E(t_end) - E(0)) / E(0)` after whole periods: `t_end` is the `periods`-th maximum of
+    /// the modal coordinate after the release (the release is one), where the motion has come
+    /// back to the phase it started from. Between maxima the trapezoidal rule's bounded
+    /// O((ωh)²) energy error oscillates with the motion (see `max_energy_deviation_rel`);
+    /// sampled at the same phase it leaves only what accumulates, the drift.
     pub energy_drift_rel: f64,
+    /// time of that maximum, s
+    pub end_time_s: f64,
     /// largest `|E(t) - E(0)| / E(0)` seen
     pub max_energy_deviation_rel: f64,
     pub periods: usize,
@@ -49,6 +55,10 @@ struct Tracker<'a> {
     /// η̈ = φᵀ M v̇ at the previous step
     last_accel: f64,
     maxima: Vec<f64>,
+    /// energy interpolated at each maximum
+    maxima_energy: Vec<f64>,
+    /// energies of the last three states (oldest first)
+    last_e: [f64; 3],
     h: f64,
 }
 
@@ -57,13 +67,16 @@ impl Observer for Tracker<'_> {
         let e = integrate::energy(self.model, s);
         if step == 0 {
             self.e0 = e;
+            self.last_e = [e; 3];
         }
+        self.last_e = [self.last_e[1], self.last_e[2], e];
         self.max_dev = self.max_dev.max(((e - self.e0) / self.e0).abs());
         // η̇ = φᵀ M v: a + to - sign change is a maximum of the modal coordinate
         let rate: f64 = self.mphi.iter().zip(&s.v).map(|(a, b)| a * b).sum();
         let accel: f64 = self.mphi.iter().zip(&s.vdot).map(|(a, b)| a * b).sum();
         if step == 0 {
             self.maxima.push(0.0);
+            self.maxima_energy.push(e);
         } else if self.last_rate > 0.0 && rate <= 0.0 {
             // root of the cubic Hermite interpolant of η̇ on the step (linear interpolation
             // would err by O(h²), the size of the trapezoidal period error being measured)
@@ -77,15 +90,23 @@ impl Observer for Tracker<'_> {
                 let mid = 0.5 * (lo + hi);
                 if p(mid) > 0.0 { lo = mid } else { hi = mid }
             }
-            self.maxima.push(t - self.h + 0.5 * (lo + hi) * self.h);
+            let u = 0.5 * (lo + hi);
+            self.maxima.push(t - self.h + u * self.h);
+            // E at the root: parabola through the last three energies (steps -2, -1, 0 in
+            // units of h), at s = u - 1 (error O(h³) of an energy oscillating at 2ω)
+            let [e2, e1, e0] = self.last_e;
+            let x = u - 1.0;
+            self.maxima_energy.push(e0 + x * (e0 - e2) / 2.0 + x * x * (e0 - 2.0 * e1 + e2) / 2.0);
         }
         self.last_rate = rate;
         self.last_accel = accel;
     }
 }
 
-/// Integrates `periods` linear periods of free vibration from mode `mode`, released at rest
-/// with its largest transverse displacement equal to `amplitude_m`.
+/// Integrates `periods` periods of free vibration from mode `mode`, released at rest with its
+/// largest transverse displacement equal to `amplitude_m`, with `steps_per_period` steps per
+/// linear period. The run ends at the `periods`-th maximum of the modal coordinate (the
+/// nonlinear period differs from the linear one), or after twice the linear duration.
 pub fn free_vibration(model: &dyn Model, mode: &Mode, amplitude_m: f64, periods: usize, steps_per_period: usize, rho_inf: f64) -> Result<FreeVibration, IntegrateError> {
     free_vibration_with_probes(model, mode, amplitude_m, periods, steps_per_period, rho_inf, &[])
 }
@@ -107,23 +128,42 @@ pub fn free_vibration_with_probes(
     let h = t_lin / steps_per_period as f64;
     let mut mphi = vec![0.0; n];
     model.mass().mul_t_vec_add(1.0, &mode.shape, &mut mphi);
-    let mut tracker = Tracker { model, mphi, e0: 0.0, max_dev: 0.0, last_rate: 0.0, last_accel: 0.0, maxima: Vec::new(), h };
+    let mut tracker =
+        Tracker { model, mphi, e0: 0.0, max_dev: 0.0, last_rate: 0.0, last_accel: 0.0, maxima: Vec::new(), maxima_energy: Vec::new(), last_e: [0.0; 3], h };
     let mut st = Stepper::new(model, rho_inf);
     let mut probes = ProbeRecorder::new(model, stations.to_vec());
-    let orbit = integrate::integrate(&mut st, &q0, &vec![0.0; n], t_lin * periods as f64, periods * steps_per_period, None, &mut Both(&mut tracker, &mut probes))?;
-    let e_end = integrate::energy(model, &orbit.end);
+    // the integrator's driver runs a fixed number of steps; this harness stops at a phase
+    let max_steps = 2 * periods * steps_per_period;
+    let fail = |step, source| IntegrateError::Step { step, steps: max_steps, source };
+    let mut s = st.initial_state(&q0, &vec![0.0; n]).map_err(|e| fail(0, e))?;
+    tracker.observe(0, 0.0, &s);
+    probes.observe(0, 0.0, &s);
+    let (mut newton, mut k) = (0usize, 0usize);
+    while k < max_steps && tracker.maxima.len() <= periods {
+        k += 1;
+        st.step(&mut s, h).map_err(|e| fail(k, e))?;
+        newton += st.newton_iterations;
+        tracker.observe(k, k as f64 * h, &s);
+        probes.observe(k, k as f64 * h, &s);
+    }
     let mx = &tracker.maxima;
-    let period = if mx.len() >= 2 { (mx[mx.len() - 1] - mx[0]) / (mx.len() - 1) as f64 } else { f64::NAN };
+    let done = mx.len() > periods;
+    let (period, t_end, e_end) = if done {
+        (mx[periods] / periods as f64, mx[periods], tracker.maxima_energy[periods])
+    } else {
+        (f64::NAN, k as f64 * h, integrate::energy(model, &s))
+    };
     Ok(FreeVibration {
         period_s: period,
         linear_period_s: t_lin,
         discrete_linear_period_s: std::f64::consts::PI * h / (mode.omega * h / 2.0).atan(),
         energy_j: tracker.e0,
         energy_drift_rel: (e_end - tracker.e0) / tracker.e0,
+        end_time_s: t_end,
         max_energy_deviation_rel: tracker.max_dev,
         periods,
         steps_per_period,
-        newton_iterations_per_step: orbit.newton_iterations as f64 / (periods * steps_per_period) as f64,
+        newton_iterations_per_step: newton as f64 / k.max(1) as f64,
         probes: probes.stations.iter().zip(&probes.max).map(|(x, m)| ProbeMax { x_over_length: *x, transverse_m: m.0, axial_m: m.1 }).collect(),
     })
 }

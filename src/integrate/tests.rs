@@ -151,11 +151,14 @@ fn energy_error_is_bounded_and_second_order_with_rho_one() {
 }
 
 /// Issue 3's literal criterion: |drift| <= 1e-6 over 20 periods at one thickness, 256 steps.
-/// Measured 2e-4: the bounded O(h²) energy error of the trapezoidal rule on the nonlinear
-/// system (the release from a linear mode shape excites axial motion at ωh ≈ 1.2), not a
-/// secular drift (see the test above). Kept visible, not weakened; see the note on issue 3.
+/// The drift is sampled at the 20th maximum of the modal coordinate (the same phase as the
+/// release; the nonlinear period is 0.81 of the linear one here). Measured 7.0e-5 at 256 steps
+/// per linear period, -9.3e-7 at 512, -1.2e-6 at 1024 and 2048 (a floor from the unresolved
+/// stiff modes the release excites): the bounded O(h²) energy error of the trapezoidal rule
+/// on the nonlinear system, not a secular drift (it does not grow from 10 to 40 periods).
+/// Kept visible, not weakened; see the note on issue 3.
 #[test]
-#[ignore = "issue 3 criterion not met: drift 2e-4 at one thickness, 256 steps/period"]
+#[ignore = "issue 3 criterion not met: drift 7e-5 at one thickness, 256 steps/period (9e-7 at 512)"]
 fn energy_drift_at_one_thickness_is_below_1e_6() {
     let m = spec_model(include_str!("../../jobs/cc-nnm1-se2.json"));
     let modes = crate::modal::linear_modes(m.as_ref()).unwrap();
