@@ -100,6 +100,25 @@ impl NodalBlocks {
         }
     }
 
+    /// `y = B x` (`add`: `y += B x`) for one chunk of [`crate::linalg::band::LANES`] columns.
+    #[inline(always)]
+    pub fn apply_lanes(&self, x: &[crate::linalg::band::Lanes], y: &mut [crate::linalg::band::Lanes], add: bool) {
+        use crate::linalg::band::LANES;
+        for ((start, k, comps), b) in self.layout.iter().zip(&self.blocks) {
+            for r in 0..*k {
+                let mut acc = if add { y[start + r] } else { [0.0; LANES] };
+                for c in 0..*k {
+                    let f = b[(comps[r], comps[c])];
+                    let xc = &x[start + c];
+                    for l in 0..LANES {
+                        acc[l] += f * xc[l];
+                    }
+                }
+                y[start + r] = acc;
+            }
+        }
+    }
+
     /// `out = A B` for a band matrix A whose band holds the product (true for any matrix
     /// assembled over elements: B only mixes the dofs of one node).
     pub fn band_times(&self, a: &BandMatrix, out: &mut BandMatrix) {

@@ -14,6 +14,7 @@
 
 use super::gen_alpha::{State, Stepper, StepError};
 use crate::linalg::BandLu;
+use crate::linalg::band::{LANES, Lanes};
 use crate::model::NodalOp;
 
 /// Which derivative columns to propagate. The shooting corrector needs the increment columns
@@ -57,29 +58,45 @@ impl Columns {
 
 /// Propagated derivatives `Q, V, V̇, A` (each `n x m`).
 ///
-/// While propagating they are stored by rows (row i, all m columns, contiguous), so that every
-/// operation of the recursion is a long vectorisable loop over the columns; [`Self::finish`]
-/// turns `q` and `v` column-major for the callers (the shooting Jacobian, the monodromy).
+/// While propagating they are stored in chunks of [`LANES`] columns, row by row (row i of a
+/// chunk is one `[f64; LANES]`): a chunk's four blocks and the scratch of the recursion fit in
+/// the L1 cache, and every band and nodal product accumulates a row of the chunk in registers.
+/// Propagating the columns one at a time ran loops of the band's width (11); whole rows of all
+/// columns streamed ~6 MB per step through L2. [`Self::finish`] turns `q` and `v`
+/// column-major for the callers (the shooting Jacobian, the monodromy).
 #[derive(Clone, Debug)]
 pub struct Sensitivity {
     pub n: usize,
     pub m: usize,
     pub columns: Columns,
-    /// `∂q(T)` column-major `n x m` after [`Self::finish`] (by rows before)
+    /// `∂q(T)` column-major `n x m`, filled by [`Self::finish`]
     pub q: Vec<f64>,
-    /// `∂v(T)` column-major `n x m` after [`Self::finish`] (by rows before)
+    /// `∂v(T)` column-major `n x m`, filled by [`Self::finish`]
     pub v: Vec<f64>,
-    vdot: Vec<f64>,
-    a: Vec<f64>,
+    chunks: Vec<Chunk>,
     work: Work,
 }
 
-/// Column-major `n x m` to rows (or back, with the dimensions swapped).
-fn transpose(src: &[f64], rows: usize, cols: usize) -> Vec<f64> {
-    let mut out = vec![0.0; rows * cols];
-    for j in 0..cols {
-        for i in 0..rows {
-            out[i * cols + j] = src[j * rows + i];
+/// `Q, V, V̇, A` for one chunk of [`LANES`] columns (`n` rows each).
+#[derive(Clone, Debug)]
+struct Chunk {
+    /// first column of the chunk
+    first: usize,
+    q: Vec<Lanes>,
+    v: Vec<Lanes>,
+    vdot: Vec<Lanes>,
+    a: Vec<Lanes>,
+}
+
+/// Column-major `n x m` into chunks of [`LANES`] columns (padded with zero columns).
+fn to_lanes(src: &[f64], n: usize, first: usize, m: usize) -> Vec<Lanes> {
+    let mut out = vec![[0.0; LANES]; n];
+    for l in 0..LANES {
+        let j = first + l;
+        if j < m {
+            for i in 0..n {
+                out[i][l] = src[j * n + i];
+            }
         }
     }
     out
@@ -132,16 +149,24 @@ impl Sensitivity {
         let mut mlu = BandLu::new(n, model.half_bandwidth(), model.half_bandwidth());
         mlu.factor(model.mass())?;
         mlu.solve_many_in_place(&mut vdot, m);
-        let z = vec![0.0; n * m];
+        let chunks = (0..m.div_ceil(LANES))
+            .map(|c| {
+                let first = c * LANES;
+                let vd = to_lanes(&vdot, n, first, m);
+                Chunk { first, q: to_lanes(&q, n, first, m), v: to_lanes(&v, n, first, m), a: vd.clone(), vdot: vd }
+            })
+            .collect();
+        let z = vec![[0.0; LANES]; n];
         let work = Work { xp: z.clone(), vp: z.clone(), w: z.clone(), y: z };
-        let (q, v, vdot) = (transpose(&q, n, m), transpose(&v, n, m), transpose(&vdot, n, m));
-        Ok(Sensitivity { n, m, columns, q, v, a: vdot.clone(), vdot, work })
+        Ok(Sensitivity { n, m, columns, q: Vec::new(), v: Vec::new(), chunks, work })
     }
 
     /// Propagates all columns across the step `st` has just taken (state `s` after the step),
     /// of size h, with N_s = `steps` steps per period (∂h/∂T = 1/N_s).
     pub fn propagate(&mut self, st: &Stepper, s: &State, h: f64, steps: usize) {
-        let (n, m) = (self.n, self.m);
+        // (an AVX2 + FMA build of this function, chosen at run time, measured no faster: the
+        // recursion is bound by moving the chunks through L1, not by arithmetic)
+        let n = self.n;
         let sc = st.scheme;
         let (am, af, gamma, beta) = (sc.alpha_m, sc.alpha_f, sc.gamma, sc.beta);
         let bp = sc.beta_prime(h);
@@ -149,72 +174,99 @@ impl Sensitivity {
         let flat = st.model.is_vector_space();
         let (_, _, per) = self.columns.offsets(n);
         let dhdt = 1.0 / steps as f64;
-        let Work { xp, vp, w, y } = &mut self.work;
-        let (q, v, vd, a) = (&mut self.q, &mut self.v, &mut self.vdot, &mut self.a);
-        // r_a = (α_f V̇ - α_m A)/(1-α_m) is kept in `a` (A_n is not needed after x_p, v_p)
         let (c_ra_vd, c_ra_a) = (af / (1.0 - am), -am / (1.0 - am));
-        for k in 0..n * m {
-            let ra = c_ra_vd * vd[k] + c_ra_a * a[k];
-            xp[k] = h * v[k] + h * h * (0.5 - beta) * a[k] + h * h * beta * ra;
-            vp[k] = v[k] + h * (1.0 - gamma) * a[k] + h * gamma * ra;
-            a[k] = ra;
-        }
-        if let Some(p) = per {
-            // ∂x/∂h = x/h + h(½-β) a_n + hβ a_{n+1};  ∂v/∂h = (1-γ) a_n + γ a_{n+1}
-            for i in 0..n {
-                let (an, an1) = (st.a_prev[i], s.a[i]);
-                xp[i * m + p] += dhdt * (st.x[i] / h + h * (0.5 - beta) * an + h * beta * an1);
-                vp[i * m + p] += dhdt * ((1.0 - gamma) * an + gamma * an1);
+        let (cx_v, cx_a, cx_r) = (h, h * h * (0.5 - beta), h * h * beta);
+        let (cv_a, cv_r) = (h * (1.0 - gamma), h * gamma);
+        let (c_v, c_a, c_x) = (gp / bp, (1.0 - af) / (1.0 - am), 1.0 / bp);
+        let Work { xp, vp, w, y } = &mut self.work;
+        // slices, not `&mut Vec`s: the loops below must not reload the vectors' pointers after
+        // every store (that aliasing doubt kept them scalar)
+        let (xp, vp, w, y) = (&mut xp[..], &mut vp[..], &mut w[..], &mut y[..]);
+        for ch in self.chunks.iter_mut() {
+            let first = ch.first;
+            let (q, v, vd, a) = (&mut ch.q[..], &mut ch.v[..], &mut ch.vdot[..], &mut ch.a[..]);
+            // r_a = (α_f V̇ - α_m A)/(1-α_m) is kept in `a` (A_n is not needed after x_p, v_p)
+            for ((((xpi, vpi), ai), vi), vdi) in xp.iter_mut().zip(vp.iter_mut()).zip(a.iter_mut()).zip(v.iter()).zip(vd.iter()) {
+                for l in 0..LANES {
+                    let ra = c_ra_vd * vdi[l] + c_ra_a * ai[l];
+                    xpi[l] = cx_v * vi[l] + cx_a * ai[l] + cx_r * ra;
+                    vpi[l] = vi[l] + cv_a * ai[l] + cv_r * ra;
+                    ai[l] = ra;
+                }
             }
-        }
-        // w = Ad_{exp(-x)} Q_n + T(x) x_p
-        if flat {
-            for k in 0..n * m {
-                w[k] = q[k] + xp[k];
+            if let Some(p) = per.filter(|p| (first..first + LANES).contains(p)) {
+                // ∂x/∂h = x/h + h(½-β) a_n + hβ a_{n+1};  ∂v/∂h = (1-γ) a_n + γ a_{n+1}
+                let l = p - first;
+                for i in 0..n {
+                    let (an, an1) = (st.a_prev[i], s.a[i]);
+                    xp[i][l] += dhdt * (st.x[i] / h + h * (0.5 - beta) * an + h * beta * an1);
+                    vp[i][l] += dhdt * ((1.0 - gamma) * an + gamma * an1);
+                }
             }
-        } else {
-            st.adj.apply_rows(q, w, m, false);
-            st.tan.apply_rows(xp, w, m, true);
-        }
-        // S_t Y = -β' (C_t v_p + K_t w)
-        y.fill(0.0);
-        st.kt.mul_rows_add(-bp, w, y, m);
-        if st.has_gyroscopic {
-            st.ct.mul_rows_add(-bp, vp, y, m);
-        }
-        st.lu.solve_rows_in_place(y, m);
-        let (c_v, c_a) = (gp / bp, (1.0 - af) / (1.0 - am));
-        for k in 0..n * m {
-            let yk = y[k];
-            vd[k] = yk;
-            v[k] = c_v * yk + vp[k];
-            a[k] += c_a * yk;
-            // reuse x_p for Y/β'
-            xp[k] = yk / bp;
-        }
-        // Q_{n+1} = w + T(x) Y/β'
-        if flat {
-            for k in 0..n * m {
-                q[k] = w[k] + xp[k];
+            // w = Ad_{exp(-x)} Q_n + T(x) x_p
+            if flat {
+                for ((wi, qi), xpi) in w.iter_mut().zip(q.iter()).zip(xp.iter()) {
+                    for l in 0..LANES {
+                        wi[l] = qi[l] + xpi[l];
+                    }
+                }
+            } else {
+                st.adj.apply_lanes(q, w, false);
+                st.tan.apply_lanes(xp, w, true);
             }
-        } else {
-            std::mem::swap(q, w);
-            st.tan.apply_rows(xp, q, m, true);
+            // S_t Y = -β' (C_t v_p + K_t w)
+            y.fill([0.0; LANES]);
+            st.kt.mul_lanes_add(-bp, w, y);
+            if st.has_gyroscopic {
+                st.ct.mul_lanes_add(-bp, vp, y);
+            }
+            st.lu.solve_lanes_in_place(y);
+            for (((((yi, vdi), vi), ai), xpi), vpi) in y.iter().zip(vd.iter_mut()).zip(v.iter_mut()).zip(a.iter_mut()).zip(xp.iter_mut()).zip(vp.iter()) {
+                for l in 0..LANES {
+                    let yk = yi[l];
+                    vdi[l] = yk;
+                    vi[l] = c_v * yk + vpi[l];
+                    ai[l] += c_a * yk;
+                    // reuse x_p for Y/β'
+                    xpi[l] = c_x * yk;
+                }
+            }
+            // Q_{n+1} = w + T(x) Y/β'
+            if flat {
+                for ((qi, wi), xpi) in q.iter_mut().zip(w.iter()).zip(xp.iter()) {
+                    for l in 0..LANES {
+                        qi[l] = wi[l] + xpi[l];
+                    }
+                }
+            } else {
+                q.copy_from_slice(w);
+                st.tan.apply_lanes(xp, q, true);
+            }
         }
     }
 
-    /// Turns `q` and `v` column-major (once, after the last step).
+    /// Fills the column-major `q` and `v` (once, after the last step).
     pub fn finish(&mut self) {
-        self.q = transpose(&self.q, self.m, self.n);
-        self.v = transpose(&self.v, self.m, self.n);
+        let (n, m) = (self.n, self.m);
+        self.q = vec![0.0; n * m];
+        self.v = vec![0.0; n * m];
+        for ch in &self.chunks {
+            for l in 0..LANES.min(m - ch.first) {
+                let j = ch.first + l;
+                for i in 0..n {
+                    self.q[j * n + i] = ch.q[i][l];
+                    self.v[j * n + i] = ch.v[i][l];
+                }
+            }
+        }
     }
 }
 
-/// Scratch of the recursion (`n x m` by rows each), allocated once.
+/// Scratch of the recursion for one chunk, allocated once.
 #[derive(Clone, Debug)]
 struct Work {
-    xp: Vec<f64>,
-    vp: Vec<f64>,
-    w: Vec<f64>,
-    y: Vec<f64>,
+    xp: Vec<Lanes>,
+    vp: Vec<Lanes>,
+    w: Vec<Lanes>,
+    y: Vec<Lanes>,
 }

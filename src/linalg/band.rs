@@ -143,6 +143,29 @@ impl BandMatrix {
         }
     }
 
+    /// `y += alpha * A x` for one chunk of [`LANES`] columns: `x[i]` holds row i of the chunk.
+    /// Each row is accumulated in registers and stored once.
+    #[inline(always)]
+    #[track_caller]
+    pub fn mul_lanes_add(&self, alpha: f64, x: &[Lanes], y: &mut [Lanes]) {
+        assert!(x.len() == self.n && y.len() == self.n);
+        let ld = self.ld();
+        for (i, yi) in y.iter_mut().enumerate() {
+            let k0 = i.saturating_sub(self.kl);
+            let k1 = (i + self.ku).min(self.n - 1);
+            let mut acc = [0.0; LANES];
+            for (k, xk) in x.iter().enumerate().take(k1 + 1).skip(k0) {
+                let a = self.data[k * ld + self.ku + i - k];
+                for l in 0..LANES {
+                    acc[l] += a * xk[l];
+                }
+            }
+            for l in 0..LANES {
+                yi[l] += alpha * acc[l];
+            }
+        }
+    }
+
     /// Dense copy, column-major.
     pub fn to_dense(&self) -> Vec<f64> {
         let n = self.n;
@@ -276,6 +299,49 @@ impl BandLu {
         }
     }
 
+    /// Solves `A X = B` in place for one chunk of [`LANES`] columns (`b[i]`: row i).
+    #[inline(always)]
+    #[track_caller]
+    pub fn solve_lanes_in_place(&self, b: &mut [Lanes]) {
+        assert!(b.len() == self.n);
+        let (n, kl) = (self.n, self.kl);
+        let kv = kl + self.ku;
+        let ld = self.ld();
+        let ab = &self.ab;
+        for j in 0..n {
+            let l = self.ipiv[j];
+            if l != j {
+                b.swap(l, j);
+            }
+            let bj = b[j];
+            let km = kl.min(n - 1 - j);
+            for r in 1..=km {
+                let f = ab[j * ld + kv + r];
+                let br = &mut b[j + r];
+                for c in 0..LANES {
+                    br[c] -= f * bj[c];
+                }
+            }
+        }
+        for j in (0..n).rev() {
+            let col = &ab[j * ld..(j + 1) * ld];
+            // b[j] = (b[j] - Σ_{i>j} U(j,i) b[i]) / U(j,j): row-oriented, accumulated in registers
+            let mut acc = b[j];
+            for i in (j + 1)..=(j + kv).min(n - 1) {
+                let u = ab[i * ld + kv + j - i];
+                let bi = &b[i];
+                for c in 0..LANES {
+                    acc[c] -= u * bi[c];
+                }
+            }
+            let inv = 1.0 / col[kv];
+            for c in 0..LANES {
+                acc[c] *= inv;
+            }
+            b[j] = acc;
+        }
+    }
+
     /// Solves `A X = B` in place for an `n x m` block stored by rows (see
     /// [`BandMatrix::mul_rows_add`]).
     #[track_caller]
@@ -327,6 +393,14 @@ impl BandLu {
         }
     }
 }
+
+/// Columns processed together by the `*_lanes` kernels: one chunk of the sensitivity block
+/// (8 doubles: one AVX-512 or two AVX2 registers; the fixed width lets the compiler keep a
+/// row of the chunk in registers).
+pub const LANES: usize = 8;
+
+/// One row of a chunk of [`LANES`] columns.
+pub type Lanes = [f64; LANES];
 
 /// `y += a x` (the one kernel of the row-block operations).
 #[inline(always)]

@@ -185,10 +185,27 @@ impl Observer for Cancellable<'_> {
 }
 
 enum Corrected {
-    Converged { qbar: Vec<f64>, period: f64, iterations: usize, residual: f64 },
+    /// `q_base` is already re-based on the orbit (`q_base ∘ exp(q̄)`); `finished` is its full
+    /// evaluation when the converging iterate was integrated as one
+    Converged { q_base: Vec<f64>, period: f64, iterations: usize, residual: f64, finished: Option<Finished> },
     Failed,
     Cancelled,
 }
+
+/// A converged orbit's full evaluation: all sensitivity columns at q̄ = 0 on its own base,
+/// with the probe maxima and modal coordinates recorded along it.
+struct Finished {
+    ev: Evaluation,
+    probes: Vec<(f64, f64)>,
+    modal: Vec<Vec<f64>>,
+}
+
+/// A corrector iterate whose predecessor's residual is below this is expected to converge
+/// (quadratic convergence takes 1e-5 to ~1e-10 against a tolerance of 1e-8), so it is
+/// integrated re-based and with all columns and recorders: when it converges it is the
+/// orbit's full evaluation, saving one integration per point. A wrong guess costs only the n
+/// velocity columns.
+const FULL_BELOW: f64 = 1e-5;
 
 /// The continuation of one branch on one model.
 pub struct Continuation<'m> {
@@ -238,27 +255,48 @@ impl<'m> Continuation<'m> {
     }
 
     /// Newton corrector on (q̄, T) from `(qbar, period)`, corrections orthogonal to `border`
-    /// (scaled unknowns), [P] (34).
+    /// (scaled unknowns), [P] (34). An iterate expected to converge ([`FULL_BELOW`]) is first
+    /// re-based (`q_base ← q_base ∘ exp(q̄)`, `q̄ ← 0`) and integrated in full.
+    #[allow(clippy::too_many_arguments)]
     fn correct(&mut self, q_base: &[f64], mut qbar: Vec<f64>, mut period: f64, border: &[f64], t_ref: f64, seq: u64, sink: &mut dyn Sink) -> Corrected {
         let n = self.model.ndof();
         let l = self.settings.length_scale_m;
+        let mut base = q_base.to_vec();
+        let mut previous = f64::INFINITY;
         for k in 0..=self.settings.max_iterations {
-            let ev = {
+            let full = previous < FULL_BELOW;
+            let (ev, finished) = if full {
+                let mut rebased = vec![0.0; base.len()];
+                self.model.retract(&base, &qbar, &mut rebased);
+                base = rebased;
+                qbar.fill(0.0);
+                match self.evaluate_full(&base, period, &*sink) {
+                    Ok(f) => (None, Some(f)),
+                    Err(IntegrateError::Cancelled) => return Corrected::Cancelled,
+                    Err(IntegrateError::Step { .. }) => return Corrected::Failed,
+                }
+            } else {
                 let mut quiet = Silent;
                 let mut obs = Cancellable { sink: &*sink, inner: &mut quiet };
-                match self.shooter.evaluate(q_base, &qbar, period, Some(Columns::CORRECTOR), &mut obs) {
-                    Ok(ev) => ev,
+                match self.shooter.evaluate(&base, &qbar, period, Some(Columns::CORRECTOR), &mut obs) {
+                    Ok(ev) => (Some(ev), None),
                     Err(IntegrateError::Cancelled) => return Corrected::Cancelled,
                     Err(IntegrateError::Step { .. }) => return Corrected::Failed,
                 }
             };
-            let res = self.shooter.relative_residual(&ev, period);
+            let ev = ev.as_ref().unwrap_or_else(|| &finished.as_ref().expect("one of the two").ev);
+            let res = self.shooter.relative_residual(ev, period);
             sink.progress(seq, k, res);
             if !res.is_finite() {
                 return Corrected::Failed;
             }
             if res < self.settings.tolerance {
-                return Corrected::Converged { qbar, period, iterations: k, residual: res };
+                if !full {
+                    let mut rebased = vec![0.0; base.len()];
+                    self.model.retract(&base, &qbar, &mut rebased);
+                    base = rebased;
+                }
+                return Corrected::Converged { q_base: base, period, iterations: k, residual: res, finished };
             }
             if k == self.settings.max_iterations {
                 return Corrected::Failed;
@@ -275,8 +313,23 @@ impl<'m> Continuation<'m> {
             if !(period > 0.0) {
                 return Corrected::Failed;
             }
+            previous = res;
         }
         Corrected::Failed
+    }
+
+    /// One period from `q_base` at rest with all sensitivity columns at q̄ = 0, recording the
+    /// probe maxima and the modal coordinates. The modes must be loaded.
+    fn evaluate_full(&mut self, q_base: &[f64], period: f64, sink: &dyn Sink) -> Result<Finished, IntegrateError> {
+        let zero = vec![0.0; self.model.ndof()];
+        let mut probes = ProbeRecorder::new(self.model, self.settings.probes.clone());
+        let mut modal = ModalRecorder::new(self.model, &self.modes);
+        let ev = {
+            let mut both = Both(&mut probes, &mut modal);
+            let mut obs = Cancellable { sink, inner: &mut both };
+            self.shooter.evaluate(q_base, &zero, period, Some(Columns::ALL), &mut obs)?
+        };
+        Ok(Finished { ev, probes: probes.max, modal: modal.samples })
     }
 
     /// Unit tangent at a re-based point from its full Jacobian, oriented by the previous tangent
@@ -291,9 +344,9 @@ impl<'m> Continuation<'m> {
         p
     }
 
-    /// Builds the point of a converged orbit after re-basing on it: one integration with all
-    /// sensitivity columns at q̄ = 0 gives the Jacobian for the tangent, the monodromy and the
-    /// probe amplitudes.
+    /// Builds the point of a converged orbit after re-basing on it: its full evaluation (all
+    /// sensitivity columns at q̄ = 0) gives the Jacobian for the tangent, the monodromy and the
+    /// probe amplitudes. `finished` is that evaluation when the corrector already made it.
     #[allow(clippy::too_many_arguments)]
     fn finish_point(
         &mut self,
@@ -306,21 +359,18 @@ impl<'m> Continuation<'m> {
         residual: f64,
         step: f64,
         orient_by_energy: bool,
+        finished: Option<Finished>,
         sink: &mut dyn Sink,
     ) -> Result<Option<(BranchPoint, Evaluation)>, EngineError> {
         let n = self.model.ndof();
-        let zero = vec![0.0; n];
         self.modes()?;
-        let mut probes = ProbeRecorder::new(self.model, self.settings.probes.clone());
-        let mut modal = ModalRecorder::new(self.model, &self.modes);
-        let ev = {
-            let mut both = Both(&mut probes, &mut modal);
-            let mut obs = Cancellable { sink: &*sink, inner: &mut both };
-            match self.shooter.evaluate(&q_base, &zero, period, Some(Columns::ALL), &mut obs) {
-                Ok(ev) => ev,
+        let Finished { ev, probes, modal } = match finished {
+            Some(f) => f,
+            None => match self.evaluate_full(&q_base, period, &*sink) {
+                Ok(f) => f,
                 Err(IntegrateError::Cancelled) => return Ok(None),
                 Err(e) => return Err(EngineError::Start(format!("re-evaluation of a converged orbit failed: {e}"))),
-            }
+            },
         };
         let jac = ev.jacobian.clone().expect("all columns");
         let mut tangent = self.tangent(&jac, previous_tangent, t_ref);
@@ -344,7 +394,7 @@ impl<'m> Continuation<'m> {
             period_s: period,
             frequency_hz: 1.0 / period,
             energy_j: self.model.strain_energy(&q_base),
-            probes: probes.max.iter().map(|(t, a)| [t / l, a / l]).collect(),
+            probes: probes.iter().map(|(t, a)| [t / l, a / l]).collect(),
             multipliers: mu.iter().map(|(re, im)| [*re, *im]).collect(),
             stable,
             iterations,
@@ -355,7 +405,7 @@ impl<'m> Continuation<'m> {
             interaction_share: 0.0,
             checkpoint: Checkpoint { seq, q_base, period_s: period, tangent, step: 0.0, period_scale_s: t_ref },
         };
-        self.last_modal = modal.samples;
+        self.last_modal = modal;
         Ok(Some((point, ev)))
     }
 
@@ -396,12 +446,10 @@ impl<'m> Continuation<'m> {
         border.iter_mut().for_each(|v| *v /= s);
         let reference = model.reference().to_vec();
         match self.correct(&reference, qbar, period, &border, t_lin, 0, sink) {
-            Corrected::Converged { qbar, period, iterations, residual } => {
-                let mut q_base = vec![0.0; model.config_len()];
-                model.retract(&reference, &qbar, &mut q_base);
+            Corrected::Converged { q_base, period, iterations, residual, finished } => {
                 let mut first = vec![0.0; n + 1];
                 first[n] = 1.0;
-                let Some((mut p, _)) = self.finish_point(0, q_base, period, &first, t_lin, iterations, residual, 0.0, true, sink)? else {
+                let Some((mut p, _)) = self.finish_point(0, q_base, period, &first, t_lin, iterations, residual, 0.0, true, finished, sink)? else {
                     return Ok(None);
                 };
                 p.checkpoint.step = self.settings.initial_step;
@@ -422,6 +470,7 @@ impl<'m> Continuation<'m> {
         if cp.q_base.len() != self.model.config_len() || cp.tangent.len() != n + 1 {
             return Err(EngineError::BadCheckpoint(format!("{} coordinates and {} tangent components for a model of {} and {}", cp.q_base.len(), cp.tangent.len(), self.model.config_len(), n + 1)));
         }
+        self.modes()?;
         let l = self.settings.length_scale_m;
         let t_ref = cp.period_scale_s;
         let mut z = cp.step;
@@ -433,10 +482,8 @@ impl<'m> Continuation<'m> {
             let period = cp.period_s + z * t_ref * cp.tangent[n];
             let outcome = if period > 0.0 { self.correct(&cp.q_base, qbar, period, &cp.tangent, t_ref, cp.seq + 1, sink) } else { Corrected::Failed };
             match outcome {
-                Corrected::Converged { qbar, period, iterations, residual } => {
-                    let mut q_base = vec![0.0; self.model.config_len()];
-                    self.model.retract(&cp.q_base, &qbar, &mut q_base);
-                    let Some((mut p, _)) = self.finish_point(cp.seq + 1, q_base, period, &cp.tangent, t_ref, iterations, residual, z, false, sink)? else {
+                Corrected::Converged { q_base, period, iterations, residual, finished } => {
+                    let Some((mut p, _)) = self.finish_point(cp.seq + 1, q_base, period, &cp.tangent, t_ref, iterations, residual, z, false, finished, sink)? else {
                         return Ok(Err(StopReason::Cancelled));
                     };
                     p.fold = (p.checkpoint.tangent[n] > 0.0) != (cp.tangent[n] > 0.0);
