@@ -18,3 +18,4 @@ pub mod nnm;
 pub mod store;
 pub mod server;
 pub mod plot;
+pub mod bench;

@@ -55,6 +55,11 @@ impl NodalBlocks {
         self.layout.len()
     }
 
+    /// Entries the blocks apply (free components squared, summed over nodes).
+    pub fn nonzeros(&self) -> usize {
+        self.layout.iter().map(|(_, k, _)| k * k).sum()
+    }
+
     /// `y = B x` for one vector of free dofs.
     pub fn apply(&self, x: &[f64], y: &mut [f64]) {
         for ((start, k, comps), b) in self.layout.iter().zip(&self.blocks) {

@@ -166,6 +166,11 @@ impl BandMatrix {
         }
     }
 
+    /// Stored entries that are not zero.
+    pub fn nonzeros(&self) -> usize {
+        self.data.iter().filter(|v| **v != 0.0).count()
+    }
+
     /// Dense copy, column-major.
     pub fn to_dense(&self) -> Vec<f64> {
         let n = self.n;
@@ -297,6 +302,11 @@ impl BandLu {
                 }
             }
         }
+    }
+
+    /// Entries of L (below the diagonal) and U that are not zero: what a solve applies.
+    pub fn nonzeros(&self) -> usize {
+        self.ab.iter().filter(|v| **v != 0.0).count()
     }
 
     /// Solves `A X = B` in place for one chunk of [`LANES`] columns (`b[i]`: row i).

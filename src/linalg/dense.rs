@@ -154,3 +154,12 @@ pub fn balanced_eigenvalues(phi: &[f64], n: usize, a: &[f64], b: &[f64]) -> Resu
     let ev = c.eigenvalues().map_err(|_| DenseError::NoConvergence)?;
     Ok(ev.into_iter().map(|z| (z.re, z.im)).collect())
 }
+
+/// One dense `n x n` product `C = A B` on one thread (for `lienm bench`'s attainable rate).
+pub fn gemm_square(n: usize) -> f64 {
+    let a = Mat::<f64>::from_fn(n, n, |i, j| ((i * 7 + j * 3) % 11) as f64 - 5.0);
+    let b = Mat::<f64>::from_fn(n, n, |i, j| ((i * 5 + j) % 13) as f64 - 6.0);
+    let mut c = Mat::<f64>::zeros(n, n);
+    faer::linalg::matmul::matmul(c.as_mut(), faer::Accum::Replace, a.as_ref(), b.as_ref(), 1.0, Par::Seq);
+    c[(n / 2, n / 3)]
+}

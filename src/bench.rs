@@ -1,0 +1,353 @@
+//! Speed against error (`lienm bench`, issue 8): what one shooting Newton iteration and one
+//! plain period cost against the mesh and the step count, and how the frequency error at a
+//! fixed amplitude falls with that cost, for both models. Timings are measured and reported,
+//! never asserted (tests assert numbers that do not depend on the machine's load).
+//!
+//! Everything here runs the engine exactly as a job does (job spec → model → shooting /
+//! continuation); the tables are returned as Markdown for `BENCHMARKS.md`.
+
+use crate::integrate::{Columns, Silent, integrate};
+use crate::job::{JobSpec, build};
+use crate::model::Model;
+use crate::nnm::shooting::Shooter;
+use crate::nnm::{BranchPoint, Checkpoint, Continuation, Sink, StopReason};
+use std::fmt::Write as _;
+use std::time::Instant;
+
+/// What to measure.
+#[derive(Clone, Copy, Debug)]
+pub struct Options {
+    /// a smoke run: small meshes, few repetitions, the coarse end of every study
+    pub quick: bool,
+}
+
+/// Best wall time of `reps` runs of `f`, in seconds (the best is the least disturbed by the
+/// other processes of a shared machine).
+fn best_of(reps: usize, mut f: impl FnMut()) -> f64 {
+    (0..reps)
+        .map(|_| {
+            let t = Instant::now();
+            f();
+            t.elapsed().as_secs_f64()
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// Cost of one period on `spec` with `elements` and `steps`, released from mode 1 at rest at
+/// one thickness (the corrector's situation at mid-branch).
+pub struct Cost {
+    pub elements: usize,
+    pub ndof: usize,
+    pub steps: usize,
+    /// one period without sensitivities, ms
+    pub plain_ms: f64,
+    /// one shooting Newton iteration: the period with the n + 1 corrector columns and the
+    /// assembled Jacobian, ms
+    pub newton_ms: f64,
+    /// the full evaluation of a converged point (2n + 1 columns), ms
+    pub full_ms: f64,
+    pub newton_per_step: f64,
+    /// flops of the sensitivity recursion of one Newton iteration (from the nonzeros of the
+    /// matrices it applies)
+    pub recursion_flops: f64,
+}
+
+pub fn cost(spec: &JobSpec, elements: usize, steps: usize, reps: usize) -> Result<Cost, String> {
+    let mut spec = spec.clone();
+    spec.beam.elements = elements;
+    spec.integration.steps_per_period = steps;
+    let model = build::model(&spec).map_err(|e| e.to_string())?;
+    let m = model.as_ref();
+    let n = m.ndof();
+    let modes = crate::modal::linear_modes(m).map_err(|e| e.to_string())?;
+    let amp = spec.beam.section.thickness_m;
+    let scale = crate::simulate::transverse_scale(m, &modes[0].shape, amp);
+    let q0 = m.displaced(&modes[0].shape, scale);
+    let v0 = vec![0.0; n];
+    let period = 2.0 * std::f64::consts::PI / modes[0].omega;
+    let mut shooter = Shooter::new(m, steps, spec.integration.rho_inf);
+    let zero = vec![0.0; n];
+    let mut newton = 0;
+    let plain_ms = 1e3
+        * best_of(reps, || {
+            let o = integrate(&mut shooter.stepper, &q0, &v0, period, steps, None, &mut Silent).expect("plain period");
+            newton = o.newton_iterations;
+        });
+    let newton_ms = 1e3 * best_of(reps, || drop(shooter.evaluate(&q0, &zero, period, Some(Columns::CORRECTOR), &mut Silent).expect("corrector evaluation")));
+    let full_ms = 1e3 * best_of(reps.div_ceil(2), || drop(shooter.evaluate(&q0, &zero, period, Some(Columns::ALL), &mut Silent).expect("full evaluation")));
+    Ok(Cost { elements, ndof: n, steps, plain_ms, newton_ms, full_ms, newton_per_step: newton as f64 / steps as f64, recursion_flops: recursion_flops(m, &q0) * (n + 1) as f64 * steps as f64 })
+}
+
+/// Flops of one column of the sensitivity recursion over one step, counted from the nonzeros
+/// of what it applies at `q`: `K_t` and `C_t` products, the two triangular solves of `S_t`,
+/// the nodal `Ad` and two `T` products, and 17 flops per dof of vector updates.
+fn recursion_flops(m: &dyn Model, q: &[f64]) -> f64 {
+    let n = m.ndof();
+    let mut st = crate::integrate::Stepper::new(m, 1.0);
+    let s = st.initial_state(q, &vec![0.0; n]).expect("initial state");
+    // the matrices at a converged step from q
+    let mut s = s;
+    st.converged_tangents = true;
+    st.step(&mut s, 1e-4).expect("one step");
+    let (kt, ct, lu) = (st.kt.nonzeros(), if st.has_gyroscopic { st.ct.nonzeros() } else { 0 }, st.lu.nonzeros());
+    let nodal: usize = if m.is_vector_space() { 0 } else { m.nodal_layout().nonzeros() };
+    2.0 * (kt + ct + lu) as f64 + 2.0 * 3.0 * nodal as f64 + 17.0 * n as f64
+}
+
+/// A dense product's rate on one core (faer, n = 512): what "at the machine's attainable
+/// rate" means in the lower bound.
+pub fn gemm_gflops() -> f64 {
+    let n = 512;
+    let secs = best_of(5, || {
+        std::hint::black_box(crate::linalg::dense::gemm_square(n));
+    });
+    2.0 * (n * n * n) as f64 / secs / 1e9
+}
+
+/// Runs `benches/exudyn/cc_period.py` (needs `pip install exudyn==1.13.6`) and returns its
+/// JSON summary line.
+fn exudyn_period() -> Result<serde_json::Value, String> {
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/benches/exudyn/cc_period.py");
+    let out = std::process::Command::new("python3").args([script, "--reps", "5"]).output().map_err(|e| format!("python3: {e}"))?;
+    if !out.status.success() {
+        let err = String::from_utf8_lossy(&out.stderr);
+        return Err(format!("the script failed ({}); pip install exudyn==1.13.6", err.lines().last().unwrap_or("no output")));
+    }
+    let text = String::from_utf8_lossy(&out.stdout);
+    let last = text.lines().rev().find(|l| l.starts_with('{')).ok_or("no JSON line in the script's output")?;
+    serde_json::from_str(last).map_err(|e| e.to_string())
+}
+
+struct Collect(Vec<BranchPoint>);
+
+impl Sink for Collect {
+    fn accept(&mut self, p: &BranchPoint) -> Result<(), String> {
+        self.0.push(p.clone());
+        Ok(())
+    }
+}
+
+/// The NNM orbit at a fixed probe amplitude: the branch is traced (max_step 1) until the
+/// probe passes `amplitude` (thicknesses), then the last step is redone by secant on its
+/// length until the probe amplitude is `amplitude` to 1e-9 relative.
+#[derive(Clone, Debug)]
+pub struct AtAmplitude {
+    pub frequency_hz: f64,
+    /// probe amplitude reached, thicknesses
+    pub amplitude: f64,
+    pub points: usize,
+    pub seconds: f64,
+    /// mean wall time of one converged orbit along the way, s
+    pub seconds_per_orbit: f64,
+}
+
+pub fn at_amplitude(spec: &JobSpec, elements: usize, steps: usize, amplitude: f64) -> Result<AtAmplitude, String> {
+    let mut spec = spec.clone();
+    spec.beam.elements = elements;
+    spec.integration.steps_per_period = steps;
+    spec.continuation.max_step = 1.0;
+    spec.continuation.max_points = 400;
+    spec.continuation.max_probe_amplitude = Some(amplitude);
+    // start at 0.1 thickness: from 1 %, many-step orbits meet the residual's round-off floor
+    spec.nnm.start_amplitude_m = Some(0.1 * spec.beam.section.thickness_m);
+    let model = build::model(&spec).map_err(|e| e.to_string())?;
+    let settings = build::settings(&spec);
+    let started = Instant::now();
+    let mut sink = Collect(Vec::new());
+    let mut cont = Continuation::new(model.as_ref(), settings);
+    let stop = cont.run(None, 0, &mut sink).map_err(|e| e.to_string())?;
+    let pts = &sink.0;
+    if stop != StopReason::MaxProbeAmplitude || pts.len() < 2 {
+        return Err(format!("stopped ({}) after {} points at {:.3} thicknesses", stop.as_str(), pts.len(), pts.last().map_or(0.0, |p| p.probes[0][0])));
+    }
+    let amp_of = |p: &BranchPoint| p.probes[0][0];
+    let below = pts[pts.len() - 2].clone();
+    let above = pts[pts.len() - 1].clone();
+    // secant on the step length from the last point below the amplitude
+    let (mut z0, mut a0) = (0.0, amp_of(&below));
+    let (mut z1, mut a1) = (above.step, amp_of(&above));
+    let mut best = above;
+    for _ in 0..8 {
+        if ((a1 - amplitude) / amplitude).abs() < 1e-9 {
+            break;
+        }
+        let z = z1 + (amplitude - a1) * (z1 - z0) / (a1 - a0);
+        let cp = Checkpoint { step: z, ..below.checkpoint.clone() };
+        let p = match cont.step_from(&cp, &mut sink).map_err(|e| e.to_string())? {
+            Ok(Some(p)) => p,
+            other => return Err(format!("secant step failed: {other:?}")),
+        };
+        (z0, a0, z1, a1) = (z1, a1, z, amp_of(&p));
+        best = p;
+    }
+    let seconds = started.elapsed().as_secs_f64();
+    Ok(AtAmplitude { frequency_hz: best.frequency_hz, amplitude: amp_of(&best), points: sink.0.len(), seconds, seconds_per_orbit: seconds / sink.0.len() as f64 })
+}
+
+fn spec_of(text: &str) -> JobSpec {
+    JobSpec::from_json(text).expect("bundled job spec")
+}
+
+/// Runs the studies and returns the Markdown report; `progress` sees one line per measurement.
+pub fn run(opts: Options, progress: &mut dyn FnMut(&str)) -> Result<String, String> {
+    let cc = spec_of(include_str!("../jobs/cc-nnm1-se2.json"));
+    let cc_vk = spec_of(include_str!("../jobs/cc-nnm1-vk.json"));
+    let cant = spec_of(include_str!("../jobs/cantilever-nnm1-se2.json"));
+    let cant_vk = spec_of(include_str!("../jobs/cantilever-nnm1-vk.json"));
+    let mut md = String::new();
+    let reps = if opts.quick { 2 } else { 5 };
+    let rate = gemm_gflops();
+    progress(&format!("dense GEMM on one core: {rate:.1} GFLOP/s"));
+
+    // 1. cost against the mesh and the step count
+    let _ = writeln!(md, "## Cost of one period and of one shooting Newton iteration\n");
+    let _ = writeln!(
+        md,
+        "Clamped-clamped beam (`jobs/cc-nnm1-se2.json`), released at rest from mode 1 at one thickness; \
+         best of {reps} runs, one thread. *Newton iteration* = one period with the n + 1 corrector \
+         sensitivity columns and the assembled shooting Jacobian; *full* = the 2n + 1 columns a \
+         converged point needs (tangent, monodromy). *Bound* = the sensitivity recursion's flops \
+         (counted from the nonzeros it applies) at the dense-GEMM rate of this core, {rate:.1} GFLOP/s \
+         (faer, n = 512): no implementation of this recursion can beat it.\n"
+    );
+    let _ = writeln!(md, "| model | elements | n | steps | plain period ms | Newton iteration ms | full ms | bound ms | Newton it/step |");
+    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|");
+    let meshes: &[usize] = if opts.quick { &[15, 30] } else { &[15, 30, 60, 120, 240] };
+    let mut rows = Vec::new();
+    for (name, spec) in [("SE(2)", &cc), ("von Karman", &cc_vk)] {
+        for &ne in meshes {
+            let c = cost(spec, ne, 256, if ne >= 120 { 2 } else { reps })?;
+            progress(&format!("{name} {ne} elements 256 steps: plain {:.2} ms, Newton {:.2} ms", c.plain_ms, c.newton_ms));
+            rows.push((name, c));
+        }
+        let steps: &[usize] = if opts.quick { &[64] } else { &[64, 128, 512, 1024] };
+        for &ns in steps {
+            let c = cost(spec, 30, ns, reps)?;
+            progress(&format!("{name} 30 elements {ns} steps: plain {:.2} ms, Newton {:.2} ms", c.plain_ms, c.newton_ms));
+            rows.push((name, c));
+        }
+    }
+    for (name, c) in &rows {
+        let _ = writeln!(
+            md,
+            "| {name} | {} | {} | {} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} |",
+            c.elements,
+            c.ndof,
+            c.steps,
+            c.plain_ms,
+            c.newton_ms,
+            c.full_ms,
+            1e3 * c.recursion_flops / (rate * 1e9),
+            c.newton_per_step
+        );
+    }
+
+    // 1b. the same period in Exudyn, side by side in this run
+    let _ = writeln!(md, "\n## One plain period against Exudyn\n");
+    let mut consistent = cc.clone();
+    consistent.model.mass = crate::beam::MassKind::ConsistentLinear;
+    let lumped = cost(&cc, 30, 256, reps)?;
+    let cons = cost(&consistent, 30, 256, reps)?;
+    progress(&format!("consistent mass 30 elements: plain {:.2} ms", cons.plain_ms));
+    let _ = writeln!(
+        md,
+        "The same clamped-clamped beam (30 elements, 256 trapezoidal steps per linear period, released at rest from \
+         mode 1 at one thickness, one thread) in [Exudyn](https://github.com/jgerstmayr/EXUDYN)'s 2D geometrically \
+         exact beam (`benches/exudyn/cc_period.py`, run by this command). Exudyn's element has a consistent mass \
+         and solves 6 Lagrange multipliers for the clamps; lienm's `consistent_linear` mass is the like-for-like row \
+         (same linear frequency to 6 digits). Exudyn's Newton stops on the force residual (relative 1e-10 of the \
+         predictor's), lienm's on the increment (1e-12 of |x|); both are converged far below the step's error.\n"
+    );
+    let _ = writeln!(md, "| code | mass | Newton | best ms/period | Newton it/step | lienm ratio |");
+    let _ = writeln!(md, "|---|---|---|---|---|---|");
+    let _ = writeln!(md, "| lienm | lumped (default) | simplified, S_t reused across steps | {:.2} | {:.2} | |", lumped.plain_ms, lumped.newton_per_step);
+    let _ = writeln!(md, "| lienm | consistent_linear | simplified, S_t reused across steps | {:.2} | {:.2} | 1 |", cons.plain_ms, cons.newton_per_step);
+    match exudyn_period() {
+        Ok(x) => {
+            for (label, key, it) in [
+                ("modified Newton (its default), sparse LU", "modified_newton_sparse_best_s_per_period", "modified_newton_sparse_newton_iterations_per_step"),
+                ("full Newton, sparse LU", "best_s_per_period", "newton_iterations_per_step"),
+                ("all its defaults (modified, dense LU, relTol 1e-8)", "exudyn_defaults_best_s_per_period", "exudyn_defaults_newton_iterations_per_step"),
+            ] {
+                let (ms, its) = (1e3 * x[key].as_f64().unwrap_or(f64::NAN), x[it].as_f64().unwrap_or(f64::NAN));
+                let _ = writeln!(md, "| Exudyn {} | consistent | {label} | {ms:.2} | {its:.2} | {:.1}x faster |", x["exudyn_version"].as_str().unwrap_or("?"), ms / cons.plain_ms);
+            }
+            progress("exudyn: measured");
+        }
+        Err(e) => {
+            progress(&format!("exudyn: {e}"));
+            let _ = writeln!(md, "| Exudyn | | not measured: {e} | | | |");
+        }
+    }
+
+    // 2. work-precision at a fixed amplitude
+    let _ = writeln!(md, "\n## Work-precision: frequency at a fixed amplitude\n");
+    // 0.5 thickness keeps the clamped-clamped orbit below its 5:1 tongue (near 1 thickness the 10-element
+    // branch has two orbits of the same amplitude, one in the tongue)
+    let (cc_amp, cant_amp) = (0.5, 5.0);
+    let _ = writeln!(
+        md,
+        "The NNM1 orbit whose probe amplitude is exactly A (mid-span A = {cc_amp} thickness on the \
+         clamped-clamped beam, tip A = {cant_amp} thicknesses on the cantilever): the branch is traced \
+         from 0.1 thickness with max_step 1, and the last step redone by secant until the amplitude \
+         matches to 1e-9. *Error* is against the SE(2) reference of the same scene: the finest mesh \
+         of the table, Richardson-extrapolated in the step (error ∝ h², from the two finest step \
+         counts). The von Karman rows therefore include the model's own error, which no step or \
+         mesh removes. *s/orbit* is the mean wall time of one converged orbit along the branch.\n"
+    );
+    let (meshes, steps): (&[usize], &[usize]) = if opts.quick { (&[10], &[64, 128]) } else { (&[10, 20, 40], &[64, 128, 256, 512, 1024]) };
+    for (scene, se, vk, amp) in [("clamped-clamped NNM1", &cc, &cc_vk, cc_amp), ("cantilever NNM1", &cant, &cant_vk, cant_amp)] {
+        let fine = *meshes.last().unwrap();
+        let (na, nb) = (steps[steps.len() - 2], steps[steps.len() - 1]);
+        let fa = at_amplitude(se, fine, na, amp)?;
+        let fb = at_amplitude(se, fine, nb, amp)?;
+        let reference = fb.frequency_hz + (fb.frequency_hz - fa.frequency_hz) / (((nb * nb) as f64 / (na * na) as f64) - 1.0);
+        progress(&format!("{scene}: reference {reference:.9} Hz"));
+        let _ = writeln!(md, "### {scene}, A = {amp} thickness(es): reference f = {reference:.7} Hz (SE(2), {fine} elements, Richardson of {na} and {nb} steps)\n");
+        let _ = writeln!(md, "| model | elements | steps/period | f Hz | relative error | s/orbit | points to A | s to A |");
+        let _ = writeln!(md, "|---|---|---|---|---|---|---|---|");
+        for (name, spec) in [("SE(2)", se), ("von Karman", vk)] {
+            for &ne in meshes {
+                for &ns in steps {
+                    let r = if name == "SE(2)" && ne == fine && ns == na {
+                        Ok(fa.clone())
+                    } else if name == "SE(2)" && ne == fine && ns == nb {
+                        Ok(fb.clone())
+                    } else {
+                        at_amplitude(spec, ne, ns, amp)
+                    };
+                    match r {
+                        Ok(r) => {
+                            let err = (r.frequency_hz - reference) / reference;
+                            progress(&format!("{scene} {name} {ne} el {ns} steps: {:.9} Hz, error {err:.2e}", r.frequency_hz));
+                            let _ = writeln!(md, "| {name} | {ne} | {ns} | {:.7} | {err:.2e} | {:.3} | {} | {:.1} |", r.frequency_hz, r.seconds_per_orbit, r.points, r.seconds);
+                        }
+                        Err(e) => {
+                            progress(&format!("{scene} {name} {ne} el {ns} steps: {e}"));
+                            let _ = writeln!(md, "| {name} | {ne} | {ns} | failed: {e} | | | | |");
+                        }
+                    }
+                }
+            }
+        }
+        let _ = writeln!(md);
+    }
+    Ok(md)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The fixed-amplitude orbit of the work-precision study lands on the amplitude asked for,
+    /// and its frequency lies between those of the branch points around it (a hardening
+    /// cantilever NNM1, 6 elements, 64 steps).
+    #[test]
+    fn orbit_at_a_fixed_amplitude_hits_it() {
+        let spec = spec_of(include_str!("../jobs/cantilever-nnm1-se2.json"));
+        let r = at_amplitude(&spec, 6, 64, 3.0).unwrap();
+        assert!((r.amplitude - 3.0).abs() < 3e-9, "amplitude {}", r.amplitude);
+        let lin = at_amplitude(&spec, 6, 64, 0.2).unwrap();
+        assert!(r.frequency_hz > lin.frequency_hz, "hardening: {} vs {}", r.frequency_hz, lin.frequency_hz);
+    }
+}
