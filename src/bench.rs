@@ -52,10 +52,16 @@ pub struct Cost {
     pub recursion_flops: f64,
 }
 
-pub fn cost(spec: &JobSpec, elements: usize, steps: usize, reps: usize) -> Result<Cost, String> {
+/// `spec` with another mesh and step count.
+fn with_mesh(spec: &JobSpec, elements: usize, steps: usize) -> JobSpec {
     let mut spec = spec.clone();
     spec.beam.elements = elements;
     spec.integration.steps_per_period = steps;
+    spec
+}
+
+pub fn cost(spec: &JobSpec, elements: usize, steps: usize, reps: usize) -> Result<Cost, String> {
+    let spec = with_mesh(spec, elements, steps);
     let model = build::model(&spec).map_err(|e| e.to_string())?;
     let m = model.as_ref();
     let n = m.ndof();
@@ -142,9 +148,7 @@ pub struct AtAmplitude {
 }
 
 pub fn at_amplitude(spec: &JobSpec, elements: usize, steps: usize, amplitude: f64) -> Result<AtAmplitude, String> {
-    let mut spec = spec.clone();
-    spec.beam.elements = elements;
-    spec.integration.steps_per_period = steps;
+    let mut spec = with_mesh(spec, elements, steps);
     spec.continuation.max_step = 1.0;
     spec.continuation.max_points = 400;
     spec.continuation.max_probe_amplitude = Some(amplitude);

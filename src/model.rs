@@ -86,25 +86,6 @@ impl NodalBlocks {
         }
     }
 
-    /// `Y = B X` (`add`: `Y += B X`) for `n x m` blocks stored by rows
-    /// (see [`BandMatrix::mul_rows_add`]).
-    pub fn apply_rows(&self, x: &[f64], y: &mut [f64], m: usize, add: bool) {
-        for ((start, k, comps), b) in self.layout.iter().zip(&self.blocks) {
-            for r in 0..*k {
-                let yr = &mut y[(start + r) * m..(start + r + 1) * m];
-                if !add {
-                    yr.fill(0.0);
-                }
-                for c in 0..*k {
-                    let f = b[(comps[r], comps[c])];
-                    if f != 0.0 {
-                        crate::linalg::band::axpy(f, &x[(start + c) * m..(start + c + 1) * m], yr);
-                    }
-                }
-            }
-        }
-    }
-
     /// `y = B x` (`add`: `y += B x`) for one chunk of [`crate::linalg::band::LANES`] columns.
     #[inline(always)]
     pub fn apply_lanes(&self, x: &[crate::linalg::band::Lanes], y: &mut [crate::linalg::band::Lanes], add: bool) {

@@ -120,29 +120,6 @@ impl BandMatrix {
         }
     }
 
-    /// `Y += alpha * A X` for `n x m` blocks stored by rows (row i is `X[i*m..(i+1)*m]`).
-    ///
-    /// The sensitivity recursion applies one matrix to m ≈ n columns at once; by rows, every
-    /// inner loop is a contiguous axpy of length m that the compiler vectorises, where a
-    /// column at a time runs loops of the band's width (11).
-    #[track_caller]
-    pub fn mul_rows_add(&self, alpha: f64, x: &[f64], y: &mut [f64], m: usize) {
-        assert!(x.len() == self.n * m && y.len() == self.n * m);
-        let ld = self.ld();
-        for i in 0..self.n {
-            let yi = &mut y[i * m..(i + 1) * m];
-            let k0 = i.saturating_sub(self.kl);
-            let k1 = (i + self.ku).min(self.n - 1);
-            for k in k0..=k1 {
-                let a = alpha * self.data[k * ld + self.ku + i - k];
-                if a == 0.0 {
-                    continue;
-                }
-                axpy(a, &x[k * m..(k + 1) * m], yi);
-            }
-        }
-    }
-
     /// `y += alpha * A x` for one chunk of [`LANES`] columns: `x[i]` holds row i of the chunk.
     /// Each row is accumulated in registers and stored once.
     #[inline(always)]
@@ -352,49 +329,6 @@ impl BandLu {
         }
     }
 
-    /// Solves `A X = B` in place for an `n x m` block stored by rows (see
-    /// [`BandMatrix::mul_rows_add`]).
-    #[track_caller]
-    pub fn solve_rows_in_place(&self, b: &mut [f64], m: usize) {
-        assert!(b.len() == self.n * m);
-        let (n, kl) = (self.n, self.kl);
-        let kv = kl + self.ku;
-        let ld = self.ld();
-        let ab = &self.ab;
-        for j in 0..n {
-            let l = self.ipiv[j];
-            if l != j {
-                let (lo, hi) = b.split_at_mut(l * m);
-                lo[j * m..(j + 1) * m].swap_with_slice(&mut hi[..m]);
-            }
-            let km = kl.min(n - 1 - j);
-            let (head, tail) = b.split_at_mut((j + 1) * m);
-            let bj = &head[j * m..];
-            for r in 1..=km {
-                let f = ab[j * ld + kv + r];
-                if f != 0.0 {
-                    axpy(-f, bj, &mut tail[(r - 1) * m..r * m]);
-                }
-            }
-        }
-        for j in (0..n).rev() {
-            let col = &ab[j * ld..(j + 1) * ld];
-            let (head, tail) = b.split_at_mut(j * m);
-            let bj = &mut tail[..m];
-            let inv = 1.0 / col[kv];
-            for e in bj.iter_mut() {
-                *e *= inv;
-            }
-            let bj = &tail[..m];
-            for i in j.saturating_sub(kv)..j {
-                let f = col[kv + i - j];
-                if f != 0.0 {
-                    axpy(-f, bj, &mut head[i * m..(i + 1) * m]);
-                }
-            }
-        }
-    }
-
     /// Solves `A X = B` in place for a column-major `n x m` block.
     pub fn solve_many_in_place(&self, b: &mut [f64], m: usize) {
         assert!(b.len() == self.n * m);
@@ -411,14 +345,6 @@ pub const LANES: usize = 8;
 
 /// One row of a chunk of [`LANES`] columns.
 pub type Lanes = [f64; LANES];
-
-/// `y += a x` (the one kernel of the row-block operations).
-#[inline(always)]
-pub fn axpy(a: f64, x: &[f64], y: &mut [f64]) {
-    for (yv, xv) in y.iter_mut().zip(x) {
-        *yv += a * xv;
-    }
-}
 
 #[cfg(test)]
 mod tests {
@@ -459,11 +385,11 @@ mod tests {
         }
     }
 
-    /// The row-block kernels of the sensitivity recursion equal the column-at-a-time ones.
+    /// The chunk kernels of the sensitivity recursion equal the column-at-a-time ones.
     #[test]
-    fn row_block_product_and_solve_equal_the_column_versions() {
+    fn chunk_product_and_solve_equal_the_column_versions() {
         let mut seed = 11;
-        let (n, kl, ku, m) = (40, 5, 5, 7);
+        let (n, kl, ku) = (40, 5, 5);
         let mut a = BandMatrix::zeros(n, kl, ku);
         for j in 0..n {
             for i in j.saturating_sub(ku)..=(j + kl).min(n - 1) {
@@ -472,18 +398,18 @@ mod tests {
         }
         let mut lu = BandLu::new(n, kl, ku);
         lu.factor(&a).unwrap();
-        // X column-major (n x m) and the same block by rows
-        let x: Vec<f64> = (0..n * m).map(|_| lcg(&mut seed)).collect();
-        let rows = |c: &[f64]| (0..n * m).map(|k| c[(k % m) * n + k / m]).collect::<Vec<f64>>();
-        let mut y_rows = rows(&x);
-        a.mul_rows_add(0.7, &rows(&x), &mut y_rows, m);
-        lu.solve_rows_in_place(&mut y_rows, m);
-        for j in 0..m {
-            let mut col = x[j * n..(j + 1) * n].to_vec();
-            a.mul_vec_add(0.7, &x[j * n..(j + 1) * n], &mut col);
+        // X column-major (n x LANES) and the same chunk by rows
+        let x: Vec<f64> = (0..n * LANES).map(|_| lcg(&mut seed)).collect();
+        let chunk: Vec<Lanes> = (0..n).map(|i| std::array::from_fn(|l| x[l * n + i])).collect();
+        let mut y = chunk.clone();
+        a.mul_lanes_add(0.7, &chunk, &mut y);
+        lu.solve_lanes_in_place(&mut y);
+        for l in 0..LANES {
+            let mut col = x[l * n..(l + 1) * n].to_vec();
+            a.mul_vec_add(0.7, &x[l * n..(l + 1) * n], &mut col);
             lu.solve_in_place(&mut col);
             for i in 0..n {
-                assert!((col[i] - y_rows[i * m + j]).abs() < 1e-12 * (1.0 + col[i].abs()));
+                assert!((col[i] - y[i][l]).abs() < 1e-12 * (1.0 + col[i].abs()));
             }
         }
     }
