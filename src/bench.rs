@@ -303,8 +303,15 @@ pub fn run(opts: Options, progress: &mut dyn FnMut(&str)) -> Result<String, Stri
     for (scene, se, vk, amp) in [("clamped-clamped NNM1", &cc, &cc_vk, cc_amp), ("cantilever NNM1", &cant, &cant_vk, cant_amp)] {
         let fine = *meshes.last().unwrap();
         let (na, nb) = (steps[steps.len() - 2], steps[steps.len() - 1]);
-        let fa = at_amplitude(se, fine, na, amp)?;
-        let fb = at_amplitude(se, fine, nb, amp)?;
+        // a failed reference is reported in the table, not fatal: the rest stays measured
+        let (fa, fb) = match (at_amplitude(se, fine, na, amp), at_amplitude(se, fine, nb, amp)) {
+            (Ok(a), Ok(b)) => (a, b),
+            (Err(e), _) | (_, Err(e)) => {
+                progress(&format!("{scene}: reference failed: {e}"));
+                let _ = writeln!(md, "### {scene}, A = {amp}: the SE(2) reference ({fine} elements, {na} and {nb} steps) failed: {e}\n");
+                continue;
+            }
+        };
         let reference = fb.frequency_hz + (fb.frequency_hz - fa.frequency_hz) / (((nb * nb) as f64 / (na * na) as f64) - 1.0);
         progress(&format!("{scene}: reference {reference:.9} Hz"));
         let _ = writeln!(md, "### {scene}, A = {amp} thickness(es): reference f = {reference:.7} Hz (SE(2), {fine} elements, Richardson of {na} and {nb} steps)\n");
