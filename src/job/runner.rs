@@ -57,6 +57,12 @@ impl Sink for StoreSink<'_> {
     fn cancelled(&self) -> bool {
         self.cancel.load(Ordering::Relaxed)
     }
+
+    /// Every corrector iterate, at debug level (`RUST_LOG=lienm=debug`): what a stalled
+    /// point is doing.
+    fn progress(&mut self, seq: u64, iteration: usize, residual: f64) {
+        tracing::debug!(job = self.job, seq, iteration, residual, "corrector");
+    }
 }
 
 /// Runs (or resumes) job `job` held with `fence` until its continuation stops. Blocks: call it

@@ -447,9 +447,11 @@ impl<'m> Continuation<'m> {
         let reference = model.reference().to_vec();
         match self.correct(&reference, qbar, period, &border, t_lin, 0, sink) {
             Corrected::Converged { q_base, period, iterations, residual, finished } => {
-                let mut first = vec![0.0; n + 1];
-                first[n] = 1.0;
-                let Some((mut p, _)) = self.finish_point(0, q_base, period, &first, t_lin, iterations, residual, 0.0, true, finished, sink)? else {
+                // the first tangent is bordered by the mode, not by [0..0 1]: a nearly flat
+                // backbone (the cantilever's dT/ds ~ 1e-6 at 0.1 thickness) has a tangent almost
+                // orthogonal to the period axis, and fixing its period component to 1 made the
+                // bordered system singular to round-off (from 512 steps on the predictor was garbage)
+                let Some((mut p, _)) = self.finish_point(0, q_base, period, &border, t_lin, iterations, residual, 0.0, true, finished, sink)? else {
                     return Ok(None);
                 };
                 p.checkpoint.step = self.settings.initial_step;

@@ -297,3 +297,21 @@ fn von_karman_cantilever_softens_with_reduced_and_stiffens_with_full_integration
         assert_eq!(last.frequency_hz < first.frequency_hz, softens, "{rule}");
     }
 }
+
+/// The first tangent of a nearly flat backbone is bordered by the mode. Cantilever NNM1 from
+/// 0.1 thickness (dT/ds ~ 1e-6), 10 elements, 1024 steps: bordering it by the period axis
+/// made the bordered system singular to round-off, and the first predictor landed at a
+/// relative residual of ~90 (then min_step). Now the first steps converge at full length.
+#[test]
+fn first_step_on_a_flat_backbone_is_predicted_well() {
+    let m = model_of(include_str!("../../jobs/cantilever-nnm1-se2.json"), 10, |_| {});
+    let settings = Settings { steps_per_period: 1024, max_points: 3, start_amplitude_m: 1e-3, initial_step: 0.05, max_step: 1.0, ..Settings::default() };
+    let mut sink = Collect { points: vec![] };
+    Continuation::new(m.as_ref(), settings).run(None, 0, &mut sink).unwrap();
+    let p = &sink.points;
+    assert_eq!(p.len(), 3);
+    // no halving: each step was taken at the length the control asked for, in few iterations
+    assert_eq!(p[1].step, 0.05, "first step halved to {}", p[1].step);
+    assert!(p[1..].iter().all(|q| q.iterations <= 3), "{:?}", p.iter().map(|q| q.iterations).collect::<Vec<_>>());
+    assert!(p[2].probes[0][0] > p[1].probes[0][0] && p[1].probes[0][0] > p[0].probes[0][0]);
+}
