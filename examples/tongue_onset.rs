@@ -1,0 +1,59 @@
+//! Where an internal-resonance tongue starts on a stored branch: for every point, the share of
+//! the orbit's modal energy that linear mode `MODE` holds at harmonic `K` of the orbit's
+//! frequency (the quantity the fold labels use), recomputed from the stored checkpoint.
+//! Prints the points where the share first exceeds 1 % and 10 %, and the largest share.
+//!
+//! ```sh
+//! cargo run --release --example tongue_onset -- runs.db JOB 6 5     # 5:1 with NNM6
+//! ```
+
+use lienm::integrate::{Stepper, integrate};
+use lienm::job::{JobSpec, build};
+use lienm::nnm::harmonics::{ModalRecorder, harmonic_energies};
+use lienm::store::{Store, checkpoint};
+
+fn main() -> Result<(), String> {
+    let args: Vec<String> = std::env::args().collect();
+    let [_, db, job, mode, harmonic] = &args[..] else {
+        return Err("usage: tongue_onset DB JOB MODE HARMONIC".into());
+    };
+    let (mode, k): (usize, usize) = (mode.parse().map_err(|_| "MODE: a number")?, harmonic.parse().map_err(|_| "HARMONIC: a number")?);
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().map_err(|e| e.to_string())?;
+    let store = rt.block_on(Store::open(db)).map_err(|e| e.to_string())?;
+    let row = rt.block_on(store.job(job)).map_err(|e| e.to_string())?;
+    let spec = JobSpec::from_json(&row.spec).map_err(|e| e.to_string())?;
+    let points = rt.block_on(store.points(job, -1, i64::MAX)).map_err(|e| e.to_string())?;
+    let blobs = rt.block_on(store.checkpoints(job)).map_err(|e| e.to_string())?;
+    let model = build::model(&spec).map_err(|e| e.to_string())?;
+    let m = model.as_ref();
+    let modes = lienm::modal::linear_modes(m).map_err(|e| e.to_string())?;
+    let settings = build::settings(&spec);
+    let (mut first1, mut first10, mut best) = (None, None, (0.0f64, 0i64, 0.0f64));
+    for (p, blob) in points.iter().zip(&blobs) {
+        let cp = checkpoint::decode(blob)?;
+        let mut rec = ModalRecorder::new(m, &modes);
+        let mut st = Stepper::new(m, settings.rho_inf);
+        integrate(&mut st, &cp.q_base, &vec![0.0; m.ndof()], cp.period_s, settings.steps_per_period, None, &mut rec).map_err(|e| e.to_string())?;
+        let e = harmonic_energies(&rec.samples, &modes);
+        let total: f64 = e.iter().flatten().sum();
+        let share = e[mode - 1].get(k).copied().unwrap_or(0.0) / total;
+        if share >= 0.01 && first1.is_none() {
+            first1 = Some((p.seq, p.frequency_hz, p.probes[0].transverse));
+        }
+        if share >= 0.1 && first10.is_none() {
+            first10 = Some((p.seq, p.frequency_hz, p.probes[0].transverse));
+        }
+        if share > best.0 {
+            best = (share, p.seq, p.frequency_hz);
+        }
+    }
+    let show = |label: &str, v: Option<(i64, f64, f64)>| match v {
+        Some((seq, f, a)) => println!("{label}: point {seq}, {f:.2} Hz, probe {a:.3} thicknesses"),
+        None => println!("{label}: never"),
+    };
+    println!("{k}:1 with NNM{mode} on job {job} ({} points)", points.len());
+    show("share >= 1 %", first1);
+    show("share >= 10 %", first10);
+    println!("largest share {:.1} % at point {} ({:.2} Hz)", 100.0 * best.0, best.1, best.2);
+    Ok(())
+}
