@@ -182,16 +182,29 @@ impl Sensitivity {
         // slices, not `&mut Vec`s: the loops below must not reload the vectors' pointers after
         // every store (that aliasing doubt kept them scalar)
         let (xp, vp, w, y) = (&mut xp[..], &mut vp[..], &mut w[..], &mut y[..]);
+        let trapezoidal = am == af;
         for ch in self.chunks.iter_mut() {
             let first = ch.first;
             let (q, v, vd, a) = (&mut ch.q[..], &mut ch.v[..], &mut ch.vdot[..], &mut ch.a[..]);
-            // r_a = (α_f V̇ - α_m A)/(1-α_m) is kept in `a` (A_n is not needed after x_p, v_p)
-            for ((((xpi, vpi), ai), vi), vdi) in xp.iter_mut().zip(vp.iter_mut()).zip(a.iter_mut()).zip(v.iter()).zip(vd.iter()) {
-                for l in 0..LANES {
-                    let ra = c_ra_vd * vdi[l] + c_ra_a * ai[l];
-                    xpi[l] = cx_v * vi[l] + cx_a * ai[l] + cx_r * ra;
-                    vpi[l] = vi[l] + cv_a * ai[l] + cv_r * ra;
-                    ai[l] = ra;
+            if trapezoidal {
+                // α_m = α_f (ρ∞ = 1): A = V̇ at every step (A_0 = V̇_0, and the filter
+                // relation then gives r_a = 0, A_{n+1} = Y = V̇_{n+1}), bit for bit: `a` is
+                // neither read nor written, and the results equal the general branch's
+                for (((xpi, vpi), vi), vdi) in xp.iter_mut().zip(vp.iter_mut()).zip(v.iter()).zip(vd.iter()) {
+                    for l in 0..LANES {
+                        xpi[l] = cx_v * vi[l] + cx_a * vdi[l];
+                        vpi[l] = vi[l] + cv_a * vdi[l];
+                    }
+                }
+            } else {
+                // r_a = (α_f V̇ - α_m A)/(1-α_m) is kept in `a` (A_n is not needed after x_p, v_p)
+                for ((((xpi, vpi), ai), vi), vdi) in xp.iter_mut().zip(vp.iter_mut()).zip(a.iter_mut()).zip(v.iter()).zip(vd.iter()) {
+                    for l in 0..LANES {
+                        let ra = c_ra_vd * vdi[l] + c_ra_a * ai[l];
+                        xpi[l] = cx_v * vi[l] + cx_a * ai[l] + cx_r * ra;
+                        vpi[l] = vi[l] + cv_a * ai[l] + cv_r * ra;
+                        ai[l] = ra;
+                    }
                 }
             }
             if let Some(p) = per.filter(|p| (first..first + LANES).contains(p)) {
@@ -221,14 +234,25 @@ impl Sensitivity {
                 st.ct.mul_lanes_add(-bp, vp, y);
             }
             st.lu.solve_lanes_in_place(y);
-            for (((((yi, vdi), vi), ai), xpi), vpi) in y.iter().zip(vd.iter_mut()).zip(v.iter_mut()).zip(a.iter_mut()).zip(xp.iter_mut()).zip(vp.iter()) {
-                for l in 0..LANES {
-                    let yk = yi[l];
-                    vdi[l] = yk;
-                    vi[l] = c_v * yk + vpi[l];
-                    ai[l] += c_a * yk;
-                    // reuse x_p for Y/β'
-                    xpi[l] = c_x * yk;
+            if trapezoidal {
+                for ((((yi, vdi), vi), xpi), vpi) in y.iter().zip(vd.iter_mut()).zip(v.iter_mut()).zip(xp.iter_mut()).zip(vp.iter()) {
+                    for l in 0..LANES {
+                        let yk = yi[l];
+                        vdi[l] = yk;
+                        vi[l] = c_v * yk + vpi[l];
+                        xpi[l] = c_x * yk;
+                    }
+                }
+            } else {
+                for (((((yi, vdi), vi), ai), xpi), vpi) in y.iter().zip(vd.iter_mut()).zip(v.iter_mut()).zip(a.iter_mut()).zip(xp.iter_mut()).zip(vp.iter()) {
+                    for l in 0..LANES {
+                        let yk = yi[l];
+                        vdi[l] = yk;
+                        vi[l] = c_v * yk + vpi[l];
+                        ai[l] += c_a * yk;
+                        // reuse x_p for Y/β'
+                        xpi[l] = c_x * yk;
+                    }
                 }
             }
             // Q_{n+1} = w + T(x) Y/β'

@@ -42,6 +42,20 @@ fn sensitivities_match_central_differences_of_the_discrete_flow() {
     check_sensitivities(&b, &qbase, 1e-3, 0.8, 0.002, 40);
 }
 
+/// ρ∞ < 1 (the recursion's general branch, A ≠ V̇). Found failing in session 2, also with the
+/// session-1 integrator: at ρ∞ = 0.8 the 2-element linear case diverges in the step Newton,
+/// and the bent cantilever's columns differ from central differences by 2.6e-5. Jobs require
+/// ρ∞ = 1 (check_runnable), so no job is affected; `lienm simulate` with ρ∞ < 1 is. Kept
+/// visible until fixed; see the note on issue 3.
+#[test]
+#[ignore = "pre-existing: rho_inf < 1 diverges / sensitivities off by 2.6e-5 (issue 3 note)"]
+fn sensitivities_match_central_differences_with_numerical_dissipation() {
+    let (b, qbase) = bent_cantilever(4);
+    check_sensitivities_at(&b, &qbase, 1e-3, 0.8, 0.002, 40, 0.8);
+    let b = beam(2, Support::Clamped, Support::Free);
+    check_sensitivities_at(&b, &b.reference().to_vec(), 1e-6, 1e-4, 0.02, 10, 0.8);
+}
+
 #[test]
 fn sensitivities_match_central_differences_in_the_linear_regime() {
     let b = beam(2, Support::Clamped, Support::Free);
@@ -49,19 +63,23 @@ fn sensitivities_match_central_differences_in_the_linear_regime() {
 }
 
 fn check_sensitivities(b: &SeBeam, qbase: &[f64], qamp: f64, vamp: f64, period: f64, steps: usize) {
+    check_sensitivities_at(b, qbase, qamp, vamp, period, steps, 1.0)
+}
+
+fn check_sensitivities_at(b: &SeBeam, qbase: &[f64], qamp: f64, vamp: f64, period: f64, steps: usize, rho: f64) {
     let n = b.ndof();
     let qbar: Vec<f64> = (0..n).map(|i| qamp * ((i as f64) * 0.7).sin()).collect();
     let v0: Vec<f64> = (0..n).map(|i| vamp * if i % 3 == 2 { 1.0 } else { 0.06 } * ((i as f64) * 1.1).cos()).collect();
-    let flow = |qbar: &[f64], v0: &[f64], t: f64, sens: Option<(Columns, &[f64])>| {
+    // ρ∞ = 1 runs the recursion's trapezoidal branch (A = V̇), ρ∞ < 1 the general one
+    let flow = |rho: f64, qbar: &[f64], v0: &[f64], t: f64, sens: Option<(Columns, &[f64])>| {
         let mut q0 = vec![0.0; b.config_len()];
         b.retract(qbase, qbar, &mut q0);
-        let mut st = Stepper::new(b, 1.0);
+        let mut st = Stepper::new(b, rho);
         st.control.rel_tol = 1e-14;
         integrate(&mut st, &q0, v0, t, steps, sens, &mut Silent).unwrap()
     };
-    for rho in [1.0] {
-        let _ = rho;
-        let orbit = flow(&qbar, &v0, period, Some((Columns::ALL, &qbar)));
+    {
+        let orbit = flow(rho, &qbar, &v0, period, Some((Columns::ALL, &qbar)));
         let s = orbit.sensitivity.unwrap();
         let m = s.m;
         assert_eq!(m, 2 * n + 1);
@@ -78,7 +96,7 @@ fn check_sensitivities(b: &SeBeam, qbase: &[f64], qamp: f64, vamp: f64, period: 
                 } else {
                     t += sign * eps;
                 }
-                flow(&qb, &vv, t, None).end
+                flow(rho, &qb, &vv, t, None).end
             };
             let (p, mm) = (run(1.0), run(-1.0));
             let mut dq = vec![0.0; n];
@@ -98,7 +116,7 @@ fn check_sensitivities(b: &SeBeam, qbase: &[f64], qamp: f64, vamp: f64, period: 
             worst = worst.max(rel);
             if rel > 1e-6 { eprintln!("column {j}: relative error {rel:e}: q {:?} fd {:?}", &col_q[..n.min(6)], (0..n.min(6)).map(|i| (dq[i]-dq2[i])/(2.0*eps)).collect::<Vec<_>>()); }
         }
-        eprintln!("worst relative sensitivity error {worst:e}");
+        eprintln!("rho_inf {rho}: worst relative sensitivity error {worst:e}");
         assert!(worst < 1e-6);
     }
 }

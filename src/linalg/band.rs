@@ -133,6 +133,11 @@ impl BandMatrix {
             let mut acc = [0.0; LANES];
             for (k, xk) in x.iter().enumerate().take(k1 + 1).skip(k0) {
                 let a = self.data[k * ld + self.ku + i - k];
+                // structural zeros of the band (C_t of a lumped mass is block diagonal, K_t
+                // block tridiagonal): the same pattern in every chunk, so the branch predicts
+                if a == 0.0 {
+                    continue;
+                }
                 for l in 0..LANES {
                     acc[l] += a * xk[l];
                 }
@@ -304,6 +309,9 @@ impl BandLu {
             let km = kl.min(n - 1 - j);
             for r in 1..=km {
                 let f = ab[j * ld + kv + r];
+                if f == 0.0 {
+                    continue;
+                }
                 let br = &mut b[j + r];
                 for c in 0..LANES {
                     br[c] -= f * bj[c];
@@ -316,6 +324,9 @@ impl BandLu {
             let mut acc = b[j];
             for i in (j + 1)..=(j + kv).min(n - 1) {
                 let u = ab[i * ld + kv + j - i];
+                if u == 0.0 {
+                    continue;
+                }
                 let bi = &b[i];
                 for c in 0..LANES {
                     acc[c] -= u * bi[c];
