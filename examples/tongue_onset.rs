@@ -54,6 +54,6 @@ fn main() -> Result<(), String> {
     println!("{k}:1 with NNM{mode} on job {job} ({} points)", points.len());
     show("share >= 1 %", first1);
     show("share >= 10 %", first10);
-    println!("largest share {:.1} % at point {} ({:.2} Hz)", 100.0 * best.0, best.1, best.2);
+    println!("largest share {:.2e} at point {} ({:.2} Hz)", best.0, best.1, best.2);
     Ok(())
 }

@@ -80,7 +80,7 @@ pub enum StepError {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct NewtonControl {
     /// stop when the estimated error left, `θ/(1-θ) |Δx|∞` (`|Δx|∞` on the first iteration), is
-    /// at most `rel_tol |x|∞`, or below an absolute floor of 1e-15
+    /// at most `rel_tol |x|∞`, or `|Δx|∞` is at the round-off floor `16 ε max(1, |q|∞)`
     pub rel_tol: f64,
     pub max_iterations: usize,
     /// refactor `S_t` at the current iterate when the contraction θ exceeds this
@@ -224,6 +224,7 @@ impl<'m> Stepper<'m> {
             self.v_new[i] = s.v[i] + h * (1.0 - gamma) * s.a[i] + h * gamma * an1;
             self.vd_new[i] = ((1.0 - alpha_m) * an1 + alpha_m * s.a[i] - alpha_f * s.vdot[i]) / (1.0 - alpha_f);
         }
+        let floor = 16.0 * f64::EPSILON * s.q.iter().fold(1.0f64, |m, v| m.max(v.abs()));
         let mut it = 0;
         self.factorisations = 0;
         let mut prev = f64::INFINITY;
@@ -257,8 +258,10 @@ impl<'m> Stepper<'m> {
             // convergence), |Δx| itself on the first iteration
             let theta = dnorm / prev;
             let left = if it == 1 || theta >= 1.0 { dnorm } else { dnorm * theta / (1.0 - theta) };
-            // converged, or stagnating at round-off (no longer halving, already tiny)
-            if left <= self.control.rel_tol * xnorm || dnorm < 1e-15 || (dnorm < 1e-11 * xnorm && theta > 0.5) {
+            // converged; or at the round-off floor of the configuration (16 ulp of its largest
+            // coordinate: at a turning point x → 0 and a purely relative test can never pass);
+            // or stagnating at round-off (no longer halving, already tiny)
+            if left <= self.control.rel_tol * xnorm || dnorm <= floor || (dnorm < 1e-11 * xnorm && theta > 0.5) {
                 break;
             }
             if it >= self.control.max_iterations {
