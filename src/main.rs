@@ -300,7 +300,13 @@ fn drive(rt: &tokio::runtime::Runtime, store: &Store, db: &str, job: &str, fence
     }
 }
 
+/// Cores of this machine (1 when unknown).
+fn cores() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
 fn run(path: &str, db: &str, as_json: bool) -> Result<(), Failure> {
+    lienm::job::runner::set_sensitivity_threads(cores());
     let spec = read_spec(path)?;
     lienm::job::runner::check_runnable(&spec).map_err(|e| Failure::input(format!("{path}: invalid spec: {e}")))?;
     let rt = runtime()?;
@@ -314,6 +320,7 @@ fn run(path: &str, db: &str, as_json: bool) -> Result<(), Failure> {
 }
 
 fn resume(job: &str, db: &str, max_points: Option<usize>, max_energy_j: Option<f64>, as_json: bool) -> Result<(), Failure> {
+    lienm::job::runner::set_sensitivity_threads(cores());
     let rt = runtime()?;
     let store = open_store(&rt, db)?;
     let row = rt.block_on(store.job(job)).map_err(|e| Failure::input(e.to_string()))?;
@@ -371,6 +378,8 @@ fn serve(cfg: lienm::server::Config) -> Result<(), Failure> {
     if !(1..=64).contains(&cfg.workers) {
         return Err(Failure::input("--workers: must be between 1 and 64"));
     }
+    // a second thread per job only where the cores outnumber the workers
+    lienm::job::runner::set_sensitivity_threads(cores() / cfg.workers);
     let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().map_err(|e| Failure::run(e.to_string()))?;
     rt.block_on(lienm::server::serve(cfg)).map_err(Failure::run)
 }

@@ -123,6 +123,8 @@ pub struct Stepper<'m> {
     /// `Ad_{exp(-x)}` must then be left at the converged state
     pub(crate) converged_tangents: bool,
     pub newton_iterations: usize,
+    /// threads for the sensitivity columns (1 or 2; see `integrate`): the results are the same
+    pub threads: usize,
     /// factorisations of `S_t` in the last step
     pub factorisations: usize,
 }
@@ -156,6 +158,7 @@ impl<'m> Stepper<'m> {
             lu_h: f64::NAN,
             converged_tangents: false,
             newton_iterations: 0,
+            threads: 1,
             factorisations: 0,
         }
     }

@@ -63,21 +63,88 @@ pub fn integrate(
     };
     observer.observe(0, 0.0, &s);
     let mut newton = 0;
-    for k in 1..=steps {
-        if observer.cancelled() {
-            return Err(IntegrateError::Cancelled);
+    match sensitivity.as_mut() {
+        Some(sv) if st.threads >= 2 => newton = two_threads(st, &mut s, sv, h, steps, observer)?,
+        _ => {
+            for k in 1..=steps {
+                if observer.cancelled() {
+                    return Err(IntegrateError::Cancelled);
+                }
+                st.step(&mut s, h).map_err(|e| fail(k, e))?;
+                newton += st.newton_iterations;
+                if let Some(sv) = sensitivity.as_mut() {
+                    sv.propagate(st, &s, h, steps);
+                }
+                observer.observe(k, k as f64 * h, &s);
+            }
         }
-        st.step(&mut s, h).map_err(|e| fail(k, e))?;
-        newton += st.newton_iterations;
-        if let Some(sv) = sensitivity.as_mut() {
-            sv.propagate(st, &s, h, steps);
-        }
-        observer.observe(k, k as f64 * h, &s);
     }
     if let Some(sv) = sensitivity.as_mut() {
         sv.finish();
     }
     Ok(Orbit { end: s, sensitivity, newton_iterations: newton })
+}
+
+/// Snapshots in flight between the stepping thread and the helper: the stepper may run this
+/// many steps ahead of the helper's half of the columns.
+const IN_FLIGHT: usize = 3;
+
+/// The steps of [`integrate`] with the sensitivity chunks split over two threads. This thread
+/// steps and propagates the first half; a scoped helper propagates the second half from a
+/// snapshot of each step's linearisation, received over a channel (and sent back for reuse).
+/// Every chunk goes through the same arithmetic as on one thread: the bits are identical.
+fn two_threads(st: &mut Stepper, s: &mut State, sv: &mut Sensitivity, h: f64, steps: usize, observer: &mut dyn Observer) -> Result<usize, IntegrateError> {
+    use sensitivity::{Linearisation, Snapshot, propagate_chunks};
+    use std::sync::mpsc;
+    let fail = |step, source| IntegrateError::Step { step, steps, source };
+    let (mine, theirs, work, per) = sv.halves();
+    let mut their_work = work.clone();
+    std::thread::scope(|scope| {
+        let (to_helper, from_main) = mpsc::sync_channel::<Box<Snapshot>>(IN_FLIGHT);
+        let (to_main, from_helper) = mpsc::channel::<Box<Snapshot>>();
+        let helper = scope.spawn(move || {
+            for snap in from_main {
+                propagate_chunks(theirs, &mut their_work, &snap.view(), h, steps, per);
+                if to_main.send(snap).is_err() {
+                    break;
+                }
+            }
+        });
+        let mut made = 0;
+        let mut newton = 0;
+        let mut run = || -> Result<(), IntegrateError> {
+            for k in 1..=steps {
+                if observer.cancelled() {
+                    return Err(IntegrateError::Cancelled);
+                }
+                st.step(s, h).map_err(|e| fail(k, e))?;
+                newton += st.newton_iterations;
+                let snap = match from_helper.try_recv() {
+                    Ok(mut snap) => {
+                        snap.capture(st, s);
+                        snap
+                    }
+                    Err(_) if made < IN_FLIGHT => {
+                        made += 1;
+                        Box::new(Snapshot::new(st, s))
+                    }
+                    Err(_) => {
+                        let mut snap = from_helper.recv().expect("the helper returns every snapshot");
+                        snap.capture(st, s);
+                        snap
+                    }
+                };
+                to_helper.send(snap).expect("the helper runs until the channel closes");
+                propagate_chunks(mine, work, &Linearisation::of(st, s), h, steps, per);
+                observer.observe(k, k as f64 * h, s);
+            }
+            Ok(())
+        };
+        let result = run();
+        drop(to_helper);
+        helper.join().expect("sensitivity helper thread");
+        result.map(|()| newton)
+    })
 }
 
 /// Total energy `½ vᵀ M v + W(q)` (conserved by the semi-discrete system).

@@ -12,7 +12,9 @@
 //! `S_t` is the iteration matrix factored once at the converged state of the step
 //! ([`Stepper::step`] leaves it factored), and is reused for every column.
 
-use super::gen_alpha::{State, Stepper, StepError};
+use super::gen_alpha::{GenAlpha, State, Stepper, StepError};
+use crate::linalg::BandMatrix;
+use crate::model::NodalBlocks;
 use crate::linalg::BandLu;
 use crate::linalg::band::{LANES, Lanes};
 use crate::model::NodalOp;
@@ -79,7 +81,7 @@ pub struct Sensitivity {
 
 /// `Q, V, V̇, A` for one chunk of [`LANES`] columns (`n` rows each).
 #[derive(Clone, Debug)]
-struct Chunk {
+pub(crate) struct Chunk {
     /// first column of the chunk
     first: usize,
     q: Vec<Lanes>,
@@ -164,109 +166,19 @@ impl Sensitivity {
     /// Propagates all columns across the step `st` has just taken (state `s` after the step),
     /// of size h, with N_s = `steps` steps per period (∂h/∂T = 1/N_s).
     pub fn propagate(&mut self, st: &Stepper, s: &State, h: f64, steps: usize) {
-        // (an AVX2 + FMA build of this function, chosen at run time, measured no faster: the
-        // recursion is bound by moving the chunks through L1, not by arithmetic)
-        let n = self.n;
-        let sc = st.scheme;
-        let (am, af, gamma, beta) = (sc.alpha_m, sc.alpha_f, sc.gamma, sc.beta);
-        let bp = sc.beta_prime(h);
-        let gp = sc.gamma_prime(h);
-        let flat = st.model.is_vector_space();
-        let (_, _, per) = self.columns.offsets(n);
-        let dhdt = 1.0 / steps as f64;
-        let (c_ra_vd, c_ra_a) = (af / (1.0 - am), -am / (1.0 - am));
-        let (cx_v, cx_a, cx_r) = (h, h * h * (0.5 - beta), h * h * beta);
-        let (cv_a, cv_r) = (h * (1.0 - gamma), h * gamma);
-        let (c_v, c_a, c_x) = (gp / bp, (1.0 - af) / (1.0 - am), 1.0 / bp);
-        let Work { xp, vp, w, y } = &mut self.work;
-        // slices, not `&mut Vec`s: the loops below must not reload the vectors' pointers after
-        // every store (that aliasing doubt kept them scalar)
-        let (xp, vp, w, y) = (&mut xp[..], &mut vp[..], &mut w[..], &mut y[..]);
-        let trapezoidal = am == af;
-        for ch in self.chunks.iter_mut() {
-            let first = ch.first;
-            let (q, v, vd, a) = (&mut ch.q[..], &mut ch.v[..], &mut ch.vdot[..], &mut ch.a[..]);
-            if trapezoidal {
-                // α_m = α_f (ρ∞ = 1): A = V̇ at every step (A_0 = V̇_0, and the filter
-                // relation then gives r_a = 0, A_{n+1} = Y = V̇_{n+1}), bit for bit: `a` is
-                // neither read nor written, and the results equal the general branch's
-                for (((xpi, vpi), vi), vdi) in xp.iter_mut().zip(vp.iter_mut()).zip(v.iter()).zip(vd.iter()) {
-                    for l in 0..LANES {
-                        xpi[l] = cx_v * vi[l] + cx_a * vdi[l];
-                        vpi[l] = vi[l] + cv_a * vdi[l];
-                    }
-                }
-            } else {
-                // r_a = (α_f V̇ - α_m A)/(1-α_m) is kept in `a` (A_n is not needed after x_p, v_p)
-                for ((((xpi, vpi), ai), vi), vdi) in xp.iter_mut().zip(vp.iter_mut()).zip(a.iter_mut()).zip(v.iter()).zip(vd.iter()) {
-                    for l in 0..LANES {
-                        let ra = c_ra_vd * vdi[l] + c_ra_a * ai[l];
-                        xpi[l] = cx_v * vi[l] + cx_a * ai[l] + cx_r * ra;
-                        vpi[l] = vi[l] + cv_a * ai[l] + cv_r * ra;
-                        ai[l] = ra;
-                    }
-                }
-            }
-            if let Some(p) = per.filter(|p| (first..first + LANES).contains(p)) {
-                // ∂x/∂h = x/h + h(½-β) a_n + hβ a_{n+1};  ∂v/∂h = (1-γ) a_n + γ a_{n+1}
-                let l = p - first;
-                for i in 0..n {
-                    let (an, an1) = (st.a_prev[i], s.a[i]);
-                    xp[i][l] += dhdt * (st.x[i] / h + h * (0.5 - beta) * an + h * beta * an1);
-                    vp[i][l] += dhdt * ((1.0 - gamma) * an + gamma * an1);
-                }
-            }
-            // w = Ad_{exp(-x)} Q_n + T(x) x_p
-            if flat {
-                for ((wi, qi), xpi) in w.iter_mut().zip(q.iter()).zip(xp.iter()) {
-                    for l in 0..LANES {
-                        wi[l] = qi[l] + xpi[l];
-                    }
-                }
-            } else {
-                st.adj.apply_lanes(q, w, false);
-                st.tan.apply_lanes(xp, w, true);
-            }
-            // S_t Y = -β' (C_t v_p + K_t w)
-            y.fill([0.0; LANES]);
-            st.kt.mul_lanes_add(-bp, w, y);
-            if st.has_gyroscopic {
-                st.ct.mul_lanes_add(-bp, vp, y);
-            }
-            st.lu.solve_lanes_in_place(y);
-            if trapezoidal {
-                for ((((yi, vdi), vi), xpi), vpi) in y.iter().zip(vd.iter_mut()).zip(v.iter_mut()).zip(xp.iter_mut()).zip(vp.iter()) {
-                    for l in 0..LANES {
-                        let yk = yi[l];
-                        vdi[l] = yk;
-                        vi[l] = c_v * yk + vpi[l];
-                        xpi[l] = c_x * yk;
-                    }
-                }
-            } else {
-                for (((((yi, vdi), vi), ai), xpi), vpi) in y.iter().zip(vd.iter_mut()).zip(v.iter_mut()).zip(a.iter_mut()).zip(xp.iter_mut()).zip(vp.iter()) {
-                    for l in 0..LANES {
-                        let yk = yi[l];
-                        vdi[l] = yk;
-                        vi[l] = c_v * yk + vpi[l];
-                        ai[l] += c_a * yk;
-                        // reuse x_p for Y/β'
-                        xpi[l] = c_x * yk;
-                    }
-                }
-            }
-            // Q_{n+1} = w + T(x) Y/β'
-            if flat {
-                for ((qi, wi), xpi) in q.iter_mut().zip(w.iter()).zip(xp.iter()) {
-                    for l in 0..LANES {
-                        qi[l] = wi[l] + xpi[l];
-                    }
-                }
-            } else {
-                q.copy_from_slice(w);
-                st.tan.apply_lanes(xp, q, true);
-            }
-        }
+        let lin = Linearisation::of(st, s);
+        let (_, _, per) = self.columns.offsets(self.n);
+        propagate_chunks(&mut self.chunks, &mut self.work, &lin, h, steps, per);
+    }
+
+    /// The chunks, split in two for two threads: the first part, for the thread that also
+    /// takes the steps, holds 2/5 of them (at 30 elements a step's Newton costs about as much
+    /// as two chunks).
+    pub(crate) fn halves(&mut self) -> (&mut [Chunk], &mut [Chunk], &mut Work, Option<usize>) {
+        let half = (self.chunks.len() * 2 / 5).max(1);
+        let (_, _, per) = self.columns.offsets(self.n);
+        let (a, b) = self.chunks.split_at_mut(half);
+        (a, b, &mut self.work, per)
     }
 
     /// Fills the column-major `q` and `v` (once, after the last step).
@@ -286,9 +198,214 @@ impl Sensitivity {
     }
 }
 
-/// Scratch of the recursion for one chunk, allocated once.
+/// What one converged step leaves for the recursion: the scheme, `K_t`, `C_t`, the factored
+/// `S_t`, `T(x)`, `Ad_{exp(-x)}`, x, a_n and a_{n+1}; borrowed from the stepper, or from a
+/// [`Snapshot`] of it for a second thread.
+pub(crate) struct Linearisation<'a> {
+    pub scheme: GenAlpha,
+    pub flat: bool,
+    pub has_gyroscopic: bool,
+    pub kt: &'a BandMatrix,
+    pub ct: &'a BandMatrix,
+    pub lu: &'a BandLu,
+    pub tan: &'a NodalBlocks,
+    pub adj: &'a NodalBlocks,
+    pub x: &'a [f64],
+    pub a_prev: &'a [f64],
+    pub a_next: &'a [f64],
+}
+
+impl<'a> Linearisation<'a> {
+    pub fn of(st: &'a Stepper, s: &'a State) -> Self {
+        Linearisation {
+            scheme: st.scheme,
+            flat: st.model.is_vector_space(),
+            has_gyroscopic: st.has_gyroscopic,
+            kt: &st.kt,
+            ct: &st.ct,
+            lu: &st.lu,
+            tan: &st.tan,
+            adj: &st.adj,
+            x: &st.x,
+            a_prev: &st.a_prev,
+            a_next: &s.a,
+        }
+    }
+}
+
+/// An owned copy of a step's [`Linearisation`], reused from step to step (no allocation after
+/// the first).
+pub(crate) struct Snapshot {
+    scheme: GenAlpha,
+    flat: bool,
+    has_gyroscopic: bool,
+    kt: BandMatrix,
+    ct: BandMatrix,
+    lu: BandLu,
+    tan: NodalBlocks,
+    adj: NodalBlocks,
+    x: Vec<f64>,
+    a_prev: Vec<f64>,
+    a_next: Vec<f64>,
+}
+
+impl Snapshot {
+    pub fn new(st: &Stepper, s: &State) -> Self {
+        let l = Linearisation::of(st, s);
+        Snapshot {
+            scheme: l.scheme,
+            flat: l.flat,
+            has_gyroscopic: l.has_gyroscopic,
+            kt: l.kt.clone(),
+            ct: l.ct.clone(),
+            lu: l.lu.clone(),
+            tan: l.tan.clone(),
+            adj: l.adj.clone(),
+            x: l.x.to_vec(),
+            a_prev: l.a_prev.to_vec(),
+            a_next: l.a_next.to_vec(),
+        }
+    }
+
+    pub fn capture(&mut self, st: &Stepper, s: &State) {
+        let l = Linearisation::of(st, s);
+        (self.scheme, self.flat, self.has_gyroscopic) = (l.scheme, l.flat, l.has_gyroscopic);
+        self.kt.copy_from(l.kt);
+        self.ct.copy_from(l.ct);
+        self.lu.copy_from(l.lu);
+        self.tan.blocks.copy_from_slice(&l.tan.blocks);
+        self.adj.blocks.copy_from_slice(&l.adj.blocks);
+        self.x.copy_from_slice(l.x);
+        self.a_prev.copy_from_slice(l.a_prev);
+        self.a_next.copy_from_slice(l.a_next);
+    }
+
+    pub fn view(&self) -> Linearisation<'_> {
+        Linearisation {
+            scheme: self.scheme,
+            flat: self.flat,
+            has_gyroscopic: self.has_gyroscopic,
+            kt: &self.kt,
+            ct: &self.ct,
+            lu: &self.lu,
+            tan: &self.tan,
+            adj: &self.adj,
+            x: &self.x,
+            a_prev: &self.a_prev,
+            a_next: &self.a_next,
+        }
+    }
+}
+
+/// The recursion over one step for `chunks`; `per` is the period column, if propagated.
+pub(crate) fn propagate_chunks(chunks: &mut [Chunk], work: &mut Work, lin: &Linearisation<'_>, h: f64, steps: usize, per: Option<usize>) {
+    // (an AVX2 + FMA build of this function, chosen at run time, measured no faster: the
+    // recursion is bound by moving the chunks through L1, not by arithmetic)
+    let n = lin.x.len();
+    let sc = lin.scheme;
+    let (am, af, gamma, beta) = (sc.alpha_m, sc.alpha_f, sc.gamma, sc.beta);
+    let bp = sc.beta_prime(h);
+    let gp = sc.gamma_prime(h);
+    let flat = lin.flat;
+    let dhdt = 1.0 / steps as f64;
+    let (c_ra_vd, c_ra_a) = (af / (1.0 - am), -am / (1.0 - am));
+    let (cx_v, cx_a, cx_r) = (h, h * h * (0.5 - beta), h * h * beta);
+    let (cv_a, cv_r) = (h * (1.0 - gamma), h * gamma);
+    let (c_v, c_a, c_x) = (gp / bp, (1.0 - af) / (1.0 - am), 1.0 / bp);
+    let Work { xp, vp, w, y } = work;
+    // slices, not `&mut Vec`s: the loops below must not reload the vectors' pointers after
+    // every store (that aliasing doubt kept them scalar)
+    let (xp, vp, w, y) = (&mut xp[..], &mut vp[..], &mut w[..], &mut y[..]);
+    let trapezoidal = am == af;
+    for ch in chunks.iter_mut() {
+        let first = ch.first;
+        let (q, v, vd, a) = (&mut ch.q[..], &mut ch.v[..], &mut ch.vdot[..], &mut ch.a[..]);
+        if trapezoidal {
+            // α_m = α_f (ρ∞ = 1): A = V̇ at every step (A_0 = V̇_0, and the filter
+            // relation then gives r_a = 0, A_{n+1} = Y = V̇_{n+1}), bit for bit: `a` is
+            // neither read nor written, and the results equal the general branch's
+            for (((xpi, vpi), vi), vdi) in xp.iter_mut().zip(vp.iter_mut()).zip(v.iter()).zip(vd.iter()) {
+                for l in 0..LANES {
+                    xpi[l] = cx_v * vi[l] + cx_a * vdi[l];
+                    vpi[l] = vi[l] + cv_a * vdi[l];
+                }
+            }
+        } else {
+            // r_a = (α_f V̇ - α_m A)/(1-α_m) is kept in `a` (A_n is not needed after x_p, v_p)
+            for ((((xpi, vpi), ai), vi), vdi) in xp.iter_mut().zip(vp.iter_mut()).zip(a.iter_mut()).zip(v.iter()).zip(vd.iter()) {
+                for l in 0..LANES {
+                    let ra = c_ra_vd * vdi[l] + c_ra_a * ai[l];
+                    xpi[l] = cx_v * vi[l] + cx_a * ai[l] + cx_r * ra;
+                    vpi[l] = vi[l] + cv_a * ai[l] + cv_r * ra;
+                    ai[l] = ra;
+                }
+            }
+        }
+        if let Some(p) = per.filter(|p| (first..first + LANES).contains(p)) {
+            // ∂x/∂h = x/h + h(½-β) a_n + hβ a_{n+1};  ∂v/∂h = (1-γ) a_n + γ a_{n+1}
+            let l = p - first;
+            for i in 0..n {
+                let (an, an1) = (lin.a_prev[i], lin.a_next[i]);
+                xp[i][l] += dhdt * (lin.x[i] / h + h * (0.5 - beta) * an + h * beta * an1);
+                vp[i][l] += dhdt * ((1.0 - gamma) * an + gamma * an1);
+            }
+        }
+        // w = Ad_{exp(-x)} Q_n + T(x) x_p
+        if flat {
+            for ((wi, qi), xpi) in w.iter_mut().zip(q.iter()).zip(xp.iter()) {
+                for l in 0..LANES {
+                    wi[l] = qi[l] + xpi[l];
+                }
+            }
+        } else {
+            lin.adj.apply_lanes(q, w, false);
+            lin.tan.apply_lanes(xp, w, true);
+        }
+        // S_t Y = -β' (C_t v_p + K_t w)
+        y.fill([0.0; LANES]);
+        lin.kt.mul_lanes_add(-bp, w, y);
+        if lin.has_gyroscopic {
+            lin.ct.mul_lanes_add(-bp, vp, y);
+        }
+        lin.lu.solve_lanes_in_place(y);
+        if trapezoidal {
+            for ((((yi, vdi), vi), xpi), vpi) in y.iter().zip(vd.iter_mut()).zip(v.iter_mut()).zip(xp.iter_mut()).zip(vp.iter()) {
+                for l in 0..LANES {
+                    let yk = yi[l];
+                    vdi[l] = yk;
+                    vi[l] = c_v * yk + vpi[l];
+                    xpi[l] = c_x * yk;
+                }
+            }
+        } else {
+            for (((((yi, vdi), vi), ai), xpi), vpi) in y.iter().zip(vd.iter_mut()).zip(v.iter_mut()).zip(a.iter_mut()).zip(xp.iter_mut()).zip(vp.iter()) {
+                for l in 0..LANES {
+                    let yk = yi[l];
+                    vdi[l] = yk;
+                    vi[l] = c_v * yk + vpi[l];
+                    ai[l] += c_a * yk;
+                    // reuse x_p for Y/β'
+                    xpi[l] = c_x * yk;
+                }
+            }
+        }
+        // Q_{n+1} = w + T(x) Y/β'
+        if flat {
+            for ((qi, wi), xpi) in q.iter_mut().zip(w.iter()).zip(xp.iter()) {
+                for l in 0..LANES {
+                    qi[l] = wi[l] + xpi[l];
+                }
+            }
+        } else {
+            q.copy_from_slice(w);
+            lin.tan.apply_lanes(xp, q, true);
+        }
+    }
+}
+
+/// Scratch of the recursion for one chunk, allocated once (one per thread).
 #[derive(Clone, Debug)]
-struct Work {
+pub(crate) struct Work {
     xp: Vec<Lanes>,
     vp: Vec<Lanes>,
     w: Vec<Lanes>,

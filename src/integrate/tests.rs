@@ -230,3 +230,25 @@ fn linear_monodromy_has_unit_multipliers() {
     let raw = crate::floquet::unit_circle_deviation(&eigenvalues(&phi, nn).unwrap());
     eprintln!("unbalanced max ||μ| - 1| = {raw:e}, balanced {worst:e}");
 }
+
+/// Two threads for the sensitivity chunks give the one-thread columns bit for bit (the same
+/// arithmetic per chunk), on the bent cantilever with all 2n+1 columns.
+#[test]
+fn two_threads_give_the_same_bits() {
+    let (b, qbase) = bent_cantilever(6);
+    let n = b.ndof();
+    let qbar: Vec<f64> = (0..n).map(|i| 1e-3 * ((i as f64) * 0.7).sin()).collect();
+    let v0: Vec<f64> = (0..n).map(|i| 0.5 * ((i as f64) * 1.1).cos()).collect();
+    let run = |threads: usize| {
+        let mut q0 = vec![0.0; b.config_len()];
+        b.retract(&qbase, &qbar, &mut q0);
+        let mut st = Stepper::new(&b, 1.0);
+        st.threads = threads;
+        integrate(&mut st, &q0, &v0, 0.002, 40, Some((Columns::ALL, &qbar)), &mut Silent).unwrap()
+    };
+    let (one, two) = (run(1), run(2));
+    let (s1, s2) = (one.sensitivity.unwrap(), two.sensitivity.unwrap());
+    assert_eq!(one.end, two.end);
+    assert!(s1.q.iter().zip(&s2.q).all(|(a, b)| a.to_bits() == b.to_bits()));
+    assert!(s1.v.iter().zip(&s2.v).all(|(a, b)| a.to_bits() == b.to_bits()));
+}

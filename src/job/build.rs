@@ -80,5 +80,7 @@ pub fn settings(spec: &JobSpec) -> Settings {
         tolerance: c.tolerance,
         probes,
         stability_tolerance: 1e-5,
+        // a process setting, not a spec field (job::runner::set_sensitivity_threads)
+        threads: 1,
     }
 }

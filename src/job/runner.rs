@@ -7,7 +7,7 @@ use super::{JobSpec, build};
 use crate::nnm::{BranchPoint, Continuation, EngineError, Sink, StopReason};
 use crate::store::{Store, StoreError};
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use tokio::runtime::Handle;
 
 #[derive(Debug, thiserror::Error)]
@@ -65,6 +65,15 @@ impl Sink for StoreSink<'_> {
     }
 }
 
+/// Threads each job uses for its sensitivity columns (1 or 2), set once per process:
+/// `lienm run` and `resume` use 2 on a machine with 2 cores or more, `lienm serve` cores /
+/// workers. The results are the same bits either way (resume across settings stays exact).
+static THREADS: AtomicUsize = AtomicUsize::new(1);
+
+pub fn set_sensitivity_threads(n: usize) {
+    THREADS.store(n.clamp(1, 2), Ordering::Relaxed);
+}
+
 /// Runs (or resumes) job `job` held with `fence` until its continuation stops. Blocks: call it
 /// from an OS thread, never from a tokio worker. `rt` is used only for the store's I/O.
 pub fn run_job(store: &Store, rt: &Handle, job: &str, fence: i64, cancel: Arc<AtomicBool>, on_point: OnPoint<'_>) -> Result<StopReason, RunError> {
@@ -77,7 +86,8 @@ pub fn run_job(store: &Store, rt: &Handle, job: &str, fence: i64, cancel: Arc<At
         spec.continuation.max_energy_j = Some(e);
     }
     let model = build::model(&spec).map_err(|e| RunError::Spec(e.to_string()))?;
-    let settings = build::settings(&spec);
+    let mut settings = build::settings(&spec);
+    settings.threads = THREADS.load(Ordering::Relaxed);
     let resume = rt.block_on(store.last_checkpoint(job))?;
     let (checkpoint, done) = match resume {
         Some((cp, n)) => (Some(cp), n as usize),

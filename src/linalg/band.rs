@@ -153,6 +153,13 @@ impl BandMatrix {
         self.data.iter().filter(|v| **v != 0.0).count()
     }
 
+    /// `self = other` without allocating (same shape).
+    #[track_caller]
+    pub fn copy_from(&mut self, other: &BandMatrix) {
+        assert!(self.n == other.n && self.kl == other.kl && self.ku == other.ku);
+        self.data.copy_from_slice(&other.data);
+    }
+
     /// Dense copy, column-major.
     pub fn to_dense(&self) -> Vec<f64> {
         let n = self.n;
@@ -284,6 +291,14 @@ impl BandLu {
                 }
             }
         }
+    }
+
+    /// `self = other` without allocating (same shape).
+    #[track_caller]
+    pub fn copy_from(&mut self, other: &BandLu) {
+        assert!(self.n == other.n && self.kl == other.kl && self.ku == other.ku);
+        self.ab.copy_from_slice(&other.ab);
+        self.ipiv.copy_from_slice(&other.ipiv);
     }
 
     /// Entries of L (below the diagonal) and U that are not zero: what a solve applies.

@@ -46,6 +46,8 @@ pub struct Settings {
     pub probes: Vec<f64>,
     /// |μ| ≤ 1 + this counts as stable
     pub stability_tolerance: f64,
+    /// threads for the sensitivity columns (1 or 2): the same bits either way
+    pub threads: usize,
 }
 
 impl Default for Settings {
@@ -69,6 +71,7 @@ impl Default for Settings {
             tolerance: 1e-8,
             probes: vec![0.5],
             stability_tolerance: 1e-5,
+            threads: 1,
         }
     }
 }
@@ -220,7 +223,8 @@ pub struct Continuation<'m> {
 
 impl<'m> Continuation<'m> {
     pub fn new(model: &'m dyn Model, settings: Settings) -> Self {
-        let shooter = Shooter::new(model, settings.steps_per_period, settings.rho_inf);
+        let mut shooter = Shooter::new(model, settings.steps_per_period, settings.rho_inf);
+        shooter.stepper.threads = settings.threads;
         Continuation { model, settings, shooter, modes: Vec::new(), last_modal: Vec::new() }
     }
 
