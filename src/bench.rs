@@ -44,6 +44,8 @@ pub struct Cost {
     /// one shooting Newton iteration: the period with the n + 1 corrector columns and the
     /// assembled Jacobian, ms
     pub newton_ms: f64,
+    /// the same on two threads (sensitivity chunks split; identical bits)
+    pub newton_2t_ms: f64,
     /// the full evaluation of a converged point (2n + 1 columns), ms
     pub full_ms: f64,
     pub newton_per_step: f64,
@@ -80,8 +82,11 @@ pub fn cost(spec: &JobSpec, elements: usize, steps: usize, reps: usize) -> Resul
             newton = o.newton_iterations;
         });
     let newton_ms = 1e3 * best_of(reps, || drop(shooter.evaluate(&q0, &zero, period, Some(Columns::CORRECTOR), &mut Silent).expect("corrector evaluation")));
+    shooter.stepper.threads = 2;
+    let newton_2t_ms = 1e3 * best_of(reps, || drop(shooter.evaluate(&q0, &zero, period, Some(Columns::CORRECTOR), &mut Silent).expect("corrector evaluation")));
+    shooter.stepper.threads = 1;
     let full_ms = 1e3 * best_of(reps.div_ceil(2), || drop(shooter.evaluate(&q0, &zero, period, Some(Columns::ALL), &mut Silent).expect("full evaluation")));
-    Ok(Cost { elements, ndof: n, steps, plain_ms, newton_ms, full_ms, newton_per_step: newton as f64 / steps as f64, recursion_flops: recursion_flops(m, &q0) * (n + 1) as f64 * steps as f64 })
+    Ok(Cost { elements, ndof: n, steps, plain_ms, newton_ms, newton_2t_ms, full_ms, newton_per_step: newton as f64 / steps as f64, recursion_flops: recursion_flops(m, &q0) * (n + 1) as f64 * steps as f64 })
 }
 
 /// Flops of one column of the sensitivity recursion over one step, counted from the nonzeros
@@ -210,12 +215,13 @@ pub fn run(opts: Options, progress: &mut dyn FnMut(&str)) -> Result<String, Stri
         "Clamped-clamped beam (`jobs/cc-nnm1-se2.json`), released at rest from mode 1 at one thickness; \
          best of {reps} runs, one thread. *Newton iteration* = one period with the n + 1 corrector \
          sensitivity columns and the assembled shooting Jacobian; *full* = the 2n + 1 columns a \
-         converged point needs (tangent, monodromy). *Bound* = the sensitivity recursion's flops \
+         converged point needs (tangent, monodromy); *2 threads* splits the sensitivity chunks over \
+         both cores (same bits). *Bound* = the sensitivity recursion's flops \
          (counted from the nonzeros it applies) at the dense-GEMM rate of this core, {rate:.1} GFLOP/s \
          (faer, n = 512): no implementation of this recursion can beat it.\n"
     );
-    let _ = writeln!(md, "| model | elements | n | steps | plain period ms | Newton iteration ms | full ms | bound ms | Newton it/step |");
-    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(md, "| model | elements | n | steps | plain period ms | Newton iteration ms | same, 2 threads | full ms | bound ms | Newton it/step |");
+    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|");
     let meshes: &[usize] = if opts.quick { &[15, 30] } else { &[15, 30, 60, 120, 240] };
     let mut rows = Vec::new();
     for (name, spec) in [("SE(2)", &cc), ("von Karman", &cc_vk)] {
@@ -234,12 +240,13 @@ pub fn run(opts: Options, progress: &mut dyn FnMut(&str)) -> Result<String, Stri
     for (name, c) in &rows {
         let _ = writeln!(
             md,
-            "| {name} | {} | {} | {} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} |",
+            "| {name} | {} | {} | {} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} |",
             c.elements,
             c.ndof,
             c.steps,
             c.plain_ms,
             c.newton_ms,
+            c.newton_2t_ms,
             c.full_ms,
             1e3 * c.recursion_flops / (rate * 1e9),
             c.newton_per_step
