@@ -105,6 +105,47 @@ fn recursion_flops(m: &dyn Model, q: &[f64]) -> f64 {
     2.0 * (kt + ct + lu) as f64 + 2.0 * 3.0 * nodal as f64 + 17.0 * n as f64
 }
 
+/// Times factor + solve of one step's `S_t` for n + 1 columns, banded (chunked) and dense;
+/// returns (band µs, dense µs, n, largest difference of the solutions relative to their size).
+fn lu_comparison(spec: &JobSpec, elements: usize, reps: usize) -> Result<(f64, f64, usize, f64), String> {
+    use crate::linalg::band::{LANES, Lanes};
+    let spec = with_mesh(spec, elements, 256);
+    let model = build::model(&spec).map_err(|e| e.to_string())?;
+    let m = model.as_ref();
+    let n = m.ndof();
+    let modes = crate::modal::linear_modes(m).map_err(|e| e.to_string())?;
+    let scale = crate::simulate::transverse_scale(m, &modes[0].shape, spec.beam.section.thickness_m);
+    let q0 = m.displaced(&modes[0].shape, scale);
+    let mut st = crate::integrate::Stepper::new(m, 1.0);
+    let mut s = st.initial_state(&q0, &vec![0.0; n]).map_err(|e| e.to_string())?;
+    st.converged_tangents = true;
+    st.step(&mut s, 2.0 * std::f64::consts::PI / modes[0].omega / 256.0).map_err(|e| e.to_string())?;
+    let a = st.st.clone();
+    let cols = n + 1;
+    let rhs: Vec<f64> = (0..n * cols).map(|k| ((k * 7919) % 1000) as f64 / 500.0 - 1.0).collect();
+    let chunks = cols.div_ceil(LANES);
+    let mut lu = crate::linalg::BandLu::new(n, a.kl(), a.ku());
+    let mut x_band = vec![0.0; n * cols];
+    let band = best_of(reps, || {
+        lu.factor(&a).expect("S_t is regular");
+        for c in 0..chunks {
+            let mut b: Vec<Lanes> = (0..n).map(|i| std::array::from_fn(|l| if c * LANES + l < cols { rhs[(c * LANES + l) * n + i] } else { 0.0 })).collect();
+            lu.solve_lanes_in_place(&mut b);
+            for l in 0..LANES.min(cols - c * LANES) {
+                for i in 0..n {
+                    x_band[(c * LANES + l) * n + i] = b[i][l];
+                }
+            }
+        }
+    });
+    let dense_a = a.to_dense();
+    let mut x_dense = Vec::new();
+    let dense = best_of(reps, || x_dense = crate::linalg::dense::solve_square_many(&dense_a, n, &rhs, cols));
+    let size = x_dense.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let diff = x_band.iter().zip(&x_dense).fold(0.0f64, |m, (p, q)| m.max((p - q).abs())) / size;
+    Ok((1e6 * band, 1e6 * dense, n, diff))
+}
+
 /// A dense product's rate on one core (faer, n = 512): what "at the machine's attainable
 /// rate" means in the lower bound.
 pub fn gemm_gflops() -> f64 {
@@ -251,6 +292,23 @@ pub fn run(opts: Options, progress: &mut dyn FnMut(&str)) -> Result<String, Stri
             1e3 * c.recursion_flops / (rate * 1e9),
             c.newton_per_step
         );
+    }
+
+    // 1a. banded against dense LU for the iteration matrix and its n + 1 right-hand sides
+    let _ = writeln!(md, "\n## Banded against dense LU: the iteration matrix and n + 1 right-hand sides\n");
+    let _ = writeln!(
+        md,
+        "One step's work on S_t at a converged state of the clamped-clamped beam (one thickness): factor it \
+         and solve for n + 1 columns. *Band* is lienm's banded LU (kl = ku = 5, partial pivoting) with the \
+         chunked 8-column solve the recursion uses; *dense* is faer's partial-pivoting LU with blocked \
+         (BLAS-3) solves on the same matrix. Best of {reps}, one thread.\n"
+    );
+    let _ = writeln!(md, "| elements | n | band µs | dense µs | dense / band | max difference |");
+    let _ = writeln!(md, "|---|---|---|---|---|---|");
+    for &ne in meshes {
+        let (band_us, dense_us, n, diff) = lu_comparison(&cc, ne, reps)?;
+        progress(&format!("LU {ne} elements: band {band_us:.1} us, dense {dense_us:.1} us"));
+        let _ = writeln!(md, "| {ne} | {n} | {band_us:.1} | {dense_us:.1} | {:.1} | {diff:.1e} |", dense_us / band_us);
     }
 
     // 1b. the same period in Exudyn, side by side in this run

@@ -85,6 +85,22 @@ pub fn solve_square(a: &[f64], n: usize, b: &[f64]) -> Vec<f64> {
     (0..n).map(|i| x[(i, 0)]).collect()
 }
 
+/// Solves `A X = B` for `m` right-hand sides (column-major), by one LU with partial pivoting
+/// and blocked triangular solves (for `lienm bench`'s band-against-dense comparison).
+pub fn solve_square_many(a: &[f64], n: usize, b: &[f64], m: usize) -> Vec<f64> {
+    use faer::linalg::solvers::Solve;
+    let lu = view(a, n, n).partial_piv_lu();
+    let rhs = Mat::from_fn(n, m, |i, j| b[j * n + i]);
+    let x = lu.solve(&rhs);
+    let mut out = vec![0.0; n * m];
+    for j in 0..m {
+        for i in 0..n {
+            out[j * n + i] = x[(i, j)];
+        }
+    }
+    out
+}
+
 /// Eigenvalues `(re, im)` of a general square matrix.
 pub fn eigenvalues(a: &[f64], n: usize) -> Result<Vec<(f64, f64)>, DenseError> {
     let ev = view(a, n, n).eigenvalues().map_err(|_| DenseError::NoConvergence)?;
