@@ -125,8 +125,6 @@ pub struct Stepper<'m> {
     pub newton_iterations: usize,
     /// threads for the sensitivity columns (1 or 2; see `integrate`): the results are the same
     pub threads: usize,
-    /// factorisations of `S_t` in the last step
-    pub factorisations: usize,
 }
 
 impl<'m> Stepper<'m> {
@@ -159,7 +157,6 @@ impl<'m> Stepper<'m> {
             converged_tangents: false,
             newton_iterations: 0,
             threads: 1,
-            factorisations: 0,
         }
     }
 
@@ -180,7 +177,6 @@ impl<'m> Stepper<'m> {
     /// assembled into `kt`, `ct`, and factors it.
     fn factor_iteration_matrix(&mut self, h: f64, bp: f64, gp: f64) -> Result<(), StepError> {
         let model = self.model;
-        self.factorisations += 1;
         self.lu_h = f64::NAN;
         model.internal(&self.q_next, &mut self.g, Some(&mut self.kt));
         let has_gyr = model.gyroscopic(&self.v_new, &mut self.gg, Some(&mut self.ct));
@@ -229,7 +225,6 @@ impl<'m> Stepper<'m> {
         }
         let floor = 16.0 * f64::EPSILON * s.q.iter().fold(1.0f64, |m, v| m.max(v.abs()));
         let mut it = 0;
-        self.factorisations = 0;
         let mut prev = f64::INFINITY;
         // S_t must be refactored before the next iteration (first step, new h, slow contraction)
         let mut refactor = self.lu_h != h;

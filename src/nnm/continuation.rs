@@ -270,10 +270,7 @@ impl<'m> Continuation<'m> {
         for k in 0..=self.settings.max_iterations {
             let full = previous < FULL_BELOW;
             let (ev, finished) = if full {
-                let mut rebased = vec![0.0; base.len()];
-                self.model.retract(&base, &qbar, &mut rebased);
-                base = rebased;
-                qbar.fill(0.0);
+                self.rebase(&mut base, &mut qbar);
                 match self.evaluate_full(&base, period, &*sink) {
                     Ok(f) => (None, Some(f)),
                     Err(IntegrateError::Cancelled) => return Corrected::Cancelled,
@@ -296,9 +293,7 @@ impl<'m> Continuation<'m> {
             }
             if res < self.settings.tolerance {
                 if !full {
-                    let mut rebased = vec![0.0; base.len()];
-                    self.model.retract(&base, &qbar, &mut rebased);
-                    base = rebased;
+                    self.rebase(&mut base, &mut qbar);
                 }
                 return Corrected::Converged { q_base: base, period, iterations: k, residual: res, finished };
             }
@@ -320,6 +315,14 @@ impl<'m> Continuation<'m> {
             previous = res;
         }
         Corrected::Failed
+    }
+
+    /// `base ← base ∘ exp(q̄)`, `q̄ ← 0` ([P] (42)).
+    fn rebase(&self, base: &mut Vec<f64>, qbar: &mut [f64]) {
+        let mut rebased = vec![0.0; base.len()];
+        self.model.retract(base, qbar, &mut rebased);
+        *base = rebased;
+        qbar.fill(0.0);
     }
 
     /// One period from `q_base` at rest with all sensitivity columns at q̄ = 0, recording the
