@@ -62,17 +62,34 @@ fn with_mesh(spec: &JobSpec, elements: usize, steps: usize) -> JobSpec {
     spec
 }
 
-pub fn cost(spec: &JobSpec, elements: usize, steps: usize, reps: usize) -> Result<Cost, String> {
+/// The scene of the cost tables: `spec`'s model on another mesh, released at rest from mode 1
+/// with its largest transverse displacement one thickness. Returns the spec, the model, q(0)
+/// and the linear period.
+fn released(spec: &JobSpec, elements: usize, steps: usize) -> Result<(JobSpec, Box<dyn Model>, Vec<f64>, f64), String> {
     let spec = with_mesh(spec, elements, steps);
     let model = build::model(&spec).map_err(|e| e.to_string())?;
+    let modes = crate::modal::linear_modes(model.as_ref()).map_err(|e| e.to_string())?;
+    let scale = crate::simulate::transverse_scale(model.as_ref(), &modes[0].shape, spec.beam.section.thickness_m);
+    let q0 = model.displaced(&modes[0].shape, scale);
+    let period = 2.0 * std::f64::consts::PI / modes[0].omega;
+    Ok((spec, model, q0, period))
+}
+
+/// A stepper left holding the linearisation (`K_t`, `C_t`, factored `S_t`) of one converged
+/// step of size `h` from `q` at rest.
+fn converged_step<'m>(m: &'m dyn Model, q: &[f64], h: f64) -> Result<crate::integrate::Stepper<'m>, String> {
+    let mut st = crate::integrate::Stepper::new(m, 1.0);
+    let mut s = st.initial_state(q, &vec![0.0; m.ndof()]).map_err(|e| e.to_string())?;
+    st.converged_tangents = true;
+    st.step(&mut s, h).map_err(|e| e.to_string())?;
+    Ok(st)
+}
+
+pub fn cost(spec: &JobSpec, elements: usize, steps: usize, reps: usize) -> Result<Cost, String> {
+    let (spec, model, q0, period) = released(spec, elements, steps)?;
     let m = model.as_ref();
     let n = m.ndof();
-    let modes = crate::modal::linear_modes(m).map_err(|e| e.to_string())?;
-    let amp = spec.beam.section.thickness_m;
-    let scale = crate::simulate::transverse_scale(m, &modes[0].shape, amp);
-    let q0 = m.displaced(&modes[0].shape, scale);
     let v0 = vec![0.0; n];
-    let period = 2.0 * std::f64::consts::PI / modes[0].omega;
     let mut shooter = Shooter::new(m, steps, spec.integration.rho_inf);
     let zero = vec![0.0; n];
     let mut newton = 0;
@@ -86,50 +103,39 @@ pub fn cost(spec: &JobSpec, elements: usize, steps: usize, reps: usize) -> Resul
     let newton_2t_ms = 1e3 * best_of(reps, || drop(shooter.evaluate(&q0, &zero, period, Some(Columns::CORRECTOR), &mut Silent).expect("corrector evaluation")));
     shooter.stepper.threads = 1;
     let full_ms = 1e3 * best_of(reps.div_ceil(2), || drop(shooter.evaluate(&q0, &zero, period, Some(Columns::ALL), &mut Silent).expect("full evaluation")));
-    Ok(Cost { elements, ndof: n, steps, plain_ms, newton_ms, newton_2t_ms, full_ms, newton_per_step: newton as f64 / steps as f64, recursion_flops: recursion_flops(m, &q0) * (n + 1) as f64 * steps as f64 })
+    Ok(Cost { elements, ndof: n, steps, plain_ms, newton_ms, newton_2t_ms, full_ms, newton_per_step: newton as f64 / steps as f64, recursion_flops: recursion_flops(m, &q0)? * (n + 1) as f64 * steps as f64 })
 }
 
 /// Flops of one column of the sensitivity recursion over one step, counted from the nonzeros
 /// of what it applies at `q`: `K_t` and `C_t` products, the two triangular solves of `S_t`,
 /// the nodal `Ad` and two `T` products, and 17 flops per dof of vector updates.
-fn recursion_flops(m: &dyn Model, q: &[f64]) -> f64 {
-    let n = m.ndof();
-    let mut st = crate::integrate::Stepper::new(m, 1.0);
-    let s = st.initial_state(q, &vec![0.0; n]).expect("initial state");
-    // the matrices at a converged step from q
-    let mut s = s;
-    st.converged_tangents = true;
-    st.step(&mut s, 1e-4).expect("one step");
+fn recursion_flops(m: &dyn Model, q: &[f64]) -> Result<f64, String> {
+    let st = converged_step(m, q, 1e-4)?;
     let (kt, ct, lu) = (st.kt.nonzeros(), if st.has_gyroscopic { st.ct.nonzeros() } else { 0 }, st.lu.nonzeros());
     let nodal: usize = if m.is_vector_space() { 0 } else { m.nodal_layout().nonzeros() };
-    2.0 * (kt + ct + lu) as f64 + 2.0 * 3.0 * nodal as f64 + 17.0 * n as f64
+    Ok(2.0 * (kt + ct + lu) as f64 + 2.0 * 3.0 * nodal as f64 + 17.0 * m.ndof() as f64)
 }
 
 /// Times factor + solve of one step's `S_t` for n + 1 columns, banded (chunked) and dense;
 /// returns (band µs, dense µs, n, largest difference of the solutions relative to their size).
 fn lu_comparison(spec: &JobSpec, elements: usize, reps: usize) -> Result<(f64, f64, usize, f64), String> {
     use crate::linalg::band::{LANES, Lanes};
-    let spec = with_mesh(spec, elements, 256);
-    let model = build::model(&spec).map_err(|e| e.to_string())?;
+    let (_, model, q0, period) = released(spec, elements, 256)?;
     let m = model.as_ref();
     let n = m.ndof();
-    let modes = crate::modal::linear_modes(m).map_err(|e| e.to_string())?;
-    let scale = crate::simulate::transverse_scale(m, &modes[0].shape, spec.beam.section.thickness_m);
-    let q0 = m.displaced(&modes[0].shape, scale);
-    let mut st = crate::integrate::Stepper::new(m, 1.0);
-    let mut s = st.initial_state(&q0, &vec![0.0; n]).map_err(|e| e.to_string())?;
-    st.converged_tangents = true;
-    st.step(&mut s, 2.0 * std::f64::consts::PI / modes[0].omega / 256.0).map_err(|e| e.to_string())?;
-    let a = st.st.clone();
+    let a = converged_step(m, &q0, period / 256.0)?.st;
     let cols = n + 1;
     let rhs: Vec<f64> = (0..n * cols).map(|k| ((k * 7919) % 1000) as f64 / 500.0 - 1.0).collect();
     let chunks = cols.div_ceil(LANES);
     let mut lu = crate::linalg::BandLu::new(n, a.kl(), a.ku());
     let mut x_band = vec![0.0; n * cols];
+    let mut b: Vec<Lanes> = vec![[0.0; LANES]; n];
     let band = best_of(reps, || {
         lu.factor(&a).expect("S_t is regular");
         for c in 0..chunks {
-            let mut b: Vec<Lanes> = (0..n).map(|i| std::array::from_fn(|l| if c * LANES + l < cols { rhs[(c * LANES + l) * n + i] } else { 0.0 })).collect();
+            for (i, row) in b.iter_mut().enumerate() {
+                *row = std::array::from_fn(|l| if c * LANES + l < cols { rhs[(c * LANES + l) * n + i] } else { 0.0 });
+            }
             lu.solve_lanes_in_place(&mut b);
             for l in 0..LANES.min(cols - c * LANES) {
                 for i in 0..n {
