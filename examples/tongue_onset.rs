@@ -7,7 +7,7 @@
 //! cargo run --release --example tongue_onset -- runs.db JOB 6 5     # 5:1 with NNM6
 //! ```
 
-use lienm::integrate::{Stepper, integrate};
+use lienm::job::history::replay;
 use lienm::job::{JobSpec, build};
 use lienm::nnm::harmonics::{ModalRecorder, harmonic_energies};
 use lienm::store::{Store, checkpoint};
@@ -27,13 +27,11 @@ fn main() -> Result<(), String> {
     let model = build::model(&spec).map_err(|e| e.to_string())?;
     let m = model.as_ref();
     let modes = lienm::modal::linear_modes(m).map_err(|e| e.to_string())?;
-    let settings = build::settings(&spec);
     let (mut first1, mut first10, mut best) = (None, None, (0.0f64, 0i64, 0.0f64));
     for (p, blob) in points.iter().zip(&blobs) {
         let cp = checkpoint::decode(blob)?;
         let mut rec = ModalRecorder::new(m, &modes);
-        let mut st = Stepper::new(m, settings.rho_inf);
-        integrate(&mut st, &cp.q_base, &vec![0.0; m.ndof()], cp.period_s, settings.steps_per_period, None, &mut rec).map_err(|e| e.to_string())?;
+        replay(m, &spec, &cp, &mut rec)?;
         let e = harmonic_energies(&rec.samples, &modes);
         let total: f64 = e.iter().flatten().sum();
         let share = e[mode - 1].get(k).copied().unwrap_or(0.0) / total;

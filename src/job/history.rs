@@ -47,14 +47,21 @@ impl Observer for Recorder<'_> {
 pub fn orbit_history(spec: &JobSpec, cp: &Checkpoint) -> Result<History, String> {
     let model = build::model(spec).map_err(|e| e.to_string())?;
     let m = model.as_ref();
-    if cp.q_base.len() != m.config_len() {
-        return Err("checkpoint does not fit the spec's model".into());
-    }
     let settings = build::settings(spec);
     let h = spec.beam.section.thickness_m;
     let probes = settings.probes.iter().map(|&x| ProbeHistory { x_over_length: x, transverse: vec![], axial: vec![] }).collect();
     let mut rec = Recorder { model: m, h, out: History { period_s: cp.period_s, t_s: vec![], probes, shapes: vec![] } };
-    let mut st = Stepper::new(m, settings.rho_inf);
-    integrate::integrate(&mut st, &cp.q_base, &vec![0.0; m.ndof()], cp.period_s, settings.steps_per_period, None, &mut rec).map_err(|e| e.to_string())?;
+    replay(m, spec, cp, &mut rec)?;
     Ok(rec.out)
+}
+
+/// Integrates the checkpoint's orbit (one period from its `q(0)` at rest, the spec's steps
+/// and ρ∞) on `m`, showing every state to `observer`.
+pub fn replay(m: &dyn crate::model::Model, spec: &JobSpec, cp: &Checkpoint, observer: &mut dyn Observer) -> Result<(), String> {
+    if cp.q_base.len() != m.config_len() {
+        return Err("checkpoint does not fit the spec's model".into());
+    }
+    let mut st = Stepper::new(m, spec.integration.rho_inf);
+    integrate::integrate(&mut st, &cp.q_base, &vec![0.0; m.ndof()], cp.period_s, spec.integration.steps_per_period, None, observer).map_err(|e| e.to_string())?;
+    Ok(())
 }
