@@ -94,15 +94,21 @@ fn temp_db(tag: &str) -> String {
     dir.join("lienm.db").to_string_lossy().into_owned()
 }
 
+/// The 6-element, 64-step clamped-clamped NNM1 job, stopping after `max_points` points.
+fn small_cc_spec(max_points: usize) -> serde_json::Value {
+    let mut spec: serde_json::Value = serde_json::from_str(include_str!("../jobs/cc-nnm1-se2.json")).unwrap();
+    spec["beam"]["elements"] = 6.into();
+    spec["integration"]["steps_per_period"] = 64.into();
+    spec["continuation"] = serde_json::json!({ "max_points": max_points, "initial_step": 0.1 });
+    spec
+}
+
 /// `lienm run` stores every point in a real SQLite file; `lienm points` reads them back with the
 /// interface's fields; `lienm resume` continues at the next seq with a larger limit.
 #[test]
 fn run_points_and_resume_through_a_real_sqlite_file() {
     let db = temp_db("run");
-    let mut spec: serde_json::Value = serde_json::from_str(include_str!("../jobs/cc-nnm1-se2.json")).unwrap();
-    spec["beam"]["elements"] = 6.into();
-    spec["integration"]["steps_per_period"] = 64.into();
-    spec["continuation"] = serde_json::json!({ "max_points": 4, "initial_step": 0.1 });
+    let mut spec = small_cc_spec(4);
     let (code, out, err) = lienm(&["run", "-", "--db", &db, "--json"], Some(&spec.to_string()));
     assert_eq!(code, 0, "{err}");
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
@@ -141,10 +147,7 @@ fn run_points_and_resume_through_a_real_sqlite_file() {
 #[test]
 fn plot_kinds_render_from_a_stored_branch() {
     let db = temp_db("plot");
-    let mut spec: serde_json::Value = serde_json::from_str(include_str!("../jobs/cc-nnm1-se2.json")).unwrap();
-    spec["beam"]["elements"] = 6.into();
-    spec["integration"]["steps_per_period"] = 64.into();
-    spec["continuation"] = serde_json::json!({ "max_points": 5, "initial_step": 0.1 });
+    let spec = small_cc_spec(5);
     let (code, out, err) = lienm(&["run", "-", "--db", &db, "--json"], Some(&spec.to_string()));
     assert_eq!(code, 0, "{err}");
     let job = serde_json::from_str::<serde_json::Value>(&out).unwrap()["job_id"].as_str().unwrap().to_string();

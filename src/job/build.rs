@@ -6,13 +6,19 @@ use crate::beam::{BeamParams, Geometry, SeBeam, SectionInertia, SectionStiffness
 use crate::model::Model;
 use crate::nnm::Settings;
 
+/// The reference line of a spec: straight, or a circular arch of the given rise.
+fn geometry(spec: &JobSpec) -> Geometry {
+    let b = &spec.beam;
+    if b.rise_m > 0.0 { Geometry::arch(b.length_m, b.rise_m, b.elements) } else { Geometry::straight(b.length_m, b.elements) }
+}
+
 /// The SE(2) beam of a spec: `K_c = diag(EA, k_s G A, EI)`, `M_c = diag(ρA, ρA, ρI)`.
 pub fn se2_beam(spec: &JobSpec) -> SeBeam {
     let b = &spec.beam;
     let e = b.material.youngs_modulus_pa;
     let rho = b.material.density_kg_m3;
     let (a, i) = (b.section.area_m2, b.section.second_moment_m4);
-    let geometry = if b.rise_m > 0.0 { Geometry::arch(b.length_m, b.rise_m, b.elements) } else { Geometry::straight(b.length_m, b.elements) };
+    let geometry = geometry(spec);
     SeBeam::new(BeamParams {
         geometry,
         start: b.supports.start,
@@ -29,7 +35,7 @@ pub fn vk_beam(spec: &JobSpec) -> VkBeam {
     let e = b.material.youngs_modulus_pa;
     let rho = b.material.density_kg_m3;
     let (a, i) = (b.section.area_m2, b.section.second_moment_m4);
-    let geometry = if b.rise_m > 0.0 { Geometry::arch(b.length_m, b.rise_m, b.elements) } else { Geometry::straight(b.length_m, b.elements) };
+    let geometry = geometry(spec);
     VkBeam::new(VkParams {
         geometry,
         start: b.supports.start,
