@@ -19,6 +19,131 @@ use std::time::Instant;
 pub struct Options {
     /// a smoke run: small meshes, few repetitions, the coarse end of every study
     pub quick: bool,
+    /// the cost, LU, Exudyn and work-precision studies
+    pub studies: bool,
+    /// whole branches of the twelve paper runs (`jobs/`), this many at a time (0: none)
+    pub branches: usize,
+}
+
+/// The paper's twelve runs, as bundled in `jobs/`.
+const PAPER_RUNS: [(&str, &str); 12] = [
+    ("cc-nnm1-se2", include_str!("../jobs/cc-nnm1-se2.json")),
+    ("cc-nnm1-vk", include_str!("../jobs/cc-nnm1-vk.json")),
+    ("cc-nnm2-se2", include_str!("../jobs/cc-nnm2-se2.json")),
+    ("cc-nnm2-vk", include_str!("../jobs/cc-nnm2-vk.json")),
+    ("arch-nnm1-se2", include_str!("../jobs/arch-nnm1-se2.json")),
+    ("arch-nnm1-vk", include_str!("../jobs/arch-nnm1-vk.json")),
+    ("arch-nnm2-se2", include_str!("../jobs/arch-nnm2-se2.json")),
+    ("arch-nnm2-vk", include_str!("../jobs/arch-nnm2-vk.json")),
+    ("cantilever-nnm1-se2", include_str!("../jobs/cantilever-nnm1-se2.json")),
+    ("cantilever-nnm1-vk", include_str!("../jobs/cantilever-nnm1-vk.json")),
+    ("cantilever-nnm2-se2", include_str!("../jobs/cantilever-nnm2-se2.json")),
+    ("cantilever-nnm2-vk", include_str!("../jobs/cantilever-nnm2-vk.json")),
+];
+
+/// One whole branch as the job spec defines it, on one core.
+struct BranchRun {
+    name: &'static str,
+    points: usize,
+    seconds: f64,
+    iterations_per_point: f64,
+    stop: String,
+    first_hz: f64,
+    last_hz: f64,
+    max_probe: f64,
+    folds: usize,
+    jumps: usize,
+}
+
+fn run_branch(name: &'static str, text: &str) -> Result<BranchRun, String> {
+    let spec = spec_of(text);
+    let model = build::model(&spec).map_err(|e| e.to_string())?;
+    let settings = build::settings(&spec);
+    let started = Instant::now();
+    let mut sink = Collect(Vec::new());
+    let stop = Continuation::new(model.as_ref(), settings).run(None, 0, &mut sink).map_err(|e| e.to_string())?;
+    let seconds = started.elapsed().as_secs_f64();
+    let pts = &sink.0;
+    let (first, last) = (pts.first().ok_or("no point")?, pts.last().ok_or("no point")?);
+    Ok(BranchRun {
+        name,
+        points: pts.len(),
+        seconds,
+        iterations_per_point: pts.iter().skip(1).map(|p| p.iterations as f64).sum::<f64>() / (pts.len().max(2) - 1) as f64,
+        stop: stop.as_str().to_string(),
+        first_hz: first.frequency_hz,
+        last_hz: last.frequency_hz,
+        max_probe: pts.iter().map(|p| p.probes[0][0]).fold(0.0, f64::max),
+        folds: pts.iter().filter(|p| p.fold).count(),
+        jumps: pts.iter().filter(|p| p.skipped.is_some()).count(),
+    })
+}
+
+/// Whole branches of the paper's runs, `parallel` at a time on one core each, as Markdown.
+fn branches(parallel: usize, progress: &mut dyn FnMut(&str)) -> String {
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let (tx, rx) = std::sync::mpsc::channel();
+    let mut results: Vec<(usize, Result<BranchRun, String>)> = Vec::new();
+    std::thread::scope(|scope| {
+        for _ in 0..parallel.max(1) {
+            let tx = tx.clone();
+            let next = &next;
+            scope.spawn(move || {
+                loop {
+                    let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    let Some(&(name, text)) = PAPER_RUNS.get(i) else { break };
+                    let _ = tx.send((i, run_branch(name, text)));
+                }
+            });
+        }
+        drop(tx);
+        // report each branch as it finishes
+        for (i, r) in rx.iter() {
+            match &r {
+                Ok(b) => progress(&format!("{}: {} points in {:.0} s, {}", b.name, b.points, b.seconds, b.stop)),
+                Err(e) => progress(&format!("{}: failed: {e}", PAPER_RUNS[i].0)),
+            }
+            results.push((i, r));
+        }
+    });
+    results.sort_by_key(|r| r.0);
+    let mut md = String::new();
+    let _ = writeln!(md, "## Whole branches of the paper's runs
+");
+    let _ = writeln!(
+        md,
+        "Each `jobs/` spec run as it is (`lienm run` without the store), {} at a time on one core each, so a \
+         branch's wall time is an upper bound for one core of a quiet machine. Iterations: corrector \
+         iterations per point after the first. Reach: largest first-probe amplitude (thicknesses) and last frequency.\n",
+        parallel.max(1)
+    );
+    let _ = writeln!(md, "| run | points | wall s | s/point | iterations | stop | first Hz | last Hz | max probe | folds | tongue jumps |");
+    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|---|");
+    for (i, r) in results {
+        match r {
+            Ok(b) => {
+                let _ = writeln!(
+                    md,
+                    "| {} | {} | {:.0} | {:.3} | {:.2} | {} | {:.3} | {:.3} | {:.3} | {} | {} |",
+                    b.name,
+                    b.points,
+                    b.seconds,
+                    b.seconds / b.points as f64,
+                    b.iterations_per_point,
+                    b.stop,
+                    b.first_hz,
+                    b.last_hz,
+                    b.max_probe,
+                    b.folds,
+                    b.jumps
+                );
+            }
+            Err(e) => {
+                let _ = writeln!(md, "| {} | failed: {e} | | | | | | | | | |", PAPER_RUNS[i].0);
+            }
+        }
+    }
+    md
 }
 
 /// Best wall time of `reps` runs of `f`, in seconds (the best is the least disturbed by the
@@ -251,6 +376,12 @@ pub fn run(opts: Options, progress: &mut dyn FnMut(&str)) -> Result<String, Stri
     let cant = spec_of(include_str!("../jobs/cantilever-nnm1-se2.json"));
     let cant_vk = spec_of(include_str!("../jobs/cantilever-nnm1-vk.json"));
     let mut md = String::new();
+    if !opts.studies {
+        if opts.branches > 0 {
+            md.push_str(&branches(opts.branches, progress));
+        }
+        return Ok(md);
+    }
     let reps = if opts.quick { 2 } else { 5 };
     let rate = gemm_gflops();
     progress(&format!("dense GEMM on one core: {rate:.1} GFLOP/s"));
@@ -413,6 +544,9 @@ pub fn run(opts: Options, progress: &mut dyn FnMut(&str)) -> Result<String, Stri
             }
         }
         let _ = writeln!(md);
+    }
+    if opts.branches > 0 {
+        md.push_str(&branches(opts.branches, progress));
     }
     Ok(md)
 }

@@ -88,5 +88,6 @@ pub fn settings(spec: &JobSpec) -> Settings {
         stability_tolerance: 1e-5,
         // a process setting, not a spec field (job::runner::set_sensitivity_threads)
         threads: 1,
+        skip_tongues_from_harmonic: c.skip_tongues_from_harmonic,
     }
 }

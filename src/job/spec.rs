@@ -227,6 +227,10 @@ pub struct ContinuationSpec {
     /// relative shooting residual at convergence (formulation.md §5.4)
     #[serde(default = "default_tolerance")]
     pub tolerance: f64,
+    /// jump over internal-resonance tongues at this harmonic or above (e.g. 7: the 5:1 tongue
+    /// is traced, a 7:1 one skipped); absent: every tongue is followed
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub skip_tongues_from_harmonic: Option<usize>,
 }
 
 fn default_max_points() -> usize {
@@ -265,6 +269,7 @@ impl Default for ContinuationSpec {
             target_iterations: default_target_iterations(),
             max_iterations: default_max_iterations(),
             tolerance: default_tolerance(),
+            skip_tongues_from_harmonic: None,
         }
     }
 }
@@ -385,6 +390,9 @@ impl JobSpec {
         within("continuation.max_iterations", c.max_iterations, 1, 50)?;
         if !(c.tolerance.is_finite() && c.tolerance > 0.0 && c.tolerance < 1e-2) {
             return Err(SpecError::new("continuation.tolerance", format!("must be in (0, 1e-2), got {}", c.tolerance)));
+        }
+        if let Some(k) = c.skip_tongues_from_harmonic {
+            within("continuation.skip_tongues_from_harmonic", k, 2, 1000)?;
         }
         if let (Some(lo), Some(hi)) = (c.min_frequency_hz, c.max_frequency_hz) {
             if lo >= hi {

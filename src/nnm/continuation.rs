@@ -9,7 +9,7 @@
 
 use super::shooting::{Evaluation, Shooter, norm};
 use crate::floquet;
-use super::harmonics::{ModalRecorder, interaction};
+use super::harmonics::{Interaction, ModalRecorder, interaction};
 use crate::integrate::{Both, Columns, IntegrateError, Observer, ProbeRecorder, Silent, State};
 use crate::linalg::dense::lstsq_min_norm;
 use crate::modal;
@@ -48,6 +48,9 @@ pub struct Settings {
     pub stability_tolerance: f64,
     /// threads for the sensitivity columns (1 or 2): the same bits either way
     pub threads: usize,
+    /// jump over internal-resonance tongues whose harmonic is at least this (see
+    /// [`Continuation::step_from`]); `None` follows every tongue
+    pub skip_tongues_from_harmonic: Option<usize>,
 }
 
 impl Default for Settings {
@@ -72,6 +75,7 @@ impl Default for Settings {
             probes: vec![0.5],
             stability_tolerance: 1e-5,
             threads: 1,
+            skip_tongues_from_harmonic: None,
         }
     }
 }
@@ -90,6 +94,10 @@ pub struct Checkpoint {
     pub step: f64,
     /// T of the linear mode (scale of the period unknown)
     pub period_scale_s: f64,
+    /// energy share of the point's strongest interaction at a harmonic the run skips
+    /// ([`Settings::skip_tongues_from_harmonic`]), 0 when under [`TONGUE_SHARE`] or when the run
+    /// skips none: a jump is tried only when a step crosses from 0 to above
+    pub tongue_share: f64,
 }
 
 /// One converged orbit of the branch.
@@ -117,6 +125,8 @@ pub struct BranchPoint {
     pub interaction: Option<String>,
     /// energy share of the secondary mode at that harmonic
     pub interaction_share: f64,
+    /// the tongue the branch jumped over to reach this point, e.g. "7:1 with NNM5"
+    pub skipped: Option<String>,
     pub checkpoint: Checkpoint,
 }
 
@@ -209,6 +219,19 @@ struct Finished {
 /// orbit's full evaluation, saving one integration per point. A wrong guess costs only the n
 /// velocity columns.
 const FULL_BELOW: f64 = 1e-5;
+
+/// Energy share of a secondary mode's harmonic from which an orbit counts as inside that
+/// interaction's tongue (labels at folds, tongue skipping).
+pub const TONGUE_SHARE: f64 = 0.01;
+
+/// A tongue jump tries these relative increases of the main mode's amplitude, in order.
+const AMPLITUDE_JUMPS: [f64; 8] = [0.02, 0.03, 0.045, 0.07, 0.1, 0.15, 0.22, 0.33];
+
+enum Jump {
+    Landed(BranchPoint),
+    Missed,
+    Cancelled,
+}
 
 /// The continuation of one branch on one model.
 pub struct Continuation<'m> {
@@ -410,20 +433,114 @@ impl<'m> Continuation<'m> {
             fold: false,
             interaction: None,
             interaction_share: 0.0,
-            checkpoint: Checkpoint { seq, q_base, period_s: period, tangent, step: 0.0, period_scale_s: t_ref },
+            skipped: None,
+            checkpoint: Checkpoint { seq, q_base, period_s: period, tangent, step: 0.0, period_scale_s: t_ref, tongue_share: 0.0 },
         };
         self.last_modal = modal;
         Ok(Some((point, ev)))
     }
 
-    /// Labels the interaction of the point just finished (its modal samples are kept). A fold
-    /// whose strongest near-resonant content holds under 1 % of the energy is a turning point
-    /// of the backbone itself, not a tongue: it stays unlabelled.
-    fn label(&self, p: &mut BranchPoint) {
-        if let Some(i) = interaction(&self.last_modal, &self.modes, self.settings.mode, p.frequency_hz).filter(|i| i.share >= 0.01) {
+    /// Classifies the point just finished (its modal samples are in `last_modal`) against the
+    /// checkpoint it was stepped from: a fold when the period component of the tangent changed
+    /// sign, labelled with the orbit's strongest interaction ("5:1 with NNM3"). A fold whose
+    /// strongest near-resonant content holds under [`TONGUE_SHARE`] is a turning point of the
+    /// backbone itself, not a tongue: it stays unlabelled. Also records the share of the
+    /// harmonics the run skips ([`Checkpoint::tongue_share`]).
+    fn classify(&self, p: &mut BranchPoint, from: &Checkpoint) {
+        let s = &self.settings;
+        let n = self.model.ndof();
+        p.fold = (p.checkpoint.tangent[n] > 0.0) != (from.tangent[n] > 0.0);
+        if p.fold
+            && let Some(i) = interaction(&self.last_modal, &self.modes, s.mode, p.frequency_hz, 2).filter(|i| i.share >= TONGUE_SHARE)
+        {
             p.interaction = Some(i.label());
             p.interaction_share = i.share;
         }
+        p.checkpoint.tongue_share = self.skippable(p.frequency_hz).map_or(0.0, |i| i.share);
+    }
+
+    /// The strongest interaction of the point just finished at a harmonic the run skips, when
+    /// it holds at least [`TONGUE_SHARE`] of the energy.
+    fn skippable(&self, frequency_hz: f64) -> Option<Interaction> {
+        let k = self.settings.skip_tongues_from_harmonic?;
+        interaction(&self.last_modal, &self.modes, self.settings.mode, frequency_hz, k).filter(|i| i.share >= TONGUE_SHARE)
+    }
+
+    /// Jumps over the tongue whose neck the step from `cp` entered (at `entered`). Along the
+    /// tangent the branch turns smoothly into the tongue, so a longer pseudo-arclength step
+    /// only lands further up the tongue. The jump instead fixes the main mode's modal
+    /// coordinate `a = φ_mainᵀ M q̄` at `(1 + f) a_cp` for the fractions f of
+    /// [`AMPLITUDE_JUMPS`] (the corrector's border is `M φ_main`; the predictor adds `f a_cp φ`
+    /// and extrapolates the period along `cp`'s tangent). On a tongue the energy goes to the
+    /// secondary mode while the main amplitude stalls, so a large enough `a` has no orbit on
+    /// the tongue and the corrector finds the backbone beyond it. A landing counts when it is no
+    /// fold, lies beyond `entered` in frequency, holds less of the skipped harmonics than
+    /// `entered` (inside, the share only grows) and its tangent still grows the main mode.
+    fn jump(&mut self, cp: &Checkpoint, entered: &BranchPoint, tongue: &str, sink: &mut dyn Sink) -> Result<Jump, EngineError> {
+        let n = self.model.ndof();
+        let (l, t_ref) = (self.settings.length_scale_m, cp.period_scale_s);
+        // the direction the branch travels in frequency (dT < 0: rising) and in the main mode
+        let rising = cp.tangent[n] < 0.0;
+        let growth = self.main_mode_growth(&cp.tangent);
+        let mphi = self.main_mode_weights();
+        let mut d = vec![0.0; n];
+        self.model.difference(self.model.reference(), &cp.q_base, &mut d);
+        let a_cp: f64 = mphi.iter().zip(&d).map(|(a, b)| a * b).sum();
+        // dT/da along the tangent (a = l φᵀM u_q per unit of s)
+        let dt_da = if growth.abs() > 1e-12 { t_ref * cp.tangent[n] / (l * growth) } else { 0.0 };
+        let mut border: Vec<f64> = mphi.clone();
+        border.push(0.0);
+        let norm_b = norm(&border);
+        border.iter_mut().for_each(|v| *v /= norm_b);
+        let phi = self.modes[self.settings.mode - 1].shape.clone();
+        for fraction in AMPLITUDE_JUMPS {
+            if sink.cancelled() {
+                return Ok(Jump::Cancelled);
+            }
+            let da = fraction * a_cp;
+            let qbar: Vec<f64> = phi.iter().map(|p| da * p).collect();
+            let period = cp.period_s + da * dt_da;
+            if !(period > 0.0) {
+                break;
+            }
+            // the jump's length in the scaled unknowns, recorded as the point's step
+            let zj = (norm(&qbar).powi(2) / (l * l) + ((period - cp.period_s) / t_ref).powi(2)).sqrt();
+            match self.correct(&cp.q_base, qbar, period, &border, t_ref, cp.seq + 1, sink) {
+                Corrected::Converged { q_base, period, iterations, residual, finished } => {
+                    let Some((mut p, _)) = self.finish_point(cp.seq + 1, q_base, period, &cp.tangent, t_ref, iterations, residual, zj, false, finished, sink)? else {
+                        return Ok(Jump::Cancelled);
+                    };
+                    self.classify(&mut p, cp);
+                    let beyond = (p.frequency_hz > entered.frequency_hz) == rising;
+                    let grows = self.main_mode_growth(&p.checkpoint.tangent) * growth > 0.0;
+                    let out = p.checkpoint.tongue_share < entered.checkpoint.tongue_share;
+                    tracing::debug!(seq = p.seq, fraction, frequency_hz = p.frequency_hz, share = p.checkpoint.tongue_share, fold = p.fold, beyond, grows, "tongue jump");
+                    if !p.fold && beyond && grows && out {
+                        p.skipped = Some(tongue.to_string());
+                        p.checkpoint.step = self.next_step(cp.step, iterations);
+                        return Ok(Jump::Landed(p));
+                    }
+                }
+                Corrected::Cancelled => return Ok(Jump::Cancelled),
+                Corrected::Failed => tracing::debug!(seq = cp.seq + 1, fraction, "tongue jump: corrector failed"),
+            }
+        }
+        Ok(Jump::Missed)
+    }
+
+    /// `M φ_main` (the modes are loaded).
+    fn main_mode_weights(&self) -> Vec<f64> {
+        let n = self.model.ndof();
+        let mut mphi = vec![0.0; n];
+        self.model.mass().mul_t_vec_add(1.0, &self.modes[self.settings.mode - 1].shape, &mut mphi);
+        mphi
+    }
+
+    /// `φ_mainᵀ M u_q`: how fast a tangent grows the branch's own linear mode (the modes are
+    /// loaded).
+    fn main_mode_growth(&self, tangent: &[f64]) -> f64 {
+        let n = self.model.ndof();
+        self.main_mode_weights().iter().zip(&tangent[..n]).map(|(a, b)| a * b).sum()
     }
 
     fn next_step(&self, step: f64, iterations: usize) -> f64 {
@@ -495,9 +612,17 @@ impl<'m> Continuation<'m> {
                     let Some((mut p, _)) = self.finish_point(cp.seq + 1, q_base, period, &cp.tangent, t_ref, iterations, residual, z, false, finished, sink)? else {
                         return Ok(Err(StopReason::Cancelled));
                     };
-                    p.fold = (p.checkpoint.tangent[n] > 0.0) != (cp.tangent[n] > 0.0);
-                    if p.fold {
-                        self.label(&mut p);
+                    self.classify(&mut p, cp);
+                    if cp.tongue_share == 0.0 && p.checkpoint.tongue_share > 0.0 {
+                        // the step entered the neck of a tongue the run skips: jump over it, or
+                        // follow it if no jump lands (its points then keep a share above
+                        // TONGUE_SHARE, so no second jump is tried until the branch is out)
+                        let tongue = self.skippable(p.frequency_hz).map(|i| i.label()).unwrap_or_default();
+                        match self.jump(cp, &p, &tongue, sink)? {
+                            Jump::Landed(q) => return Ok(Ok(Some(q))),
+                            Jump::Cancelled => return Ok(Err(StopReason::Cancelled)),
+                            Jump::Missed => {}
+                        }
                     }
                     p.checkpoint.step = self.next_step(z, iterations);
                     return Ok(Ok(Some(p)));

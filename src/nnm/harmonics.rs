@@ -85,9 +85,10 @@ pub fn harmonic_energies(samples: &[Vec<f64>], modes: &[Mode]) -> Vec<Vec<f64>> 
 }
 
 /// The interaction of an orbit of frequency `f` on the branch of mode `main` (1-based): the
-/// (mode k ≠ main, harmonic j ≥ 2) with the largest energy among those near resonance,
-/// `|j f - f_k| < 0.2 f_k` (the linear f_k; the window absorbs the modes' own hardening).
-pub fn interaction(samples: &[Vec<f64>], modes: &[Mode], main: usize, f: f64) -> Option<Interaction> {
+/// (mode k ≠ main, harmonic j ≥ `min_harmonic`, at least 2) with the largest energy among
+/// those near resonance, `|j f - f_k| < 0.2 f_k` (the linear f_k; the window absorbs the
+/// modes' own hardening).
+pub fn interaction(samples: &[Vec<f64>], modes: &[Mode], main: usize, f: f64, min_harmonic: usize) -> Option<Interaction> {
     if samples.len() < 8 {
         return None;
     }
@@ -98,7 +99,7 @@ pub fn interaction(samples: &[Vec<f64>], modes: &[Mode], main: usize, f: f64) ->
         if k + 1 == main {
             continue;
         }
-        for (j, &ej) in row.iter().enumerate().skip(2) {
+        for (j, &ej) in row.iter().enumerate().skip(min_harmonic.max(2)) {
             let fk = modes[k].frequency_hz;
             if ((j as f64) * f - fk).abs() < 0.2 * fk && best.as_ref().is_none_or(|b| ej / total > b.share) {
                 best = Some(Interaction { mode: k + 1, harmonic: j, share: ej / total });

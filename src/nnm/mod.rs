@@ -4,7 +4,7 @@ pub mod continuation;
 pub mod harmonics;
 pub mod shooting;
 
-pub use continuation::{BranchPoint, Checkpoint, Continuation, EngineError, Settings, Sink, StopReason};
+pub use continuation::{BranchPoint, Checkpoint, Continuation, EngineError, Settings, Sink, StopReason, TONGUE_SHARE};
 
 #[cfg(test)]
 mod tests;

@@ -237,6 +237,48 @@ fn clamped_clamped_nnm1_crosses_the_5_to_1_tongue_with_nnm3() {
     assert!(folds.iter().all(|f| f.2.as_deref() == Some("5:1 with NNM3")), "{folds:?}");
 }
 
+/// Tongue skipping on the branch of the previous test, skipping from harmonic 5: the step that
+/// enters the 5:1 tongue's neck is replaced by a jump at a larger main-mode amplitude, which
+/// lands on the backbone beyond the tongue (higher frequency, under 1 % of the energy in 5:1
+/// content); the branch never folds and reaches 3 thicknesses in about half the points (267
+/// against 502 when the tongue is traced). Resuming from the stored checkpoint before the
+/// jump lands on the same bits.
+#[test]
+fn a_skipped_tongue_is_jumped_and_the_jump_resumes_exactly() {
+    let m = cc_model(10, "lumped");
+    let settings = Settings { steps_per_period: 64, max_points: 800, initial_step: 0.05, max_step: 0.1, skip_tongues_from_harmonic: Some(5), ..Settings::default() };
+    let mut c = Continuation::new(m.as_ref(), settings.clone());
+    let mut sink = Collect { points: vec![] };
+    let first = c.start(&mut sink).unwrap().unwrap();
+    let mut points = vec![first];
+    while points.last().unwrap().probes[0][0] < 3.0 && points.len() < 800 {
+        let p = c.step_from(&points.last().unwrap().checkpoint, &mut sink).unwrap().unwrap().unwrap();
+        assert!(p.residual < 1e-8);
+        points.push(p);
+    }
+    let last = points.last().unwrap();
+    let jumps: Vec<&BranchPoint> = points.iter().filter(|p| p.skipped.is_some()).collect();
+    eprintln!(
+        "{} points to {:.3} thicknesses; jumps {:?}",
+        points.len(),
+        last.probes[0][0],
+        jumps.iter().map(|p| (p.seq, p.skipped.clone(), p.step, p.frequency_hz, p.checkpoint.tongue_share)).collect::<Vec<_>>()
+    );
+    assert!(last.probes[0][0] >= 3.0, "stopped at {} thicknesses", last.probes[0][0]);
+    assert_eq!(jumps.len(), 1, "one tongue jumped");
+    let landing = jumps[0];
+    assert_eq!(landing.skipped.as_deref(), Some("5:1 with NNM3"));
+    let before = &points[landing.seq as usize - 1];
+    assert!(landing.frequency_hz > before.frequency_hz && landing.checkpoint.tongue_share == 0.0);
+    assert!(points.iter().all(|p| !p.fold), "no fold: the tongue was not traced");
+    assert!(points.len() < 400, "{} points: the jump should save the tongue's ~240", points.len());
+    // exact resume across the jump: from the stored checkpoint of the point before it
+    let cp = crate::store::checkpoint::decode(&crate::store::checkpoint::encode(&before.checkpoint)).unwrap();
+    let again = Continuation::new(m.as_ref(), settings).step_from(&cp, &mut Collect { points: vec![] }).unwrap().unwrap().unwrap();
+    assert_eq!(crate::store::checkpoint::encode(&again.checkpoint), crate::store::checkpoint::encode(&landing.checkpoint));
+    assert_eq!(again, *landing);
+}
+
 fn model_of(text: &str, ne: usize, edit: impl Fn(&mut JobSpec)) -> Box<dyn Model> {
     let mut spec = JobSpec::from_json(text).unwrap();
     spec.beam.elements = ne;

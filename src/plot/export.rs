@@ -6,14 +6,14 @@ use crate::store::PointRow;
 
 pub fn csv(points: &[PointRow]) -> String {
     let probes = points.first().map_or(0, |p| p.probes.len());
-    let mut s = String::from("seq,frequency_hz,period_s,energy_j,stable,fold,interaction,iterations,residual,step");
+    let mut s = String::from("seq,frequency_hz,period_s,energy_j,stable,fold,interaction,iterations,residual,step,skipped");
     for i in 0..probes {
         s.push_str(&format!(",probe{i}_transverse,probe{i}_axial"));
     }
     s.push('\n');
     for p in points {
         s.push_str(&format!(
-            "{},{:?},{:?},{:?},{},{},{},{},{:?},{:?}",
+            "{},{:?},{:?},{:?},{},{},{},{},{:?},{:?},{}",
             p.seq,
             p.frequency_hz,
             p.period_s,
@@ -23,7 +23,8 @@ pub fn csv(points: &[PointRow]) -> String {
             p.interaction.as_deref().unwrap_or(""),
             p.iterations,
             p.residual,
-            p.step
+            p.step,
+            p.skipped.as_deref().unwrap_or("")
         ));
         for v in &p.probes {
             s.push_str(&format!(",{:?},{:?}", v.transverse, v.axial));
@@ -53,6 +54,7 @@ mod tests {
             stable: false,
             fold: true,
             interaction: Some("5:1 with NNM3".into()),
+            skipped: None,
             iterations: 2,
             residual: 3.2e-10,
             step: 0.1,
@@ -61,7 +63,8 @@ mod tests {
         let row: Vec<&str> = c.lines().nth(1).unwrap().split(',').collect();
         assert_eq!(row[1].parse::<f64>().unwrap().to_bits(), p.frequency_hz.to_bits());
         assert_eq!(row[2].parse::<f64>().unwrap().to_bits(), p.period_s.to_bits());
-        assert_eq!(row[11].parse::<f64>().unwrap().to_bits(), (1.0f64 / 3.0).to_bits());
+        assert_eq!(row[12].parse::<f64>().unwrap().to_bits(), (1.0f64 / 3.0).to_bits());
+        assert_eq!(row[10], "");
         assert_eq!(row[6], "5:1 with NNM3");
         let back: serde_json::Value = serde_json::from_str(ndjson(&[p.clone()]).lines().next().unwrap()).unwrap();
         assert_eq!(back["energy_j"].as_f64().unwrap().to_bits(), p.energy_j.to_bits());

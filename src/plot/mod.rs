@@ -259,6 +259,7 @@ mod tests {
             stable: seq % 2 == 0,
             fold,
             interaction: fold.then(|| "5:1 with NNM3".to_string()),
+            skipped: None,
             iterations: 2,
             residual: 1e-9,
             step: 0.1,

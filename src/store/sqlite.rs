@@ -76,6 +76,9 @@ pub struct PointRow {
     pub fold: bool,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub interaction: Option<String>,
+    /// the tongue the step jumped over to reach this point
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub skipped: Option<String>,
     pub iterations: i64,
     pub residual: f64,
     pub step: f64,
@@ -253,8 +256,8 @@ impl Store {
         let probes: Vec<ProbeValue> = p.probes.iter().map(|v| ProbeValue { transverse: v[0], axial: v[1] }).collect();
         let mu: Vec<f64> = p.multipliers.iter().flat_map(|z| [z[0], z[1]]).collect();
         sqlx::query(
-            "INSERT INTO points (job_id, seq, period_s, frequency_hz, energy_j, stable, fold, interaction, iterations, residual, step, probes, multipliers, checkpoint) \
-             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+            "INSERT INTO points (job_id, seq, period_s, frequency_hz, energy_j, stable, fold, interaction, skipped, iterations, residual, step, probes, multipliers, checkpoint) \
+             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
         )
         .bind(job)
         .bind(p.seq as i64)
@@ -264,6 +267,7 @@ impl Store {
         .bind(p.stable)
         .bind(p.fold)
         .bind(p.interaction.as_deref())
+        .bind(p.skipped.as_deref())
         .bind(p.iterations as i64)
         .bind(p.residual)
         .bind(p.step)
@@ -454,6 +458,7 @@ fn point_from_row(r: &sqlx::sqlite::SqliteRow) -> Result<PointRow, StoreError> {
         stable: r.try_get("stable")?,
         fold: r.try_get("fold")?,
         interaction: r.try_get("interaction")?,
+        skipped: r.try_get("skipped")?,
         iterations: r.try_get("iterations")?,
         residual: r.try_get("residual")?,
         step: r.try_get("step")?,
