@@ -479,5 +479,8 @@ mod tests {
         assert_eq!(e.field, "beam.elements");
         let e = err(&CC.replace("\"elements\": 30", "\"elements\": 30, \"rise_m\": 0.9"));
         assert_eq!(e.field, "beam.rise_m");
+        let tongues = |k: &str| CC.replace("\n    }", &format!(",\n      \"continuation\": {{ \"skip_tongues_from_harmonic\": {k} }}\n    }}"));
+        assert_eq!(err(&tongues("1")).field, "continuation.skip_tongues_from_harmonic");
+        assert_eq!(JobSpec::from_json(&tongues("7")).unwrap().continuation.skip_tongues_from_harmonic, Some(7));
     }
 }

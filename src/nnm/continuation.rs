@@ -48,7 +48,7 @@ pub struct Settings {
     pub stability_tolerance: f64,
     /// threads for the sensitivity columns (1 or 2): the same bits either way
     pub threads: usize,
-    /// jump over internal-resonance tongues whose harmonic is at least this (see
+    /// jump over internal-resonance tongues whose harmonic is at least this (README "Tongues";
     /// [`Continuation::step_from`]); `None` follows every tongue
     pub skip_tongues_from_harmonic: Option<usize>,
 }
@@ -590,7 +590,8 @@ impl<'m> Continuation<'m> {
     }
 
     /// One continuation step from a checkpoint: predictor, corrector (halving the step on
-    /// failure), re-basing. `Ok(None)` when cancelled, `Err(MinStep)` as a stop.
+    /// failure), re-basing; a step that enters the neck of a tongue the run skips
+    /// ([`Settings::skip_tongues_from_harmonic`]) is replaced by a jump over it (`jump`). `Ok(None)` when cancelled, `Err(MinStep)` as a stop.
     pub fn step_from(&mut self, cp: &Checkpoint, sink: &mut dyn Sink) -> Result<Result<Option<BranchPoint>, StopReason>, EngineError> {
         let n = self.model.ndof();
         if cp.q_base.len() != self.model.config_len() || cp.tangent.len() != n + 1 {
