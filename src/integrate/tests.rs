@@ -50,6 +50,9 @@ fn sensitivities_match_central_differences_of_the_discrete_flow() {
 /// ≤ ωq₀), and that velocity carries the round-off of every step's Newton into q and v.
 #[test]
 fn sensitivities_match_central_differences_with_numerical_dissipation() {
+    // (the 2-element linear case is not checked at ρ∞ < 1: there the overshoot sends the
+    // mandated predictor x⁰ = h v_n (ωh)²-far from the step's solution on the group, and the
+    // step Newton fails, cleanly, with an error; jobs require ρ∞ = 1)
     let (b, qbase) = bent_cantilever(4);
     let coarse = check_sensitivities_at(&b, &qbase, 1e-3, 0.8, 0.002, 40, 0.8, 1e-2);
     let fine = check_sensitivities_at(&b, &qbase, 1e-3, 0.8, 0.002, 40, 0.8, 1e-3);
