@@ -371,10 +371,6 @@ fn spec_of(text: &str) -> JobSpec {
 
 /// Runs the studies and returns the Markdown report; `progress` sees one line per measurement.
 pub fn run(opts: Options, progress: &mut dyn FnMut(&str)) -> Result<String, String> {
-    let cc = spec_of(include_str!("../jobs/cc-nnm1-se2.json"));
-    let cc_vk = spec_of(include_str!("../jobs/cc-nnm1-vk.json"));
-    let cant = spec_of(include_str!("../jobs/cantilever-nnm1-se2.json"));
-    let cant_vk = spec_of(include_str!("../jobs/cantilever-nnm1-vk.json"));
     let mut md = String::new();
     if !opts.studies {
         if opts.branches > 0 {
@@ -382,6 +378,10 @@ pub fn run(opts: Options, progress: &mut dyn FnMut(&str)) -> Result<String, Stri
         }
         return Ok(md);
     }
+    let cc = spec_of(include_str!("../jobs/cc-nnm1-se2.json"));
+    let cc_vk = spec_of(include_str!("../jobs/cc-nnm1-vk.json"));
+    let cant = spec_of(include_str!("../jobs/cantilever-nnm1-se2.json"));
+    let cant_vk = spec_of(include_str!("../jobs/cantilever-nnm1-vk.json"));
     let reps = if opts.quick { 2 } else { 5 };
     let rate = gemm_gflops();
     progress(&format!("dense GEMM on one core: {rate:.1} GFLOP/s"));

@@ -78,15 +78,11 @@ pub fn lstsq_min_norm(a: &[f64], nrows: usize, ncols: usize, b: &[f64], rcond: f
 
 /// Solves the square system `A x = b` by LU with partial pivoting.
 pub fn solve_square(a: &[f64], n: usize, b: &[f64]) -> Vec<f64> {
-    use faer::linalg::solvers::Solve;
-    let lu = view(a, n, n).partial_piv_lu();
-    let rhs = Mat::from_fn(n, 1, |i, _| b[i]);
-    let x = lu.solve(&rhs);
-    (0..n).map(|i| x[(i, 0)]).collect()
+    solve_square_many(a, n, b, 1)
 }
 
 /// Solves `A X = B` for `m` right-hand sides (column-major), by one LU with partial pivoting
-/// and blocked triangular solves (for `lienm bench`'s band-against-dense comparison).
+/// and blocked triangular solves (also `lienm bench`'s band-against-dense comparison).
 pub fn solve_square_many(a: &[f64], n: usize, b: &[f64], m: usize) -> Vec<f64> {
     use faer::linalg::solvers::Solve;
     let lu = view(a, n, n).partial_piv_lu();

@@ -233,6 +233,14 @@ enum Jump {
     Cancelled,
 }
 
+/// One corrector run from a checkpoint's chart ([`Continuation::attempt`]).
+enum Attempt {
+    /// converged, finished and classified (its `step` recorded, its next step not yet set)
+    Point(BranchPoint),
+    Failed,
+    Cancelled,
+}
+
 /// The continuation of one branch on one model.
 pub struct Continuation<'m> {
     pub model: &'m dyn Model,
@@ -466,6 +474,28 @@ impl<'m> Continuation<'m> {
         interaction(&self.last_modal, &self.modes, self.settings.mode, frequency_hz, k).filter(|i| i.share >= TONGUE_SHARE)
     }
 
+    /// One corrector run in the chart of `cp` from the predictor `(qbar, period)`, corrections
+    /// orthogonal to `border`; a converged orbit is finished (tangent oriented by `cp`'s,
+    /// monodromy, probes) and classified, with `step` recorded as the step that produced it.
+    #[allow(clippy::too_many_arguments)]
+    fn attempt(&mut self, cp: &Checkpoint, qbar: Vec<f64>, period: f64, border: &[f64], step: f64, sink: &mut dyn Sink) -> Result<Attempt, EngineError> {
+        if !(period > 0.0) {
+            return Ok(Attempt::Failed);
+        }
+        let t_ref = cp.period_scale_s;
+        match self.correct(&cp.q_base, qbar, period, border, t_ref, cp.seq + 1, sink) {
+            Corrected::Converged { q_base, period, iterations, residual, finished } => {
+                let Some((mut p, _)) = self.finish_point(cp.seq + 1, q_base, period, &cp.tangent, t_ref, iterations, residual, step, false, finished, sink)? else {
+                    return Ok(Attempt::Cancelled);
+                };
+                self.classify(&mut p, cp);
+                Ok(Attempt::Point(p))
+            }
+            Corrected::Cancelled => Ok(Attempt::Cancelled),
+            Corrected::Failed => Ok(Attempt::Failed),
+        }
+    }
+
     /// Jumps over the tongue whose neck the step from `cp` entered (at `entered`). Along the
     /// tangent the branch turns smoothly into the tongue, so a longer pseudo-arclength step
     /// only lands further up the tongue. The jump instead fixes the main mode's modal
@@ -481,11 +511,14 @@ impl<'m> Continuation<'m> {
         let (l, t_ref) = (self.settings.length_scale_m, cp.period_scale_s);
         // the direction the branch travels in frequency (dT < 0: rising) and in the main mode
         let rising = cp.tangent[n] < 0.0;
-        let growth = self.main_mode_growth(&cp.tangent);
-        let mphi = self.main_mode_weights();
+        let mut mphi = vec![0.0; n];
+        self.model.mass().mul_t_vec_add(1.0, &self.modes[self.settings.mode - 1].shape, &mut mphi);
+        // φ_mainᵀ M x: the main mode's coordinate of a displacement, or its growth along a tangent
+        let modal = |x: &[f64]| -> f64 { mphi.iter().zip(&x[..n]).map(|(a, b)| a * b).sum() };
+        let growth = modal(&cp.tangent);
         let mut d = vec![0.0; n];
         self.model.difference(self.model.reference(), &cp.q_base, &mut d);
-        let a_cp: f64 = mphi.iter().zip(&d).map(|(a, b)| a * b).sum();
+        let a_cp = modal(&d);
         // dT/da along the tangent (a = l φᵀM u_q per unit of s)
         let dt_da = if growth.abs() > 1e-12 { t_ref * cp.tangent[n] / (l * growth) } else { 0.0 };
         let mut border: Vec<f64> = mphi.clone();
@@ -505,42 +538,23 @@ impl<'m> Continuation<'m> {
             }
             // the jump's length in the scaled unknowns, recorded as the point's step
             let zj = (norm(&qbar).powi(2) / (l * l) + ((period - cp.period_s) / t_ref).powi(2)).sqrt();
-            match self.correct(&cp.q_base, qbar, period, &border, t_ref, cp.seq + 1, sink) {
-                Corrected::Converged { q_base, period, iterations, residual, finished } => {
-                    let Some((mut p, _)) = self.finish_point(cp.seq + 1, q_base, period, &cp.tangent, t_ref, iterations, residual, zj, false, finished, sink)? else {
-                        return Ok(Jump::Cancelled);
-                    };
-                    self.classify(&mut p, cp);
+            match self.attempt(cp, qbar, period, &border, zj, sink)? {
+                Attempt::Point(mut p) => {
                     let beyond = (p.frequency_hz > entered.frequency_hz) == rising;
-                    let grows = self.main_mode_growth(&p.checkpoint.tangent) * growth > 0.0;
+                    let grows = modal(&p.checkpoint.tangent) * growth > 0.0;
                     let out = p.checkpoint.tongue_share < entered.checkpoint.tongue_share;
                     tracing::debug!(seq = p.seq, fraction, frequency_hz = p.frequency_hz, share = p.checkpoint.tongue_share, fold = p.fold, beyond, grows, "tongue jump");
                     if !p.fold && beyond && grows && out {
                         p.skipped = Some(tongue.to_string());
-                        p.checkpoint.step = self.next_step(cp.step, iterations);
+                        p.checkpoint.step = self.next_step(cp.step, p.iterations);
                         return Ok(Jump::Landed(p));
                     }
                 }
-                Corrected::Cancelled => return Ok(Jump::Cancelled),
-                Corrected::Failed => tracing::debug!(seq = cp.seq + 1, fraction, "tongue jump: corrector failed"),
+                Attempt::Cancelled => return Ok(Jump::Cancelled),
+                Attempt::Failed => tracing::debug!(seq = cp.seq + 1, fraction, "tongue jump: corrector failed"),
             }
         }
         Ok(Jump::Missed)
-    }
-
-    /// `M φ_main` (the modes are loaded).
-    fn main_mode_weights(&self) -> Vec<f64> {
-        let n = self.model.ndof();
-        let mut mphi = vec![0.0; n];
-        self.model.mass().mul_t_vec_add(1.0, &self.modes[self.settings.mode - 1].shape, &mut mphi);
-        mphi
-    }
-
-    /// `φ_mainᵀ M u_q`: how fast a tangent grows the branch's own linear mode (the modes are
-    /// loaded).
-    fn main_mode_growth(&self, tangent: &[f64]) -> f64 {
-        let n = self.model.ndof();
-        self.main_mode_weights().iter().zip(&tangent[..n]).map(|(a, b)| a * b).sum()
     }
 
     fn next_step(&self, step: f64, iterations: usize) -> f64 {
@@ -607,13 +621,8 @@ impl<'m> Continuation<'m> {
             }
             let qbar: Vec<f64> = cp.tangent[..n].iter().map(|u| z * l * u).collect();
             let period = cp.period_s + z * t_ref * cp.tangent[n];
-            let outcome = if period > 0.0 { self.correct(&cp.q_base, qbar, period, &cp.tangent, t_ref, cp.seq + 1, sink) } else { Corrected::Failed };
-            match outcome {
-                Corrected::Converged { q_base, period, iterations, residual, finished } => {
-                    let Some((mut p, _)) = self.finish_point(cp.seq + 1, q_base, period, &cp.tangent, t_ref, iterations, residual, z, false, finished, sink)? else {
-                        return Ok(Err(StopReason::Cancelled));
-                    };
-                    self.classify(&mut p, cp);
+            match self.attempt(cp, qbar, period, &cp.tangent, z, sink)? {
+                Attempt::Point(mut p) => {
                     if cp.tongue_share == 0.0 && p.checkpoint.tongue_share > 0.0 {
                         // the step entered the neck of a tongue the run skips: jump over it, or
                         // follow it if no jump lands (its points then keep a share above
@@ -625,11 +634,11 @@ impl<'m> Continuation<'m> {
                             Jump::Missed => {}
                         }
                     }
-                    p.checkpoint.step = self.next_step(z, iterations);
+                    p.checkpoint.step = self.next_step(z, p.iterations);
                     return Ok(Ok(Some(p)));
                 }
-                Corrected::Cancelled => return Ok(Err(StopReason::Cancelled)),
-                Corrected::Failed => {
+                Attempt::Cancelled => return Ok(Err(StopReason::Cancelled)),
+                Attempt::Failed => {
                     z *= 0.5;
                     if z < self.settings.min_step {
                         return Ok(Err(StopReason::MinStep));
