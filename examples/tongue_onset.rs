@@ -5,6 +5,7 @@
 //!
 //! ```sh
 //! cargo run --release --example tongue_onset -- runs.db JOB 6 5     # 5:1 with NNM6
+//! cargo run --release --example tongue_onset -- runs.db JOB 6 5 all # and every point's share
 //! ```
 
 use lienm::job::history::replay;
@@ -14,8 +15,10 @@ use lienm::store::{Store, checkpoint};
 
 fn main() -> Result<(), String> {
     let args: Vec<String> = std::env::args().collect();
-    let [_, db, job, mode, harmonic] = &args[..] else {
-        return Err("usage: tongue_onset DB JOB MODE HARMONIC".into());
+    let (db, job, mode, harmonic, all) = match &args[..] {
+        [_, db, job, mode, harmonic] => (db, job, mode, harmonic, false),
+        [_, db, job, mode, harmonic, all] if all == "all" => (db, job, mode, harmonic, true),
+        _ => return Err("usage: tongue_onset DB JOB MODE HARMONIC [all]".into()),
     };
     let (mode, k): (usize, usize) = (mode.parse().map_err(|_| "MODE: a number")?, harmonic.parse().map_err(|_| "HARMONIC: a number")?);
     let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().map_err(|e| e.to_string())?;
@@ -35,6 +38,9 @@ fn main() -> Result<(), String> {
         let e = harmonic_energies(&rec.samples, &modes);
         let total: f64 = e.iter().flatten().sum();
         let share = e[mode - 1].get(k).copied().unwrap_or(0.0) / total;
+        if all {
+            println!("{} {:.4} Hz {:.3e}", p.seq, p.frequency_hz, share);
+        }
         if share >= 0.01 && first1.is_none() {
             first1 = Some((p.seq, p.frequency_hz, p.probes[0].transverse));
         }
