@@ -134,6 +134,36 @@ fn check_sensitivities_at(b: &SeBeam, qbase: &[f64], qamp: f64, vamp: f64, perio
     }
 }
 
+/// The ρ∞ = 1 step is time-reversible: from the end state with its velocity negated, the same
+/// number of steps of the same size returns to the start with the velocity negated. (With
+/// `a = v̇`, reversing `x = h v_n + h²/4 (a_n + a_{n+1})` gives `-x`, and the gyroscopic force
+/// is even in v.) Bent cantilever (tip rotation > 1 rad), moving, 40 steps. This is what lets a
+/// zero-velocity orbit be a "brake orbit", at rest again at T/2 (README, Speed).
+#[test]
+fn the_trapezoidal_step_is_time_reversible() {
+    let (b, qbase) = bent_cantilever(4);
+    let n = b.ndof();
+    let v0: Vec<f64> = (0..n).map(|i| 0.8 * if i % 3 == 2 { 1.0 } else { 0.06 } * ((i as f64) * 1.1).cos()).collect();
+    let run = |q: &[f64], v: &[f64]| {
+        let mut st = Stepper::new(&b, 1.0);
+        st.control.rel_tol = 1e-14;
+        integrate(&mut st, q, v, 0.002, 40, None, &mut Silent).unwrap().end
+    };
+    let there = run(&qbase, &v0);
+    let back_v: Vec<f64> = there.v.iter().map(|x| -x).collect();
+    let back = run(&there.q, &back_v);
+    let mut dq = vec![0.0; n];
+    b.difference(&qbase, &back.q, &mut dq);
+    let mut travel = vec![0.0; n];
+    b.difference(&qbase, &there.q, &mut travel);
+    let inf = |x: &[f64]| x.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let q_err = inf(&dq) / inf(&travel);
+    let v_err = inf(&back.v.iter().zip(&v0).map(|(a, b)| a + b).collect::<Vec<_>>()) / inf(&v0);
+    assert!(inf(&travel) > 1e-3, "the beam moved {:e}", inf(&travel));
+    // measured 1.3e-13 and 2.4e-10 (the stiff shear velocities carry the steps' Newton round-off)
+    assert!(q_err < 1e-11 && v_err < 1e-8, "returned to {q_err:e} (q) and {v_err:e} (v) of the start");
+}
+
 /// Second order in the time step: log-log slope of the state error at a fixed time (a quarter
 /// of the linear period), clamped-clamped beam released from mode 1 at a fifth of a thickness.
 /// The state is measured by the mid-span displacement: the stiff shear modes that the release
