@@ -213,12 +213,16 @@ struct Finished {
     modal: Vec<Vec<f64>>,
 }
 
-/// A corrector iterate whose predecessor's residual is below this is expected to converge
-/// (quadratic convergence takes 1e-5 to ~1e-10 against a tolerance of 1e-8), so it is
-/// integrated re-based and with all columns and recorders: when it converges it is the
-/// orbit's full evaluation, saving one integration per point. A wrong guess costs only the n
-/// velocity columns.
-const FULL_BELOW: f64 = 1e-5;
+/// A corrector iterate whose predecessor's residual is below this is expected to converge,
+/// so it is integrated re-based and with all columns and recorders: when it converges it is
+/// the orbit's full evaluation, saving one integration per point. A wrong guess costs the n
+/// velocity columns (0.8 of an iteration with the n + 1 corrector columns), a missed one a
+/// whole full evaluation (1.8), so the threshold leans to guessing. Measured on the
+/// clamped-clamped NNM1 backbone (step 0.3): the second iterate's residual is 2e-6 to 4e-4
+/// and the third's 1e-10 to 2e-8 (r₃ ≈ 0.05-0.6 r₂²). At 1e-5 most points took three
+/// corrector integrations and a fourth, full one; at 3e-4 the third is the full one, and the
+/// whole branch (264 points) took 46 s instead of 52 s.
+const FULL_BELOW: f64 = 3e-4;
 
 /// Energy share of a secondary mode's harmonic from which an orbit counts as inside that
 /// interaction's tongue (labels at folds, tongue skipping).
