@@ -136,7 +136,8 @@ fn run_points_and_resume_through_a_real_sqlite_file() {
     }
     let (code, _, err) = lienm(&["points", "nosuchjob", "--db", &db], None);
     assert_eq!(code, 2, "{err}");
-    // continuation needs rho_inf = 1
+    // continuation needs rho_inf = 1 (full-period shooting: half periods need it anyway)
+    spec["integration"]["half_period"] = false.into();
     spec["integration"]["rho_inf"] = 0.8.into();
     let (code, _, err) = lienm(&["run", "-", "--db", &db], Some(&spec.to_string()));
     assert_eq!(code, 2);

@@ -89,5 +89,6 @@ pub fn settings(spec: &JobSpec) -> Settings {
         // a process setting, not a spec field (job::runner::set_sensitivity_threads)
         threads: 1,
         skip_tongues_from_harmonic: c.skip_tongues_from_harmonic,
+        half_period: spec.integration.half_period,
     }
 }

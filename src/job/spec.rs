@@ -181,6 +181,11 @@ pub struct IntegrationSpec {
     /// spectral radius at infinite frequency; 1 = no numerical dissipation (needed for NNMs)
     #[serde(default = "default_rho")]
     pub rho_inf: f64,
+    /// shoot over half the period: the orbits are at rest again at T/2 because the ρ∞ = 1 step
+    /// is time-reversible, so every integration is half as long (README, Speed); needs ρ∞ = 1
+    /// and an even `steps_per_period`
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub half_period: bool,
 }
 
 fn default_steps() -> usize {
@@ -193,7 +198,7 @@ fn default_rho() -> f64 {
 
 impl Default for IntegrationSpec {
     fn default() -> Self {
-        IntegrationSpec { steps_per_period: 256, rho_inf: 1.0 }
+        IntegrationSpec { steps_per_period: 256, rho_inf: 1.0, half_period: false }
     }
 }
 
@@ -366,6 +371,9 @@ impl JobSpec {
         if !(r.is_finite() && (0.0..=1.0).contains(&r)) {
             return Err(SpecError::new("integration.rho_inf", format!("must be in [0, 1], got {r}")));
         }
+        if self.integration.half_period && (r != 1.0 || self.integration.steps_per_period % 2 != 0) {
+            return Err(SpecError::new("integration.half_period", "needs rho_inf = 1 (a time-reversible step) and an even steps_per_period"));
+        }
         let c = &self.continuation;
         within("continuation.max_points", c.max_points, 1, caps::MAX_POINTS)?;
         if let Some(e) = c.max_energy_j {
@@ -482,5 +490,9 @@ mod tests {
         let tongues = |k: &str| CC.replace("\n    }", &format!(",\n      \"continuation\": {{ \"skip_tongues_from_harmonic\": {k} }}\n    }}"));
         assert_eq!(err(&tongues("1")).field, "continuation.skip_tongues_from_harmonic");
         assert_eq!(JobSpec::from_json(&tongues("7")).unwrap().continuation.skip_tongues_from_harmonic, Some(7));
+        let half = |fields: &str| CC.replace("\n    }", &format!(",\n      \"integration\": {{ {fields} }}\n    }}"));
+        assert!(JobSpec::from_json(&half("\"half_period\": true")).unwrap().integration.half_period);
+        assert_eq!(err(&half("\"half_period\": true, \"steps_per_period\": 255")).field, "integration.half_period");
+        assert_eq!(err(&half("\"half_period\": true, \"rho_inf\": 0.9")).field, "integration.half_period");
     }
 }

@@ -51,6 +51,8 @@ pub struct Settings {
     /// jump over internal-resonance tongues whose harmonic is at least this (README "Tongues";
     /// [`Continuation::step_from`]); `None` follows every tongue
     pub skip_tongues_from_harmonic: Option<usize>,
+    /// shoot over half the period ([`Shooter::half_period`]): the same orbits at half the cost
+    pub half_period: bool,
 }
 
 impl Default for Settings {
@@ -76,6 +78,7 @@ impl Default for Settings {
             stability_tolerance: 1e-5,
             threads: 1,
             skip_tongues_from_harmonic: None,
+            half_period: false,
         }
     }
 }
@@ -260,6 +263,7 @@ impl<'m> Continuation<'m> {
     pub fn new(model: &'m dyn Model, settings: Settings) -> Self {
         let mut shooter = Shooter::new(model, settings.steps_per_period, settings.rho_inf);
         shooter.stepper.threads = settings.threads;
+        shooter.half_period = settings.half_period;
         Continuation { model, settings, shooter, modes: Vec::new(), last_modal: Vec::new() }
     }
 
@@ -271,25 +275,27 @@ impl<'m> Continuation<'m> {
     }
 
     /// Scaled least-squares solve of the bordered system `[W J D; border] Δy = [W rhs; b]`
-    /// (W: rows of ψ_v times T_ref, all over ℓ; D = diag(ℓ.., T_ref)). Returns Δy.
+    /// (W: rows of ψ_v times T_ref, all over ℓ; D = diag(ℓ.., T_ref)). Returns Δy. The
+    /// residual has 2n rows `[ψ_q; ψ_v]`, or n rows `ψ_v` for half-period shooting.
     fn bordered(&self, jac: &[f64], border: &[f64], rhs: &[f64], rhs_border: f64, t_ref: f64) -> Vec<f64> {
         let n = self.model.ndof();
-        let (rows, cols) = (2 * n + 1, n + 1);
+        let m = self.shooter.rows();
+        let (rows, cols) = (m + 1, n + 1);
         let l = self.settings.length_scale_m;
+        let weight = |i: usize| if i < 2 * n - m { 1.0 / l } else { t_ref / l };
         let mut a = vec![0.0; rows * cols];
         for j in 0..cols {
             let dj = if j < n { l } else { t_ref };
-            for i in 0..2 * n {
-                let wi = if i < n { 1.0 / l } else { t_ref / l };
-                a[j * rows + i] = wi * jac[j * 2 * n + i] * dj;
+            for i in 0..m {
+                a[j * rows + i] = weight(i) * jac[j * m + i] * dj;
             }
-            a[j * rows + 2 * n] = border[j];
+            a[j * rows + m] = border[j];
         }
         let mut b = vec![0.0; rows];
-        for i in 0..2 * n {
-            b[i] = rhs[i] * if i < n { 1.0 / l } else { t_ref / l };
+        for i in 0..m {
+            b[i] = rhs[i] * weight(i);
         }
-        b[2 * n] = rhs_border;
+        b[m] = rhs_border;
         lstsq_min_norm(&a, rows, cols, &b, 1e-13).unwrap_or_else(|_| vec![f64::NAN; cols])
     }
 
@@ -371,14 +377,22 @@ impl<'m> Continuation<'m> {
             let mut obs = Cancellable { sink, inner: &mut both };
             self.shooter.evaluate(q_base, &zero, period, Some(Columns::ALL), &mut obs)?
         };
-        Ok(Finished { ev, probes: probes.max, modal: modal.samples })
+        let mut samples = modal.samples;
+        if self.settings.half_period {
+            // the second half retraces the first backwards: q(T - t) = q(t)
+            let half = samples.len() - 1;
+            for k in 1..=half {
+                samples.push(samples[half - k].clone());
+            }
+        }
+        // (the probe maxima over the first half are those over the period, for the same reason)
+        Ok(Finished { ev, probes: probes.max, modal: samples })
     }
 
     /// Unit tangent at a re-based point from its full Jacobian, oriented by the previous tangent
     /// ([P] (32)).
     fn tangent(&self, jac: &[f64], previous: &[f64], t_ref: f64) -> Vec<f64> {
-        let n = self.model.ndof();
-        let mut p = self.bordered(jac, previous, &vec![0.0; 2 * n], 1.0, t_ref);
+        let mut p = self.bordered(jac, previous, &vec![0.0; self.shooter.rows()], 1.0, t_ref);
         let s = norm(&p);
         for v in p.iter_mut() {
             *v /= s;
@@ -440,7 +454,8 @@ impl<'m> Continuation<'m> {
             multipliers: mu.iter().map(|(re, im)| [*re, *im]).collect(),
             stable,
             iterations,
-            residual,
+            // half-period shooting: the full-period residual it implies (same meaning)
+            residual: self.shooter.full_period_residual(&ev, period).unwrap_or(residual),
             step,
             fold: false,
             interaction: None,

@@ -6,6 +6,13 @@
 //! Periodicity is measured by the log map ([P] (40)):
 //! `ψ = [log(q(0)^{-1} q(T)); v(T) - v(0)]`, with the exact Jacobian
 //! `∂ψ/∂(q̄, T) = [T^{-1}(e) Q_N - T^{-1}(-e) Q_0; V_N]`, `e = log(q(0)^{-1} q(T))`.
+//!
+//! Half-period shooting (`half_period`, README "Speed"): the ρ∞ = 1 step is time-reversible
+//! (`integrate::tests::the_trapezoidal_step_is_time_reversible`), so an orbit at rest at t = 0
+//! is periodic exactly when it is at rest again at T/2 (a brake orbit: the second half retraces
+//! the first backwards). Then `ψ = v(T/2)` (n rows, Jacobian `V_{N/2}`), every integration is
+//! N/2 steps, and the monodromy follows from the half-period one by reversibility,
+//! `Φ_T = R Φ_{T/2}^{-1} R Φ_{T/2}`, `R = diag(I, -I)`.
 
 use crate::integrate::{self, Columns, IntegrateError, Observer, Orbit, Stepper};
 use crate::model::{Model, NodalOp};
@@ -15,9 +22,9 @@ use crate::model::{Model, NodalOp};
 pub struct Evaluation {
     /// `q(0)` (configuration)
     pub q0: Vec<f64>,
-    /// residual `[e; v(T)]`, 2n
+    /// residual `[e; v(T)]`, 2n, or `v(T/2)`, n, for half-period shooting
     pub psi: Vec<f64>,
-    /// `∂ψ/∂(q̄, T)`, column-major `2n x (n+1)` (when asked)
+    /// `∂ψ/∂(q̄, T)`, column-major `psi.len() x (n+1)` (when asked)
     pub jacobian: Option<Vec<f64>>,
     pub orbit: Orbit,
 }
@@ -27,11 +34,18 @@ pub struct Shooter<'m> {
     pub model: &'m dyn Model,
     pub stepper: Stepper<'m>,
     pub steps: usize,
+    /// shoot over half the period (module doc; needs ρ∞ = 1 and an even `steps`)
+    pub half_period: bool,
 }
 
 impl<'m> Shooter<'m> {
     pub fn new(model: &'m dyn Model, steps: usize, rho_inf: f64) -> Self {
-        Shooter { model, stepper: Stepper::new(model, rho_inf), steps }
+        Shooter { model, stepper: Stepper::new(model, rho_inf), steps, half_period: false }
+    }
+
+    /// Rows of the residual: 2n, or n for half-period shooting.
+    pub fn rows(&self) -> usize {
+        if self.half_period { self.model.ndof() } else { 2 * self.model.ndof() }
     }
 
     /// Integrates one period from `q_base ∘ exp(q̄)` at rest. `columns`: `None` for the residual
@@ -42,6 +56,24 @@ impl<'m> Shooter<'m> {
         let mut q0 = vec![0.0; model.config_len()];
         model.retract(q_base, qbar, &mut q0);
         let v0 = vec![0.0; n];
+        if self.half_period {
+            // N/2 steps of h = T/N; the period column is ∂/∂(T/2), so ∂/∂T is half of it
+            let orbit = integrate::integrate(&mut self.stepper, &q0, &v0, 0.5 * period, self.steps / 2, columns.map(|c| (c, qbar)), observer)?;
+            let psi = orbit.end.v.clone();
+            let jacobian = orbit.sensitivity.as_ref().map(|s| {
+                let (inc, _, per) = s.columns.offsets(n);
+                let (inc, per) = (inc.expect("shooting needs the increment columns"), per.expect("shooting needs the period column"));
+                let mut jac = vec![0.0; n * (n + 1)];
+                for j in 0..=n {
+                    let (src, f) = if j < n { (inc + j, 1.0) } else { (per, 0.5) };
+                    for (a, b) in jac[j * n..(j + 1) * n].iter_mut().zip(&s.v[src * n..(src + 1) * n]) {
+                        *a = f * b;
+                    }
+                }
+                jac
+            });
+            return Ok(Evaluation { q0, psi, jacobian, orbit });
+        }
         let orbit = integrate::integrate(&mut self.stepper, &q0, &v0, period, self.steps, columns.map(|c| (c, qbar)), observer)?;
         let mut psi = vec![0.0; 2 * n];
         model.difference(&q0, &orbit.end.q, &mut psi[..n]);
@@ -93,18 +125,46 @@ impl<'m> Shooter<'m> {
     }
 
     /// The relative residual of formulation.md §5.4, usable after re-basing (q̄ small):
-    /// `|ψ_q| / |q̄_abs| + |ψ_v| / (|q̄_abs| / T)`, `q̄_abs = log(q_ref^{-1} q(0))`.
+    /// `|ψ_q| / |q̄_abs| + |ψ_v| / (|q̄_abs| / T)`, `q̄_abs = log(q_ref^{-1} q(0))`; for
+    /// half-period shooting `2 |v(T/2)| / (|q̄_abs| / T)` (see [`Self::full_period_residual`]).
     pub fn relative_residual(&self, ev: &Evaluation, period: f64) -> f64 {
         let n = self.model.ndof();
         let mut abs = vec![0.0; n];
         self.model.difference(self.model.reference(), &ev.q0, &mut abs);
         let a = norm(&abs).max(1e-300);
+        if self.half_period {
+            // the second half doubles a velocity error at T/2: the full-period ψ_v is ≈ 2 v(T/2)
+            // ([`Self::full_period_residual`]; for a linear mode exactly, |z_v| = 2|δ| |cos ωT/2|)
+            return 2.0 * norm(&ev.psi) * period / a;
+        }
         norm(&ev.psi[..n]) / a + norm(&ev.psi[n..]) * period / a
     }
 
-    /// Monodromy `Φ = [Q_N; V_N]` (2n x 2n, column-major) of an evaluation with all columns at
-    /// q̄ = 0 (after re-basing, where T(q̄) = I).
-    pub fn monodromy(&self, ev: &Evaluation) -> Option<Vec<f64>> {
+    /// For half-period shooting, the full-period residual of formulation.md §5.4 that the
+    /// half-period one implies, to first order in `δ = v(T/2)`: the second half then starts from
+    /// `(q(T/2), δ)` instead of its mirror `(q(T/2), -δ)`, and by reversibility ends at
+    /// `R (x_0 ⊕ z)`, `z = Φ_{T/2}^{-1} [0; -2δ]`, so `ψ_T = [z_q; -z_v]`. `None` without all
+    /// columns or for full-period shooting (whose residual is the relative one).
+    pub fn full_period_residual(&self, ev: &Evaluation, period: f64) -> Option<f64> {
+        if !self.half_period {
+            return None;
+        }
+        let n = self.model.ndof();
+        let phi = self.half_monodromy(ev)?;
+        let mut rhs = vec![0.0; 2 * n];
+        for i in 0..n {
+            rhs[n + i] = -2.0 * ev.psi[i];
+        }
+        let z = crate::linalg::dense::solve_square(&phi, 2 * n, &rhs);
+        let mut abs = vec![0.0; n];
+        self.model.difference(self.model.reference(), &ev.q0, &mut abs);
+        let a = norm(&abs).max(1e-300);
+        Some(norm(&z[..n]) / a + norm(&z[n..]) * period / a)
+    }
+
+    /// `[Q; V]` (2n x 2n, column-major) of the increment and velocity columns at the end of the
+    /// integration.
+    fn half_monodromy(&self, ev: &Evaluation) -> Option<Vec<f64>> {
         let n = self.model.ndof();
         let s = ev.orbit.sensitivity.as_ref()?;
         let (Some(inc), Some(vel), _) = s.columns.offsets(n) else { return None };
@@ -116,6 +176,28 @@ impl<'m> Shooter<'m> {
             phi[j * nn + n..(j + 1) * nn].copy_from_slice(&s.v[src * n..(src + 1) * n]);
         }
         Some(phi)
+    }
+
+    /// Monodromy `Φ = [Q_N; V_N]` (2n x 2n, column-major) of an evaluation with all columns at
+    /// q̄ = 0 (after re-basing, where T(q̄) = I); for half-period shooting
+    /// `R Φ_{T/2}^{-1} R Φ_{T/2}` (module doc).
+    pub fn monodromy(&self, ev: &Evaluation) -> Option<Vec<f64>> {
+        let phi = self.half_monodromy(ev)?;
+        if !self.half_period {
+            return Some(phi);
+        }
+        let nn = 2 * self.model.ndof();
+        let n = nn / 2;
+        // R Φ: velocity rows negated
+        let mut b = phi.clone();
+        for j in 0..nn {
+            b[j * nn + n..(j + 1) * nn].iter_mut().for_each(|x| *x = -*x);
+        }
+        let mut full = crate::linalg::dense::solve_square_many(&phi, nn, &b, nn);
+        for j in 0..nn {
+            full[j * nn + n..(j + 1) * nn].iter_mut().for_each(|x| *x = -*x);
+        }
+        Some(full)
     }
 }
 

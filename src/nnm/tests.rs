@@ -357,3 +357,67 @@ fn first_step_on_a_flat_backbone_is_predicted_well() {
     assert!(p[1..].iter().all(|q| q.iterations <= 3), "{:?}", p.iter().map(|q| q.iterations).collect::<Vec<_>>());
     assert!(p[2].probes[0][0] > p[1].probes[0][0] && p[1].probes[0][0] > p[0].probes[0][0]);
 }
+
+/// Half-period shooting finds full-period orbits: the ρ∞ = 1 step is time-reversible, so an
+/// orbit at rest at t = 0 and at T/2 is periodic. Clamped-clamped NNM1, 10 elements, 64 steps,
+/// 12 points to 0.39 thickness. Each half-period orbit from 0.1 thickness on, integrated over
+/// the whole period by full-period shooting, closes to a relative residual under the
+/// tolerance, as the point reports from the half period; the multipliers of the monodromy
+/// rebuilt by reversibility, `R Φ_{T/2}^{-1} R Φ_{T/2}`, are those of the full period's; the
+/// first orbit is the full-period branch's first orbit.
+#[test]
+fn half_period_shooting_finds_full_period_orbits() {
+    use crate::integrate::{Columns, Silent};
+    let m = cc_model(10, "lumped");
+    let settings = |half_period| Settings { steps_per_period: 64, max_points: 12, initial_step: 0.1, max_step: 0.3, half_period, ..Settings::default() };
+    let trace = |half| {
+        let mut sink = Collect { points: vec![] };
+        Continuation::new(m.as_ref(), settings(half)).run(None, 0, &mut sink).unwrap();
+        sink.points
+    };
+    let (full, half) = (trace(false), trace(true));
+    assert_eq!(half.len(), 12);
+    assert!(half[11].probes[0][0] > 0.35, "reached {} thicknesses", half[11].probes[0][0]);
+    assert!((full[0].frequency_hz - half[0].frequency_hz).abs() < 1e-9 * full[0].frequency_hz);
+    let mut shooter = super::shooting::Shooter::new(m.as_ref(), 64, 1.0);
+    let zero = vec![0.0; m.ndof()];
+    for b in &half {
+        let cp = &b.checkpoint;
+        let ev = shooter.evaluate(&cp.q_base, &zero, cp.period_s, Some(Columns::ALL), &mut Silent).unwrap();
+        let res = shooter.relative_residual(&ev, cp.period_s);
+        assert!(b.residual < 1e-8, "seq {}: reported {:e}", b.seq, b.residual);
+        // Below 0.1 thickness the step Newton's tolerance (1e-12 of the increment) leaves the
+        // flow itself uncertain at this level: the orbits of the first four points close to
+        // 1.5e-10-3.6e-8 with the default step tolerance and to 5e-10-6e-8 with 1e-15, by either
+        // kind of shooting alike. Above it the integrated residual is the reported one
+        // (measured within 2-60 %, above a round-off floor of ~3e-11).
+        if b.probes[0][0] >= 0.1 {
+            assert!(res < 1e-8 && (res - b.residual).abs() < 0.6 * b.residual + 1e-10, "seq {}: reported {:e}, integrated {res:e}", b.seq, b.residual);
+        }
+        let mu = crate::floquet::multipliers(m.as_ref(), &shooter.monodromy(&ev).unwrap()).unwrap();
+        // (the double multiplier at +1 is a Jordan block: perturbations of ε move it by √ε)
+        for h in &b.multipliers {
+            let d = mu.iter().map(|(re, im)| (h[0] - re).hypot(h[1] - im)).fold(f64::INFINITY, f64::min);
+            assert!(d < 1e-5, "seq {}: multiplier {h:?} is {d:e} from the full-period ones", b.seq);
+        }
+    }
+}
+
+/// A half-period branch resumed from a stored checkpoint is bit-identical too.
+#[test]
+fn half_period_resume_is_bit_identical() {
+    let m = cc_model(6, "lumped");
+    let settings = |points| Settings { half_period: true, ..small_settings(points) };
+    let mut whole = Collect { points: vec![] };
+    Continuation::new(m.as_ref(), settings(6)).run(None, 0, &mut whole).unwrap();
+    let mut first = Collect { points: vec![] };
+    Continuation::new(m.as_ref(), settings(3)).run(None, 0, &mut first).unwrap();
+    let cp = crate::store::checkpoint::decode(&crate::store::checkpoint::encode(&first.points[2].checkpoint)).unwrap();
+    let mut rest = Collect { points: vec![] };
+    Continuation::new(m.as_ref(), settings(6)).run(Some(cp), 3, &mut rest).unwrap();
+    let joined: Vec<_> = first.points.iter().chain(&rest.points).collect();
+    assert_eq!(joined.len(), 6);
+    for (a, b) in joined.iter().zip(&whole.points) {
+        assert_eq!(**a, *b, "seq {}", a.seq);
+    }
+}
