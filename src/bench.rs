@@ -173,6 +173,8 @@ pub struct Cost {
     pub newton_2t_ms: f64,
     /// the full evaluation of a converged point (2n + 1 columns), ms
     pub full_ms: f64,
+    /// one Newton iteration of half-period shooting (N/2 steps, n + 1 columns), ms
+    pub half_newton_ms: f64,
     pub newton_per_step: f64,
     /// flops of the sensitivity recursion of one Newton iteration (from the nonzeros of the
     /// matrices it applies)
@@ -228,7 +230,9 @@ pub fn cost(spec: &JobSpec, elements: usize, steps: usize, reps: usize) -> Resul
     let newton_2t_ms = 1e3 * best_of(reps, || drop(shooter.evaluate(&q0, &zero, period, Some(Columns::CORRECTOR), &mut Silent).expect("corrector evaluation")));
     shooter.stepper.threads = 1;
     let full_ms = 1e3 * best_of(reps.div_ceil(2), || drop(shooter.evaluate(&q0, &zero, period, Some(Columns::ALL), &mut Silent).expect("full evaluation")));
-    Ok(Cost { elements, ndof: n, steps, plain_ms, newton_ms, newton_2t_ms, full_ms, newton_per_step: newton as f64 / steps as f64, recursion_flops: recursion_flops(m, &q0)? * (n + 1) as f64 * steps as f64 })
+    shooter.half_period = true;
+    let half_newton_ms = 1e3 * best_of(reps, || drop(shooter.evaluate(&q0, &zero, period, Some(Columns::CORRECTOR), &mut Silent).expect("half-period corrector evaluation")));
+    Ok(Cost { elements, ndof: n, steps, plain_ms, newton_ms, newton_2t_ms, full_ms, half_newton_ms, newton_per_step: newton as f64 / steps as f64, recursion_flops: recursion_flops(m, &q0)? * (n + 1) as f64 * steps as f64 })
 }
 
 /// Flops of one column of the sensitivity recursion over one step, counted from the nonzeros
@@ -396,10 +400,12 @@ pub fn run(opts: Options, progress: &mut dyn FnMut(&str)) -> Result<String, Stri
          converged point needs (tangent, monodromy); *2 threads* splits the sensitivity chunks over \
          both cores (same bits). *Bound* = the sensitivity recursion's flops \
          (counted from the nonzeros it applies) at the dense-GEMM rate of this core, {rate:.1} GFLOP/s \
-         (faer, n = 512): no implementation of this recursion can beat it.\n"
+         (faer, n = 512): no implementation of this recursion can beat it. *Half period* = one Newton \
+         iteration of half-period shooting (`integration.half_period`: N/2 steps, the same orbits; \
+         README), whose bound is half the one given.\n"
     );
-    let _ = writeln!(md, "| model | elements | n | steps | plain period ms | Newton iteration ms | same, 2 threads | full ms | bound ms | Newton it/step |");
-    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(md, "| model | elements | n | steps | plain period ms | Newton iteration ms | same, 2 threads | full ms | bound ms | half period ms | Newton it/step |");
+    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|---|");
     let meshes: &[usize] = if opts.quick { &[15, 30] } else { &[15, 30, 60, 120, 240] };
     let mut rows = Vec::new();
     for (name, spec) in [("SE(2)", &cc), ("von Karman", &cc_vk)] {
@@ -418,7 +424,7 @@ pub fn run(opts: Options, progress: &mut dyn FnMut(&str)) -> Result<String, Stri
     for (name, c) in &rows {
         let _ = writeln!(
             md,
-            "| {name} | {} | {} | {} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} |",
+            "| {name} | {} | {} | {} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} |",
             c.elements,
             c.ndof,
             c.steps,
@@ -427,6 +433,7 @@ pub fn run(opts: Options, progress: &mut dyn FnMut(&str)) -> Result<String, Stri
             c.newton_2t_ms,
             c.full_ms,
             1e3 * c.recursion_flops / (rate * 1e9),
+            c.half_newton_ms,
             c.newton_per_step
         );
     }
