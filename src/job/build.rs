@@ -90,5 +90,6 @@ pub fn settings(spec: &JobSpec) -> Settings {
         threads: 1,
         skip_tongues_from_harmonic: c.skip_tongues_from_harmonic,
         half_period: spec.integration.half_period,
+        tongue_share: c.tongue_share,
     }
 }

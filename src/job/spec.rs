@@ -236,6 +236,14 @@ pub struct ContinuationSpec {
     /// is traced, a 7:1 one skipped); absent: every tongue is followed
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub skip_tongues_from_harmonic: Option<usize>,
+    /// share of the orbit's modal energy a secondary mode's harmonic must hold for the orbit to
+    /// count as inside that interaction's tongue (fold labels, tongue skipping)
+    #[serde(default = "default_tongue_share")]
+    pub tongue_share: f64,
+}
+
+fn default_tongue_share() -> f64 {
+    crate::nnm::TONGUE_SHARE
 }
 
 fn default_max_points() -> usize {
@@ -275,6 +283,7 @@ impl Default for ContinuationSpec {
             max_iterations: default_max_iterations(),
             tolerance: default_tolerance(),
             skip_tongues_from_harmonic: None,
+            tongue_share: default_tongue_share(),
         }
     }
 }
@@ -399,6 +408,9 @@ impl JobSpec {
         if !(c.tolerance.is_finite() && c.tolerance > 0.0 && c.tolerance < 1e-2) {
             return Err(SpecError::new("continuation.tolerance", format!("must be in (0, 1e-2), got {}", c.tolerance)));
         }
+        if !(c.tongue_share > 0.0 && c.tongue_share < 1.0) {
+            return Err(SpecError::new("continuation.tongue_share", format!("must lie in (0, 1), got {}", c.tongue_share)));
+        }
         if let Some(k) = c.skip_tongues_from_harmonic {
             within("continuation.skip_tongues_from_harmonic", k, 2, 1000)?;
         }
@@ -494,5 +506,9 @@ mod tests {
         assert!(JobSpec::from_json(&half("\"half_period\": true")).unwrap().integration.half_period);
         assert_eq!(err(&half("\"half_period\": true, \"steps_per_period\": 255")).field, "integration.half_period");
         assert_eq!(err(&half("\"half_period\": true, \"rho_inf\": 0.9")).field, "integration.half_period");
+        let share = |v: &str| CC.replace("\n    }", &format!(",\n      \"continuation\": {{ \"tongue_share\": {v} }}\n    }}"));
+        assert_eq!(err(&share("0")).field, "continuation.tongue_share");
+        assert_eq!(err(&share("1.5")).field, "continuation.tongue_share");
+        assert_eq!(JobSpec::from_json(&share("0.001")).unwrap().continuation.tongue_share, 0.001);
     }
 }

@@ -53,6 +53,9 @@ pub struct Settings {
     pub skip_tongues_from_harmonic: Option<usize>,
     /// shoot over half the period ([`Shooter::half_period`]): the same orbits at half the cost
     pub half_period: bool,
+    /// energy share of a secondary mode's harmonic from which an orbit counts as inside that
+    /// interaction's tongue (fold labels, tongue skipping); [`TONGUE_SHARE`] by default
+    pub tongue_share: f64,
 }
 
 impl Default for Settings {
@@ -79,6 +82,7 @@ impl Default for Settings {
             threads: 1,
             skip_tongues_from_harmonic: None,
             half_period: false,
+            tongue_share: TONGUE_SHARE,
         }
     }
 }
@@ -98,7 +102,7 @@ pub struct Checkpoint {
     /// T of the linear mode (scale of the period unknown)
     pub period_scale_s: f64,
     /// energy share of the point's strongest interaction at a harmonic the run skips
-    /// ([`Settings::skip_tongues_from_harmonic`]), 0 when under [`TONGUE_SHARE`] or when the run
+    /// ([`Settings::skip_tongues_from_harmonic`]), 0 when under [`Settings::tongue_share`] or when the run
     /// skips none: a jump is tried only when a step crosses from 0 to above
     pub tongue_share: f64,
 }
@@ -227,8 +231,8 @@ struct Finished {
 /// whole branch (264 points) took 46 s instead of 52 s.
 const FULL_BELOW: f64 = 3e-4;
 
-/// Energy share of a secondary mode's harmonic from which an orbit counts as inside that
-/// interaction's tongue (labels at folds, tongue skipping).
+/// Default energy share of a secondary mode's harmonic from which an orbit counts as inside
+/// that interaction's tongue (labels at folds, tongue skipping; [`Settings::tongue_share`]).
 pub const TONGUE_SHARE: f64 = 0.01;
 
 /// A tongue jump tries these relative increases of the main mode's amplitude, in order.
@@ -470,7 +474,7 @@ impl<'m> Continuation<'m> {
     /// Classifies the point just finished (its modal samples are in `last_modal`) against the
     /// checkpoint it was stepped from: a fold when the period component of the tangent changed
     /// sign, labelled with the orbit's strongest interaction ("5:1 with NNM3"). A fold whose
-    /// strongest near-resonant content holds under [`TONGUE_SHARE`] is a turning point of the
+    /// strongest near-resonant content holds under [`Settings::tongue_share`] is a turning point of the
     /// backbone itself, not a tongue: it stays unlabelled. Also records the share of the
     /// harmonics the run skips ([`Checkpoint::tongue_share`]).
     fn classify(&self, p: &mut BranchPoint, from: &Checkpoint) {
@@ -478,7 +482,7 @@ impl<'m> Continuation<'m> {
         let n = self.model.ndof();
         p.fold = (p.checkpoint.tangent[n] > 0.0) != (from.tangent[n] > 0.0);
         if p.fold
-            && let Some(i) = interaction(&self.last_modal, &self.modes, s.mode, p.frequency_hz, 2).filter(|i| i.share >= TONGUE_SHARE)
+            && let Some(i) = interaction(&self.last_modal, &self.modes, s.mode, p.frequency_hz, 2).filter(|i| i.share >= s.tongue_share)
         {
             p.interaction = Some(i.label());
             p.interaction_share = i.share;
@@ -487,10 +491,10 @@ impl<'m> Continuation<'m> {
     }
 
     /// The strongest interaction of the point just finished at a harmonic the run skips, when
-    /// it holds at least [`TONGUE_SHARE`] of the energy.
+    /// it holds at least [`Settings::tongue_share`] of the energy.
     fn skippable(&self, frequency_hz: f64) -> Option<Interaction> {
         let k = self.settings.skip_tongues_from_harmonic?;
-        interaction(&self.last_modal, &self.modes, self.settings.mode, frequency_hz, k).filter(|i| i.share >= TONGUE_SHARE)
+        interaction(&self.last_modal, &self.modes, self.settings.mode, frequency_hz, k).filter(|i| i.share >= self.settings.tongue_share)
     }
 
     /// One corrector run in the chart of `cp` from the predictor `(qbar, period)`, corrections
@@ -645,7 +649,7 @@ impl<'m> Continuation<'m> {
                     if cp.tongue_share == 0.0 && p.checkpoint.tongue_share > 0.0 {
                         // the step entered the neck of a tongue the run skips: jump over it, or
                         // follow it if no jump lands (its points then keep a share above
-                        // TONGUE_SHARE, so no second jump is tried until the branch is out)
+                        // the tongue share, so no second jump is tried until the branch is out)
                         let tongue = self.skippable(p.frequency_hz).map(|i| i.label()).unwrap_or_default();
                         match self.jump(cp, &p, &tongue, sink)? {
                             Jump::Landed(q) => return Ok(Ok(Some(q))),
