@@ -147,6 +147,10 @@ pub enum StopReason {
     MaxProbeAmplitude,
     /// the corrector failed down to the minimum step
     MinStep,
+    /// the corrector failed down to the minimum step, but came within [`FLOOR_FACTOR`] of the
+    /// tolerance: the residual's round-off floor (deep in a tongue, or back at rest) lies at
+    /// the tolerance, which a looser `tolerance` would pass
+    ResidualFloor,
     Cancelled,
 }
 
@@ -159,6 +163,7 @@ impl StopReason {
             StopReason::MaxFrequency => "max_frequency",
             StopReason::MaxProbeAmplitude => "max_probe_amplitude",
             StopReason::MinStep => "min_step",
+            StopReason::ResidualFloor => "residual_floor",
             StopReason::Cancelled => "cancelled",
         }
     }
@@ -231,6 +236,11 @@ struct Finished {
 /// whole branch (264 points) took 46 s instead of 52 s.
 const FULL_BELOW: f64 = 3e-4;
 
+/// A step that fails down to the minimum step after some corrector iterate came within this
+/// factor of the tolerance stops as [`StopReason::ResidualFloor`]: measured, the stagnating
+/// residuals were 1-7 times the tolerance (clamped-clamped NNM2 deep in its 5:1 tongue).
+const FLOOR_FACTOR: f64 = 10.0;
+
 /// Default energy share of a secondary mode's harmonic from which an orbit counts as inside
 /// that interaction's tongue (labels at folds, tongue skipping; [`Settings::tongue_share`]).
 pub const TONGUE_SHARE: f64 = 0.01;
@@ -261,6 +271,9 @@ pub struct Continuation<'m> {
     modes: Vec<modal::Mode>,
     /// modal coordinates over the last finished orbit
     last_modal: Vec<Vec<f64>>,
+    /// smallest relative residual any corrector iterate reached since it was last reset (the
+    /// start of each step): tells a residual floor from a predictor that was too far off
+    pub(super) best_residual: f64,
 }
 
 impl<'m> Continuation<'m> {
@@ -268,7 +281,7 @@ impl<'m> Continuation<'m> {
         let mut shooter = Shooter::new(model, settings.steps_per_period, settings.rho_inf);
         shooter.stepper.threads = settings.threads;
         shooter.half_period = settings.half_period;
-        Continuation { model, settings, shooter, modes: Vec::new(), last_modal: Vec::new() }
+        Continuation { model, settings, shooter, modes: Vec::new(), last_modal: Vec::new(), best_residual: f64::INFINITY }
     }
 
     fn modes(&mut self) -> Result<&[modal::Mode], EngineError> {
@@ -333,6 +346,7 @@ impl<'m> Continuation<'m> {
             let ev = ev.as_ref().unwrap_or_else(|| &finished.as_ref().expect("one of the two").ev);
             let res = self.shooter.relative_residual(ev, period);
             sink.progress(seq, k, res);
+            self.best_residual = self.best_residual.min(res);
             if !res.is_finite() {
                 return Corrected::Failed;
             }
@@ -628,7 +642,8 @@ impl<'m> Continuation<'m> {
 
     /// One continuation step from a checkpoint: predictor, corrector (halving the step on
     /// failure), re-basing; a step that enters the neck of a tongue the run skips
-    /// ([`Settings::skip_tongues_from_harmonic`]) is replaced by a jump over it (`jump`). `Ok(None)` when cancelled, `Err(MinStep)` as a stop.
+    /// ([`Settings::skip_tongues_from_harmonic`]) is replaced by a jump over it (`jump`). `Ok(None)` when cancelled, `Err(MinStep)` or
+    /// `Err(ResidualFloor)` as a stop.
     pub fn step_from(&mut self, cp: &Checkpoint, sink: &mut dyn Sink) -> Result<Result<Option<BranchPoint>, StopReason>, EngineError> {
         let n = self.model.ndof();
         if cp.q_base.len() != self.model.config_len() || cp.tangent.len() != n + 1 {
@@ -638,6 +653,7 @@ impl<'m> Continuation<'m> {
         let l = self.settings.length_scale_m;
         let t_ref = cp.period_scale_s;
         let mut z = cp.step;
+        self.best_residual = f64::INFINITY;
         loop {
             if sink.cancelled() {
                 return Ok(Err(StopReason::Cancelled));
@@ -664,7 +680,8 @@ impl<'m> Continuation<'m> {
                 Attempt::Failed => {
                     z *= 0.5;
                     if z < self.settings.min_step {
-                        return Ok(Err(StopReason::MinStep));
+                        let floor = self.best_residual < FLOOR_FACTOR * self.settings.tolerance;
+                        return Ok(Err(if floor { StopReason::ResidualFloor } else { StopReason::MinStep }));
                     }
                 }
             }

@@ -121,6 +121,18 @@ fn failures_halve_the_step_and_stop_cleanly_at_the_minimum() {
     let mut start = cp.clone();
     start.step = 0.5;
     assert_eq!(strict.step_from(&start, &mut sink).unwrap(), Err(StopReason::MinStep));
+    // a tolerance under the residual's round-off floor: the same failure is a residual floor
+    // when some iterate came within 10x of the tolerance, and a plain minimum step otherwise
+    // (the floor is measured first: an unreachable tolerance, the smallest residual reached;
+    // 1.0e-11 on this 6-element beam)
+    let at = |tolerance: f64| Continuation::new(m.as_ref(), Settings { tolerance, min_step: 0.2, ..small_settings(10) });
+    let mut probe = at(1e-30);
+    start.step = 0.3;
+    assert_eq!(probe.step_from(&start, &mut sink).unwrap(), Err(StopReason::MinStep));
+    let floor = probe.best_residual;
+    assert!(floor > 1e-30 && floor < 1e-10, "floor {floor:e}");
+    assert_eq!(at(floor / 3.0).step_from(&start, &mut sink).unwrap(), Err(StopReason::ResidualFloor));
+    assert_eq!(at(floor / 100.0).step_from(&start, &mut sink).unwrap(), Err(StopReason::MinStep));
 }
 
 /// A long branch: hundreds of points on a coarse model, each converged, energy increasing.
