@@ -299,7 +299,8 @@ impl<'m> Continuation<'m> {
         let m = self.shooter.rows();
         let (rows, cols) = (m + 1, n + 1);
         let l = self.settings.length_scale_m;
-        let weight = |i: usize| if i < 2 * n - m { 1.0 / l } else { t_ref / l };
+        // the first m - n rows are ψ_q (none for half periods), the rest ψ_v
+        let weight = |i: usize| if i < m - n { 1.0 / l } else { t_ref / l };
         let mut a = vec![0.0; rows * cols];
         for j in 0..cols {
             let dj = if j < n { l } else { t_ref };

@@ -7,7 +7,7 @@
 //! `ψ = [log(q(0)^{-1} q(T)); v(T) - v(0)]`, with the exact Jacobian
 //! `∂ψ/∂(q̄, T) = [T^{-1}(e) Q_N - T^{-1}(-e) Q_0; V_N]`, `e = log(q(0)^{-1} q(T))`.
 //!
-//! Half-period shooting (`half_period`, README "Speed"): the ρ∞ = 1 step is time-reversible
+//! Half-period shooting (`half_period`, README "Half-period shooting"): the ρ∞ = 1 step is time-reversible
 //! (`integrate::tests::the_trapezoidal_step_is_time_reversible`), so an orbit at rest at t = 0
 //! is periodic exactly when it is at rest again at T/2 (a brake orbit: the second half retraces
 //! the first backwards). Then `ψ = v(T/2)` (n rows, Jacobian `V_{N/2}`), every integration is
@@ -150,7 +150,7 @@ impl<'m> Shooter<'m> {
             return None;
         }
         let n = self.model.ndof();
-        let phi = self.half_monodromy(ev)?;
+        let phi = self.flow_derivative(ev)?;
         let mut rhs = vec![0.0; 2 * n];
         for i in 0..n {
             rhs[n + i] = -2.0 * ev.psi[i];
@@ -162,9 +162,9 @@ impl<'m> Shooter<'m> {
         Some(norm(&z[..n]) / a + norm(&z[n..]) * period / a)
     }
 
-    /// `[Q; V]` (2n x 2n, column-major) of the increment and velocity columns at the end of the
-    /// integration.
-    fn half_monodromy(&self, ev: &Evaluation) -> Option<Vec<f64>> {
+    /// `[Q; V]` (2n x 2n, column-major): the increment and velocity columns at the end of the
+    /// integrated span (the whole period, or half of it).
+    fn flow_derivative(&self, ev: &Evaluation) -> Option<Vec<f64>> {
         let n = self.model.ndof();
         let s = ev.orbit.sensitivity.as_ref()?;
         let (Some(inc), Some(vel), _) = s.columns.offsets(n) else { return None };
@@ -182,7 +182,7 @@ impl<'m> Shooter<'m> {
     /// q̄ = 0 (after re-basing, where T(q̄) = I); for half-period shooting
     /// `R Φ_{T/2}^{-1} R Φ_{T/2}` (module doc).
     pub fn monodromy(&self, ev: &Evaluation) -> Option<Vec<f64>> {
-        let phi = self.half_monodromy(ev)?;
+        let phi = self.flow_derivative(ev)?;
         if !self.half_period {
             return Some(phi);
         }
