@@ -182,8 +182,8 @@ pub struct IntegrationSpec {
     #[serde(default = "default_rho")]
     pub rho_inf: f64,
     /// shoot over half the period: the orbits are at rest again at T/2 because the ρ∞ = 1 step
-    /// is time-reversible, so every integration is half as long (README, Speed); needs ρ∞ = 1
-    /// and an even `steps_per_period`
+    /// is time-reversible, so every integration is half as long (README "Half-period shooting");
+    /// needs ρ∞ = 1 and an even `steps_per_period`
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub half_period: bool,
 }
