@@ -461,7 +461,8 @@ impl<'m> Continuation<'m> {
                 }
             }
         }
-        let mu = self.shooter.monodromy(&ev).map(|phi| floquet::multipliers(self.model, &phi)).transpose().map_err(|e| EngineError::Modes(e.to_string()))?.unwrap_or_default();
+        let (phi, full_period_residual) = self.shooter.monodromy_and_residual(&ev, period).map_or((None, None), |(phi, r)| (Some(phi), r));
+        let mu = phi.map(|phi| floquet::multipliers(self.model, &phi)).transpose().map_err(|e| EngineError::Modes(e.to_string()))?.unwrap_or_default();
         let stable = mu.iter().all(|(re, im)| re.hypot(*im) <= 1.0 + self.settings.stability_tolerance);
         let l = self.settings.length_scale_m;
         let point = BranchPoint {
@@ -474,7 +475,7 @@ impl<'m> Continuation<'m> {
             stable,
             iterations,
             // half-period shooting: the full-period residual it implies (same meaning)
-            residual: self.shooter.full_period_residual(&ev, period).unwrap_or(residual),
+            residual: full_period_residual.unwrap_or(residual),
             step,
             fold: false,
             interaction: None,

@@ -126,40 +126,23 @@ impl<'m> Shooter<'m> {
 
     /// The relative residual of formulation.md §5.4, usable after re-basing (q̄ small):
     /// `|ψ_q| / |q̄_abs| + |ψ_v| / (|q̄_abs| / T)`, `q̄_abs = log(q_ref^{-1} q(0))`; for
-    /// half-period shooting `2 |v(T/2)| / (|q̄_abs| / T)` (see [`Self::full_period_residual`]).
+    /// half-period shooting `2 |v(T/2)| / (|q̄_abs| / T)` (see [`Self::monodromy_and_residual`]).
     pub fn relative_residual(&self, ev: &Evaluation, period: f64) -> f64 {
-        let n = self.model.ndof();
-        let mut abs = vec![0.0; n];
-        self.model.difference(self.model.reference(), &ev.q0, &mut abs);
-        let a = norm(&abs).max(1e-300);
         if self.half_period {
             // the second half doubles a velocity error at T/2: the full-period ψ_v is ≈ 2 v(T/2)
-            // ([`Self::full_period_residual`]; for a linear mode exactly, |z_v| = 2|δ| |cos ωT/2|)
-            return 2.0 * norm(&ev.psi) * period / a;
-        }
-        norm(&ev.psi[..n]) / a + norm(&ev.psi[n..]) * period / a
-    }
-
-    /// For half-period shooting, the full-period residual of formulation.md §5.4 that the
-    /// half-period one implies, to first order in `δ = v(T/2)`: the second half then starts from
-    /// `(q(T/2), δ)` instead of its mirror `(q(T/2), -δ)`, and by reversibility ends at
-    /// `R (x_0 ⊕ z)`, `z = Φ_{T/2}^{-1} [0; -2δ]`, so `ψ_T = [z_q; -z_v]`. `None` without all
-    /// columns or for full-period shooting (whose residual is the relative one).
-    pub fn full_period_residual(&self, ev: &Evaluation, period: f64) -> Option<f64> {
-        if !self.half_period {
-            return None;
+            // ([`Self::monodromy_and_residual`]; for a linear mode exactly, |z_v| = 2|δ| |cos ωT/2|)
+            return 2.0 * self.relative(&[], &ev.psi, &ev.q0, period);
         }
         let n = self.model.ndof();
-        let phi = self.flow_derivative(ev)?;
-        let mut rhs = vec![0.0; 2 * n];
-        for i in 0..n {
-            rhs[n + i] = -2.0 * ev.psi[i];
-        }
-        let z = crate::linalg::dense::solve_square(&phi, 2 * n, &rhs);
-        let mut abs = vec![0.0; n];
-        self.model.difference(self.model.reference(), &ev.q0, &mut abs);
+        self.relative(&ev.psi[..n], &ev.psi[n..], &ev.q0, period)
+    }
+
+    /// The measure of formulation.md §5.4 of a residual `[ψ_q; ψ_v]` of the orbit from `q0`.
+    fn relative(&self, psi_q: &[f64], psi_v: &[f64], q0: &[f64], period: f64) -> f64 {
+        let mut abs = vec![0.0; self.model.ndof()];
+        self.model.difference(self.model.reference(), q0, &mut abs);
         let a = norm(&abs).max(1e-300);
-        Some(norm(&z[..n]) / a + norm(&z[n..]) * period / a)
+        norm(psi_q) / a + norm(psi_v) * period / a
     }
 
     /// `[Q; V]` (2n x 2n, column-major): the increment and velocity columns at the end of the
@@ -182,22 +165,37 @@ impl<'m> Shooter<'m> {
     /// q̄ = 0 (after re-basing, where T(q̄) = I); for half-period shooting
     /// `R Φ_{T/2}^{-1} R Φ_{T/2}` (module doc).
     pub fn monodromy(&self, ev: &Evaluation) -> Option<Vec<f64>> {
+        self.monodromy_and_residual(ev, 0.0).map(|(phi, _)| phi)
+    }
+
+    /// The monodromy ([`Self::monodromy`]) and, for half-period shooting, the full-period
+    /// residual of formulation.md §5.4 that the half-period one implies, to first order in
+    /// `δ = v(T/2)`: the second half then starts from `(q(T/2), δ)` instead of its mirror
+    /// `(q(T/2), -δ)`, and by reversibility ends at `R (x_0 ⊕ z)`, `z = Φ_{T/2}^{-1} [0; -2δ]`,
+    /// so `ψ_T = [z_q; -z_v]` (`None` for full-period shooting, whose residual is the
+    /// relative one). Both come from one factorisation of `Φ_{T/2}`. `None` without all columns.
+    pub fn monodromy_and_residual(&self, ev: &Evaluation, period: f64) -> Option<(Vec<f64>, Option<f64>)> {
         let phi = self.flow_derivative(ev)?;
         if !self.half_period {
-            return Some(phi);
+            return Some((phi, None));
         }
         let nn = 2 * self.model.ndof();
         let n = nn / 2;
-        // R Φ: velocity rows negated
+        // right-hand sides [R Φ, [0; -2δ]]: R Φ has its velocity rows negated
         let mut b = phi.clone();
         for j in 0..nn {
             b[j * nn + n..(j + 1) * nn].iter_mut().for_each(|x| *x = -*x);
         }
-        let mut full = crate::linalg::dense::solve_square_many(&phi, nn, &b, nn);
-        for j in 0..nn {
-            full[j * nn + n..(j + 1) * nn].iter_mut().for_each(|x| *x = -*x);
+        b.resize(nn * (nn + 1), 0.0);
+        for i in 0..n {
+            b[nn * nn + n + i] = -2.0 * ev.psi[i];
         }
-        Some(full)
+        let mut y = crate::linalg::dense::solve_square_many(&phi, nn, &b, nn + 1);
+        let z = y.split_off(nn * nn);
+        for j in 0..nn {
+            y[j * nn + n..(j + 1) * nn].iter_mut().for_each(|x| *x = -*x);
+        }
+        Some((y, Some(self.relative(&z[..n], &z[n..], &ev.q0, period))))
     }
 }
 
