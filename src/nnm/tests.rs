@@ -82,20 +82,26 @@ fn small_settings(max_points: usize) -> Settings {
 /// outside the checkpoint.
 #[test]
 fn resume_from_a_checkpoint_is_bit_identical() {
+    assert_resume_is_bit_identical(small_settings, 4, 8);
+}
+
+/// Traces `total` points of the 6-element beam whole, and again as `split` points, a stored
+/// (encoded and decoded) checkpoint, and the rest resumed from it: the two are the same bits.
+fn assert_resume_is_bit_identical(settings: impl Fn(usize) -> Settings, split: usize, total: usize) {
     let m = cc_model(6, "lumped");
     let mut whole = Collect { points: vec![] };
-    Continuation::new(m.as_ref(), small_settings(8)).run(None, 0, &mut whole).unwrap();
+    Continuation::new(m.as_ref(), settings(total)).run(None, 0, &mut whole).unwrap();
     let mut first = Collect { points: vec![] };
-    Continuation::new(m.as_ref(), small_settings(4)).run(None, 0, &mut first).unwrap();
-    let cp = crate::store::checkpoint::decode(&crate::store::checkpoint::encode(&first.points[3].checkpoint)).unwrap();
+    Continuation::new(m.as_ref(), settings(split)).run(None, 0, &mut first).unwrap();
+    let cp = crate::store::checkpoint::decode(&crate::store::checkpoint::encode(&first.points[split - 1].checkpoint)).unwrap();
     let mut rest = Collect { points: vec![] };
-    Continuation::new(m.as_ref(), small_settings(8)).run(Some(cp), 4, &mut rest).unwrap();
+    Continuation::new(m.as_ref(), settings(total)).run(Some(cp), split, &mut rest).unwrap();
     let joined: Vec<_> = first.points.iter().chain(&rest.points).collect();
-    assert_eq!(joined.len(), 8);
+    assert_eq!(joined.len(), total);
     for (a, b) in joined.iter().zip(&whole.points) {
         assert_eq!(crate::store::checkpoint::encode(&a.checkpoint), crate::store::checkpoint::encode(&b.checkpoint), "seq {}", a.seq);
         assert_eq!(a.frequency_hz.to_bits(), b.frequency_hz.to_bits());
-        assert_eq!(**a, *b);
+        assert_eq!(**a, *b, "seq {}", a.seq);
     }
 }
 
@@ -418,18 +424,5 @@ fn half_period_shooting_finds_full_period_orbits() {
 /// A half-period branch resumed from a stored checkpoint is bit-identical too.
 #[test]
 fn half_period_resume_is_bit_identical() {
-    let m = cc_model(6, "lumped");
-    let settings = |points| Settings { half_period: true, ..small_settings(points) };
-    let mut whole = Collect { points: vec![] };
-    Continuation::new(m.as_ref(), settings(6)).run(None, 0, &mut whole).unwrap();
-    let mut first = Collect { points: vec![] };
-    Continuation::new(m.as_ref(), settings(3)).run(None, 0, &mut first).unwrap();
-    let cp = crate::store::checkpoint::decode(&crate::store::checkpoint::encode(&first.points[2].checkpoint)).unwrap();
-    let mut rest = Collect { points: vec![] };
-    Continuation::new(m.as_ref(), settings(6)).run(Some(cp), 3, &mut rest).unwrap();
-    let joined: Vec<_> = first.points.iter().chain(&rest.points).collect();
-    assert_eq!(joined.len(), 6);
-    for (a, b) in joined.iter().zip(&whole.points) {
-        assert_eq!(**a, *b, "seq {}", a.seq);
-    }
+    assert_resume_is_bit_identical(|points| Settings { half_period: true, ..small_settings(points) }, 3, 6);
 }
