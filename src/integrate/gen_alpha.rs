@@ -22,6 +22,12 @@
 //! factorisation is the next step's iteration matrix. Every integration starts by factoring
 //! afresh, so an orbit's result never depends on what the stepper computed before (exact
 //! resume).
+//!
+//! A step the simplified iteration cannot solve is solved again by a damped Newton iteration
+//! (`Stepper::solve_damped`). Measured on the cantilever's NNM2 at 12 thicknesses, where the
+//! orbit carries unresolved shear motion (rotation increments of 0.4 rad per step alternating
+//! from node to node), the first correction from `h v_n` was 0.4 and the simplified iteration
+//! diverged half-way through the orbit; the branch stopped at `min_step` on that alone.
 
 use crate::linalg::{BandLu, BandMatrix};
 use crate::model::{Model, NodalBlocks, NodalOp};
@@ -93,6 +99,11 @@ impl Default for NewtonControl {
     }
 }
 
+/// Iterations (residual evaluations) the damped fallback may spend on one step.
+const DAMPED_ITERATIONS: usize = 60;
+/// Smallest damping factor λ of the fallback before it gives up.
+const MIN_DAMPING: f64 = 1.0 / 1024.0;
+
 /// Workspace of a stepper: everything a step needs, allocated once.
 pub struct Stepper<'m> {
     pub model: &'m dyn Model,
@@ -123,6 +134,8 @@ pub struct Stepper<'m> {
     /// `Ad_{exp(-x)}` must then be left at the converged state
     pub(crate) converged_tangents: bool,
     pub newton_iterations: usize,
+    /// steps solved by the damped fallback ([`Stepper::solve_damped`]) since the stepper was made
+    pub damped_steps: usize,
     /// threads for the sensitivity columns (1 or 2; see `integrate`): the results are the same
     pub threads: usize,
 }
@@ -156,6 +169,7 @@ impl<'m> Stepper<'m> {
             lu_h: f64::NAN,
             converged_tangents: false,
             newton_iterations: 0,
+            damped_steps: 0,
             threads: 1,
         }
     }
@@ -203,51 +217,56 @@ impl<'m> Stepper<'m> {
         self.model.gyroscopic(&self.v_new, &mut self.gg, None);
     }
 
-    /// Advances `s` by one step of size h. On error `s` is left unchanged: a step never
-    /// returns a half-converged state.
-    ///
-    /// On success the stepper holds, for the sensitivity recursion, the converged increment x
-    /// and the previous pseudo-acceleration a_n (in `a_prev`); with `converged_tangents` also
-    /// `K_t`, `C_t` at the converged state, the LU factors of `S_t` formed there,
-    /// `Ad_{exp(-x)}` and `T(x)`.
-    pub fn step(&mut self, s: &mut State, h: f64) -> Result<(), StepError> {
-        let n = self.n;
+    /// Predictor `x⁰ = h v_n`, with `a_{n+1}`, `v_{n+1}`, `v̇_{n+1}` from the linear relations.
+    fn predict(&mut self, s: &State, h: f64) {
         let GenAlpha { alpha_m, alpha_f, gamma, beta } = self.scheme;
-        let bp = self.scheme.beta_prime(h);
-        let gp = self.scheme.gamma_prime(h);
-        let model = self.model;
-        // predictor x⁰ = h v_n; a_{n+1}, v_{n+1}, v̇_{n+1} from the linear relations
-        for i in 0..n {
+        for i in 0..self.n {
             self.x[i] = h * s.v[i];
             let an1 = -(0.5 - beta) * s.a[i] / beta;
             self.v_new[i] = s.v[i] + h * (1.0 - gamma) * s.a[i] + h * gamma * an1;
             self.vd_new[i] = ((1.0 - alpha_m) * an1 + alpha_m * s.a[i] - alpha_f * s.vdot[i]) / (1.0 - alpha_f);
         }
-        let floor = 16.0 * f64::EPSILON * s.q.iter().fold(1.0f64, |m, v| m.max(v.abs()));
-        let mut it = 0;
+    }
+
+    /// The Newton correction `Δx = -S_t^{-1} r`, `r = M v̇ + g_gyr(v) + g_int(q)`, at the
+    /// current iterate, into `r`; `S_t` refactored there first when `refactor`. Returns `|Δx|∞`.
+    fn newton_correction(&mut self, q: &[f64], refactor: bool, h: f64, bp: f64, gp: f64) -> Result<f64, StepError> {
+        let n = self.n;
+        self.model.retract(q, &self.x, &mut self.q_next);
+        if refactor {
+            self.factor_iteration_matrix(h, bp, gp)?;
+        } else {
+            self.forces();
+        }
+        for i in 0..n {
+            self.r[i] = -(self.g[i] + self.gg[i]);
+        }
+        self.model.mass().mul_vec_add(-1.0, &self.vd_new, &mut self.r);
+        self.lu.solve_in_place(&mut self.r);
+        Ok(self.r.iter().fold(0.0f64, |m, e| m.max(e.abs())))
+    }
+
+    /// Round-off floor of an increment on configuration `q`: 16 ulp of its largest coordinate.
+    fn floor(q: &[f64]) -> f64 {
+        16.0 * f64::EPSILON * q.iter().fold(1.0f64, |m, v| m.max(v.abs()))
+    }
+
+    /// The simplified Newton iteration from the predictor (module doc). Returns its iterations.
+    /// `it` counts its iterations, also when it fails.
+    fn solve_simplified(&mut self, s: &State, h: f64, bp: f64, gp: f64, it: &mut usize) -> Result<(), StepError> {
+        let n = self.n;
+        let floor = Self::floor(&s.q);
         let mut prev = f64::INFINITY;
         // S_t must be refactored before the next iteration (first step, new h, slow contraction)
         let mut refactor = self.lu_h != h;
         loop {
-            model.retract(&s.q, &self.x, &mut self.q_next);
-            if refactor {
-                self.factor_iteration_matrix(h, bp, gp)?;
-            } else {
-                self.forces();
-            }
-            // Δx = -S_t^{-1} r,  r = M v̇ + g_gyr(v) + g_int(q)
-            for i in 0..n {
-                self.r[i] = -(self.g[i] + self.gg[i]);
-            }
-            model.mass().mul_vec_add(-1.0, &self.vd_new, &mut self.r);
-            self.lu.solve_in_place(&mut self.r);
-            let dnorm = self.r.iter().fold(0.0f64, |m, e| m.max(e.abs()));
+            let dnorm = self.newton_correction(&s.q, refactor, h, bp, gp)?;
             for i in 0..n {
                 self.x[i] += self.r[i];
                 self.v_new[i] += gp * self.r[i];
                 self.vd_new[i] += bp * self.r[i];
             }
-            it += 1;
+            *it += 1;
             let xnorm = self.x.iter().fold(0.0f64, |m, e| m.max(e.abs()));
             if !dnorm.is_finite() || !xnorm.is_finite() {
                 return Err(StepError::NonFinite);
@@ -255,18 +274,108 @@ impl<'m> Stepper<'m> {
             // error left after this correction: θ/(1-θ)|Δx| once θ is known (linear
             // convergence), |Δx| itself on the first iteration
             let theta = dnorm / prev;
-            let left = if it == 1 || theta >= 1.0 { dnorm } else { dnorm * theta / (1.0 - theta) };
+            let left = if *it == 1 || theta >= 1.0 { dnorm } else { dnorm * theta / (1.0 - theta) };
             // converged; or at the round-off floor of the configuration (16 ulp of its largest
             // coordinate: at a turning point x → 0 and a purely relative test can never pass);
             // or stagnating at round-off (no longer halving, already tiny)
             if left <= self.control.rel_tol * xnorm || dnorm <= floor || (dnorm < 1e-11 * xnorm && theta > 0.5) {
-                break;
+                return Ok(());
             }
-            if it >= self.control.max_iterations {
+            if *it >= self.control.max_iterations {
+                return Err(StepError::NoConvergence { iterations: *it, increment: dnorm, relative: dnorm / xnorm.max(1e-300) });
+            }
+            refactor = *it > 1 && theta > self.control.refactor_above;
+            prev = dnorm;
+        }
+    }
+
+    /// Newton's method with `S_t` refactored at every iterate and the step damped by the
+    /// natural monotonicity test (Deuflhard, *Newton Methods for Nonlinear Problems*, §3.3):
+    /// a trial `x + λΔx` is taken when the simplified correction there, `Δx̄ = -S_t(x)^{-1}
+    /// r(x + λΔx)`, satisfies `|Δx̄| ≤ (1 - λ/4)|Δx|`; λ halves until it does, and doubles
+    /// (up to 1) after each accepted iterate. The fallback for steps the simplified iteration
+    /// cannot solve: at large amplitude the orbit carries stiff components (the trapezoidal
+    /// rule's unresolved shear modes) whose share of the increment the predictor `h v_n` misses
+    /// by far more than Newton's region of convergence. Returns its iterations (residual
+    /// evaluations).
+    fn solve_damped(&mut self, s: &State, h: f64, bp: f64, gp: f64) -> Result<usize, StepError> {
+        let n = self.n;
+        let floor = Self::floor(&s.q);
+        // the predictor, and v_{n+1}, v̇_{n+1} affine in x from it (a rare path: these copies
+        // are its only allocations)
+        let (x0, v0, vd0) = (self.x.clone(), self.v_new.clone(), self.vd_new.clone());
+        let mut base = x0.clone();
+        let mut dx = vec![0.0; n];
+        let set = |st: &mut Self, base: &[f64], dx: &[f64], lambda: f64| {
+            for i in 0..n {
+                st.x[i] = base[i] + lambda * dx[i];
+                st.v_new[i] = v0[i] + gp * (st.x[i] - x0[i]);
+                st.vd_new[i] = vd0[i] + bp * (st.x[i] - x0[i]);
+            }
+        };
+        let mut lambda = 1.0f64;
+        let mut it = 0;
+        let mut prev = f64::INFINITY;
+        loop {
+            let dnorm = self.newton_correction(&s.q, true, h, bp, gp)?;
+            it += 1;
+            if !dnorm.is_finite() {
+                return Err(StepError::NonFinite);
+            }
+            dx.copy_from_slice(&self.r);
+            let xnorm = base.iter().fold(0.0f64, |m, e| m.max(e.abs()));
+            // the same tests as the simplified iteration, on a full Newton correction
+            let theta = dnorm / prev;
+            if dnorm <= self.control.rel_tol * xnorm || dnorm <= floor || (dnorm < 1e-11 * xnorm && theta > 0.5) {
+                set(self, &base, &dx, 1.0);
+                return Ok(it);
+            }
+            if it >= DAMPED_ITERATIONS {
                 return Err(StepError::NoConvergence { iterations: it, increment: dnorm, relative: dnorm / xnorm.max(1e-300) });
             }
-            refactor = it > 1 && theta > self.control.refactor_above;
+            loop {
+                set(self, &base, &dx, lambda);
+                let dbar = self.newton_correction(&s.q, false, h, bp, gp)?;
+                it += 1;
+                if dbar.is_finite() && dbar <= (1.0 - 0.25 * lambda) * dnorm {
+                    break;
+                }
+                lambda *= 0.5;
+                if lambda < MIN_DAMPING {
+                    return Err(StepError::NoConvergence { iterations: it, increment: dnorm, relative: dnorm / xnorm.max(1e-300) });
+                }
+            }
+            base.copy_from_slice(&self.x);
+            lambda = (2.0 * lambda).min(1.0);
             prev = dnorm;
+        }
+    }
+
+    /// Advances `s` by one step of size h. On error `s` is left unchanged: a step never
+    /// returns a half-converged state.
+    ///
+    /// The simplified Newton iteration is tried first; if it fails (diverges, stalls, or meets
+    /// a singular matrix) the step is solved again from the same predictor by the damped
+    /// Newton iteration of [`Stepper::solve_damped`]. Where the first converges the second is
+    /// never run, so every step it solves keeps its bits; the fallback only changes steps that
+    /// used to fail.
+    ///
+    /// On success the stepper holds, for the sensitivity recursion, the converged increment x
+    /// and the previous pseudo-acceleration a_n (in `a_prev`); with `converged_tangents` also
+    /// `K_t`, `C_t` at the converged state, the LU factors of `S_t` formed there,
+    /// `Ad_{exp(-x)}` and `T(x)`.
+    pub fn step(&mut self, s: &mut State, h: f64) -> Result<(), StepError> {
+        let n = self.n;
+        let GenAlpha { alpha_m, alpha_f, .. } = self.scheme;
+        let bp = self.scheme.beta_prime(h);
+        let gp = self.scheme.gamma_prime(h);
+        let model = self.model;
+        self.predict(s, h);
+        let mut it = 0;
+        if self.solve_simplified(s, h, bp, gp, &mut it).is_err() {
+            self.predict(s, h);
+            self.damped_steps += 1;
+            it += self.solve_damped(s, h, bp, gp)?;
         }
         model.retract(&s.q, &self.x, &mut self.q_next);
         if self.converged_tangents {
