@@ -333,7 +333,10 @@ impl<'m> Continuation<'m> {
                 match self.evaluate_full(&base, period, &*sink) {
                     Ok(f) => (None, Some(f)),
                     Err(IntegrateError::Cancelled) => return Corrected::Cancelled,
-                    Err(IntegrateError::Step { .. }) => return Corrected::Failed,
+                    Err(e @ IntegrateError::Step { .. }) => {
+                        tracing::debug!(seq, iteration = k, error = %e, "corrector: integration failed");
+                        return Corrected::Failed;
+                    }
                 }
             } else {
                 let mut quiet = Silent;
@@ -341,7 +344,10 @@ impl<'m> Continuation<'m> {
                 match self.shooter.evaluate(&base, &qbar, period, Some(Columns::CORRECTOR), &mut obs) {
                     Ok(ev) => (Some(ev), None),
                     Err(IntegrateError::Cancelled) => return Corrected::Cancelled,
-                    Err(IntegrateError::Step { .. }) => return Corrected::Failed,
+                    Err(e @ IntegrateError::Step { .. }) => {
+                        tracing::debug!(seq, iteration = k, error = %e, "corrector: integration failed");
+                        return Corrected::Failed;
+                    }
                 }
             };
             let ev = ev.as_ref().unwrap_or_else(|| &finished.as_ref().expect("one of the two").ev);
@@ -539,8 +545,9 @@ impl<'m> Continuation<'m> {
     /// tangent the branch turns smoothly into the tongue, so a longer pseudo-arclength step
     /// only lands further up the tongue. The jump instead fixes the main mode's modal
     /// coordinate `a = φ_mainᵀ M q̄` at `(1 + f) a_cp` for the fractions f of
-    /// [`AMPLITUDE_JUMPS`] (the corrector's border is `M φ_main`; the predictor adds `f a_cp φ`
-    /// and extrapolates the period along `cp`'s tangent). On a tongue the energy goes to the
+    /// [`AMPLITUDE_JUMPS`] (the corrector's border is `M φ_main`; the predictor adds `f a_cp φ`, or
+    /// failing that moves along `cp`'s tangent until the main coordinate has grown by `f a_cp`,
+    /// and extrapolates the period along the tangent). On a tongue the energy goes to the
     /// secondary mode while the main amplitude stalls, so a large enough `a` has no orbit on
     /// the tongue and the corrector finds the backbone beyond it. A landing counts when it is no
     /// fold, lies beyond `entered` in frequency, holds less of the skipped harmonics than
@@ -564,33 +571,44 @@ impl<'m> Continuation<'m> {
         border.push(0.0);
         let norm_b = norm(&border);
         border.iter_mut().for_each(|v| *v /= norm_b);
-        let phi = self.modes[self.settings.mode - 1].shape.clone();
-        for fraction in AMPLITUDE_JUMPS {
-            if sink.cancelled() {
-                return Ok(Jump::Cancelled);
-            }
-            let da = fraction * a_cp;
-            let qbar: Vec<f64> = phi.iter().map(|p| da * p).collect();
-            let period = cp.period_s + da * dt_da;
-            if !(period > 0.0) {
-                break;
-            }
-            // the jump's length in the scaled unknowns, recorded as the point's step
-            let zj = (norm(&qbar).powi(2) / (l * l) + ((period - cp.period_s) / t_ref).powi(2)).sqrt();
-            match self.attempt(cp, qbar, period, &border, zj, sink)? {
-                Attempt::Point(mut p) => {
-                    let beyond = (p.frequency_hz > entered.frequency_hz) == rising;
-                    let grows = modal(&p.checkpoint.tangent) * growth > 0.0;
-                    let out = p.checkpoint.tongue_share < entered.checkpoint.tongue_share;
-                    tracing::debug!(seq = p.seq, fraction, frequency_hz = p.frequency_hz, share = p.checkpoint.tongue_share, fold = p.fold, beyond, grows, "tongue jump");
-                    if !p.fold && beyond && grows && out {
-                        p.skipped = Some(tongue.to_string());
-                        p.checkpoint.step = self.next_step(cp.step, p.iterations);
-                        return Ok(Jump::Landed(p));
-                    }
+        // the predictor's direction per unit of a: first the mode shape φ, then, if no landing,
+        // along the tangent until the main coordinate has grown by da. The tangent carries the
+        // axial shortening that goes with the main mode's growth, which φ lacks: on the
+        // cantilever's NNM2 at 10 thicknesses every φ guess failed and the tangent's landed. But
+        // where the step that entered the tongue started inside its neck the tangent already
+        // points up the tongue (clamped-clamped NNM1, 7:1 at 117 Hz), and φ is what lands.
+        let mut predictors = vec![("mode shape", self.modes[self.settings.mode - 1].shape.clone())];
+        if growth.abs() > 1e-12 {
+            predictors.push(("tangent", cp.tangent[..n].iter().map(|u| u / growth).collect()));
+        }
+        for (predictor, along) in &predictors {
+            for fraction in AMPLITUDE_JUMPS {
+                if sink.cancelled() {
+                    return Ok(Jump::Cancelled);
                 }
-                Attempt::Cancelled => return Ok(Jump::Cancelled),
-                Attempt::Failed => tracing::debug!(seq = cp.seq + 1, fraction, "tongue jump: corrector failed"),
+                let da = fraction * a_cp;
+                let qbar: Vec<f64> = along.iter().map(|p| da * p).collect();
+                let period = cp.period_s + da * dt_da;
+                if !(period > 0.0) {
+                    break;
+                }
+                // the jump's length in the scaled unknowns, recorded as the point's step
+                let zj = (norm(&qbar).powi(2) / (l * l) + ((period - cp.period_s) / t_ref).powi(2)).sqrt();
+                match self.attempt(cp, qbar, period, &border, zj, sink)? {
+                    Attempt::Point(mut p) => {
+                        let beyond = (p.frequency_hz > entered.frequency_hz) == rising;
+                        let grows = modal(&p.checkpoint.tangent) * growth > 0.0;
+                        let out = p.checkpoint.tongue_share < entered.checkpoint.tongue_share;
+                        tracing::debug!(seq = p.seq, predictor, fraction, frequency_hz = p.frequency_hz, share = p.checkpoint.tongue_share, fold = p.fold, beyond, grows, "tongue jump");
+                        if !p.fold && beyond && grows && out {
+                            p.skipped = Some(tongue.to_string());
+                            p.checkpoint.step = self.next_step(cp.step, p.iterations);
+                            return Ok(Jump::Landed(p));
+                        }
+                    }
+                    Attempt::Cancelled => return Ok(Jump::Cancelled),
+                    Attempt::Failed => tracing::debug!(seq = cp.seq + 1, predictor, fraction, "tongue jump: corrector failed"),
+                }
             }
         }
         Ok(Jump::Missed)
