@@ -91,5 +91,6 @@ pub fn settings(spec: &JobSpec) -> Settings {
         skip_tongues_from_harmonic: c.skip_tongues_from_harmonic,
         half_period: spec.integration.half_period,
         tongue_share: c.tongue_share,
+        skip_unresolved_tongues: c.skip_unresolved_tongues,
     }
 }

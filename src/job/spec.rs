@@ -240,6 +240,10 @@ pub struct ContinuationSpec {
     /// count as inside that interaction's tongue (fold labels, tongue skipping)
     #[serde(default = "default_tongue_share")]
     pub tongue_share: f64,
+    /// also jump over tongues whose content lies at harmonics the time step does not resolve
+    /// (fewer than 8 steps per cycle); false follows them
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub skip_unresolved_tongues: bool,
 }
 
 fn default_tongue_share() -> f64 {
@@ -284,6 +288,7 @@ impl Default for ContinuationSpec {
             tolerance: default_tolerance(),
             skip_tongues_from_harmonic: None,
             tongue_share: default_tongue_share(),
+            skip_unresolved_tongues: false,
         }
     }
 }
@@ -510,5 +515,11 @@ mod tests {
         assert_eq!(err(&share("0")).field, "continuation.tongue_share");
         assert_eq!(err(&share("1.5")).field, "continuation.tongue_share");
         assert_eq!(JobSpec::from_json(&share("0.001")).unwrap().continuation.tongue_share, 0.001);
+        // skip_unresolved_tongues: false by default and then left out of the stored spec (the
+        // bodies of earlier jobs keep their hash)
+        assert!(!JobSpec::from_json(CC).unwrap().continuation.skip_unresolved_tongues);
+        assert!(!serde_json::to_string(&JobSpec::from_json(CC).unwrap()).unwrap().contains("skip_unresolved_tongues"));
+        let unresolved = CC.replace("\n    }", ",\n      \"continuation\": { \"skip_unresolved_tongues\": true }\n    }");
+        assert!(JobSpec::from_json(&unresolved).unwrap().continuation.skip_unresolved_tongues);
     }
 }

@@ -9,7 +9,7 @@
 
 use super::shooting::{Evaluation, Shooter, norm};
 use crate::floquet;
-use super::harmonics::{Interaction, ModalRecorder, interaction};
+use super::harmonics::{ModalRecorder, harmonic_energies, interaction, resolved_harmonics, unresolved_share};
 use crate::integrate::{Both, Columns, IntegrateError, Observer, ProbeRecorder, Silent, State};
 use crate::linalg::dense::lstsq_min_norm;
 use crate::modal;
@@ -56,6 +56,10 @@ pub struct Settings {
     /// energy share of a secondary mode's harmonic from which an orbit counts as inside that
     /// interaction's tongue (fold labels, tongue skipping); [`TONGUE_SHARE`] by default
     pub tongue_share: f64,
+    /// also jump over tongues whose content lies at harmonics the time step does not resolve
+    /// ([`unresolved_share`] at least [`UNRESOLVED_SHARE`]): interactions of the discrete orbit
+    /// with modes the step cannot follow, which move when the step changes
+    pub skip_unresolved_tongues: bool,
 }
 
 impl Default for Settings {
@@ -83,6 +87,7 @@ impl Default for Settings {
             skip_tongues_from_harmonic: None,
             half_period: false,
             tongue_share: TONGUE_SHARE,
+            skip_unresolved_tongues: false,
         }
     }
 }
@@ -244,6 +249,14 @@ const FLOOR_FACTOR: f64 = 10.0;
 /// Default energy share of a secondary mode's harmonic from which an orbit counts as inside
 /// that interaction's tongue (labels at folds, tongue skipping; [`Settings::tongue_share`]).
 pub const TONGUE_SHARE: f64 = 0.01;
+
+/// Share of the modal energy at unresolved harmonics ([`unresolved_share`]) from which an orbit
+/// counts as inside a tongue the time step cannot follow ([`Settings::skip_unresolved_tongues`]).
+/// Far below [`TONGUE_SHARE`] because the content is a symptom, not the interaction's size:
+/// measured on the cantilever's NNM2 (256 steps) it is 1e-13 at 48.6 Hz, 9e-10 at 47.93 Hz and
+/// 1.4e-8 at 47.79 Hz on the backbone, then 5e-3 at 47.70 Hz and 19 % at 47.73 Hz inside the
+/// tongue with NNM14 at harmonic 63. From 1 % on (at 47.70 Hz) a jump started inside the neck.
+pub const UNRESOLVED_SHARE: f64 = 1e-6;
 
 /// A tongue jump tries these relative increases of the main mode's amplitude, in order.
 const AMPLITUDE_JUMPS: [f64; 8] = [0.02, 0.03, 0.045, 0.07, 0.1, 0.15, 0.22, 0.33];
@@ -497,26 +510,46 @@ impl<'m> Continuation<'m> {
     /// checkpoint it was stepped from: a fold when the period component of the tangent changed
     /// sign, labelled with the orbit's strongest interaction ("5:1 with NNM3"). A fold whose
     /// strongest near-resonant content holds under [`Settings::tongue_share`] is a turning point of the
-    /// backbone itself, not a tongue: it stays unlabelled. Also records the share of the
-    /// harmonics the run skips ([`Checkpoint::tongue_share`]).
+    /// backbone itself, not a tongue: it stays unlabelled. Also records the share of what the
+    /// run skips ([`Checkpoint::tongue_share`]).
     fn classify(&self, p: &mut BranchPoint, from: &Checkpoint) {
         let s = &self.settings;
         let n = self.model.ndof();
         p.fold = (p.checkpoint.tangent[n] > 0.0) != (from.tangent[n] > 0.0);
         if p.fold
-            && let Some(i) = interaction(&self.last_modal, &self.modes, s.mode, p.frequency_hz, 2).filter(|i| i.share >= s.tongue_share)
+            && let Some(i) = interaction(&self.last_modal, &self.modes, s.mode, p.frequency_hz, 2, s.steps_per_period).filter(|i| i.share >= s.tongue_share)
         {
             p.interaction = Some(i.label());
             p.interaction_share = i.share;
         }
-        p.checkpoint.tongue_share = self.skippable(p.frequency_hz).map_or(0.0, |i| i.share);
+        p.checkpoint.tongue_share = self.skippable(p.frequency_hz).map_or(0.0, |(_, share)| share);
     }
 
-    /// The strongest interaction of the point just finished at a harmonic the run skips, when
-    /// it holds at least [`Settings::tongue_share`] of the energy.
-    fn skippable(&self, frequency_hz: f64) -> Option<Interaction> {
-        let k = self.settings.skip_tongues_from_harmonic?;
-        interaction(&self.last_modal, &self.modes, self.settings.mode, frequency_hz, k).filter(|i| i.share >= self.settings.tongue_share)
+    /// What the point just finished holds of the tongues the run skips, when at least
+    /// [`Settings::tongue_share`]: its strongest interaction at a harmonic from
+    /// [`Settings::skip_tongues_from_harmonic`] on, or with [`Settings::skip_unresolved_tongues`]
+    /// its content at unresolved harmonics when at least [`UNRESOLVED_SHARE`], whichever is
+    /// larger; with the tongue's label.
+    fn skippable(&self, frequency_hz: f64) -> Option<(String, f64)> {
+        let s = &self.settings;
+        let steps = s.steps_per_period;
+        let mut best = s
+            .skip_tongues_from_harmonic
+            .and_then(|k| interaction(&self.last_modal, &self.modes, s.mode, frequency_hz, k, steps))
+            .filter(|i| i.share >= s.tongue_share)
+            .map(|i| (i.label(), i.share));
+        if s.skip_unresolved_tongues && self.last_modal.len() >= 8 {
+            let share = unresolved_share(&harmonic_energies(&self.last_modal, &self.modes), steps);
+            if share >= UNRESOLVED_SHARE && best.as_ref().is_none_or(|(_, b)| share > *b) {
+                let from = resolved_harmonics(steps) + 1;
+                let label = match interaction(&self.last_modal, &self.modes, s.mode, frequency_hz, from, steps) {
+                    Some(i) => format!("{} (unresolved)", i.label()),
+                    None => format!("harmonics above {} (unresolved)", from - 1),
+                };
+                best = Some((label, share));
+            }
+        }
+        best
     }
 
     /// One corrector run in the chart of `cp` from the predictor `(qbar, period)`, corrections
@@ -686,7 +719,7 @@ impl<'m> Continuation<'m> {
                         // the step entered the neck of a tongue the run skips: jump over it, or
                         // follow it if no jump lands (its points then keep a share above
                         // the tongue share, so no second jump is tried until the branch is out)
-                        let tongue = self.skippable(p.frequency_hz).map(|i| i.label()).unwrap_or_default();
+                        let tongue = self.skippable(p.frequency_hz).map(|(label, _)| label).unwrap_or_default();
                         match self.jump(cp, &p, &tongue, sink)? {
                             Jump::Landed(q) => return Ok(Ok(Some(q))),
                             Jump::Cancelled => return Ok(Err(StopReason::Cancelled)),

@@ -84,11 +84,46 @@ pub fn harmonic_energies(samples: &[Vec<f64>], modes: &[Mode]) -> Vec<Vec<f64>> 
         .collect()
 }
 
-/// The interaction of an orbit of frequency `f` on the branch of mode `main` (1-based): the
-/// (mode k ≠ main, harmonic j ≥ `min_harmonic`, at least 2) with the largest energy among
-/// those near resonance, `|j f - f_k| < 0.2 f_k` (the linear f_k; the window absorbs the
-/// modes' own hardening).
-pub fn interaction(samples: &[Vec<f64>], modes: &[Mode], main: usize, f: f64, min_harmonic: usize) -> Option<Interaction> {
+/// The frequency at which the trapezoidal rule (ρ∞ = 1) carries a linear mode of frequency `f_k`
+/// on orbits of frequency `f` with `steps` steps per period (h = 1/(steps f)): the rotation per
+/// step `ω_num h = 2 atan(ω h / 2)`. A resolved mode keeps its frequency (`π f_k/(steps f)`
+/// small); an unresolved one is seen below the step's Nyquist frequency, at
+/// `steps f/π atan(π f_k/(steps f))`, and that is where the discrete orbit meets it.
+pub fn discrete_frequency(f_k: f64, f: f64, steps: usize) -> f64 {
+    let nf = steps as f64 * f;
+    nf / std::f64::consts::PI * (std::f64::consts::PI * f_k / nf).atan()
+}
+
+/// Harmonics of an orbit with `steps` steps per period that the step resolves: at least
+/// [`STEPS_PER_CYCLE`] steps per cycle.
+pub fn resolved_harmonics(steps: usize) -> usize {
+    steps / STEPS_PER_CYCLE
+}
+
+/// Steps per cycle from which a harmonic counts as resolved: at 8 the trapezoidal rule's
+/// frequency error `(ωh)²/12` is 5 %, and above it grows as fast as the content is wrong.
+pub const STEPS_PER_CYCLE: usize = 8;
+
+/// Share of an orbit's modal energy (`harmonic_energies`) at harmonics the time step does not
+/// resolve (above [`resolved_harmonics`]), all modes together. A smooth orbit holds 1e-13 to
+/// 1e-9 there; one caught in an interaction with a mode the step cannot follow holds percents
+/// (cantilever NNM2 at 256 steps: 1e-13 at 48.6 Hz, 5e-3 at 47.70 Hz, 19 % at 47.73 Hz on the
+/// tongue with NNM14 at harmonic 63).
+pub fn unresolved_share(energies: &[Vec<f64>], steps: usize) -> f64 {
+    let total: f64 = energies.iter().flatten().sum();
+    if !(total > 0.0) {
+        return 0.0;
+    }
+    let from = resolved_harmonics(steps) + 1;
+    energies.iter().map(|row| row.iter().skip(from).sum::<f64>()).sum::<f64>() / total
+}
+
+/// The interaction of an orbit of frequency `f` on the branch of mode `main` (1-based),
+/// integrated with `steps` steps per period: the (mode k ≠ main, harmonic j ≥ `min_harmonic`,
+/// at least 2) with the largest energy among those near resonance, `|j f - f_k| < 0.2 f_k`,
+/// where f_k is the mode's linear frequency as the step carries it ([`discrete_frequency`]:
+/// the same for resolved modes; the window absorbs the modes' own hardening).
+pub fn interaction(samples: &[Vec<f64>], modes: &[Mode], main: usize, f: f64, min_harmonic: usize, steps: usize) -> Option<Interaction> {
     if samples.len() < 8 {
         return None;
     }
@@ -99,12 +134,79 @@ pub fn interaction(samples: &[Vec<f64>], modes: &[Mode], main: usize, f: f64, mi
         if k + 1 == main {
             continue;
         }
+        let fk = discrete_frequency(modes[k].frequency_hz, f, steps);
         for (j, &ej) in row.iter().enumerate().skip(min_harmonic.max(2)) {
-            let fk = modes[k].frequency_hz;
             if ((j as f64) * f - fk).abs() < 0.2 * fk && best.as_ref().is_none_or(|b| ej / total > b.share) {
                 best = Some(Interaction { mode: k + 1, harmonic: j, share: ej / total });
             }
         }
     }
     best
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::modal::ModeKind;
+
+    /// The trapezoidal rule's rotation per step for `ẍ = -ω² x`: the argument of the
+    /// eigenvalues of its amplification matrix, measured against `discrete_frequency`.
+    #[test]
+    fn discrete_frequency_is_the_trapezoidal_rules_phase_per_step() {
+        let (f, steps) = (48.0, 256);
+        let h = 1.0 / (f * steps as f64);
+        for f_k in [52.0, 1300.0, 3812.0, 25_000.0, 160_000.0] {
+            let w = 2.0 * std::f64::consts::PI * f_k;
+            // x_{n+1} = x_n + h v_n + h²/4 (a_n + a_{n+1}), v_{n+1} = v_n + h/2 (a_n + a_{n+1}),
+            // a = -ω² x: one step from (1, 0) and from (0, 1) gives the matrix [[p, q], [r, s]]
+            let step = |x: f64, v: f64| {
+                let x1 = (x + h * v - 0.25 * h * h * w * w * x) / (1.0 + 0.25 * h * h * w * w);
+                (x1, v - 0.5 * h * w * w * (x + x1))
+            };
+            let ((p, r), (q, s)) = (step(1.0, 0.0), step(0.0, 1.0));
+            // det = 1 (no dissipation at ρ∞ = 1): eigenvalues e^{±iθ}, cos θ = trace / 2
+            assert!((p * s - q * r - 1.0).abs() < 1e-12);
+            let theta = (0.5 * (p + s)).clamp(-1.0, 1.0).acos();
+            let measured = theta / (2.0 * std::f64::consts::PI * h);
+            let formula = discrete_frequency(f_k, f, steps);
+            assert!((measured - formula).abs() < 1e-9 * formula, "{f_k} Hz: {measured} against {formula}");
+        }
+        // resolved: the same frequency to (π f_k/(N f))²/3; unresolved: below Nyquist (N f / 2)
+        let x = std::f64::consts::PI * 52.0 / (f * steps as f64);
+        let lag = 1.0 - discrete_frequency(52.0, f, steps) / 52.0;
+        assert!((lag / (x * x / 3.0) - 1.0).abs() < 0.01, "lag {lag:e}");
+        let nyquist = 0.5 * f * steps as f64;
+        assert!(discrete_frequency(160_000.0, f, steps) < nyquist && discrete_frequency(160_000.0, f, steps) > 0.9 * nyquist);
+    }
+
+    fn mode(index: usize, frequency_hz: f64) -> Mode {
+        Mode { index, frequency_hz, kind: ModeKind::Bending, axial_fraction: 0.0, shape: vec![], omega: 2.0 * std::f64::consts::PI * frequency_hz }
+    }
+
+    /// Synthetic modal samples: mode 1 at harmonic 1, mode 2 at harmonic 40, whose energy
+    /// `½ ω² c²` share is known; harmonic 40 is beyond the 32 that 256 steps resolve, and
+    /// within the 64 of 512 steps.
+    #[test]
+    fn unresolved_share_counts_the_harmonics_above_the_steps_resolution() {
+        let modes = [mode(1, 1.0), mode(2, 40.0)];
+        let (c1, c2) = (1.0, 2e-3);
+        let samples = |steps: usize| -> Vec<Vec<f64>> {
+            (0..=steps)
+                .map(|i| {
+                    let t = i as f64 / steps as f64 * 2.0 * std::f64::consts::PI;
+                    vec![c1 * t.cos(), c2 * (40.0 * t).cos()]
+                })
+                .collect()
+        };
+        let (e1, e2) = (0.5 * modes[0].omega.powi(2) * c1 * c1, 0.5 * modes[1].omega.powi(2) * c2 * c2);
+        let expected = e2 / (e1 + e2);
+        let share = unresolved_share(&harmonic_energies(&samples(256), &modes), 256);
+        assert!((share - expected).abs() < 1e-12, "{share} against {expected}");
+        assert_eq!(resolved_harmonics(256), 32);
+        assert!(unresolved_share(&harmonic_energies(&samples(512), &modes), 512) < 1e-25);
+        // and it is labelled with the mode at its discrete frequency (40 Hz seen at 39.3)
+        let i = interaction(&samples(256), &modes, 1, 1.0, 2, 256).expect("an interaction");
+        assert_eq!((i.mode, i.harmonic), (2, 40));
+        assert!((i.share - expected).abs() < 1e-12);
+    }
 }
