@@ -253,9 +253,12 @@ pub const TONGUE_SHARE: f64 = 0.01;
 /// Share of the modal energy at unresolved harmonics ([`unresolved_share`]) from which an orbit
 /// counts as inside a tongue the time step cannot follow ([`Settings::skip_unresolved_tongues`]).
 /// Far below [`TONGUE_SHARE`] because the content is a symptom, not the interaction's size:
-/// measured on the cantilever's NNM2 (256 steps) it is 1e-13 at 48.6 Hz, 9e-10 at 47.93 Hz and
-/// 1.4e-8 at 47.79 Hz on the backbone, then 5e-3 at 47.70 Hz and 19 % at 47.73 Hz inside the
-/// tongue with NNM14 at harmonic 63. From 1 % on (at 47.70 Hz) a jump started inside the neck.
+/// measured on the cantilever's NNM2 (256 steps) it is 1.6e-14 at 48.59 Hz, 1.6e-10 at 47.93
+/// Hz and 3.4e-9 at 47.79 Hz on the backbone, 1.2e-6 at 47.72 Hz in the neck, then 3e-3 at
+/// 47.70 Hz and 16 % at 47.73 Hz inside the tongue where NNM10 at harmonic 33 and NNM14 at 63
+/// grow. From 1 % on (47.70 Hz) a jump started inside the neck and missed; from 1e-6 on it
+/// lands beyond, at 47.56 Hz. At larger amplitude the backbone's own content nears 1e-6
+/// (1.1e-6 at 46.36 Hz, 12 thicknesses), and a landing there no longer counts as out.
 pub const UNRESOLVED_SHARE: f64 = 1e-6;
 
 /// A tongue jump tries these relative increases of the main mode's amplitude, in order.

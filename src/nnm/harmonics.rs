@@ -105,10 +105,10 @@ pub fn resolved_harmonics(steps: usize) -> usize {
 pub const STEPS_PER_CYCLE: usize = 8;
 
 /// Share of an orbit's modal energy (`harmonic_energies`) at harmonics the time step does not
-/// resolve (above [`resolved_harmonics`]), all modes together. A smooth orbit holds 1e-13 to
-/// 1e-9 there; one caught in an interaction with a mode the step cannot follow holds percents
-/// (cantilever NNM2 at 256 steps: 1e-13 at 48.6 Hz, 5e-3 at 47.70 Hz, 19 % at 47.73 Hz on the
-/// tongue with NNM14 at harmonic 63).
+/// resolve (above [`resolved_harmonics`]), all modes together. A smooth orbit holds little
+/// there; one caught in an interaction with a mode the step cannot follow holds percents
+/// (cantilever NNM2 at 256 steps: 1.6e-14 at 48.59 Hz, 3e-3 at 47.70 Hz and 16 % at 47.73 Hz
+/// on the tongue where NNM10 at harmonic 33 and NNM14 at 63 grow).
 pub fn unresolved_share(energies: &[Vec<f64>], steps: usize) -> f64 {
     let total: f64 = energies.iter().flatten().sum();
     if !(total > 0.0) {

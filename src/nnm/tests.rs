@@ -426,3 +426,25 @@ fn half_period_shooting_finds_full_period_orbits() {
 fn half_period_resume_is_bit_identical() {
     assert_resume_is_bit_identical(|points| Settings { half_period: true, ..small_settings(points) }, 3, 6);
 }
+
+/// A tongue the time step cannot follow is jumped (`continuation.skip_unresolved_tongues`):
+/// the cantilever's NNM2 (30 elements, 256 steps, half periods) at 47.73 Hz, one point before
+/// the neck of the tongue where NNM10 at harmonic 33 and NNM14 at 63 (four steps per cycle)
+/// grow (the stored checkpoint of point 1029 of `jobs/cantilever-nnm2-se2.json`). Followed, the next point stays above 47.7
+/// Hz, where the softening stalled for 400 points; skipped, the step lands beyond the tongue,
+/// below 47.6 Hz, as no fold, with the skipped tongue labelled unresolved.
+#[test]
+fn a_tongue_the_time_step_cannot_resolve_is_jumped() {
+    let spec = JobSpec::from_json(include_str!("../../jobs/cantilever-nnm2-se2.json")).unwrap();
+    let model = build::model(&spec).unwrap();
+    let cp = crate::store::checkpoint::decode(include_bytes!("../../tests/data/cantilever-nnm2-se2-point-1029.lnc")).unwrap();
+    let settings = build::settings(&spec);
+    assert!(settings.skip_unresolved_tongues, "the job skips unresolved tongues");
+    let next = |settings: Settings| Continuation::new(model.as_ref(), settings).step_from(&cp, &mut Collect { points: vec![] }).unwrap().unwrap().unwrap();
+    let followed = next(Settings { skip_unresolved_tongues: false, ..settings.clone() });
+    let jumped = next(settings);
+    eprintln!("followed: {:.4} Hz; jumped: {:.4} Hz, {:?}", followed.frequency_hz, jumped.frequency_hz, jumped.skipped);
+    assert!(followed.skipped.is_none() && followed.frequency_hz > 47.7, "{:.4} Hz", followed.frequency_hz);
+    assert!(jumped.skipped.as_deref().is_some_and(|s| s.ends_with("(unresolved)")), "{:?}", jumped.skipped);
+    assert!(jumped.frequency_hz < 47.6 && !jumped.fold && jumped.residual < 1e-8, "{:.4} Hz, fold {}", jumped.frequency_hz, jumped.fold);
+}
