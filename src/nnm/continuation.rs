@@ -9,7 +9,7 @@
 
 use super::shooting::{Evaluation, Shooter, norm};
 use crate::floquet;
-use super::harmonics::{ModalRecorder, harmonic_energies, interaction, resolved_harmonics, unresolved_share};
+use super::harmonics::{ModalRecorder, harmonic_energies, interaction, octave_ratio, resolved_harmonics, unresolved_share};
 use crate::integrate::{Both, Columns, IntegrateError, Observer, ProbeRecorder, Silent, State};
 use crate::linalg::dense::lstsq_min_norm;
 use crate::modal;
@@ -57,8 +57,9 @@ pub struct Settings {
     /// interaction's tongue (fold labels, tongue skipping); [`TONGUE_SHARE`] by default
     pub tongue_share: f64,
     /// also jump over tongues whose content lies at harmonics the time step does not resolve
-    /// ([`unresolved_share`] at least [`UNRESOLVED_SHARE`]): interactions of the discrete orbit
-    /// with modes the step cannot follow, which move when the step changes
+    /// ([`unresolved_share`] at least [`UNRESOLVED_SHARE`], [`octave_ratio`] at least
+    /// [`UNRESOLVED_RATIO`]): interactions of the discrete orbit with modes the step cannot
+    /// follow, which move when the step changes
     pub skip_unresolved_tongues: bool,
 }
 
@@ -258,8 +259,16 @@ pub const TONGUE_SHARE: f64 = 0.01;
 /// 47.70 Hz and 16 % at 47.73 Hz inside the tongue where NNM10 at harmonic 33 and NNM14 at 63
 /// grow. From 1 % on (47.70 Hz) a jump started inside the neck and missed; from 1e-6 on it
 /// lands beyond, at 47.56 Hz. At larger amplitude the backbone's own content nears 1e-6
-/// (1.1e-6 at 46.36 Hz, 12 thicknesses), and a landing there no longer counts as out.
+/// (1.1e-6 at 46.36 Hz, 12 thicknesses): hence also [`UNRESOLVED_RATIO`].
 pub const UNRESOLVED_SHARE: f64 = 1e-6;
+
+/// [`octave_ratio`] from which content at unresolved harmonics counts as a tongue's (with
+/// [`UNRESOLVED_SHARE`]): the spectrum no longer decays past the resolved harmonics, so the
+/// content is a resonance's, not the tail of a smooth orbit or the leak of a tongue at resolved
+/// harmonics (which `skip_tongues_from_harmonic` handles). Without it the cantilever's own
+/// unresolved content, 1.1e-6 at 12 thicknesses with a ratio of 0.004, set the rule off in the
+/// neck of a tongue at harmonics 17-32 and kept it set from there on.
+pub const UNRESOLVED_RATIO: f64 = 0.25;
 
 /// A tongue jump tries these relative increases of the main mode's amplitude, in order.
 const AMPLITUDE_JUMPS: [f64; 8] = [0.02, 0.03, 0.045, 0.07, 0.1, 0.15, 0.22, 0.33];
@@ -531,8 +540,8 @@ impl<'m> Continuation<'m> {
     /// What the point just finished holds of the tongues the run skips, when at least
     /// [`Settings::tongue_share`]: its strongest interaction at a harmonic from
     /// [`Settings::skip_tongues_from_harmonic`] on, or with [`Settings::skip_unresolved_tongues`]
-    /// its content at unresolved harmonics when at least [`UNRESOLVED_SHARE`], whichever is
-    /// larger; with the tongue's label.
+    /// its content at unresolved harmonics when at least [`UNRESOLVED_SHARE`] and past
+    /// [`UNRESOLVED_RATIO`], whichever is larger; with the tongue's label.
     fn skippable(&self, frequency_hz: f64) -> Option<(String, f64)> {
         let s = &self.settings;
         let steps = s.steps_per_period;
@@ -542,8 +551,9 @@ impl<'m> Continuation<'m> {
             .filter(|i| i.share >= s.tongue_share)
             .map(|i| (i.label(), i.share));
         if s.skip_unresolved_tongues && self.last_modal.len() >= 8 {
-            let share = unresolved_share(&harmonic_energies(&self.last_modal, &self.modes), steps);
-            if share >= UNRESOLVED_SHARE && best.as_ref().is_none_or(|(_, b)| share > *b) {
+            let energies = harmonic_energies(&self.last_modal, &self.modes);
+            let share = unresolved_share(&energies, steps);
+            if share >= UNRESOLVED_SHARE && octave_ratio(&energies, steps) >= UNRESOLVED_RATIO && best.as_ref().is_none_or(|(_, b)| share > *b) {
                 let from = resolved_harmonics(steps) + 1;
                 let label = match interaction(&self.last_modal, &self.modes, s.mode, frequency_hz, from, steps) {
                     Some(i) => format!("{} (unresolved)", i.label()),

@@ -118,6 +118,19 @@ pub fn unresolved_share(energies: &[Vec<f64>], steps: usize) -> f64 {
     energies.iter().map(|row| row.iter().skip(from).sum::<f64>()).sum::<f64>() / total
 }
 
+/// Energy in the octave above the resolved harmonics, `(N/8, N/4]`, over that in the octave
+/// below, `(N/16, N/8]` (all modes). A smooth orbit's spectrum decays with the harmonic and
+/// the ratio is small (cantilever NNM2 at 256 steps: 0.06 on the backbone at 48.2 Hz, 0.004 where a
+/// tongue at harmonics 17-32 leaks into the octave above); content that a resonance with an
+/// unresolved mode puts there makes it large (0.53 in the neck of such a tongue at 47.72 Hz,
+/// 1.3 a point further in).
+pub fn octave_ratio(energies: &[Vec<f64>], steps: usize) -> f64 {
+    let r = resolved_harmonics(steps);
+    let band = |from: usize, to: usize| -> f64 { energies.iter().map(|row| row.iter().take(to + 1).skip(from + 1).sum::<f64>()).sum() };
+    let below = band(r / 2, r);
+    if below > 0.0 { band(r, 2 * r) / below } else { f64::INFINITY }
+}
+
 /// The interaction of an orbit of frequency `f` on the branch of mode `main` (1-based),
 /// integrated with `steps` steps per period: the (mode k ≠ main, harmonic j ≥ `min_harmonic`,
 /// at least 2) with the largest energy among those near resonance, `|j f - f_k| < 0.2 f_k`,
@@ -204,6 +217,9 @@ mod tests {
         assert!((share - expected).abs() < 1e-12, "{share} against {expected}");
         assert_eq!(resolved_harmonics(256), 32);
         assert!(unresolved_share(&harmonic_energies(&samples(512), &modes), 512) < 1e-25);
+        // all of the high content lies in the octave above the resolved harmonics (33..64)
+        // (the octave below holds only the FFT's round-off)
+        assert!(octave_ratio(&harmonic_energies(&samples(256), &modes), 256) > 1e20);
         // and it is labelled with the mode at its discrete frequency (40 Hz seen at 39.3)
         let i = interaction(&samples(256), &modes, 1, 1.0, 2, 256).expect("an interaction");
         assert_eq!((i.mode, i.harmonic), (2, 40));
