@@ -251,8 +251,8 @@ impl<'m> Stepper<'m> {
         16.0 * f64::EPSILON * q.iter().fold(1.0f64, |m, v| m.max(v.abs()))
     }
 
-    /// The simplified Newton iteration from the predictor (module doc). Returns its iterations.
-    /// `it` counts its iterations, also when it fails.
+    /// The simplified Newton iteration from the predictor (module doc); `it` counts its
+    /// iterations, also when it fails.
     fn solve_simplified(&mut self, s: &State, h: f64, bp: f64, gp: f64, it: &mut usize) -> Result<(), StepError> {
         let n = self.n;
         let floor = Self::floor(&s.q);

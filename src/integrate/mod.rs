@@ -56,6 +56,7 @@ pub fn integrate(
     let h = duration / steps as f64;
     let fail = |step, source| IntegrateError::Step { step, steps, source };
     let mut s = st.initial_state(q0, v0).map_err(|e| fail(0, e))?;
+    let damped_before = st.damped_steps;
     st.converged_tangents = sens.is_some();
     let mut sensitivity = match sens {
         Some((cols, qbar)) => Some(Sensitivity::start(st, &s, qbar, cols).map_err(|e| fail(0, e))?),
@@ -81,6 +82,9 @@ pub fn integrate(
     }
     if let Some(sv) = sensitivity.as_mut() {
         sv.finish();
+    }
+    if st.damped_steps > damped_before {
+        tracing::debug!(steps = st.damped_steps - damped_before, of = steps, "integration: damped fallback solved steps");
     }
     Ok(Orbit { end: s, sensitivity, newton_iterations: newton })
 }

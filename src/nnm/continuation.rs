@@ -107,9 +107,11 @@ pub struct Checkpoint {
     pub step: f64,
     /// T of the linear mode (scale of the period unknown)
     pub period_scale_s: f64,
-    /// energy share of the point's strongest interaction at a harmonic the run skips
-    /// ([`Settings::skip_tongues_from_harmonic`]), 0 when under [`Settings::tongue_share`] or when the run
-    /// skips none: a jump is tried only when a step crosses from 0 to above
+    /// energy share of what the point holds of the tongues the run skips (its strongest
+    /// interaction at a skipped harmonic, [`Settings::skip_tongues_from_harmonic`], or its
+    /// content at unresolved harmonics, [`Settings::skip_unresolved_tongues`]), 0 when under the
+    /// rule's threshold or when the run skips none: a jump is tried only when a step crosses
+    /// from 0 to above
     pub tongue_share: f64,
 }
 
