@@ -241,7 +241,7 @@ pub struct ContinuationSpec {
     #[serde(default = "default_tongue_share")]
     pub tongue_share: f64,
     /// also jump over tongues whose content lies at harmonics the time step does not resolve
-    /// (fewer than 8 steps per cycle); false follows them
+    /// (fewer than 16 steps per cycle); false follows them
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub skip_unresolved_tongues: bool,
 }

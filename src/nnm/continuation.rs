@@ -256,20 +256,21 @@ pub const TONGUE_SHARE: f64 = 0.01;
 /// Share of the modal energy at unresolved harmonics ([`unresolved_share`]) from which an orbit
 /// counts as inside a tongue the time step cannot follow ([`Settings::skip_unresolved_tongues`]).
 /// Far below [`TONGUE_SHARE`] because the content is a symptom, not the interaction's size:
-/// measured on the cantilever's NNM2 (256 steps) it is 1.6e-14 at 48.59 Hz, 1.6e-10 at 47.93
-/// Hz and 3.4e-9 at 47.79 Hz on the backbone, 1.2e-6 at 47.72 Hz in the neck, then 3e-3 at
-/// 47.70 Hz and 16 % at 47.73 Hz inside the tongue where NNM10 at harmonic 33 and NNM14 at 63
-/// grow. From 1 % on (47.70 Hz) a jump started inside the neck and missed; from 1e-6 on it
-/// lands beyond, at 47.56 Hz. At larger amplitude the backbone's own content nears 1e-6
-/// (1.1e-6 at 46.36 Hz, 12 thicknesses): hence also [`UNRESOLVED_RATIO`].
+/// measured on the cantilever's NNM2 (256 steps) it is 1.3e-12 at 48.59 Hz, 1.4e-9 at 47.93
+/// Hz and 1.6e-8 at 47.79 Hz on the backbone, 3.5e-6 and 7e-5 at 47.72 and 47.71 Hz in the
+/// neck, then 5e-3 at 47.70 Hz and 19 % at 47.73 Hz inside the tongue where NNM10 at harmonic
+/// 33 and NNM14 at 63 grow. From 1 % on (47.70 Hz) a jump started inside the neck and missed;
+/// from here it lands beyond, at 47.55 Hz. At larger amplitude the backbone's own content
+/// passes 1e-6 (1.2e-6 at 46.74 Hz, 11.7 thicknesses): hence also [`UNRESOLVED_RATIO`].
 pub const UNRESOLVED_SHARE: f64 = 1e-6;
 
 /// [`octave_ratio`] from which content at unresolved harmonics counts as a tongue's (with
 /// [`UNRESOLVED_SHARE`]): the spectrum no longer decays past the resolved harmonics, so the
 /// content is a resonance's, not the tail of a smooth orbit or the leak of a tongue at resolved
 /// harmonics (which `skip_tongues_from_harmonic` handles). Without it the cantilever's own
-/// unresolved content, 1.1e-6 at 12 thicknesses with a ratio of 0.004, set the rule off in the
-/// neck of a tongue at harmonics 17-32 and kept it set from there on.
+/// unresolved content (1.2e-6 at 46.74 Hz, ratio 0.02) would set the rule off on the backbone,
+/// where a jump cannot land, and keep it set from there on (measured with the resolution at 8
+/// steps per cycle: it set off at 46.56 Hz and blocked the next tongue's jump).
 pub const UNRESOLVED_RATIO: f64 = 0.25;
 
 /// A tongue jump tries these relative increases of the main mode's amplitude, in order.

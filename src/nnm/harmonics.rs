@@ -100,14 +100,17 @@ pub fn resolved_harmonics(steps: usize) -> usize {
     steps / STEPS_PER_CYCLE
 }
 
-/// Steps per cycle from which a harmonic counts as resolved: at 8 the trapezoidal rule's
-/// frequency error `(ωh)²/12` is 5 %, and above it grows as fast as the content is wrong.
-pub const STEPS_PER_CYCLE: usize = 8;
+/// Steps per cycle from which a harmonic counts as resolved: at 16 the trapezoidal rule's
+/// frequency error `(ωh)²/12` is 1.3 %, so a tongue with a mode met at a higher harmonic is
+/// misplaced by more (the cantilever's 27:1 interaction with NNM9 at 256 steps, 9.5 steps per
+/// cycle: NNM9 is seen at 1281 Hz instead of 1332 Hz, and the tongue 3.8 % low). At 8 that
+/// tongue counted as resolved and held the branch at 46.56 Hz.
+pub const STEPS_PER_CYCLE: usize = 16;
 
 /// Share of an orbit's modal energy (`harmonic_energies`) at harmonics the time step does not
 /// resolve (above [`resolved_harmonics`]), all modes together. A smooth orbit holds little
 /// there; one caught in an interaction with a mode the step cannot follow holds percents
-/// (cantilever NNM2 at 256 steps: 1.6e-14 at 48.59 Hz, 3e-3 at 47.70 Hz and 16 % at 47.73 Hz
+/// (cantilever NNM2 at 256 steps: 1.3e-12 at 48.59 Hz, 5e-3 at 47.70 Hz and 19 % at 47.73 Hz
 /// on the tongue where NNM10 at harmonic 33 and NNM14 at 63 grow).
 pub fn unresolved_share(energies: &[Vec<f64>], steps: usize) -> f64 {
     let total: f64 = energies.iter().flatten().sum();
@@ -118,12 +121,12 @@ pub fn unresolved_share(energies: &[Vec<f64>], steps: usize) -> f64 {
     energies.iter().map(|row| row.iter().skip(from).sum::<f64>()).sum::<f64>() / total
 }
 
-/// Energy in the octave above the resolved harmonics, `(N/8, N/4]`, over that in the octave
-/// below, `(N/16, N/8]` (all modes). A smooth orbit's spectrum decays with the harmonic and
-/// the ratio is small (cantilever NNM2 at 256 steps: 0.06 on the backbone at 48.2 Hz, 0.004 where a
-/// tongue at harmonics 17-32 leaks into the octave above); content that a resonance with an
-/// unresolved mode puts there makes it large (0.53 in the neck of such a tongue at 47.72 Hz,
-/// 1.3 a point further in).
+/// Energy in the octave above the resolved harmonics over that in the octave below, `(N/16,
+/// N/8]` over `(N/32, N/16]` (all modes). A smooth orbit's spectrum decays with the harmonic
+/// and the ratio is small (cantilever NNM2 at 256 steps: under 0.002 on the backbone from 48.6
+/// to 47.8 Hz, 0.009-0.02 at 46.7-46.8 Hz); content that a resonance with an unresolved mode
+/// puts there makes it large (0.23 in the neck of such a tongue at 47.72 Hz, 4.5 a point
+/// further in, 215 inside).
 pub fn octave_ratio(energies: &[Vec<f64>], steps: usize) -> f64 {
     let r = resolved_harmonics(steps);
     let band = |from: usize, to: usize| -> f64 { energies.iter().map(|row| row.iter().take(to + 1).skip(from + 1).sum::<f64>()).sum() };
@@ -196,18 +199,18 @@ mod tests {
         Mode { index, frequency_hz, kind: ModeKind::Bending, axial_fraction: 0.0, shape: vec![], omega: 2.0 * std::f64::consts::PI * frequency_hz }
     }
 
-    /// Synthetic modal samples: mode 1 at harmonic 1, mode 2 at harmonic 40, whose energy
-    /// `½ ω² c²` share is known; harmonic 40 is beyond the 32 that 256 steps resolve, and
-    /// within the 64 of 512 steps.
+    /// Synthetic modal samples: mode 1 at harmonic 1, mode 2 at harmonic 24, whose energy
+    /// `½ ω² c²` share is known; harmonic 24 is beyond the 16 that 256 steps resolve, and
+    /// within the 32 of 512 steps.
     #[test]
     fn unresolved_share_counts_the_harmonics_above_the_steps_resolution() {
-        let modes = [mode(1, 1.0), mode(2, 40.0)];
+        let modes = [mode(1, 1.0), mode(2, 24.0)];
         let (c1, c2) = (1.0, 2e-3);
         let samples = |steps: usize| -> Vec<Vec<f64>> {
             (0..=steps)
                 .map(|i| {
                     let t = i as f64 / steps as f64 * 2.0 * std::f64::consts::PI;
-                    vec![c1 * t.cos(), c2 * (40.0 * t).cos()]
+                    vec![c1 * t.cos(), c2 * (24.0 * t).cos()]
                 })
                 .collect()
         };
@@ -215,14 +218,14 @@ mod tests {
         let expected = e2 / (e1 + e2);
         let share = unresolved_share(&harmonic_energies(&samples(256), &modes), 256);
         assert!((share - expected).abs() < 1e-12, "{share} against {expected}");
-        assert_eq!(resolved_harmonics(256), 32);
+        assert_eq!(resolved_harmonics(256), 16);
         assert!(unresolved_share(&harmonic_energies(&samples(512), &modes), 512) < 1e-25);
-        // all of the high content lies in the octave above the resolved harmonics (33..64)
+        // all of the high content lies in the octave above the resolved harmonics (17..32)
         // (the octave below holds only the FFT's round-off)
         assert!(octave_ratio(&harmonic_energies(&samples(256), &modes), 256) > 1e20);
-        // and it is labelled with the mode at its discrete frequency (40 Hz seen at 39.3)
+        // and it is labelled with the mode at its discrete frequency (24 Hz seen at 23.8)
         let i = interaction(&samples(256), &modes, 1, 1.0, 2, 256).expect("an interaction");
-        assert_eq!((i.mode, i.harmonic), (2, 40));
+        assert_eq!((i.mode, i.harmonic), (2, 24));
         assert!((i.share - expected).abs() < 1e-12);
     }
 }

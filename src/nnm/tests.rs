@@ -428,16 +428,17 @@ fn half_period_resume_is_bit_identical() {
 }
 
 /// A tongue the time step cannot follow is jumped (`continuation.skip_unresolved_tongues`):
-/// the cantilever's NNM2 (30 elements, 256 steps, half periods) at 47.73 Hz, one point before
+/// the cantilever's NNM2 (30 elements, 256 steps, half periods) at 47.72 Hz, one point before
 /// the neck of the tongue where NNM10 at harmonic 33 and NNM14 at 63 (four steps per cycle)
-/// grow (the stored checkpoint of point 1029 of `jobs/cantilever-nnm2-se2.json`). Followed, the next point stays above 47.7
-/// Hz, where the softening stalled for 400 points; skipped, the step lands beyond the tongue,
-/// below 47.6 Hz, as no fold, with the skipped tongue labelled unresolved.
+/// grow (the stored checkpoint of point 1030 of `jobs/cantilever-nnm2-se2.json`). Followed, the
+/// next point stays above 47.7 Hz, where the softening stalled for 400 points; skipped, the
+/// step lands beyond the tongue, below 47.6 Hz, as no fold, with the skipped tongue labelled
+/// unresolved.
 #[test]
 fn a_tongue_the_time_step_cannot_resolve_is_jumped() {
     let spec = JobSpec::from_json(include_str!("../../jobs/cantilever-nnm2-se2.json")).unwrap();
     let model = build::model(&spec).unwrap();
-    let cp = crate::store::checkpoint::decode(include_bytes!("../../tests/data/cantilever-nnm2-se2-point-1029.lnc")).unwrap();
+    let cp = crate::store::checkpoint::decode(include_bytes!("../../tests/data/cantilever-nnm2-se2-point-1030.lnc")).unwrap();
     let settings = build::settings(&spec);
     assert!(settings.skip_unresolved_tongues, "the job skips unresolved tongues");
     let next = |settings: Settings| Continuation::new(model.as_ref(), settings).step_from(&cp, &mut Collect { points: vec![] }).unwrap().unwrap().unwrap();
