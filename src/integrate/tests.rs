@@ -134,6 +134,24 @@ fn check_sensitivities_at(b: &SeBeam, qbase: &[f64], qamp: f64, vamp: f64, perio
     }
 }
 
+fn negated(v: &[f64]) -> Vec<f64> {
+    v.iter().map(|x| -x).collect()
+}
+
+/// How far the steps taken back from `(q_N, -v_N)` (`back`) land from `(q_0, -v_0)`: the q
+/// error over the distance travelled to `there`, the v error over |v_0| (max norms), and that
+/// distance.
+fn reversal_errors(b: &SeBeam, q0: &[f64], v0: &[f64], there: &State, back: &State) -> (f64, f64, f64) {
+    let n = b.ndof();
+    let inf = |x: &[f64]| x.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let mut dq = vec![0.0; n];
+    b.difference(q0, &back.q, &mut dq);
+    let mut travel = vec![0.0; n];
+    b.difference(q0, &there.q, &mut travel);
+    let dv: Vec<f64> = back.v.iter().zip(v0).map(|(a, b)| a + b).collect();
+    (inf(&dq) / inf(&travel), inf(&dv) / inf(v0), inf(&travel))
+}
+
 /// The ρ∞ = 1 step is time-reversible: from the end state with its velocity negated, the same
 /// number of steps of the same size returns to the start with the velocity negated. (With
 /// `a = v̇`, reversing `x = h v_n + h²/4 (a_n + a_{n+1})` gives `-x`, and the gyroscopic force
@@ -150,18 +168,10 @@ fn the_trapezoidal_step_is_time_reversible() {
         integrate(&mut st, q, v, 0.002, 40, None, &mut Silent).unwrap().end
     };
     let there = run(&qbase, &v0);
-    let back_v: Vec<f64> = there.v.iter().map(|x| -x).collect();
-    let back = run(&there.q, &back_v);
-    let mut dq = vec![0.0; n];
-    b.difference(&qbase, &back.q, &mut dq);
-    let mut travel = vec![0.0; n];
-    b.difference(&qbase, &there.q, &mut travel);
-    let inf = |x: &[f64]| x.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-    let q_err = inf(&dq) / inf(&travel);
-    let v_err = inf(&back.v.iter().zip(&v0).map(|(a, b)| a + b).collect::<Vec<_>>()) / inf(&v0);
-    assert!(inf(&travel) > 1e-3, "the beam moved {:e}", inf(&travel));
+    let back = run(&there.q, &negated(&there.v));
+    let (q_err, v_err, travel) = reversal_errors(&b, &qbase, &v0, &there, &back);
+    assert!(travel > 1e-3, "the beam moved {travel:e}");
     // measured 1.3e-13 and 2.4e-10 (the stiff shear velocities carry the steps' Newton round-off)
-    // measured 8.6e-14 (q) and 3.4e-15 (v), the step moving 7.7e-3
     assert!(q_err < 1e-11 && v_err < 1e-8, "returned to {q_err:e} (q) and {v_err:e} (v) of the start");
 }
 
@@ -311,16 +321,9 @@ fn the_damped_fallback_solves_steps_the_simplified_iteration_cannot() {
     st.control.rel_tol = 1e-14;
     let there = integrate(&mut st, &qbase, &v0, h, 1, None, &mut Silent).expect("the fallback solves the step").end;
     assert_eq!(st.damped_steps, 1, "the simplified iteration was expected to fail on this step");
-    let back_v: Vec<f64> = there.v.iter().map(|x| -x).collect();
-    let back = integrate(&mut st, &there.q, &back_v, h, 1, None, &mut Silent).expect("the step back").end;
-    let mut dq = vec![0.0; n];
-    b.difference(&qbase, &back.q, &mut dq);
-    let mut travel = vec![0.0; n];
-    b.difference(&qbase, &there.q, &mut travel);
-    let inf = |x: &[f64]| x.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-    let q_err = inf(&dq) / inf(&travel);
-    let v_err = inf(&back.v.iter().zip(&v0).map(|(a, b)| a + b).collect::<Vec<_>>()) / inf(&v0);
-    assert!(inf(&travel) > 1e-3, "the step moved {:e}", inf(&travel));
+    let back = integrate(&mut st, &there.q, &negated(&there.v), h, 1, None, &mut Silent).expect("the step back").end;
+    let (q_err, v_err, travel) = reversal_errors(&b, &qbase, &v0, &there, &back);
+    assert!(travel > 1e-3, "the step moved {travel:e}");
     // measured 8.6e-14 (q) and 3.4e-15 (v), the step moving 7.7e-3
     assert!(q_err < 1e-11 && v_err < 1e-8, "returned to {q_err:e} (q) and {v_err:e} (v) of the start");
 }
