@@ -531,34 +531,40 @@ impl<'m> Continuation<'m> {
         let s = &self.settings;
         let n = self.model.ndof();
         p.fold = (p.checkpoint.tangent[n] > 0.0) != (from.tangent[n] > 0.0);
+        let Some(energies) = self.last_energies() else { return };
         if p.fold
-            && let Some(i) = interaction(&self.last_modal, &self.modes, s.mode, p.frequency_hz, 2, s.steps_per_period).filter(|i| i.share >= s.tongue_share)
+            && let Some(i) = interaction(&energies, &self.modes, s.mode, p.frequency_hz, 2, s.steps_per_period).filter(|i| i.share >= s.tongue_share)
         {
             p.interaction = Some(i.label());
             p.interaction_share = i.share;
         }
-        p.checkpoint.tongue_share = self.skippable(p.frequency_hz).map_or(0.0, |(_, share)| share);
+        p.checkpoint.tongue_share = self.skippable(&energies, p.frequency_hz).map_or(0.0, |(_, share)| share);
+    }
+
+    /// [`harmonic_energies`] of the point just finished (`last_modal`); none from too few samples.
+    fn last_energies(&self) -> Option<Vec<Vec<f64>>> {
+        (self.last_modal.len() >= 8).then(|| harmonic_energies(&self.last_modal, &self.modes))
     }
 
     /// What the point just finished holds of the tongues the run skips, when at least
     /// [`Settings::tongue_share`]: its strongest interaction at a harmonic from
     /// [`Settings::skip_tongues_from_harmonic`] on, or with [`Settings::skip_unresolved_tongues`]
     /// its content at unresolved harmonics when at least [`UNRESOLVED_SHARE`] and past
-    /// [`UNRESOLVED_RATIO`], whichever is larger; with the tongue's label.
-    fn skippable(&self, frequency_hz: f64) -> Option<(String, f64)> {
+    /// [`UNRESOLVED_RATIO`], whichever is larger; with the tongue's label. `energies`: its
+    /// [`harmonic_energies`].
+    fn skippable(&self, energies: &[Vec<f64>], frequency_hz: f64) -> Option<(String, f64)> {
         let s = &self.settings;
         let steps = s.steps_per_period;
         let mut best = s
             .skip_tongues_from_harmonic
-            .and_then(|k| interaction(&self.last_modal, &self.modes, s.mode, frequency_hz, k, steps))
+            .and_then(|k| interaction(energies, &self.modes, s.mode, frequency_hz, k, steps))
             .filter(|i| i.share >= s.tongue_share)
             .map(|i| (i.label(), i.share));
-        if s.skip_unresolved_tongues && self.last_modal.len() >= 8 {
-            let energies = harmonic_energies(&self.last_modal, &self.modes);
-            let share = unresolved_share(&energies, steps);
-            if share >= UNRESOLVED_SHARE && octave_ratio(&energies, steps) >= UNRESOLVED_RATIO && best.as_ref().is_none_or(|(_, b)| share > *b) {
+        if s.skip_unresolved_tongues {
+            let share = unresolved_share(energies, steps);
+            if share >= UNRESOLVED_SHARE && octave_ratio(energies, steps) >= UNRESOLVED_RATIO && best.as_ref().is_none_or(|(_, b)| share > *b) {
                 let from = resolved_harmonics(steps) + 1;
-                let label = match interaction(&self.last_modal, &self.modes, s.mode, frequency_hz, from, steps) {
+                let label = match interaction(energies, &self.modes, s.mode, frequency_hz, from, steps) {
                     Some(i) => format!("{} (unresolved)", i.label()),
                     None => format!("harmonics above {} (unresolved)", from - 1),
                 };
@@ -735,7 +741,7 @@ impl<'m> Continuation<'m> {
                         // the step entered the neck of a tongue the run skips: jump over it, or
                         // follow it if no jump lands (its points then keep a share above
                         // the tongue share, so no second jump is tried until the branch is out)
-                        let tongue = self.skippable(p.frequency_hz).map(|(label, _)| label).unwrap_or_default();
+                        let tongue = self.last_energies().and_then(|e| self.skippable(&e, p.frequency_hz)).map(|(label, _)| label).unwrap_or_default();
                         match self.jump(cp, &p, &tongue, sink)? {
                             Jump::Landed(q) => return Ok(Ok(Some(q))),
                             Jump::Cancelled => return Ok(Err(StopReason::Cancelled)),

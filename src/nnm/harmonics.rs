@@ -135,15 +135,12 @@ pub fn octave_ratio(energies: &[Vec<f64>], steps: usize) -> f64 {
 }
 
 /// The interaction of an orbit of frequency `f` on the branch of mode `main` (1-based),
-/// integrated with `steps` steps per period: the (mode k ≠ main, harmonic j ≥ `min_harmonic`,
+/// integrated with `steps` steps per period, from its [`harmonic_energies`]: the (mode k ≠
+/// main, harmonic j ≥ `min_harmonic`,
 /// at least 2) with the largest energy among those near resonance, `|j f - f_k| < 0.2 f_k`,
 /// where f_k is the mode's linear frequency as the step carries it ([`discrete_frequency`]:
 /// the same for resolved modes; the window absorbs the modes' own hardening).
-pub fn interaction(samples: &[Vec<f64>], modes: &[Mode], main: usize, f: f64, min_harmonic: usize, steps: usize) -> Option<Interaction> {
-    if samples.len() < 8 {
-        return None;
-    }
-    let e = harmonic_energies(samples, modes);
+pub fn interaction(e: &[Vec<f64>], modes: &[Mode], main: usize, f: f64, min_harmonic: usize, steps: usize) -> Option<Interaction> {
     let total: f64 = e.iter().flatten().sum();
     let mut best: Option<Interaction> = None;
     for (k, row) in e.iter().enumerate() {
@@ -224,7 +221,7 @@ mod tests {
         // (the octave below holds only the FFT's round-off)
         assert!(octave_ratio(&harmonic_energies(&samples(256), &modes), 256) > 1e20);
         // and it is labelled with the mode at its discrete frequency (24 Hz seen at 23.8)
-        let i = interaction(&samples(256), &modes, 1, 1.0, 2, 256).expect("an interaction");
+        let i = interaction(&harmonic_energies(&samples(256), &modes), &modes, 1, 1.0, 2, 256).expect("an interaction");
         assert_eq!((i.mode, i.harmonic), (2, 24));
         assert!((i.share - expected).abs() < 1e-12);
     }
