@@ -354,6 +354,10 @@ impl<'m> Continuation<'m> {
         let l = self.settings.length_scale_m;
         let mut base = q_base.to_vec();
         let mut previous = f64::INFINITY;
+        let integration_failed = |k: usize, e: &IntegrateError| {
+            tracing::debug!(seq, iteration = k, error = %e, "corrector: integration failed");
+            Corrected::Failed
+        };
         for k in 0..=self.settings.max_iterations {
             let full = previous < FULL_BELOW;
             let (ev, finished) = if full {
@@ -361,10 +365,7 @@ impl<'m> Continuation<'m> {
                 match self.evaluate_full(&base, period, &*sink) {
                     Ok(f) => (None, Some(f)),
                     Err(IntegrateError::Cancelled) => return Corrected::Cancelled,
-                    Err(e @ IntegrateError::Step { .. }) => {
-                        tracing::debug!(seq, iteration = k, error = %e, "corrector: integration failed");
-                        return Corrected::Failed;
-                    }
+                    Err(e @ IntegrateError::Step { .. }) => return integration_failed(k, &e),
                 }
             } else {
                 let mut quiet = Silent;
@@ -372,10 +373,7 @@ impl<'m> Continuation<'m> {
                 match self.shooter.evaluate(&base, &qbar, period, Some(Columns::CORRECTOR), &mut obs) {
                     Ok(ev) => (Some(ev), None),
                     Err(IntegrateError::Cancelled) => return Corrected::Cancelled,
-                    Err(e @ IntegrateError::Step { .. }) => {
-                        tracing::debug!(seq, iteration = k, error = %e, "corrector: integration failed");
-                        return Corrected::Failed;
-                    }
+                    Err(e @ IntegrateError::Step { .. }) => return integration_failed(k, &e),
                 }
             };
             let ev = ev.as_ref().unwrap_or_else(|| &finished.as_ref().expect("one of the two").ev);
