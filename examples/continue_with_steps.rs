@@ -6,6 +6,8 @@
 //! cargo run --release --example continue_with_steps -- runs.db JOB SEQ STEPS POINTS
 //! # the cantilever NNM2 branch from point 1000 with 512 and 1024 steps (README, issue 4 note)
 //! cargo run --release --example continue_with_steps -- runs.db JOB 1000 512 400
+//! # why a tongue jump missed: every guess, logged (to stderr)
+//! RUST_LOG=lienm=debug cargo run --release --example continue_with_steps -- runs.db JOB 1149 256 3
 //! ```
 
 use lienm::job::{JobSpec, build};
@@ -34,6 +36,10 @@ impl Sink for Print {
 }
 
 fn main() -> Result<(), String> {
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")))
+        .init();
     let args: Vec<String> = std::env::args().collect();
     let [_, db, job, seq, steps, points] = &args[..] else {
         return Err("usage: continue_with_steps DB JOB SEQ STEPS POINTS".into());

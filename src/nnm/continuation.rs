@@ -379,6 +379,7 @@ impl<'m> Continuation<'m> {
             let ev = ev.as_ref().unwrap_or_else(|| &finished.as_ref().expect("one of the two").ev);
             let res = self.shooter.relative_residual(ev, period);
             sink.progress(seq, k, res);
+            tracing::trace!(seq, iteration = k, residual = res, period, "corrector");
             self.best_residual = self.best_residual.min(res);
             if !res.is_finite() {
                 return Corrected::Failed;
@@ -743,7 +744,7 @@ impl<'m> Continuation<'m> {
                         match self.jump(cp, &p, &tongue, sink)? {
                             Jump::Landed(q) => return Ok(Ok(Some(q))),
                             Jump::Cancelled => return Ok(Err(StopReason::Cancelled)),
-                            Jump::Missed => {}
+                            Jump::Missed => tracing::info!(seq = p.seq, tongue, "no tongue jump landed: following the tongue"),
                         }
                     }
                     p.checkpoint.step = self.next_step(z, p.iterations);
