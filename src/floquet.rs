@@ -26,3 +26,53 @@ pub fn multipliers(model: &dyn Model, phi: &[f64]) -> Result<Vec<(f64, f64)>, De
 pub fn unit_circle_deviation(mu: &[(f64, f64)]) -> f64 {
     mu.iter().map(|(re, im)| (re.hypot(*im) - 1.0).abs()).fold(0.0, f64::max)
 }
+
+/// The Floquet multiplier that belongs to a linear mode on an orbit, and what it says.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ModeMultiplier {
+    /// the orbit's multiplier nearest to [`Self::block`] (re, im)
+    pub multiplier: (f64, f64),
+    /// eigenvalue of the monodromy's 2 x 2 block on the mode's plane (re, im)
+    pub block: (f64, f64),
+    /// the mode's frequency on the orbit as a multiple of the orbit's, `K + θ/2π` with
+    /// `θ = arg(multiplier)`: a K:1 tongue branches where it passes the integer K
+    pub ratio: f64,
+}
+
+impl ModeMultiplier {
+    /// `|multiplier - block|`: small when the pick is sure (the multipliers of the other modes
+    /// lie about 2π/2n apart on the unit circle)
+    pub fn distance(&self) -> f64 {
+        (self.multiplier.0 - self.block.0).hypot(self.multiplier.1 - self.block.1)
+    }
+}
+
+/// Which of the multipliers `mu` of the column-major `2n x 2n` monodromy `phi` belongs to the
+/// mode of M-orthonormal shape `shape` and circular frequency `omega`, and the mode's frequency
+/// ratio to the orbit's. `expected_ratio` (the mode's linear frequency, as the time step sees
+/// it, over the orbit's) picks the integer K of the ratio.
+///
+/// In the energy norm of this module's doc the mode's plane is spanned by `(φ/ω, 0)` and
+/// `(0, φ)`; on it the linearised flow is the rotation by the mode's phase θ, and the
+/// monodromy's block `[[φᵀMΦ_qqφ, ω φᵀMΦ_qvφ], [φᵀMΦ_vqφ/ω, φᵀMΦ_vvφ]]` estimates it on an orbit
+/// (a Rayleigh-Ritz estimate: good while the orbit's mode stays near the linear one; the
+/// [`ModeMultiplier::distance`] of the pick shows when it does not).
+pub fn mode_multiplier(phi: &[f64], mu: &[(f64, f64)], shape: &[f64], mass: &BandMatrix, omega: f64, expected_ratio: f64) -> ModeMultiplier {
+    let n = shape.len();
+    let nn = 2 * n;
+    let mut mphi = vec![0.0; n];
+    mass.mul_t_vec_add(1.0, shape, &mut mphi);
+    // (Mφ)ᵀ Φ_rc φ for the n x n block at rows r0.., columns c0..
+    let block = |r0: usize, c0: usize| -> f64 {
+        (0..n).map(|j| shape[j] * (0..n).map(|i| mphi[i] * phi[(c0 + j) * nn + r0 + i]).sum::<f64>()).sum()
+    };
+    let (a, b, c, d) = (block(0, 0), omega * block(0, n), block(n, 0) / omega, block(n, n));
+    // eigenvalues (a+d)/2 ± sqrt(((a-d)/2)² + bc); for a rotation [[cos, sin], [-sin, cos]]
+    // the one of positive imaginary part is e^{iθ}
+    let (half_trace, disc) = (0.5 * (a + d), 0.25 * (a - d).powi(2) + b * c);
+    let block_eig = if disc < 0.0 { (half_trace, (-disc).sqrt() * (b - c).signum()) } else { (half_trace + disc.sqrt(), 0.0) };
+    let gap = |m: &(f64, f64)| (m.0 - block_eig.0).hypot(m.1 - block_eig.1);
+    let multiplier = mu.iter().copied().min_by(|x, y| gap(x).total_cmp(&gap(y))).unwrap_or(block_eig);
+    let turn = multiplier.1.atan2(multiplier.0) / (2.0 * std::f64::consts::PI);
+    ModeMultiplier { multiplier, block: block_eig, ratio: (expected_ratio - turn).round() + turn }
+}

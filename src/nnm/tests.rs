@@ -428,7 +428,8 @@ fn half_period_resume_is_bit_identical() {
 }
 
 /// A tongue the time step cannot follow is jumped (`continuation.skip_unresolved_tongues`):
-/// the cantilever's NNM2 (30 elements, 256 steps, half periods) at 47.72 Hz, one point before
+/// the cantilever's NNM2 (30 elements, 256 steps, half periods; the job now runs 384 steps,
+/// the checkpoint was stored at 256) at 47.72 Hz, one point before
 /// the neck of the tongue where NNM10 at harmonic 33 and NNM14 at 63 (four steps per cycle)
 /// grow (the stored checkpoint of point 1030 of `jobs/cantilever-nnm2-se2.json`). Followed, the
 /// next point stays above 47.7 Hz, where the softening stalled for 400 points; skipped, the
@@ -439,7 +440,7 @@ fn a_tongue_the_time_step_cannot_resolve_is_jumped() {
     let spec = JobSpec::from_json(include_str!("../../jobs/cantilever-nnm2-se2.json")).unwrap();
     let model = build::model(&spec).unwrap();
     let cp = crate::store::checkpoint::decode(include_bytes!("../../tests/data/cantilever-nnm2-se2-point-1030.lnc")).unwrap();
-    let settings = build::settings(&spec);
+    let settings = Settings { steps_per_period: 256, ..build::settings(&spec) };
     assert!(settings.skip_unresolved_tongues, "the job skips unresolved tongues");
     let next = |settings: Settings| Continuation::new(model.as_ref(), settings).step_from(&cp, &mut Collect { points: vec![] }).unwrap().unwrap().unwrap();
     let followed = next(Settings { skip_unresolved_tongues: false, ..settings.clone() });
@@ -448,4 +449,33 @@ fn a_tongue_the_time_step_cannot_resolve_is_jumped() {
     assert!(followed.skipped.is_none() && followed.frequency_hz > 47.7, "{:.4} Hz", followed.frequency_hz);
     assert!(jumped.skipped.as_deref().is_some_and(|s| s.ends_with("(unresolved)")), "{:?}", jumped.skipped);
     assert!(jumped.frequency_hz < 47.6 && !jumped.fold && jumped.residual < 1e-8, "{:.4} Hz, fold {}", jumped.frequency_hz, jumped.fold);
+}
+
+/// `floquet::mode_multiplier` at low amplitude, where the orbit's modes are the linear ones:
+/// each mode's ratio is its frequency as the time step sees it over the orbit's
+/// (`harmonics::discrete_frequency`), and the pick is sure. Clamped-clamped NNM1 at 0.01
+/// thickness, 10 elements, 128 steps: measured, the ratios of modes 2-8 lie 0 to 2.9e-5 above
+/// the expected ones (relative 8e-6 at most) and the picks within 2.2e-7 of the block's
+/// eigenvalue.
+#[test]
+fn a_modes_floquet_multiplier_gives_its_frequency_ratio_at_low_amplitude() {
+    use crate::integrate::{Columns, Silent};
+    let m = cc_model(10, "lumped");
+    let modes = crate::modal::linear_modes(m.as_ref()).unwrap();
+    let steps = 128;
+    let mut c = Continuation::new(m.as_ref(), Settings { steps_per_period: steps, ..Settings::default() });
+    let p = c.start(&mut Collect { points: vec![] }).unwrap().unwrap();
+    let cp = &p.checkpoint;
+    let mut shooter = super::shooting::Shooter::new(m.as_ref(), steps, 1.0);
+    let ev = shooter.evaluate(&cp.q_base, &vec![0.0; m.ndof()], cp.period_s, Some(Columns::ALL), &mut Silent).unwrap();
+    let phi = shooter.monodromy(&ev).unwrap();
+    let mu = crate::floquet::multipliers(m.as_ref(), &phi).unwrap();
+    for md in &modes[1..8] {
+        let expected = super::harmonics::discrete_frequency(md.frequency_hz, p.frequency_hz, steps) / p.frequency_hz;
+        let r = crate::floquet::mode_multiplier(&phi, &mu, &md.shape, m.mass(), md.omega, expected);
+        eprintln!("NNM{}: ratio {:.6} expected {expected:.6}, pick {:.1e} from the block", md.index, r.ratio, r.distance());
+        assert!((r.ratio - expected).abs() < 1e-4 * expected, "NNM{}: {} vs {expected}", md.index, r.ratio);
+        assert!(r.distance() < 1e-6, "NNM{}: pick {:e} from the block", md.index, r.distance());
+        assert!((r.multiplier.0.hypot(r.multiplier.1) - 1.0).abs() < 1e-6);
+    }
 }
