@@ -668,6 +668,38 @@ impl<'m> Continuation<'m> {
         Ok(Jump::Missed)
     }
 
+    /// Branch switching onto another mode's tongue at `cp` (README "Tracing a narrow tongue"):
+    /// the corrector fixes linear mode `mode`'s modal coordinate `φᵀ M q̄` at `amplitude_m` above
+    /// `cp`'s orbit, from the predictor `amplitude_m φ`, with the period free. Near a K:1
+    /// crossing ([`crate::floquet::mode_multiplier`]) the orbits with that coordinate are on the
+    /// tongue that branches there, however narrow its neck. The point is numbered `seq` (the
+    /// first of a new branch); `Ok(None)` when the corrector fails or is cancelled.
+    pub fn switch_branch(&mut self, cp: &Checkpoint, mode: usize, amplitude_m: f64, seq: u64, sink: &mut dyn Sink) -> Result<Option<BranchPoint>, EngineError> {
+        let n = self.model.ndof();
+        let count = self.modes()?.len();
+        let shape = self.modes.get(mode.wrapping_sub(1)).ok_or(EngineError::NoSuchMode(mode, count))?.shape.clone();
+        let mut border = vec![0.0; n + 1];
+        self.model.mass().mul_t_vec_add(1.0, &shape, &mut border[..n]);
+        let b = norm(&border);
+        border.iter_mut().for_each(|v| *v /= b);
+        let qbar: Vec<f64> = shape.iter().map(|p| amplitude_m * p).collect();
+        let z = norm(&qbar) / self.settings.length_scale_m;
+        match self.attempt(cp, qbar, cp.period_s, &border, z, sink)? {
+            Attempt::Point(mut p) => {
+                // the first point of a new branch: no fold of its own; the branch goes on up
+                // the tongue, where the switched mode's coordinate grows
+                (p.seq, p.checkpoint.seq, p.checkpoint.step) = (seq, seq, cp.step);
+                (p.fold, p.interaction, p.interaction_share) = (false, None, 0.0);
+                let growth: f64 = border[..n].iter().zip(&p.checkpoint.tangent[..n]).map(|(a, b)| a * b).sum();
+                if growth < 0.0 {
+                    p.checkpoint.tangent.iter_mut().for_each(|v| *v = -*v);
+                }
+                Ok(Some(p))
+            }
+            Attempt::Failed | Attempt::Cancelled => Ok(None),
+        }
+    }
+
     fn next_step(&self, step: f64, iterations: usize) -> f64 {
         let s = &self.settings;
         let ratio = (s.target_iterations as f64 / iterations.max(1) as f64).clamp(0.5, 2.0);

@@ -479,3 +479,56 @@ fn a_modes_floquet_multiplier_gives_its_frequency_ratio_at_low_amplitude() {
         assert!((r.multiplier.0.hypot(r.multiplier.1) - 1.0).abs() < 1e-6);
     }
 }
+
+/// Branch switching at a Floquet crossing enters a tongue too narrow for the branch to step
+/// into: the cantilever's NNM2 at 384 steps (`jobs/cantilever-nnm2-se2.json`, its stored point
+/// 589 at 50.630 Hz), where NNM11's Floquet ratio passes 41. On the backbone NNM11 holds 1.6e-19
+/// of the modal energy at harmonic 41; with its coordinate fixed 1e-5 m above the backbone's
+/// the corrector converges at the same frequency on an orbit holding 7.3e-6 there, and the
+/// continuation from it climbs in energy at constant frequency, with NNM11's share growing: the
+/// 41:1 tongue of README "The cantilever's NNM2 against the number of steps".
+#[test]
+fn branch_switching_at_a_floquet_crossing_enters_the_41_1_tongue() {
+    use crate::integrate::{Columns, Silent};
+    let spec = JobSpec::from_json(include_str!("../../jobs/cantilever-nnm2-se2.json")).unwrap();
+    let model = build::model(&spec).unwrap();
+    let m = model.as_ref();
+    let cp = crate::store::checkpoint::decode(include_bytes!("../../tests/data/cantilever-nnm2-se2-point-589.lnc")).unwrap();
+    let settings = build::settings(&spec);
+    assert_eq!(settings.steps_per_period, 384, "the checkpoint was stored at 384 steps");
+    let modes = crate::modal::linear_modes(m).unwrap();
+    let nnm11 = &modes[10];
+    let f_cp = 1.0 / cp.period_s;
+    // the crossing: NNM11's multiplier at +1, its ratio 41
+    let mut shooter = super::shooting::Shooter::new(m, settings.steps_per_period, 1.0);
+    shooter.half_period = settings.half_period;
+    let ev = shooter.evaluate(&cp.q_base, &vec![0.0; m.ndof()], cp.period_s, Some(Columns::ALL), &mut Silent).unwrap();
+    let phi = shooter.monodromy(&ev).unwrap();
+    let mu = crate::floquet::multipliers(m, &phi).unwrap();
+    let expected = super::harmonics::discrete_frequency(nnm11.frequency_hz, f_cp, settings.steps_per_period) / f_cp;
+    let r = crate::floquet::mode_multiplier(&phi, &mu, &nnm11.shape, m.mass(), nnm11.omega, expected);
+    assert!((r.ratio - 41.0).abs() < 2e-3 && r.distance() < 2e-2, "ratio {} (pick {:e})", r.ratio, r.distance());
+    // NNM11's share of the modal energy at harmonic 41
+    let share = |cp: &Checkpoint| {
+        let mut rec = super::harmonics::ModalRecorder::new(m, &modes);
+        crate::job::history::replay(m, &spec, cp, &mut rec).unwrap();
+        let e = super::harmonics::harmonic_energies(&rec.samples, &modes);
+        e[10][41] / e.iter().flatten().sum::<f64>()
+    };
+    let mut c = Continuation::new(m, Settings { skip_unresolved_tongues: false, ..settings });
+    let mut sink = Collect { points: vec![] };
+    let p = c.switch_branch(&cp, 11, 1e-5, cp.seq + 1, &mut sink).unwrap().expect("the corrector converges");
+    let (s_cp, s_p) = (share(&cp), share(&p.checkpoint));
+    eprintln!("backbone {f_cp:.5} Hz, share {s_cp:.2e}; switched {:.5} Hz, share {s_p:.2e}", p.frequency_hz);
+    assert!(s_cp < 1e-15 && s_p > 1e-6, "shares {s_cp:e} -> {s_p:e}");
+    assert!((p.frequency_hz - f_cp).abs() < 1e-3 && p.residual < 1e-8, "{} Hz", p.frequency_hz);
+    let mut last = p;
+    for _ in 0..3 {
+        let q = c.step_from(&last.checkpoint, &mut sink).unwrap().unwrap().unwrap();
+        let s = share(&q.checkpoint);
+        eprintln!("{:.5} Hz, {:.4} J, share {s:.2e}", q.frequency_hz, q.energy_j);
+        assert!(q.energy_j > last.energy_j && (q.frequency_hz - f_cp).abs() < 1e-2, "{} Hz, {} J", q.frequency_hz, q.energy_j);
+        assert!(s > share(&last.checkpoint), "NNM11 grows on the tongue");
+        last = q;
+    }
+}
