@@ -167,3 +167,40 @@ fn plot_kinds_render_from_a_stored_branch() {
     let own = std::path::Path::new(&db).with_file_name(format!("lienm-{job}-fep.svg"));
     assert!(own.exists());
 }
+
+/// A job that starts by branch switching (`nnm.switch`, README "Tracing a narrow tongue") takes
+/// its first orbit from a point of another stored job, stores it as its own point 0 and
+/// continues; a source job that is not stored, or has another model, fails the job with the
+/// field named, and a bad amplitude is refused before anything is stored.
+#[test]
+fn a_switching_job_starts_from_another_jobs_point() {
+    let db = temp_db("switch");
+    let (code, out, err) = lienm(&["run", "-", "--db", &db, "--json"], Some(&small_cc_spec(5).to_string()));
+    assert_eq!(code, 0, "{err}");
+    let source = serde_json::from_str::<serde_json::Value>(&out).unwrap()["job_id"].as_str().unwrap().to_string();
+    let switching = |job: &str, elements: usize, amplitude: f64| {
+        let mut spec = small_cc_spec(3);
+        spec["beam"]["elements"] = elements.into();
+        spec["nnm"]["switch"] = serde_json::json!({ "job": job, "seq": 4, "mode": 3, "amplitude_m": amplitude });
+        spec.to_string()
+    };
+    let (code, out, err) = lienm(&["run", "-", "--db", &db, "--json"], Some(&switching(&source, 6, 1e-6)));
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["points"], 3, "{v}");
+    let job = v["job_id"].as_str().unwrap().to_string();
+    let (code, out, err) = lienm(&["points", &job, "--db", &db, "--json"], None);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let pts = v["points"].as_array().unwrap();
+    assert_eq!(pts.iter().map(|p| p["seq"].as_i64().unwrap()).collect::<Vec<_>>(), [0, 1, 2]);
+    assert_eq!(pts[0]["fold"], false, "the first point of a branch is no fold");
+    for (bad, what) in [(switching("nosuchjob", 6, 1e-6), "no job nosuchjob"), (switching(&source, 8, 1e-6), "another beam, model or integration")] {
+        let (code, _, err) = lienm(&["run", "-", "--db", &db], Some(&bad));
+        assert_eq!(code, 1, "{err}");
+        assert!(err.contains("nnm.switch") && err.contains(what), "{err}");
+    }
+    let (code, _, err) = lienm(&["run", "-", "--db", &db], Some(&switching(&source, 6, -1.0)));
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("nnm.switch.amplitude_m"), "{err}");
+}

@@ -14,6 +14,9 @@ use tokio::runtime::Handle;
 pub enum RunError {
     #[error("stored spec is invalid: {0}")]
     Spec(String),
+    /// `nnm.switch` names a job or point that is not stored, or a job of another model
+    #[error("nnm.switch: {0}")]
+    Switch(String),
     #[error("{0}")]
     Engine(EngineError),
     #[error("storage: {0}")]
@@ -95,6 +98,26 @@ pub fn run_job(store: &Store, rt: &Handle, job: &str, fence: i64, cancel: Arc<At
     };
     let mut sink = StoreSink { store, rt, job, fence, cancel: &cancel, on_point, failure: None };
     let mut engine = Continuation::new(model.as_ref(), settings);
+    let (checkpoint, done) = match (&spec.nnm.switch, checkpoint) {
+        // a fresh job that starts by branch switching: its first point comes from another job's
+        (Some(w), None) => {
+            let from = switch_source(store, rt, &spec, w)?;
+            let Some(p) = engine.switch_branch(&from, w.mode, w.amplitude_m, 0, &mut sink).map_err(RunError::Engine)? else {
+                if sink.cancelled() {
+                    return Ok(StopReason::Cancelled);
+                }
+                return Err(RunError::Engine(EngineError::Start(format!(
+                    "branch switching from point {} of job {} onto NNM{} at {} m did not converge",
+                    w.seq, w.job, w.mode, w.amplitude_m
+                ))));
+            };
+            if let Err(msg) = sink.accept(&p) {
+                return Err(sink.failure.take().map_or(RunError::Engine(EngineError::Sink(msg)), RunError::Store));
+            }
+            (Some(p.checkpoint), 1)
+        }
+        (_, c) => (c, done),
+    };
     match engine.run(checkpoint, done, &mut sink) {
         Ok(stop) => Ok(stop),
         Err(EngineError::Sink(msg)) => Err(match sink.failure.take() {
@@ -102,6 +125,21 @@ pub fn run_job(store: &Store, rt: &Handle, job: &str, fence: i64, cancel: Arc<At
             None => RunError::Engine(EngineError::Sink(msg)),
         }),
         Err(e) => Err(RunError::Engine(e)),
+    }
+}
+
+/// The checkpoint a switching job starts from: point `w.seq` of job `w.job`, whose spec must
+/// have this one's beam, model and integration (the orbit is the same discrete system's).
+fn switch_source(store: &Store, rt: &Handle, spec: &JobSpec, w: &super::spec::SwitchSpec) -> Result<crate::nnm::Checkpoint, RunError> {
+    let bad = RunError::Switch;
+    let row = rt.block_on(store.job(&w.job)).map_err(|e| bad(format!("job {}: {e}", w.job)))?;
+    let source = JobSpec::from_json(&row.spec).map_err(|e| bad(format!("job {}: {e}", w.job)))?;
+    if source.beam != spec.beam || source.model != spec.model || source.integration != spec.integration {
+        return Err(bad(format!("job {} has another beam, model or integration", w.job)));
+    }
+    match rt.block_on(store.point(&w.job, w.seq as i64))? {
+        Some((_, _, cp)) => Ok(cp),
+        None => Err(bad(format!("job {} has no point {}", w.job, w.seq))),
     }
 }
 

@@ -161,6 +161,27 @@ pub struct NnmSpec {
     /// largest transverse displacement of the first orbit, m (default 1% of the thickness)
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub start_amplitude_m: Option<f64>,
+    /// start instead by branch switching from a point of another stored job (README "Tracing a
+    /// narrow tongue"): `mode` replaces the linear start
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub switch: Option<SwitchSpec>,
+}
+
+/// Branch switching from point `seq` of job `job` (same beam, model and integration) onto the
+/// tongue of linear mode `mode`: its first orbit has that mode's modal coordinate
+/// `amplitude_m` above the stored orbit's ([`crate::nnm::Continuation::switch_branch`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SwitchSpec {
+    pub job: String,
+    pub seq: u64,
+    pub mode: usize,
+    #[serde(default = "default_switch_amplitude")]
+    pub amplitude_m: f64,
+}
+
+fn default_switch_amplitude() -> f64 {
+    1e-5
 }
 
 fn one() -> usize {
@@ -169,7 +190,7 @@ fn one() -> usize {
 
 impl Default for NnmSpec {
     fn default() -> Self {
-        NnmSpec { mode: 1, start_amplitude_m: None }
+        NnmSpec { mode: 1, start_amplitude_m: None, switch: None }
     }
 }
 
@@ -377,6 +398,13 @@ impl JobSpec {
             }
         }
         within("nnm.mode", self.nnm.mode, 1, caps::MAX_MODE)?;
+        if let Some(w) = &self.nnm.switch {
+            if w.job.is_empty() {
+                return Err(SpecError::new("nnm.switch.job", "the id of a stored job"));
+            }
+            within("nnm.switch.mode", w.mode, 1, caps::MAX_MODE)?;
+            positive("nnm.switch.amplitude_m", w.amplitude_m)?;
+        }
         if let Some(a) = self.nnm.start_amplitude_m {
             positive("nnm.start_amplitude_m", a)?;
         }
