@@ -486,7 +486,7 @@ fn a_modes_floquet_multiplier_gives_its_frequency_ratio_at_low_amplitude() {
 /// of the modal energy at harmonic 41; with its coordinate fixed 1e-5 m above the backbone's
 /// the corrector converges at the same frequency on an orbit holding 7.3e-6 there, and the
 /// continuation from it climbs in energy at constant frequency, with NNM11's share growing: the
-/// 41:1 tongue of README "The cantilever's NNM2 against the number of steps".
+/// 41:1 tongue of README "Tracing a narrow tongue".
 #[test]
 fn branch_switching_at_a_floquet_crossing_enters_the_41_1_tongue() {
     use crate::integrate::{Columns, Silent};
