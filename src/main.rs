@@ -69,6 +69,21 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Where a stored branch crosses the K:1 resonances with linear mode --mode, however narrow
+    /// their tongues: the mode's Floquet ratio at each point (recomputed from its checkpoint)
+    /// and the integers it passes (README "Tracing a narrow tongue")
+    Crossings {
+        job: String,
+        #[arg(long)]
+        mode: usize,
+        /// every how many stored points (1: all; each costs one full period with sensitivities)
+        #[arg(long, default_value_t = 1)]
+        every: usize,
+        #[arg(long, default_value = "lienm.db")]
+        db: String,
+        #[arg(long)]
+        json: bool,
+    },
     /// SVG figures of stored branches: fep, amplitude, history, phase, spectrum, shape
     Plot {
         #[arg(required = true)]
@@ -370,6 +385,48 @@ fn points(job: &str, db: &str, as_json: bool) -> Result<(), Failure> {
     Ok(())
 }
 
+fn crossings(job: &str, mode: usize, every: usize, db: &str, as_json: bool) -> Result<(), Failure> {
+    use lienm::job::crossings;
+    if every == 0 {
+        return Err(Failure::input("--every: must be at least 1"));
+    }
+    let rt = runtime()?;
+    let store = open_store(&rt, db)?;
+    let row = rt.block_on(store.job(job)).map_err(|e| Failure::input(e.to_string()))?;
+    let spec = JobSpec::from_json(&row.spec).map_err(|e| Failure::run(format!("stored spec: {e}")))?;
+    let model = build::model(&spec).map_err(|e| Failure::run(e.to_string()))?;
+    let count = lienm::modal::linear_modes(model.as_ref()).map_err(|e| Failure::run(e.to_string()))?.len();
+    if !(1..=count).contains(&mode) {
+        return Err(Failure::input(format!("--mode: must be between 1 and {count} (the model's modes)")));
+    }
+    let pts = rt.block_on(store.points(job, -1, i64::MAX)).map_err(|e| Failure::run(e.to_string()))?;
+    let blobs = rt.block_on(store.checkpoints(job)).map_err(|e| Failure::run(e.to_string()))?;
+    let mut chosen = Vec::new();
+    for (p, blob) in pts.iter().zip(&blobs).step_by(every) {
+        let cp = lienm::store::checkpoint::decode(blob).map_err(|e| Failure::run(format!("point {}: {e}", p.seq)))?;
+        chosen.push((p.seq as u64, p.energy_j, cp));
+    }
+    let started = std::time::Instant::now();
+    let total = chosen.len();
+    let ratios = crossings::mode_ratios(&spec, &chosen, mode, &mut |done| {
+        if done % 50 == 0 || done == total {
+            eprintln!("[{:7.1} s] {done} of {total} points", started.elapsed().as_secs_f64());
+        }
+    })
+    .map_err(Failure::run)?;
+    let found = crossings::crossings(mode, &ratios);
+    if as_json {
+        print_json(&json!({ "job_id": job, "mode": mode, "sure_distance": crossings::SURE_DISTANCE, "ratios": ratios, "crossings": found }));
+    } else {
+        println!("{} crossings of NNM{mode}'s Floquet ratio on job {job} ({total} points)", found.len());
+        println!("{:>16} {:>12} {:>10} {:>10} {:>5}", "resonance", "frequency_hz", "after_seq", "before_seq", "sure");
+        for c in &found {
+            println!("{:>16} {:>12.4} {:>10} {:>10} {:>5}", c.label, c.frequency_hz, c.after_seq, c.before_seq, c.sure);
+        }
+    }
+    Ok(())
+}
+
 fn plot(jobs: &[String], kind: &str, seq: Option<i64>, out: &str, db: &str, divided: &[String]) -> Result<(), Failure> {
     let mut div = Vec::new();
     for d in divided {
@@ -435,6 +492,7 @@ fn main() -> ExitCode {
         Command::Run { spec, db, json } => run(&spec, &db, json),
         Command::Resume { job, db, max_points, max_energy_j, json } => resume(&job, &db, max_points, max_energy_j, json),
         Command::Points { job, db, json } => points(&job, &db, json),
+        Command::Crossings { job, mode, every, db, json } => crossings(&job, mode, every, &db, json),
         Command::Plot { jobs, kind, seq, out, db, divided } => plot(&jobs, &kind, seq, &out, &db, &divided),
         Command::Bench { quick, out, branches, no_studies } => bench(lienm::bench::Options { quick, studies: !no_studies, branches: branches.unwrap_or(0) }, &out),
         Command::Serve { db, bind, workers, token, max_attempts, max_db_pages } => serve(lienm::server::Config { db, bind, workers, token, max_attempts, max_db_pages }),

@@ -204,3 +204,39 @@ fn a_switching_job_starts_from_another_jobs_point() {
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("nnm.switch.amplitude_m"), "{err}");
 }
+
+/// `lienm crossings` recomputes a mode's Floquet ratio at every stored point: near rest it is
+/// the mode's frequency as the time step sees it over the orbit's (the trapezoidal rule's
+/// `N f/π atan(π f_k/(N f))`), every pick is sure, and on this short branch no integer is
+/// passed. A mode the model does not have is refused.
+#[test]
+fn crossings_gives_each_points_floquet_ratio() {
+    let db = temp_db("crossings");
+    let (code, out, err) = lienm(&["run", "-", "--db", &db, "--json"], Some(&small_cc_spec(4).to_string()));
+    assert_eq!(code, 0, "{err}");
+    let job = serde_json::from_str::<serde_json::Value>(&out).unwrap()["job_id"].as_str().unwrap().to_string();
+    let mut spec = small_cc_spec(4);
+    spec["name"] = "modes".into();
+    let (code, out, err) = lienm(&["modes", "-", "--json"], Some(&spec.to_string()));
+    assert_eq!(code, 0, "{err}");
+    let f3 = serde_json::from_str::<serde_json::Value>(&out).unwrap()["modes"][2]["frequency_hz"].as_f64().unwrap();
+    let (code, out, err) = lienm(&["crossings", &job, "--mode", "3", "--db", &db, "--json"], None);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let ratios = v["ratios"].as_array().unwrap();
+    assert_eq!(ratios.len(), 4);
+    for r in ratios {
+        let f = r["frequency_hz"].as_f64().unwrap();
+        let nf = 64.0 * f;
+        let expected = nf / std::f64::consts::PI * (std::f64::consts::PI * f3 / nf).atan() / f;
+        let ratio = r["ratio"].as_f64().unwrap();
+        assert!((ratio - expected).abs() < 2e-3 * expected, "seq {}: ratio {ratio}, expected {expected}", r["seq"]);
+        assert!(r["pick_distance"].as_f64().unwrap() < v["sure_distance"].as_f64().unwrap());
+    }
+    assert_eq!(v["crossings"].as_array().unwrap().len(), 0, "{v}");
+    for bad in ["0", "999"] {
+        let (code, _, err) = lienm(&["crossings", &job, "--mode", bad, "--db", &db], None);
+        assert_eq!(code, 2, "{err}");
+        assert!(err.contains("--mode"), "{err}");
+    }
+}

@@ -1,6 +1,7 @@
 //! Jobs: the validated spec and the models built from it.
 
 pub mod build;
+pub mod crossings;
 pub mod history;
 pub mod runner;
 pub mod spec;

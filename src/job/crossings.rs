@@ -1,0 +1,120 @@
+//! Where a stored branch crosses the K:1 resonances with one linear mode (`lienm crossings`,
+//! README "Tracing a narrow tongue"). Per point, the mode's frequency on the orbit as a multiple
+//! of the orbit's ([`crate::floquet::mode_multiplier`]), recomputed from the checkpoint; a K:1
+//! tongue branches where that ratio passes the integer K, however narrow the tongue, so a
+//! crossing is found even where the branch stepped past the tongue's neck.
+
+use super::{JobSpec, build};
+use crate::floquet;
+use crate::integrate::{Columns, Silent};
+use crate::nnm::Checkpoint;
+use crate::nnm::harmonics::discrete_frequency;
+use crate::nnm::shooting::Shooter;
+use serde::Serialize;
+
+/// A pick of the mode's multiplier farther than this from the monodromy block's eigenvalue is
+/// doubtful: the other multipliers lie about 2π/2n apart (0.035 for the 30-element cantilever),
+/// and on the cantilever's NNM2 the pick for NNM11 is 2e-3 at its 41:1 crossing but 0.2-0.7 at
+/// 10 thicknesses, where the orbit's modes are no longer the linear ones.
+pub const SURE_DISTANCE: f64 = 1e-2;
+
+/// One point's ratio.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ModeRatio {
+    pub seq: u64,
+    pub frequency_hz: f64,
+    pub energy_j: f64,
+    /// the mode's frequency on the orbit over the orbit's, `K + θ/2π`
+    pub ratio: f64,
+    /// distance of the picked multiplier from the block's eigenvalue ([`SURE_DISTANCE`])
+    pub pick_distance: f64,
+}
+
+/// The ratio passes the integer `harmonic` between points `after_seq` and `before_seq`.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Crossing {
+    pub harmonic: i64,
+    /// e.g. "41:1 with NNM11"
+    pub label: String,
+    /// interpolated linearly in the ratio between the two points
+    pub frequency_hz: f64,
+    pub after_seq: u64,
+    pub before_seq: u64,
+    /// both picks within [`SURE_DISTANCE`] and the ratio moved by less than 1/2 between them
+    pub sure: bool,
+}
+
+/// The ratio of linear mode `mode` (1-based) at each of `points` (seq, energy, checkpoint) of a
+/// branch of `spec`, calling `progress` with the count done.
+pub fn mode_ratios(spec: &JobSpec, points: &[(u64, f64, Checkpoint)], mode: usize, progress: &mut dyn FnMut(usize)) -> Result<Vec<ModeRatio>, String> {
+    let model = build::model(spec).map_err(|e| e.to_string())?;
+    let m = model.as_ref();
+    let modes = crate::modal::linear_modes(m).map_err(|e| e.to_string())?;
+    let md = modes.get(mode.wrapping_sub(1)).ok_or_else(|| format!("mode {mode} does not exist (the model has {})", modes.len()))?;
+    let steps = spec.integration.steps_per_period;
+    let mut shooter = Shooter::new(m, steps, spec.integration.rho_inf);
+    shooter.half_period = spec.integration.half_period;
+    let zero = vec![0.0; m.ndof()];
+    let mut out = Vec::with_capacity(points.len());
+    for (i, (seq, energy_j, cp)) in points.iter().enumerate() {
+        if cp.q_base.len() != m.config_len() {
+            return Err(format!("point {seq}: checkpoint does not fit the spec's model"));
+        }
+        let ev = shooter.evaluate(&cp.q_base, &zero, cp.period_s, Some(Columns::ALL), &mut Silent).map_err(|e| format!("point {seq}: {e}"))?;
+        let phi = shooter.monodromy(&ev).ok_or("no monodromy")?;
+        let mu = floquet::multipliers(m, &phi).map_err(|e| format!("point {seq}: {e}"))?;
+        let f = 1.0 / cp.period_s;
+        let expected = discrete_frequency(md.frequency_hz, f, steps) / f;
+        let r = floquet::mode_multiplier(&phi, &mu, &md.shape, m.mass(), md.omega, expected);
+        out.push(ModeRatio { seq: *seq, frequency_hz: f, energy_j: *energy_j, ratio: r.ratio, pick_distance: r.distance() });
+        progress(i + 1);
+    }
+    Ok(out)
+}
+
+/// Every integer the ratio passes between consecutive entries of `ratios` (in branch order).
+pub fn crossings(mode: usize, ratios: &[ModeRatio]) -> Vec<Crossing> {
+    let mut out = Vec::new();
+    for w in ratios.windows(2) {
+        let (a, b) = (&w[0], &w[1]);
+        let (lo, hi) = (a.ratio.min(b.ratio), a.ratio.max(b.ratio));
+        let sure = a.pick_distance <= SURE_DISTANCE && b.pick_distance <= SURE_DISTANCE && hi - lo < 0.5;
+        // integers K with lo < K <= hi: passed, or reached, going either way
+        for k in (lo.floor() as i64 + 1)..=(hi.floor() as i64) {
+            let t = (k as f64 - a.ratio) / (b.ratio - a.ratio);
+            out.push(Crossing {
+                harmonic: k,
+                label: format!("{k}:1 with NNM{mode}"),
+                frequency_hz: a.frequency_hz + t * (b.frequency_hz - a.frequency_hz),
+                after_seq: a.seq,
+                before_seq: b.seq,
+                sure,
+            });
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn r(seq: u64, f: f64, ratio: f64, d: f64) -> ModeRatio {
+        ModeRatio { seq, frequency_hz: f, energy_j: 0.0, ratio, pick_distance: d }
+    }
+
+    #[test]
+    fn a_crossing_is_found_between_the_points_the_ratio_passes_an_integer() {
+        let rs = [r(0, 51.0, 40.95, 1e-3), r(1, 50.9, 41.05, 2e-3), r(2, 50.8, 41.15, 3e-2), r(3, 50.7, 42.9, 1e-3)];
+        let c = crossings(11, &rs);
+        assert_eq!(c.len(), 2, "{c:?}");
+        assert_eq!((c[0].harmonic, c[0].after_seq, c[0].before_seq, c[0].sure), (41, 0, 1, true));
+        assert_eq!(c[0].label, "41:1 with NNM11");
+        assert!((c[0].frequency_hz - 50.95).abs() < 1e-12);
+        // a doubtful pick and a jump of the ratio by more than 1/2 are flagged
+        assert_eq!((c[1].harmonic, c[1].after_seq, c[1].sure), (42, 2, false));
+        // back across the same integer counts again (a fold)
+        let back = crossings(11, &[r(0, 51.0, 40.9, 0.0), r(1, 51.1, 41.1, 0.0), r(2, 51.0, 40.9, 0.0)]);
+        assert_eq!(back.iter().map(|c| c.harmonic).collect::<Vec<_>>(), [41, 41]);
+    }
+}
