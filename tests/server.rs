@@ -359,3 +359,39 @@ async fn bearer_token_and_server_sent_events_with_last_event_id() {
     let later_ids: Vec<i64> = later.lines().filter_map(|l| l.strip_prefix("id: ")).map(|v| v.parse().unwrap()).collect();
     assert_eq!(later_ids, ids[2..].to_vec());
 }
+
+/// A job submitted with `nnm.switch` starts from a point of a job the service stored before
+/// (README "Tracing a narrow tongue"): its first orbit is its own point 0, and the branch goes
+/// on as any other. A switch whose corrector does not converge (onto NNM3 here), and one from a
+/// job that does not exist, fail that job with the reason.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_submitted_job_can_start_by_branch_switching() {
+    let db = temp_db("switch");
+    let c = reqwest::Client::new();
+    let s = Server::start(&db, &["--workers", "1"]);
+    let (_, a) = submit(&c, &s, &tiny_spec(6), None).await;
+    let a = a["id"].as_str().unwrap().to_string();
+    wait_for(&c, &s, &a, |j| j["state"] == "succeeded", Duration::from_secs(60)).await;
+    let switching = |from: &str, mode: usize| {
+        let mut spec = tiny_spec(3);
+        spec["nnm"]["switch"] = json!({ "job": from, "seq": 5, "mode": mode, "amplitude_m": 1e-6 });
+        spec
+    };
+    let ended = |j: &Value| j["state"] == "succeeded" || j["state"] == "failed";
+    let (code, b) = submit(&c, &s, &switching(&a, 4), None).await;
+    assert_eq!(code, 201, "{b}");
+    let b = b["id"].as_str().unwrap().to_string();
+    let j = wait_for(&c, &s, &b, ended, Duration::from_secs(60)).await;
+    assert_eq!(j["state"], "succeeded", "{j}");
+    assert_eq!(seqs(&c, &s, &b).await, [0, 1, 2]);
+    for (spec, why) in [(switching(&a, 3), "did not converge"), (switching("nosuchjob", 4), "nosuchjob")] {
+        let (_, bad) = submit(&c, &s, &spec, None).await;
+        let bad = bad["id"].as_str().unwrap().to_string();
+        let j = wait_for(&c, &s, &bad, ended, Duration::from_secs(60)).await;
+        assert_eq!(j["state"], "failed", "{j}");
+        assert!(j["error"].as_str().is_some_and(|e| e.contains(why)), "{j}");
+        assert!(seqs(&c, &s, &bad).await.is_empty());
+    }
+    drop(s);
+    integrity_ok(&db).await;
+}
