@@ -394,8 +394,8 @@ fn crossings(job: &str, mode: usize, every: usize, db: &str, as_json: bool) -> R
     let store = open_store(&rt, db)?;
     let row = rt.block_on(store.job(job)).map_err(|e| Failure::input(e.to_string()))?;
     let spec = JobSpec::from_json(&row.spec).map_err(|e| Failure::run(format!("stored spec: {e}")))?;
-    let model = build::model(&spec).map_err(|e| Failure::run(e.to_string()))?;
-    let count = lienm::modal::linear_modes(model.as_ref()).map_err(|e| Failure::run(e.to_string()))?.len();
+    // one linear mode per free dof
+    let count = build::model(&spec).map_err(|e| Failure::run(e.to_string()))?.ndof();
     if !(1..=count).contains(&mode) {
         return Err(Failure::input(format!("--mode: must be between 1 and {count} (the model's modes)")));
     }
