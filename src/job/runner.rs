@@ -42,6 +42,13 @@ struct StoreSink<'a> {
     failure: Option<StoreError>,
 }
 
+impl StoreSink<'_> {
+    /// The error of a point the sink refused: the store's own, when that was the cause.
+    fn refused(&mut self, msg: String) -> RunError {
+        self.failure.take().map_or(RunError::Engine(EngineError::Sink(msg)), RunError::Store)
+    }
+}
+
 impl Sink for StoreSink<'_> {
     fn accept(&mut self, p: &BranchPoint) -> Result<(), String> {
         match self.rt.block_on(self.store.insert_point(self.job, self.fence, p)) {
@@ -112,7 +119,7 @@ pub fn run_job(store: &Store, rt: &Handle, job: &str, fence: i64, cancel: Arc<At
                 ))));
             };
             if let Err(msg) = sink.accept(&p) {
-                return Err(sink.failure.take().map_or(RunError::Engine(EngineError::Sink(msg)), RunError::Store));
+                return Err(sink.refused(msg));
             }
             (Some(p.checkpoint), 1)
         }
@@ -120,10 +127,7 @@ pub fn run_job(store: &Store, rt: &Handle, job: &str, fence: i64, cancel: Arc<At
     };
     match engine.run(checkpoint, done, &mut sink) {
         Ok(stop) => Ok(stop),
-        Err(EngineError::Sink(msg)) => Err(match sink.failure.take() {
-            Some(e) => RunError::Store(e),
-            None => RunError::Engine(EngineError::Sink(msg)),
-        }),
+        Err(EngineError::Sink(msg)) => Err(sink.refused(msg)),
         Err(e) => Err(RunError::Engine(e)),
     }
 }

@@ -290,6 +290,13 @@ enum Attempt {
     Cancelled,
 }
 
+/// `[u; 0] / |u|`: a corrector border that fixes the unknowns' component along `u` and leaves
+/// the period free.
+fn unit_border(u: &[f64]) -> Vec<f64> {
+    let s = norm(u);
+    u.iter().map(|v| v / s).chain([0.0]).collect()
+}
+
 /// The continuation of one branch on one model.
 pub struct Continuation<'m> {
     pub model: &'m dyn Model,
@@ -621,10 +628,7 @@ impl<'m> Continuation<'m> {
         let a_cp = modal(&d);
         // dT/da along the tangent (a = l φᵀM u_q per unit of s)
         let dt_da = if growth.abs() > 1e-12 { t_ref * cp.tangent[n] / (l * growth) } else { 0.0 };
-        let mut border: Vec<f64> = mphi.clone();
-        border.push(0.0);
-        let norm_b = norm(&border);
-        border.iter_mut().for_each(|v| *v /= norm_b);
+        let border = unit_border(&mphi);
         // the predictor's direction per unit of a: first the mode shape φ, then, if no landing,
         // along the tangent until the main coordinate has grown by da. The tangent carries the
         // axial shortening that goes with the main mode's growth, which φ lacks: on the
@@ -678,10 +682,9 @@ impl<'m> Continuation<'m> {
         let n = self.model.ndof();
         let count = self.modes()?.len();
         let shape = self.modes.get(mode.wrapping_sub(1)).ok_or(EngineError::NoSuchMode(mode, count))?.shape.clone();
-        let mut border = vec![0.0; n + 1];
-        self.model.mass().mul_t_vec_add(1.0, &shape, &mut border[..n]);
-        let b = norm(&border);
-        border.iter_mut().for_each(|v| *v /= b);
+        let mut mphi = vec![0.0; n];
+        self.model.mass().mul_t_vec_add(1.0, &shape, &mut mphi);
+        let border = unit_border(&mphi);
         let qbar: Vec<f64> = shape.iter().map(|p| amplitude_m * p).collect();
         let z = norm(&qbar) / self.settings.length_scale_m;
         match self.attempt(cp, qbar, cp.period_s, &border, z, sink)? {
@@ -721,10 +724,7 @@ impl<'m> Continuation<'m> {
         // the trapezoidal rule's linear period: T_h = T (π/N)/atan(π/N)
         let x = std::f64::consts::PI / self.settings.steps_per_period as f64;
         let period = t_lin * x / x.atan();
-        let mut border: Vec<f64> = mode.shape.clone();
-        border.push(0.0);
-        let s = norm(&border);
-        border.iter_mut().for_each(|v| *v /= s);
+        let border = unit_border(&mode.shape);
         let reference = model.reference().to_vec();
         match self.correct(&reference, qbar, period, &border, t_lin, 0, sink) {
             Corrected::Converged { q_base, period, iterations, residual, finished } => {
