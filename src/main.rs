@@ -394,8 +394,9 @@ fn crossings(job: &str, mode: usize, every: usize, db: &str, as_json: bool) -> R
     let store = open_store(&rt, db)?;
     let row = rt.block_on(store.job(job)).map_err(|e| Failure::input(e.to_string()))?;
     let spec = JobSpec::from_json(&row.spec).map_err(|e| Failure::run(format!("stored spec: {e}")))?;
+    let model = build::model(&spec).map_err(|e| Failure::run(e.to_string()))?;
     // one linear mode per free dof
-    let count = build::model(&spec).map_err(|e| Failure::run(e.to_string()))?.ndof();
+    let count = model.ndof();
     if !(1..=count).contains(&mode) {
         return Err(Failure::input(format!("--mode: must be between 1 and {count} (the model's modes)")));
     }
@@ -408,7 +409,7 @@ fn crossings(job: &str, mode: usize, every: usize, db: &str, as_json: bool) -> R
     }
     let started = std::time::Instant::now();
     let total = chosen.len();
-    let ratios = crossings::mode_ratios(&spec, &chosen, mode, &mut |done| {
+    let ratios = crossings::mode_ratios(&spec, model.as_ref(), &chosen, mode, &mut |done| {
         if done % 50 == 0 || done == total {
             eprintln!("[{:7.1} s] {done} of {total} points", started.elapsed().as_secs_f64());
         }

@@ -103,6 +103,13 @@ fn small_cc_spec(max_points: usize) -> serde_json::Value {
     spec
 }
 
+/// Runs `small_cc_spec(points)` into `db`; the job's id.
+fn run_small_cc(db: &str, points: usize) -> String {
+    let (code, out, err) = lienm(&["run", "-", "--db", db, "--json"], Some(&small_cc_spec(points).to_string()));
+    assert_eq!(code, 0, "{err}");
+    serde_json::from_str::<serde_json::Value>(&out).unwrap()["job_id"].as_str().unwrap().to_string()
+}
+
 /// `lienm run` stores every point in a real SQLite file; `lienm points` reads them back with the
 /// interface's fields; `lienm resume` continues at the next seq with a larger limit.
 #[test]
@@ -175,9 +182,7 @@ fn plot_kinds_render_from_a_stored_branch() {
 #[test]
 fn a_switching_job_starts_from_another_jobs_point() {
     let db = temp_db("switch");
-    let (code, out, err) = lienm(&["run", "-", "--db", &db, "--json"], Some(&small_cc_spec(5).to_string()));
-    assert_eq!(code, 0, "{err}");
-    let source = serde_json::from_str::<serde_json::Value>(&out).unwrap()["job_id"].as_str().unwrap().to_string();
+    let source = run_small_cc(&db, 5);
     let switching = |job: &str, elements: usize, amplitude: f64| {
         let mut spec = small_cc_spec(3);
         spec["beam"]["elements"] = elements.into();
@@ -212,12 +217,8 @@ fn a_switching_job_starts_from_another_jobs_point() {
 #[test]
 fn crossings_gives_each_points_floquet_ratio() {
     let db = temp_db("crossings");
-    let (code, out, err) = lienm(&["run", "-", "--db", &db, "--json"], Some(&small_cc_spec(4).to_string()));
-    assert_eq!(code, 0, "{err}");
-    let job = serde_json::from_str::<serde_json::Value>(&out).unwrap()["job_id"].as_str().unwrap().to_string();
-    let mut spec = small_cc_spec(4);
-    spec["name"] = "modes".into();
-    let (code, out, err) = lienm(&["modes", "-", "--json"], Some(&spec.to_string()));
+    let job = run_small_cc(&db, 4);
+    let (code, out, err) = lienm(&["modes", "-", "--json"], Some(&small_cc_spec(4).to_string()));
     assert_eq!(code, 0, "{err}");
     let f3 = serde_json::from_str::<serde_json::Value>(&out).unwrap()["modes"][2]["frequency_hz"].as_f64().unwrap();
     let (code, out, err) = lienm(&["crossings", &job, "--mode", "3", "--db", &db, "--json"], None);
@@ -227,8 +228,7 @@ fn crossings_gives_each_points_floquet_ratio() {
     assert_eq!(ratios.len(), 4);
     for r in ratios {
         let f = r["frequency_hz"].as_f64().unwrap();
-        let nf = 64.0 * f;
-        let expected = nf / std::f64::consts::PI * (std::f64::consts::PI * f3 / nf).atan() / f;
+        let expected = lienm::nnm::harmonics::discrete_frequency(f3, f, 64) / f;
         let ratio = r["ratio"].as_f64().unwrap();
         assert!((ratio - expected).abs() < 2e-3 * expected, "seq {}: ratio {ratio}, expected {expected}", r["seq"]);
         assert!(r["pick_distance"].as_f64().unwrap() < v["sure_distance"].as_f64().unwrap());

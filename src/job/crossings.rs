@@ -4,9 +4,11 @@
 //! tongue branches where that ratio passes the integer K, however narrow the tongue, so a
 //! crossing is found even where the branch stepped past the tongue's neck.
 
-use super::{JobSpec, build};
+use super::JobSpec;
 use crate::floquet;
 use crate::integrate::{Columns, Silent};
+use crate::modal::Mode;
+use crate::model::Model;
 use crate::nnm::Checkpoint;
 use crate::nnm::harmonics::discrete_frequency;
 use crate::nnm::shooting::Shooter;
@@ -45,31 +47,35 @@ pub struct Crossing {
 }
 
 /// The ratio of linear mode `mode` (1-based) at each of `points` (seq, energy, checkpoint) of a
-/// branch of `spec`, calling `progress` with the count done.
-pub fn mode_ratios(spec: &JobSpec, points: &[(u64, f64, Checkpoint)], mode: usize, progress: &mut dyn FnMut(usize)) -> Result<Vec<ModeRatio>, String> {
-    let model = build::model(spec).map_err(|e| e.to_string())?;
-    let m = model.as_ref();
+/// branch of `spec` on its model `m`, calling `progress` with the count done.
+pub fn mode_ratios(spec: &JobSpec, m: &dyn Model, points: &[(u64, f64, Checkpoint)], mode: usize, progress: &mut dyn FnMut(usize)) -> Result<Vec<ModeRatio>, String> {
     let modes = crate::modal::linear_modes(m).map_err(|e| e.to_string())?;
     let md = modes.get(mode.wrapping_sub(1)).ok_or_else(|| format!("mode {mode} does not exist (the model has {})", modes.len()))?;
-    let steps = spec.integration.steps_per_period;
-    let mut shooter = Shooter::new(m, steps, spec.integration.rho_inf);
+    let mut shooter = Shooter::new(m, spec.integration.steps_per_period, spec.integration.rho_inf);
     shooter.half_period = spec.integration.half_period;
-    let zero = vec![0.0; m.ndof()];
     let mut out = Vec::with_capacity(points.len());
     for (i, (seq, energy_j, cp)) in points.iter().enumerate() {
-        if cp.q_base.len() != m.config_len() {
-            return Err(format!("point {seq}: checkpoint does not fit the spec's model"));
-        }
-        let ev = shooter.evaluate(&cp.q_base, &zero, cp.period_s, Some(Columns::ALL), &mut Silent).map_err(|e| format!("point {seq}: {e}"))?;
-        let phi = shooter.monodromy(&ev).ok_or("no monodromy")?;
-        let mu = floquet::multipliers(m, &phi).map_err(|e| format!("point {seq}: {e}"))?;
-        let f = 1.0 / cp.period_s;
-        let expected = discrete_frequency(md.frequency_hz, f, steps) / f;
-        let r = floquet::mode_multiplier(&phi, &mu, &md.shape, m.mass(), md.omega, expected);
-        out.push(ModeRatio { seq: *seq, frequency_hz: f, energy_j: *energy_j, ratio: r.ratio, pick_distance: r.distance() });
+        let r = mode_multiplier_at(&mut shooter, md, cp).map_err(|e| format!("point {seq}: {e}"))?;
+        out.push(ModeRatio { seq: *seq, frequency_hz: 1.0 / cp.period_s, energy_j: *energy_j, ratio: r.ratio, pick_distance: r.distance() });
         progress(i + 1);
     }
     Ok(out)
+}
+
+/// Linear mode `md`'s multiplier on the orbit of checkpoint `cp`: one period from it with all
+/// sensitivity columns, the monodromy, its multipliers, and [`floquet::mode_multiplier`] with
+/// the mode's discrete linear frequency ratio as the guess of K.
+pub fn mode_multiplier_at(shooter: &mut Shooter, md: &Mode, cp: &Checkpoint) -> Result<floquet::ModeMultiplier, String> {
+    let m = shooter.model;
+    if cp.q_base.len() != m.config_len() {
+        return Err("checkpoint does not fit the spec's model".into());
+    }
+    let ev = shooter.evaluate(&cp.q_base, &vec![0.0; m.ndof()], cp.period_s, Some(Columns::ALL), &mut Silent).map_err(|e| e.to_string())?;
+    let phi = shooter.monodromy(&ev).ok_or("no monodromy")?;
+    let mu = floquet::multipliers(m, &phi).map_err(|e| e.to_string())?;
+    let f = 1.0 / cp.period_s;
+    let expected = discrete_frequency(md.frequency_hz, f, shooter.steps) / f;
+    Ok(floquet::mode_multiplier(&phi, &mu, &md.shape, m.mass(), md.omega, expected))
 }
 
 /// Every integer the ratio passes between consecutive entries of `ratios` (in branch order).

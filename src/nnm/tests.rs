@@ -459,20 +459,15 @@ fn a_tongue_the_time_step_cannot_resolve_is_jumped() {
 /// eigenvalue.
 #[test]
 fn a_modes_floquet_multiplier_gives_its_frequency_ratio_at_low_amplitude() {
-    use crate::integrate::{Columns, Silent};
     let m = cc_model(10, "lumped");
     let modes = crate::modal::linear_modes(m.as_ref()).unwrap();
     let steps = 128;
     let mut c = Continuation::new(m.as_ref(), Settings { steps_per_period: steps, ..Settings::default() });
     let p = c.start(&mut Collect { points: vec![] }).unwrap().unwrap();
-    let cp = &p.checkpoint;
     let mut shooter = super::shooting::Shooter::new(m.as_ref(), steps, 1.0);
-    let ev = shooter.evaluate(&cp.q_base, &vec![0.0; m.ndof()], cp.period_s, Some(Columns::ALL), &mut Silent).unwrap();
-    let phi = shooter.monodromy(&ev).unwrap();
-    let mu = crate::floquet::multipliers(m.as_ref(), &phi).unwrap();
     for md in &modes[1..8] {
         let expected = super::harmonics::discrete_frequency(md.frequency_hz, p.frequency_hz, steps) / p.frequency_hz;
-        let r = crate::floquet::mode_multiplier(&phi, &mu, &md.shape, m.mass(), md.omega, expected);
+        let r = crate::job::crossings::mode_multiplier_at(&mut shooter, md, &p.checkpoint).unwrap();
         eprintln!("NNM{}: ratio {:.6} expected {expected:.6}, pick {:.1e} from the block", md.index, r.ratio, r.distance());
         assert!((r.ratio - expected).abs() < 1e-4 * expected, "NNM{}: {} vs {expected}", md.index, r.ratio);
         assert!(r.distance() < 1e-6, "NNM{}: pick {:e} from the block", md.index, r.distance());
@@ -489,7 +484,6 @@ fn a_modes_floquet_multiplier_gives_its_frequency_ratio_at_low_amplitude() {
 /// 41:1 tongue of README "Tracing a narrow tongue".
 #[test]
 fn branch_switching_at_a_floquet_crossing_enters_the_41_1_tongue() {
-    use crate::integrate::{Columns, Silent};
     let spec = JobSpec::from_json(include_str!("../../jobs/cantilever-nnm2-se2.json")).unwrap();
     let model = build::model(&spec).unwrap();
     let m = model.as_ref();
@@ -502,11 +496,7 @@ fn branch_switching_at_a_floquet_crossing_enters_the_41_1_tongue() {
     // the crossing: NNM11's multiplier at +1, its ratio 41
     let mut shooter = super::shooting::Shooter::new(m, settings.steps_per_period, 1.0);
     shooter.half_period = settings.half_period;
-    let ev = shooter.evaluate(&cp.q_base, &vec![0.0; m.ndof()], cp.period_s, Some(Columns::ALL), &mut Silent).unwrap();
-    let phi = shooter.monodromy(&ev).unwrap();
-    let mu = crate::floquet::multipliers(m, &phi).unwrap();
-    let expected = super::harmonics::discrete_frequency(nnm11.frequency_hz, f_cp, settings.steps_per_period) / f_cp;
-    let r = crate::floquet::mode_multiplier(&phi, &mu, &nnm11.shape, m.mass(), nnm11.omega, expected);
+    let r = crate::job::crossings::mode_multiplier_at(&mut shooter, nnm11, &cp).unwrap();
     assert!((r.ratio - 41.0).abs() < 2e-3 && r.distance() < 2e-2, "ratio {} (pick {:e})", r.ratio, r.distance());
     // NNM11's share of the modal energy at harmonic 41
     let share = |cp: &Checkpoint| {
