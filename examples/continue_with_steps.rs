@@ -11,7 +11,7 @@
 //! ```
 
 use lienm::job::{JobSpec, build};
-use lienm::nnm::continuation::{BranchPoint, Continuation, Sink};
+use lienm::nnm::{BranchPoint, Continuation, Sink};
 use lienm::store::{Store, checkpoint};
 
 struct Print;
@@ -29,7 +29,7 @@ impl Sink for Print {
             p.iterations,
             p.step,
             p.residual,
-            if p.fold { "  fold" } else { "" }
+            if p.is_fold() { "  fold" } else { "" }
         );
         Ok(())
     }
@@ -58,9 +58,9 @@ fn main() -> Result<(), String> {
     let blob = blobs.get(seq).ok_or_else(|| format!("job {job} has {} points", blobs.len()))?;
     let cp = checkpoint::decode(blob)?;
     let model = build::model(&spec).map_err(|e| e.to_string())?;
-    let mut settings = build::settings(&spec);
-    settings.max_points = seq + 1 + points;
-    let mut c = Continuation::new(model.as_ref(), settings);
+    let mut params = build::params(&spec, 1);
+    params.continuation.stops.max_points = seq + 1 + points;
+    let mut c = Continuation::with_params(model.as_ref(), params);
     let stop = c.run(Some(cp), seq + 1, &mut Print).map_err(|e| e.to_string())?;
     println!("stop: {}", stop.as_str());
     Ok(())

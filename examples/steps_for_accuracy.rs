@@ -29,10 +29,10 @@ fn frequency_at(spec_text: &str, steps: usize, amp: f64) -> Option<f64> {
     // at its round-off floor above 1e-8
     spec.nnm.start_amplitude_m = Some(1e-3);
     let model = build::model(&spec).unwrap();
-    let mut settings = build::settings(&spec);
-    settings.probes = vec![1.0];
+    let mut params = build::params(&spec, 1);
+    params.problem.probes = vec![1.0];
     let mut sink = Collect(Vec::new());
-    let stop = Continuation::new(model.as_ref(), settings).run(None, 0, &mut sink);
+    let stop = Continuation::with_params(model.as_ref(), params).run(None, 0, &mut sink);
     if !matches!(stop, Ok(lienm::nnm::StopReason::MaxProbeAmplitude)) {
         eprintln!("N = {steps}: {stop:?} after {} points, tip at {:.2} thicknesses", sink.0.len(), sink.0.last().map_or(0.0, |p| p.probes[0][0]));
     }

@@ -9,8 +9,7 @@
 use crate::integrate::{Columns, Silent, integrate};
 use crate::job::{JobSpec, build};
 use crate::model::Model;
-use crate::nnm::shooting::Shooter;
-use crate::nnm::{BranchPoint, Checkpoint, Continuation, Sink, StopReason};
+use crate::nnm::{BranchPoint, Checkpoint, IntegratorOptions, Shooter, Sink, SpecialKind, Step, StopReason};
 use std::fmt::Write as _;
 use std::time::Instant;
 
@@ -58,10 +57,9 @@ struct BranchRun {
 fn run_branch(name: &'static str, text: &str) -> Result<BranchRun, String> {
     let spec = spec_of(text);
     let model = build::model(&spec).map_err(|e| e.to_string())?;
-    let settings = build::settings(&spec);
     let started = Instant::now();
     let mut sink = Collect(Vec::new());
-    let stop = Continuation::new(model.as_ref(), settings).run(None, 0, &mut sink).map_err(|e| e.to_string())?;
+    let stop = build::continuation(&spec, model.as_ref(), 1).run(None, 0, &mut sink).map_err(|e| e.to_string())?;
     let seconds = started.elapsed().as_secs_f64();
     let pts = &sink.0;
     let (first, last) = (pts.first().ok_or("no point")?, pts.last().ok_or("no point")?);
@@ -74,8 +72,8 @@ fn run_branch(name: &'static str, text: &str) -> Result<BranchRun, String> {
         first_hz: first.frequency_hz,
         last_hz: last.frequency_hz,
         max_probe: pts.iter().map(|p| p.probes[0][0]).fold(0.0, f64::max),
-        folds: pts.iter().filter(|p| p.fold).count(),
-        jumps: pts.iter().filter(|p| p.skipped.is_some()).count(),
+        folds: pts.iter().filter(|p| p.is_fold()).count(),
+        jumps: pts.iter().filter(|p| p.special(SpecialKind::TongueJump).is_some()).count(),
     })
 }
 
@@ -217,7 +215,9 @@ pub fn cost(spec: &JobSpec, elements: usize, steps: usize, reps: usize) -> Resul
     let m = model.as_ref();
     let n = m.ndof();
     let v0 = vec![0.0; n];
-    let mut shooter = Shooter::new(m, steps, spec.integration.rho_inf);
+    // full-period shooting first; the half-period iteration is measured last
+    let options = IntegratorOptions { half_period: false, ..build::params(&spec, 1).integrator };
+    let mut shooter = Shooter::new(m, &options);
     let zero = vec![0.0; n];
     let mut newton = 0;
     let plain_ms = 1e3
@@ -230,7 +230,7 @@ pub fn cost(spec: &JobSpec, elements: usize, steps: usize, reps: usize) -> Resul
     let newton_2t_ms = 1e3 * best_of(reps, || drop(shooter.evaluate(&q0, &zero, period, Some(Columns::CORRECTOR), &mut Silent).expect("corrector evaluation")));
     shooter.stepper.threads = 1;
     let full_ms = 1e3 * best_of(reps.div_ceil(2), || drop(shooter.evaluate(&q0, &zero, period, Some(Columns::ALL), &mut Silent).expect("full evaluation")));
-    shooter.half_period = true;
+    shooter.options.half_period = true;
     let half_newton_ms = 1e3 * best_of(reps, || drop(shooter.evaluate(&q0, &zero, period, Some(Columns::CORRECTOR), &mut Silent).expect("half-period corrector evaluation")));
     Ok(Cost { elements, ndof: n, steps, plain_ms, newton_ms, newton_2t_ms, full_ms, half_newton_ms, newton_per_step: newton as f64 / steps as f64, recursion_flops: recursion_flops(m, &q0)? * (n + 1) as f64 * steps as f64 })
 }
@@ -336,10 +336,9 @@ pub fn at_amplitude(spec: &JobSpec, elements: usize, steps: usize, amplitude: f6
     // start at 0.1 thickness: from 1 %, many-step orbits meet the residual's round-off floor
     spec.nnm.start_amplitude_m = Some(0.1 * spec.beam.section.thickness_m);
     let model = build::model(&spec).map_err(|e| e.to_string())?;
-    let settings = build::settings(&spec);
     let started = Instant::now();
     let mut sink = Collect(Vec::new());
-    let mut cont = Continuation::new(model.as_ref(), settings);
+    let mut cont = build::continuation(&spec, model.as_ref(), 1);
     let stop = cont.run(None, 0, &mut sink).map_err(|e| e.to_string())?;
     let pts = &sink.0;
     if stop != StopReason::MaxProbeAmplitude || pts.len() < 2 {
@@ -359,8 +358,8 @@ pub fn at_amplitude(spec: &JobSpec, elements: usize, steps: usize, amplitude: f6
         let z = z1 + (amplitude - a1) * (z1 - z0) / (a1 - a0);
         let cp = Checkpoint { step: z, ..below.checkpoint.clone() };
         let p = match cont.step_from(&cp, &mut sink).map_err(|e| e.to_string())? {
-            Ok(Some(p)) => p,
-            other => return Err(format!("secant step failed: {other:?}")),
+            Step::Point(p) => *p,
+            Step::Stop(stop) => return Err(format!("secant step failed: {}", stop.as_str())),
         };
         (z0, a0, z1, a1) = (z1, a1, z, amp_of(&p));
         best = p;

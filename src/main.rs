@@ -5,6 +5,7 @@
 use clap::{Parser, Subcommand};
 use lienm::job::{JobSpec, build};
 use serde_json::json;
+use lienm::nnm::SpecialKind;
 use lienm::store::Store;
 use std::io::Read;
 use std::sync::Arc;
@@ -285,12 +286,14 @@ fn drive(rt: &tokio::runtime::Runtime, store: &Store, db: &str, job: &str, fence
             p.iterations,
             p.step,
             if p.stable { "" } else { "  unstable" },
-            if p.fold { "  fold" } else { "" }
+            if p.is_fold() { "  fold" } else { "" }
         );
-        if let Some(i) = &p.interaction {
-            eprintln!("             interaction: {i} ({:.1} % of the energy)", 100.0 * p.interaction_share);
+        if let Some(fold) = p.special(SpecialKind::Fold)
+            && let (Some(label), Some(i)) = (fold.label(), &fold.interaction)
+        {
+            eprintln!("             interaction: {label} ({:.1} % of the energy)", 100.0 * i.share);
         }
-        if let Some(t) = &p.skipped {
+        if let Some(t) = p.jump_label() {
             eprintln!("             jumped over the {t} tongue (step {:.3})", p.step);
         }
     };

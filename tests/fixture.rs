@@ -8,7 +8,7 @@
 //! Regenerate: `LIENM_WRITE_FIXTURE=1 cargo test --test fixture`.
 
 use lienm::job::{JobSpec, build};
-use lienm::nnm::{BranchPoint, Continuation, Sink};
+use lienm::nnm::{BranchPoint, Sink};
 use lienm::store::checkpoint;
 use sha2::{Digest, Sha256};
 
@@ -44,9 +44,9 @@ fn line(p: &BranchPoint) -> String {
         bits(p.residual),
         p.iterations,
         p.stable,
-        p.fold,
-        p.interaction,
-        p.skipped,
+        p.is_fold(),
+        p.fold_label(),
+        p.jump_label(),
         probes.join(","),
         hex(&Sha256::digest(mu)),
         hex(&Sha256::digest(checkpoint::encode(&p.checkpoint))),
@@ -60,7 +60,7 @@ fn check(job: &str, points: usize) {
     spec.continuation.max_points = points;
     let model = build::model(&spec).unwrap();
     let mut sink = Collect(Vec::new());
-    Continuation::new(model.as_ref(), build::settings(&spec)).run(None, 0, &mut sink).unwrap();
+    build::continuation(&spec, model.as_ref(), 1).run(None, 0, &mut sink).unwrap();
     let got: Vec<String> = sink.0.iter().map(line).collect();
     let path = format!("{root}/tests/data/{job}-prefix.txt");
     if std::env::var_os("LIENM_WRITE_FIXTURE").is_some() {

@@ -4,7 +4,7 @@ use super::spec::{JobSpec, MembraneQuadrature, ModelKind, SpecError};
 use crate::beam::vk::{VkBeam, VkParams};
 use crate::beam::{BeamParams, Geometry, SeBeam, SectionInertia, SectionStiffness};
 use crate::model::Model;
-use crate::nnm::Settings;
+use crate::nnm::{Continuation, ContinuationParams, IntegratorOptions, NnmProblem, ParamError, Params, Shooter, Stops, TonguePolicy};
 
 /// The reference line of a spec: straight, or a circular arch of the given rise.
 fn geometry(spec: &JobSpec) -> Geometry {
@@ -60,37 +60,64 @@ pub fn model(spec: &JobSpec) -> Result<Box<dyn Model>, SpecError> {
     }
 }
 
-/// Continuation settings of a spec. The start amplitude defaults to 1 % of the thickness
-/// (linear regime: the first point lies within 1e-4 of the linear frequency); probes default
-/// to mid-span.
-pub fn settings(spec: &JobSpec) -> Settings {
+/// The engine's parameters of a continuation job, with `threads` for the sensitivity columns
+/// (a property of the process running the job, not of the job: the bits are the same either
+/// way). The start amplitude defaults to 1 % of the thickness (linear regime: the first point
+/// lies within 1e-4 of the linear frequency); probes default to mid-span.
+pub fn params(spec: &JobSpec, threads: usize) -> Params {
     let c = &spec.continuation;
     let h = spec.beam.section.thickness_m;
     let probes: Vec<f64> = if spec.probes.is_empty() { vec![0.5] } else { spec.probes.iter().map(|p| p.x_over_length).collect() };
-    Settings {
-        mode: spec.nnm.mode,
-        start_amplitude_m: spec.nnm.start_amplitude_m.unwrap_or(0.01 * h),
-        steps_per_period: spec.integration.steps_per_period,
-        rho_inf: spec.integration.rho_inf,
-        length_scale_m: h,
+    let problem = NnmProblem { mode: spec.nnm.mode, start_amplitude_m: spec.nnm.start_amplitude_m.unwrap_or(0.01 * h), length_scale_m: h, probes };
+    let i = &spec.integration;
+    let integrator = IntegratorOptions { steps_per_period: i.steps_per_period, rho_inf: i.rho_inf, half_period: i.half_period, threads };
+    let stops = Stops {
         max_points: c.max_points,
         max_energy_j: c.max_energy_j,
         min_frequency_hz: c.min_frequency_hz,
         max_frequency_hz: c.max_frequency_hz,
         max_probe_amplitude: c.max_probe_amplitude,
+    };
+    let continuation = ContinuationParams {
         initial_step: c.initial_step,
         min_step: c.min_step,
         max_step: c.max_step,
         target_iterations: c.target_iterations,
         max_iterations: c.max_iterations,
         tolerance: c.tolerance,
-        probes,
-        stability_tolerance: 1e-5,
-        // a process setting, not a spec field (job::runner::set_sensitivity_threads)
-        threads: 1,
-        skip_tongues_from_harmonic: c.skip_tongues_from_harmonic,
-        half_period: spec.integration.half_period,
-        tongue_share: c.tongue_share,
-        skip_unresolved_tongues: c.skip_unresolved_tongues,
-    }
+        stops,
+        ..ContinuationParams::default()
+    };
+    let tongues = TonguePolicy { skip_from_harmonic: c.skip_tongues_from_harmonic, share: c.tongue_share, skip_unresolved: c.skip_unresolved_tongues };
+    Params { problem, integrator, continuation, tongues }
+}
+
+/// Validates every part of `p`, naming a refused field by its JSON path in the spec.
+pub fn validate(p: &Params) -> Result<(), SpecError> {
+    let at = |path: fn(&str) -> String| move |e: ParamError| SpecError::new(&path(e.field), e.message);
+    p.problem.validate().map_err(|e| match (e.field, e.index) {
+        ("probes", Some(i)) => SpecError::new(&format!("probes[{i}].x_over_length"), e.message),
+        ("length_scale_m", _) => SpecError::new("beam.section.thickness_m", e.message),
+        (f, _) => SpecError::new(&format!("nnm.{f}"), e.message),
+    })?;
+    p.integrator.validate().map_err(at(|f| format!("integration.{f}")))?;
+    p.continuation.stops.validate().map_err(at(|f| format!("continuation.{f}")))?;
+    p.continuation.validate().map_err(at(|f| format!("continuation.{f}")))?;
+    p.tongues.validate().map_err(at(|f| match f {
+        "share" => "continuation.tongue_share".into(),
+        "skip_from_harmonic" => "continuation.skip_tongues_from_harmonic".into(),
+        f => format!("continuation.{f}"),
+    }))
+}
+
+/// The shooting problem of a spec on its model (`model(spec)`), with `threads` for the
+/// sensitivity columns.
+pub fn shooter<'m>(spec: &JobSpec, model: &'m dyn Model, threads: usize) -> Shooter<'m> {
+    Shooter::new(model, &params(spec, threads).integrator)
+}
+
+/// The continuation of a spec on its model (`model(spec)`): the one way every caller (runner,
+/// bench, history, crossings, CLI) turns a spec into the engine.
+pub fn continuation<'m>(spec: &JobSpec, model: &'m dyn Model, threads: usize) -> Continuation<'m> {
+    Continuation::with_params(model, params(spec, threads))
 }

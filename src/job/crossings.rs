@@ -51,8 +51,7 @@ pub struct Crossing {
 pub fn mode_ratios(spec: &JobSpec, m: &dyn Model, points: &[(u64, f64, Checkpoint)], mode: usize, progress: &mut dyn FnMut(usize)) -> Result<Vec<ModeRatio>, String> {
     let modes = crate::modal::linear_modes(m).map_err(|e| e.to_string())?;
     let md = modes.get(mode.wrapping_sub(1)).ok_or_else(|| format!("mode {mode} does not exist (the model has {})", modes.len()))?;
-    let mut shooter = Shooter::new(m, spec.integration.steps_per_period, spec.integration.rho_inf);
-    shooter.half_period = spec.integration.half_period;
+    let mut shooter = super::build::shooter(spec, m, 1);
     let mut out = Vec::with_capacity(points.len());
     for (i, (seq, energy_j, cp)) in points.iter().enumerate() {
         let r = mode_multiplier_at(&mut shooter, md, cp).map_err(|e| format!("point {seq}: {e}"))?;
@@ -74,7 +73,7 @@ pub fn mode_multiplier_at(shooter: &mut Shooter, md: &Mode, cp: &Checkpoint) -> 
     let phi = shooter.monodromy(&ev).ok_or("no monodromy")?;
     let mu = floquet::multipliers(m, &phi).map_err(|e| e.to_string())?;
     let f = 1.0 / cp.period_s;
-    let expected = discrete_frequency(md.frequency_hz, f, shooter.steps) / f;
+    let expected = discrete_frequency(md.frequency_hz, f, shooter.options.steps_per_period) / f;
     Ok(floquet::mode_multiplier(&phi, &mu, &md.shape, m.mass(), md.omega, expected))
 }
 

@@ -47,9 +47,9 @@ impl Observer for Recorder<'_> {
 pub fn orbit_history(spec: &JobSpec, cp: &Checkpoint) -> Result<History, String> {
     let model = build::model(spec).map_err(|e| e.to_string())?;
     let m = model.as_ref();
-    let settings = build::settings(spec);
-    let h = spec.beam.section.thickness_m;
-    let probes = settings.probes.iter().map(|&x| ProbeHistory { x_over_length: x, transverse: vec![], axial: vec![] }).collect();
+    let problem = build::params(spec, 1).problem;
+    let h = problem.length_scale_m;
+    let probes = problem.probes.iter().map(|&x| ProbeHistory { x_over_length: x, transverse: vec![], axial: vec![] }).collect();
     let mut rec = Recorder { model: m, h, out: History { period_s: cp.period_s, t_s: vec![], probes, shapes: vec![] } };
     replay(m, spec, cp, &mut rec)?;
     Ok(rec.out)
@@ -61,7 +61,8 @@ pub fn replay(m: &dyn crate::model::Model, spec: &JobSpec, cp: &Checkpoint, obse
     if cp.q_base.len() != m.config_len() {
         return Err("checkpoint does not fit the spec's model".into());
     }
-    let mut st = Stepper::new(m, spec.integration.rho_inf);
-    integrate::integrate(&mut st, &cp.q_base, &vec![0.0; m.ndof()], cp.period_s, spec.integration.steps_per_period, None, observer).map_err(|e| e.to_string())?;
+    let options = build::params(spec, 1).integrator;
+    let mut st = Stepper::new(m, options.rho_inf);
+    integrate::integrate(&mut st, &cp.q_base, &vec![0.0; m.ndof()], cp.period_s, options.steps_per_period, None, observer).map_err(|e| e.to_string())?;
     Ok(())
 }

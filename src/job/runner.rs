@@ -4,7 +4,7 @@
 //! the point in progress.
 
 use super::{JobSpec, build};
-use crate::nnm::{BranchPoint, Continuation, EngineError, Sink, StopReason};
+use crate::nnm::{BranchPoint, EngineError, Sink, StopReason};
 use crate::store::{Store, StoreError};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
@@ -96,15 +96,13 @@ pub fn run_job(store: &Store, rt: &Handle, job: &str, fence: i64, cancel: Arc<At
         spec.continuation.max_energy_j = Some(e);
     }
     let model = build::model(&spec).map_err(|e| RunError::Spec(e.to_string()))?;
-    let mut settings = build::settings(&spec);
-    settings.threads = THREADS.load(Ordering::Relaxed);
     let resume = rt.block_on(store.last_checkpoint(job))?;
     let (checkpoint, done) = match resume {
         Some((cp, n)) => (Some(cp), n as usize),
         None => (None, 0),
     };
     let mut sink = StoreSink { store, rt, job, fence, cancel: &cancel, on_point, failure: None };
-    let mut engine = Continuation::new(model.as_ref(), settings);
+    let mut engine = build::continuation(&spec, model.as_ref(), THREADS.load(Ordering::Relaxed));
     let (checkpoint, done) = match (&spec.nnm.switch, checkpoint) {
         // a fresh job that starts by branch switching: its first point comes from another job's
         (Some(w), None) => {

@@ -3,17 +3,15 @@
 //! its JSON path.
 
 use crate::beam::{MassKind, Support};
+use crate::nnm::{ContinuationParams, IntegratorOptions, TonguePolicy};
 use serde::{Deserialize, Serialize};
 
 /// Upper limits that keep one job within what this service can run.
 pub mod caps {
+    pub use crate::nnm::params::{MAX_MODE, MAX_POINTS, MAX_STEPS_PER_PERIOD, MIN_STEPS_PER_PERIOD};
     pub const MAX_ELEMENTS: usize = 1000;
-    pub const MIN_STEPS_PER_PERIOD: usize = 16;
-    pub const MAX_STEPS_PER_PERIOD: usize = 16384;
-    pub const MAX_POINTS: usize = 100_000;
     pub const MAX_PROBES: usize = 16;
     pub const MAX_LOAD_STEPS: usize = 10_000;
-    pub const MAX_MODE: usize = 200;
 }
 
 /// A spec that failed to parse or validate.
@@ -194,122 +192,83 @@ impl Default for NnmSpec {
     }
 }
 
+/// Integration fields; a missing one takes the engine's default ([`IntegratorOptions`]).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct IntegrationSpec {
-    #[serde(default = "default_steps")]
     pub steps_per_period: usize,
     /// spectral radius at infinite frequency; 1 = no numerical dissipation (needed for NNMs)
-    #[serde(default = "default_rho")]
     pub rho_inf: f64,
     /// shoot over half the period: the orbits are at rest again at T/2 because the ρ∞ = 1 step
-    /// is time-reversible, so every integration is half as long (README "Half-period shooting");
-    /// needs ρ∞ = 1 and an even `steps_per_period`
-    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    /// is time-reversible, so every integration is half as long (docs/method.md); needs ρ∞ = 1
+    /// and an even `steps_per_period`
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub half_period: bool,
-}
-
-fn default_steps() -> usize {
-    256
-}
-
-fn default_rho() -> f64 {
-    1.0
 }
 
 impl Default for IntegrationSpec {
     fn default() -> Self {
-        IntegrationSpec { steps_per_period: 256, rho_inf: 1.0, half_period: false }
+        let o = IntegratorOptions::default();
+        IntegrationSpec { steps_per_period: o.steps_per_period, rho_inf: o.rho_inf, half_period: o.half_period }
     }
 }
 
+/// Continuation fields; a missing one takes the engine's default ([`ContinuationParams`],
+/// [`Stops`], [`TonguePolicy`]).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct ContinuationSpec {
-    #[serde(default = "default_max_points")]
     pub max_points: usize,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub max_energy_j: Option<f64>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub min_frequency_hz: Option<f64>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub max_frequency_hz: Option<f64>,
     /// stop once the first probe's transverse amplitude reaches this many thicknesses
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub max_probe_amplitude: Option<f64>,
     /// first pseudo-arclength step, in scaled unknowns (q̄ / thickness, T / T_linear)
-    #[serde(default = "default_initial_step")]
     pub initial_step: f64,
-    #[serde(default = "default_min_step")]
     pub min_step: f64,
-    #[serde(default = "default_max_step")]
     pub max_step: f64,
     /// corrector iterations the step control aims at
-    #[serde(default = "default_target_iterations")]
     pub target_iterations: usize,
     /// corrector iterations before the step is halved
-    #[serde(default = "default_max_iterations")]
     pub max_iterations: usize,
     /// relative shooting residual at convergence (formulation.md §5.4)
-    #[serde(default = "default_tolerance")]
     pub tolerance: f64,
     /// jump over internal-resonance tongues at this harmonic or above (e.g. 7: the 5:1 tongue
     /// is traced, a 7:1 one skipped); absent: every tongue is followed
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub skip_tongues_from_harmonic: Option<usize>,
     /// share of the orbit's modal energy a secondary mode's harmonic must hold for the orbit to
     /// count as inside that interaction's tongue (fold labels, tongue skipping)
-    #[serde(default = "default_tongue_share")]
     pub tongue_share: f64,
     /// also jump over tongues whose content lies at harmonics the time step does not resolve
     /// (fewer than 16 steps per cycle); false follows them
-    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub skip_unresolved_tongues: bool,
-}
-
-fn default_tongue_share() -> f64 {
-    crate::nnm::TONGUE_SHARE
-}
-
-fn default_max_points() -> usize {
-    400
-}
-fn default_initial_step() -> f64 {
-    0.05
-}
-fn default_min_step() -> f64 {
-    1e-5
-}
-fn default_max_step() -> f64 {
-    0.5
-}
-fn default_target_iterations() -> usize {
-    3
-}
-fn default_max_iterations() -> usize {
-    8
-}
-fn default_tolerance() -> f64 {
-    1e-8
 }
 
 impl Default for ContinuationSpec {
     fn default() -> Self {
+        let (c, t) = (ContinuationParams::default(), TonguePolicy::default());
         ContinuationSpec {
-            max_points: 400,
-            max_energy_j: None,
-            min_frequency_hz: None,
-            max_frequency_hz: None,
-            max_probe_amplitude: None,
-            initial_step: default_initial_step(),
-            min_step: default_min_step(),
-            max_step: default_max_step(),
-            target_iterations: default_target_iterations(),
-            max_iterations: default_max_iterations(),
-            tolerance: default_tolerance(),
-            skip_tongues_from_harmonic: None,
-            tongue_share: default_tongue_share(),
-            skip_unresolved_tongues: false,
+            max_points: c.stops.max_points,
+            max_energy_j: c.stops.max_energy_j,
+            min_frequency_hz: c.stops.min_frequency_hz,
+            max_frequency_hz: c.stops.max_frequency_hz,
+            max_probe_amplitude: c.stops.max_probe_amplitude,
+            initial_step: c.initial_step,
+            min_step: c.min_step,
+            max_step: c.max_step,
+            target_iterations: c.target_iterations,
+            max_iterations: c.max_iterations,
+            tolerance: c.tolerance,
+            skip_tongues_from_harmonic: t.skip_from_harmonic,
+            tongue_share: t.share,
+            skip_unresolved_tongues: t.skip_unresolved,
         }
     }
 }
@@ -354,8 +313,24 @@ impl JobSpec {
         Ok(spec)
     }
 
-    /// Checks every number: finite, positive where it must be, within [`caps`].
+    /// Checks every number: finite, positive where it must be, within [`caps`]. The engine's
+    /// parameters are checked by their own `validate` ([`super::build::validate`]), named
+    /// here by their JSON path.
     pub fn validate(&self) -> Result<(), SpecError> {
+        self.validate_beam()?;
+        self.validate_model()?;
+        self.validate_switch()?;
+        if self.probes.len() > caps::MAX_PROBES {
+            return Err(SpecError::new("probes", format!("at most {} probes, got {}", caps::MAX_PROBES, self.probes.len())));
+        }
+        if let Some(a) = self.nnm.start_amplitude_m {
+            positive("nnm.start_amplitude_m", a)?;
+        }
+        super::build::validate(&super::build::params(self, 1))?;
+        self.validate_loads()
+    }
+
+    fn validate_beam(&self) -> Result<(), SpecError> {
         let b = &self.beam;
         positive("beam.length_m", b.length_m)?;
         finite("beam.rise_m", b.rise_m)?;
@@ -376,6 +351,11 @@ impl JobSpec {
         if b.supports.start == Support::Free && b.supports.end == Support::Free {
             return Err(SpecError::new("beam.supports", "a free-free beam has rigid-body modes; support at least one end"));
         }
+        Ok(())
+    }
+
+    /// Model options that the chosen kind does not have are refused, not ignored.
+    fn validate_model(&self) -> Result<(), SpecError> {
         match self.model.kind {
             ModelKind::Se2 => {
                 if self.model.membrane_quadrature.is_some() {
@@ -397,6 +377,10 @@ impl JobSpec {
                 }
             }
         }
+        Ok(())
+    }
+
+    fn validate_switch(&self) -> Result<(), SpecError> {
         within("nnm.mode", self.nnm.mode, 1, caps::MAX_MODE)?;
         if let Some(w) = &self.nnm.switch {
             if w.job.is_empty() {
@@ -405,69 +389,16 @@ impl JobSpec {
             within("nnm.switch.mode", w.mode, 1, caps::MAX_MODE)?;
             positive("nnm.switch.amplitude_m", w.amplitude_m)?;
         }
-        if let Some(a) = self.nnm.start_amplitude_m {
-            positive("nnm.start_amplitude_m", a)?;
-        }
-        within("integration.steps_per_period", self.integration.steps_per_period, caps::MIN_STEPS_PER_PERIOD, caps::MAX_STEPS_PER_PERIOD)?;
-        let r = self.integration.rho_inf;
-        if !(r.is_finite() && (0.0..=1.0).contains(&r)) {
-            return Err(SpecError::new("integration.rho_inf", format!("must be in [0, 1], got {r}")));
-        }
-        if self.integration.half_period && (r != 1.0 || self.integration.steps_per_period % 2 != 0) {
-            return Err(SpecError::new("integration.half_period", "needs rho_inf = 1 (a time-reversible step) and an even steps_per_period"));
-        }
-        let c = &self.continuation;
-        within("continuation.max_points", c.max_points, 1, caps::MAX_POINTS)?;
-        if let Some(e) = c.max_energy_j {
-            positive("continuation.max_energy_j", e)?;
-        }
-        if let Some(f) = c.min_frequency_hz {
-            positive("continuation.min_frequency_hz", f)?;
-        }
-        if let Some(f) = c.max_frequency_hz {
-            positive("continuation.max_frequency_hz", f)?;
-        }
-        if let Some(a) = c.max_probe_amplitude {
-            positive("continuation.max_probe_amplitude", a)?;
-        }
-        positive("continuation.initial_step", c.initial_step)?;
-        positive("continuation.min_step", c.min_step)?;
-        positive("continuation.max_step", c.max_step)?;
-        if !(c.min_step <= c.initial_step && c.initial_step <= c.max_step) {
-            return Err(SpecError::new("continuation.initial_step", "must lie in [min_step, max_step]"));
-        }
-        within("continuation.target_iterations", c.target_iterations, 1, 20)?;
-        within("continuation.max_iterations", c.max_iterations, 1, 50)?;
-        if !(c.tolerance.is_finite() && c.tolerance > 0.0 && c.tolerance < 1e-2) {
-            return Err(SpecError::new("continuation.tolerance", format!("must be in (0, 1e-2), got {}", c.tolerance)));
-        }
-        if !(c.tongue_share > 0.0 && c.tongue_share < 1.0) {
-            return Err(SpecError::new("continuation.tongue_share", format!("must lie in (0, 1), got {}", c.tongue_share)));
-        }
-        if let Some(k) = c.skip_tongues_from_harmonic {
-            within("continuation.skip_tongues_from_harmonic", k, 2, 1000)?;
-        }
-        if let (Some(lo), Some(hi)) = (c.min_frequency_hz, c.max_frequency_hz) {
-            if lo >= hi {
-                return Err(SpecError::new("continuation.min_frequency_hz", "must be below continuation.max_frequency_hz"));
-            }
-        }
-        if self.probes.len() > caps::MAX_PROBES {
-            return Err(SpecError::new("probes", format!("at most {} probes, got {}", caps::MAX_PROBES, self.probes.len())));
-        }
-        for (i, p) in self.probes.iter().enumerate() {
-            let f = format!("probes[{i}].x_over_length");
-            if !(p.x_over_length.is_finite() && (0.0..=1.0).contains(&p.x_over_length)) {
-                return Err(SpecError::new(&f, format!("must be in [0, 1], got {}", p.x_over_length)));
-            }
-        }
+        Ok(())
+    }
+
+    fn validate_loads(&self) -> Result<(), SpecError> {
         for (i, l) in self.loads.iter().enumerate() {
             finite(&format!("loads[{i}].force_n[0]"), l.force_n[0])?;
             finite(&format!("loads[{i}].force_n[1]"), l.force_n[1])?;
             finite(&format!("loads[{i}].moment_nm"), l.moment_nm)?;
         }
-        within("load_steps", self.load_steps, 1, caps::MAX_LOAD_STEPS)?;
-        Ok(())
+        within("load_steps", self.load_steps, 1, caps::MAX_LOAD_STEPS)
     }
 
     /// Shear modulus G = E / (2 (1 + ν)).

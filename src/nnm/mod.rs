@@ -1,10 +1,31 @@
 //! Nonlinear normal modes: shooting on the Lie group and pseudo-arclength continuation.
+//!
+//! Four values and one call, kept apart: the shooting problem ([`Shooter`], built from a model
+//! and [`IntegratorOptions`]), what the branch is ([`NnmProblem`]), how it is stepped
+//! ([`ContinuationParams`]) and what it does at tongues ([`TonguePolicy`]) go into a
+//! [`Continuation`], whose [`Continuation::run`] sends each [`BranchPoint`] to a [`Sink`] and
+//! ends with a [`StopReason`].
+//!
+//! - [`params`]: the parameter structs, their defaults and validation
+//! - [`shooting`]: the shooting residual and its exact Jacobian, full and half period
+//! - [`continuation`]: the driver (start, step control, stops)
+//! - [`corrector`]: the Newton corrector and the finishing of a converged orbit
+//! - [`tongues`]: fold labels, the skip rule, tongue jumps, branch switching
+//! - [`harmonics`]: modal and harmonic content of an orbit
+//! - [`branch`]: the results (points, special points, checkpoints, stop reasons)
 
+pub mod branch;
 pub mod continuation;
+pub mod corrector;
 pub mod harmonics;
+pub mod params;
 pub mod shooting;
+pub mod tongues;
 
-pub use continuation::{BranchPoint, Checkpoint, Continuation, EngineError, Settings, Sink, StopReason, TONGUE_SHARE};
+pub use branch::{BranchPoint, Checkpoint, SpecialKind, SpecialPoint, Step, StopReason};
+pub use continuation::{Continuation, EngineError, Sink};
+pub use params::{ContinuationParams, IntegratorOptions, NnmProblem, ParamError, Params, Stops, TONGUE_SHARE, TonguePolicy};
+pub use shooting::Shooter;
 
 #[cfg(test)]
 mod tests;

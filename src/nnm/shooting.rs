@@ -7,14 +7,15 @@
 //! `ψ = [log(q(0)^{-1} q(T)); v(T) - v(0)]`, with the exact Jacobian
 //! `∂ψ/∂(q̄, T) = [T^{-1}(e) Q_N - T^{-1}(-e) Q_0; V_N]`, `e = log(q(0)^{-1} q(T))`.
 //!
-//! Half-period shooting (`half_period`, README "Half-period shooting"): the ρ∞ = 1 step is time-reversible
+//! Half-period shooting (`IntegratorOptions::half_period`, docs/method.md): the ρ∞ = 1 step is time-reversible
 //! (`integrate::tests::the_trapezoidal_step_is_time_reversible`), so an orbit at rest at t = 0
 //! is periodic exactly when it is at rest again at T/2 (a brake orbit: the second half retraces
 //! the first backwards). Then `ψ = v(T/2)` (n rows, Jacobian `V_{N/2}`), every integration is
 //! N/2 steps, and the monodromy follows from the half-period one by reversibility,
 //! `Φ_T = R Φ_{T/2}^{-1} R Φ_{T/2}`, `R = diag(I, -I)`.
 
-use crate::integrate::{self, Columns, IntegrateError, Observer, Orbit, Stepper};
+use crate::integrate::{self, Columns, IntegrateError, Observer, Orbit, Sensitivity, Stepper};
+use super::params::IntegratorOptions;
 use crate::model::{Model, NodalOp};
 
 /// Everything a shooting evaluation returns.
@@ -29,23 +30,25 @@ pub struct Evaluation {
     pub orbit: Orbit,
 }
 
-/// A shooting problem on one model with N_s steps per period.
+/// A shooting problem on one model: the integrator and how it shoots ([`IntegratorOptions`]).
 pub struct Shooter<'m> {
     pub model: &'m dyn Model,
     pub stepper: Stepper<'m>,
-    pub steps: usize,
-    /// shoot over half the period (module doc; needs ρ∞ = 1 and an even `steps`)
-    pub half_period: bool,
+    pub options: IntegratorOptions,
 }
 
 impl<'m> Shooter<'m> {
-    pub fn new(model: &'m dyn Model, steps: usize, rho_inf: f64) -> Self {
-        Shooter { model, stepper: Stepper::new(model, rho_inf), steps, half_period: false }
+    /// The shooter of `model` with `options` (validated by the caller:
+    /// [`IntegratorOptions::validate`]).
+    pub fn new(model: &'m dyn Model, options: &IntegratorOptions) -> Self {
+        let mut stepper = Stepper::new(model, options.rho_inf);
+        stepper.threads = options.threads;
+        Shooter { model, stepper, options: options.clone() }
     }
 
     /// Rows of the residual: 2n, or n for half-period shooting.
     pub fn rows(&self) -> usize {
-        if self.half_period { self.model.ndof() } else { 2 * self.model.ndof() }
+        if self.options.half_period { self.model.ndof() } else { 2 * self.model.ndof() }
     }
 
     /// Integrates one period from `q_base ∘ exp(q̄)` at rest. `columns`: `None` for the residual
@@ -56,79 +59,75 @@ impl<'m> Shooter<'m> {
         let mut q0 = vec![0.0; model.config_len()];
         model.retract(q_base, qbar, &mut q0);
         let v0 = vec![0.0; n];
-        if self.half_period {
-            // N/2 steps of h = T/N; the period column is ∂/∂(T/2), so ∂/∂T is half of it
-            let orbit = integrate::integrate(&mut self.stepper, &q0, &v0, 0.5 * period, self.steps / 2, columns.map(|c| (c, qbar)), observer)?;
+        let steps = self.options.steps_per_period;
+        if self.options.half_period {
+            // N/2 steps of h = T/N
+            let orbit = integrate::integrate(&mut self.stepper, &q0, &v0, 0.5 * period, steps / 2, columns.map(|c| (c, qbar)), observer)?;
             let psi = orbit.end.v.clone();
-            let jacobian = orbit.sensitivity.as_ref().map(|s| {
-                let (inc, _, per) = s.columns.offsets(n);
-                let (inc, per) = (inc.expect("shooting needs the increment columns"), per.expect("shooting needs the period column"));
-                let mut jac = vec![0.0; n * (n + 1)];
-                for j in 0..=n {
-                    let (src, f) = if j < n { (inc + j, 1.0) } else { (per, 0.5) };
-                    for (a, b) in jac[j * n..(j + 1) * n].iter_mut().zip(&s.v[src * n..(src + 1) * n]) {
-                        *a = f * b;
-                    }
-                }
-                jac
-            });
+            let jacobian = orbit.sensitivity.as_ref().map(|s| half_period_jacobian(s, n));
             return Ok(Evaluation { q0, psi, jacobian, orbit });
         }
-        let orbit = integrate::integrate(&mut self.stepper, &q0, &v0, period, self.steps, columns.map(|c| (c, qbar)), observer)?;
+        let orbit = integrate::integrate(&mut self.stepper, &q0, &v0, period, steps, columns.map(|c| (c, qbar)), observer)?;
         let mut psi = vec![0.0; 2 * n];
         model.difference(&q0, &orbit.end.q, &mut psi[..n]);
         psi[n..].copy_from_slice(&orbit.end.v);
-        let jacobian = orbit.sensitivity.as_ref().map(|s| {
-            let (inc, _, per) = s.columns.offsets(n);
-            let (inc, per) = (inc.expect("shooting needs the increment columns"), per.expect("shooting needs the period column"));
-            let e = psi[..n].to_vec();
-            let flat = model.is_vector_space();
-            let (mut ti_e, mut ti_me, mut t_qbar) = (model.nodal_layout(), model.nodal_layout(), model.nodal_layout());
-            if !flat {
-                let me: Vec<f64> = e.iter().map(|x| -x).collect();
-                model.nodal(&e, NodalOp::TangentInv, &mut ti_e);
-                model.nodal(&me, NodalOp::TangentInv, &mut ti_me);
-                model.nodal(qbar, NodalOp::Tangent, &mut t_qbar);
-            }
-            let mut jac = vec![0.0; 2 * n * (n + 1)];
-            let mut unit = vec![0.0; n];
-            let mut q0col = vec![0.0; n];
-            let mut tmp = vec![0.0; n];
-            for j in 0..=n {
-                let src = if j < n { inc + j } else { per };
-                let qn = &s.q[src * n..(src + 1) * n];
-                let vn = &s.v[src * n..(src + 1) * n];
-                let col = &mut jac[j * 2 * n..(j + 1) * 2 * n];
-                if flat {
-                    col[..n].copy_from_slice(qn);
-                    if j < n {
-                        col[j] -= 1.0;
-                    }
-                } else {
-                    ti_e.apply(qn, &mut col[..n]);
-                    if j < n {
-                        // Q_0 e_j = T(q̄) e_j
-                        unit.fill(0.0);
-                        unit[j] = 1.0;
-                        t_qbar.apply(&unit, &mut q0col);
-                        ti_me.apply(&q0col, &mut tmp);
-                        for i in 0..n {
-                            col[i] -= tmp[i];
-                        }
+        let jacobian = orbit.sensitivity.as_ref().map(|s| self.full_period_jacobian(s, &psi[..n], qbar));
+        Ok(Evaluation { q0, psi, jacobian, orbit })
+    }
+
+    /// `∂ψ/∂(q̄, T) = [T^{-1}(e) Q_N - T^{-1}(-e) T(q̄); V_N]` (module doc), 2n x (n + 1)
+    /// column-major, from the sensitivities `s` of a full period and its `e = ψ_q`. On a
+    /// vector space (von Karman) the T operators are the identity.
+    fn full_period_jacobian(&self, s: &Sensitivity, e: &[f64], qbar: &[f64]) -> Vec<f64> {
+        let model = self.model;
+        let n = model.ndof();
+        let (inc, _, per) = s.columns.offsets(n);
+        let (inc, per) = (inc.expect("shooting needs the increment columns"), per.expect("shooting needs the period column"));
+        let flat = model.is_vector_space();
+        let (mut ti_e, mut ti_me, mut t_qbar) = (model.nodal_layout(), model.nodal_layout(), model.nodal_layout());
+        if !flat {
+            let me: Vec<f64> = e.iter().map(|x| -x).collect();
+            model.nodal(e, NodalOp::TangentInv, &mut ti_e);
+            model.nodal(&me, NodalOp::TangentInv, &mut ti_me);
+            model.nodal(qbar, NodalOp::Tangent, &mut t_qbar);
+        }
+        let mut jac = vec![0.0; 2 * n * (n + 1)];
+        let mut unit = vec![0.0; n];
+        let mut q0col = vec![0.0; n];
+        let mut tmp = vec![0.0; n];
+        for j in 0..=n {
+            let src = if j < n { inc + j } else { per };
+            let qn = &s.q[src * n..(src + 1) * n];
+            let vn = &s.v[src * n..(src + 1) * n];
+            let col = &mut jac[j * 2 * n..(j + 1) * 2 * n];
+            if flat {
+                col[..n].copy_from_slice(qn);
+                if j < n {
+                    col[j] -= 1.0;
+                }
+            } else {
+                ti_e.apply(qn, &mut col[..n]);
+                if j < n {
+                    // Q_0 e_j = T(q̄) e_j
+                    unit.fill(0.0);
+                    unit[j] = 1.0;
+                    t_qbar.apply(&unit, &mut q0col);
+                    ti_me.apply(&q0col, &mut tmp);
+                    for i in 0..n {
+                        col[i] -= tmp[i];
                     }
                 }
-                col[n..].copy_from_slice(vn);
             }
-            jac
-        });
-        Ok(Evaluation { q0, psi, jacobian, orbit })
+            col[n..].copy_from_slice(vn);
+        }
+        jac
     }
 
     /// The relative residual of formulation.md §5.4, usable after re-basing (q̄ small):
     /// `|ψ_q| / |q̄_abs| + |ψ_v| / (|q̄_abs| / T)`, `q̄_abs = log(q_ref^{-1} q(0))`; for
     /// half-period shooting `2 |v(T/2)| / (|q̄_abs| / T)` (see [`Self::monodromy_and_residual`]).
     pub fn relative_residual(&self, ev: &Evaluation, period: f64) -> f64 {
-        if self.half_period {
+        if self.options.half_period {
             // the second half doubles a velocity error at T/2: the full-period ψ_v is ≈ 2 v(T/2)
             // ([`Self::monodromy_and_residual`]; for a linear mode exactly, |z_v| = 2|δ| |cos ωT/2|)
             return 2.0 * self.relative(&[], &ev.psi, &ev.q0, period);
@@ -176,7 +175,7 @@ impl<'m> Shooter<'m> {
     /// relative one). Both come from one factorisation of `Φ_{T/2}`. `None` without all columns.
     pub fn monodromy_and_residual(&self, ev: &Evaluation, period: f64) -> Option<(Vec<f64>, Option<f64>)> {
         let phi = self.flow_derivative(ev)?;
-        if !self.half_period {
+        if !self.options.half_period {
             return Some((phi, None));
         }
         let nn = 2 * self.model.ndof();
@@ -197,6 +196,21 @@ impl<'m> Shooter<'m> {
         }
         Some((y, Some(self.relative(&z[..n], &z[n..], &ev.q0, period))))
     }
+}
+
+/// `∂v(T/2)/∂(q̄, T) = V_{N/2}`, n x (n + 1) column-major, from the sensitivities `s` of a half
+/// period: the period column is ∂/∂(T/2), so ∂/∂T is half of it.
+fn half_period_jacobian(s: &Sensitivity, n: usize) -> Vec<f64> {
+    let (inc, _, per) = s.columns.offsets(n);
+    let (inc, per) = (inc.expect("shooting needs the increment columns"), per.expect("shooting needs the period column"));
+    let mut jac = vec![0.0; n * (n + 1)];
+    for j in 0..=n {
+        let (src, f) = if j < n { (inc + j, 1.0) } else { (per, 0.5) };
+        for (a, b) in jac[j * n..(j + 1) * n].iter_mut().zip(&s.v[src * n..(src + 1) * n]) {
+            *a = f * b;
+        }
+    }
+    jac
 }
 
 pub fn norm(x: &[f64]) -> f64 {

@@ -1,6 +1,22 @@
-//! Acceptance tests of shooting and continuation (issue 4).
+//! Tests of shooting and continuation against reference values, invariants and exact resume.
 
 use super::*;
+
+/// The default parameters with `edit` applied.
+fn with(mut p: Params, edit: impl FnOnce(&mut Params)) -> Params {
+    edit(&mut p);
+    p
+}
+
+impl Step {
+    /// The step's point; panics with the stop reason otherwise.
+    fn point(self) -> BranchPoint {
+        match self {
+            Step::Point(p) => *p,
+            Step::Stop(stop) => panic!("the step stopped: {stop:?}"),
+        }
+    }
+}
 use crate::job::{JobSpec, build};
 use crate::model::Model;
 
@@ -33,8 +49,8 @@ fn first_orbit_matches_the_python_reference() {
     let pmax = phi.iter().fold(0.0f64, |a, v| a.max(v.abs()));
     // the reference scales φ so that its largest component (any dof) is 4 mm
     let transverse_max = phi.iter().zip(m.dof_roles()).filter(|(_, r)| *r == crate::model::DofRole::Transverse).fold(0.0f64, |a, (v, _)| a.max(v.abs()));
-    let settings = Settings { start_amplitude_m: 0.004 * transverse_max / pmax, steps_per_period: 80, ..Settings::default() };
-    let mut c = Continuation::new(m.as_ref(), settings);
+    let params = with(Params::default(), |p| { p.problem.start_amplitude_m = 0.004 * transverse_max / pmax; p.integrator.steps_per_period = 80; });
+    let mut c = Continuation::with_params(m.as_ref(), params);
     let mut sink = Collect { points: vec![] };
     let p = c.start(&mut sink).unwrap().unwrap();
     assert!((modes[0].frequency_hz - 58.096).abs() < 5e-4, "linear {}", modes[0].frequency_hz);
@@ -49,8 +65,8 @@ fn first_orbit_matches_the_python_reference() {
 fn clamped_clamped_nnm1_hardens_from_the_linear_mode() {
     let m = cc_model(10, "lumped");
     let modes = crate::modal::linear_modes(m.as_ref()).unwrap();
-    let settings = Settings { steps_per_period: 128, max_points: 12, initial_step: 0.1, max_step: 0.4, ..Settings::default() };
-    let mut c = Continuation::new(m.as_ref(), settings);
+    let params = with(Params::default(), |p| { p.integrator.steps_per_period = 128; p.continuation.stops.max_points = 12; p.continuation.initial_step = 0.1; p.continuation.max_step = 0.4; });
+    let mut c = Continuation::with_params(m.as_ref(), params);
     let mut sink = Collect { points: vec![] };
     let stop = c.run(None, 0, &mut sink).unwrap();
     assert_eq!(stop, StopReason::MaxPoints);
@@ -74,28 +90,28 @@ fn clamped_clamped_nnm1_hardens_from_the_linear_mode() {
     assert!(near_one[1] < 1e-3, "two multipliers at +1: {:?}", &near_one[..3]);
 }
 
-fn small_settings(max_points: usize) -> Settings {
-    Settings { steps_per_period: 64, max_points, initial_step: 0.1, max_step: 0.4, ..Settings::default() }
+fn small_params(max_points: usize) -> Params {
+    with(Params::default(), |p| { p.integrator.steps_per_period = 64; p.continuation.stops.max_points = max_points; p.continuation.initial_step = 0.1; p.continuation.max_step = 0.4; })
 }
 
 /// Resuming from a stored checkpoint gives bit-identical points: the engine carries no state
 /// outside the checkpoint.
 #[test]
 fn resume_from_a_checkpoint_is_bit_identical() {
-    assert_resume_is_bit_identical(small_settings, 4, 8);
+    assert_resume_is_bit_identical(small_params, 4, 8);
 }
 
 /// Traces `total` points of the 6-element beam whole, and again as `split` points, a stored
 /// (encoded and decoded) checkpoint, and the rest resumed from it: the two are the same bits.
-fn assert_resume_is_bit_identical(settings: impl Fn(usize) -> Settings, split: usize, total: usize) {
+fn assert_resume_is_bit_identical(params: impl Fn(usize) -> Params, split: usize, total: usize) {
     let m = cc_model(6, "lumped");
     let mut whole = Collect { points: vec![] };
-    Continuation::new(m.as_ref(), settings(total)).run(None, 0, &mut whole).unwrap();
+    Continuation::with_params(m.as_ref(), params(total)).run(None, 0, &mut whole).unwrap();
     let mut first = Collect { points: vec![] };
-    Continuation::new(m.as_ref(), settings(split)).run(None, 0, &mut first).unwrap();
+    Continuation::with_params(m.as_ref(), params(split)).run(None, 0, &mut first).unwrap();
     let cp = crate::store::checkpoint::decode(&crate::store::checkpoint::encode(&first.points[split - 1].checkpoint)).unwrap();
     let mut rest = Collect { points: vec![] };
-    Continuation::new(m.as_ref(), settings(total)).run(Some(cp), split, &mut rest).unwrap();
+    Continuation::with_params(m.as_ref(), params(total)).run(Some(cp), split, &mut rest).unwrap();
     let joined: Vec<_> = first.points.iter().chain(&rest.points).collect();
     assert_eq!(joined.len(), total);
     for (a, b) in joined.iter().zip(&whole.points) {
@@ -112,42 +128,42 @@ fn assert_resume_is_bit_identical(settings: impl Fn(usize) -> Settings, split: u
 fn failures_halve_the_step_and_stop_cleanly_at_the_minimum() {
     let m = cc_model(6, "lumped");
     let mut sink = Collect { points: vec![] };
-    let mut c = Continuation::new(m.as_ref(), small_settings(3));
+    let mut c = Continuation::with_params(m.as_ref(), small_params(3));
     c.run(None, 0, &mut sink).unwrap();
     let cp = sink.points.last().unwrap().checkpoint.clone();
     // a huge step: the orbit integration or the corrector fails until the step is small enough
     let mut huge = cp.clone();
     huge.step = 400.0;
-    let p = c.step_from(&huge, &mut sink).unwrap().unwrap().unwrap();
+    let p = c.step_from(&huge, &mut sink).unwrap().point();
     assert!(p.step < 400.0 && p.step >= 400.0 / 2f64.powi(20), "accepted step {}", p.step);
     assert!((p.step / 400.0).log2().fract().abs() < 1e-12, "a halving of 400: {}", p.step);
     // one corrector iteration allowed and a minimum step of 0.2: the step is halved from 0.5
     // to 0.25, fails again, and 0.125 is below the minimum
-    let mut strict = Continuation::new(m.as_ref(), Settings { max_iterations: 1, tolerance: 1e-14, min_step: 0.2, ..small_settings(10) });
+    let mut strict = Continuation::with_params(m.as_ref(), with(small_params(10), |p| { p.continuation.max_iterations = 1; p.continuation.tolerance = 1e-14; p.continuation.min_step = 0.2; }));
     let mut start = cp.clone();
     start.step = 0.5;
-    assert_eq!(strict.step_from(&start, &mut sink).unwrap(), Err(StopReason::MinStep));
+    assert_eq!(strict.step_from(&start, &mut sink).unwrap(), Step::Stop(StopReason::MinStep));
     // a tolerance under the residual's round-off floor: the same failure is a residual floor
     // when some iterate came within 10x of the tolerance, and a plain minimum step otherwise
     // (the floor is measured first: an unreachable tolerance, the smallest residual reached;
     // 1.0e-11 on this 6-element beam)
-    let at = |tolerance: f64| Continuation::new(m.as_ref(), Settings { tolerance, min_step: 0.2, ..small_settings(10) });
+    let at = |tolerance: f64| Continuation::with_params(m.as_ref(), with(small_params(10), |p| { p.continuation.tolerance = tolerance; p.continuation.min_step = 0.2; }));
     let mut probe = at(1e-30);
     start.step = 0.3;
-    assert_eq!(probe.step_from(&start, &mut sink).unwrap(), Err(StopReason::MinStep));
+    assert_eq!(probe.step_from(&start, &mut sink).unwrap(), Step::Stop(StopReason::MinStep));
     let floor = probe.best_residual;
     assert!(floor > 1e-30 && floor < 1e-10, "floor {floor:e}");
-    assert_eq!(at(floor / 3.0).step_from(&start, &mut sink).unwrap(), Err(StopReason::ResidualFloor));
-    assert_eq!(at(floor / 100.0).step_from(&start, &mut sink).unwrap(), Err(StopReason::MinStep));
+    assert_eq!(at(floor / 3.0).step_from(&start, &mut sink).unwrap(), Step::Stop(StopReason::ResidualFloor));
+    assert_eq!(at(floor / 100.0).step_from(&start, &mut sink).unwrap(), Step::Stop(StopReason::MinStep));
 }
 
 /// A long branch: hundreds of points on a coarse model, each converged, energy increasing.
 #[test]
 fn a_branch_of_several_hundred_points() {
     let m = cc_model(4, "lumped");
-    let settings = Settings { steps_per_period: 32, max_points: 300, initial_step: 0.05, max_step: 0.05, ..Settings::default() };
+    let params = with(Params::default(), |p| { p.integrator.steps_per_period = 32; p.continuation.stops.max_points = 300; p.continuation.initial_step = 0.05; p.continuation.max_step = 0.05; });
     let mut sink = Collect { points: vec![] };
-    let stop = Continuation::new(m.as_ref(), settings).run(None, 0, &mut sink).unwrap();
+    let stop = Continuation::with_params(m.as_ref(), params).run(None, 0, &mut sink).unwrap();
     assert_eq!(stop, StopReason::MaxPoints);
     assert_eq!(sink.points.len(), 300);
     for (i, p) in sink.points.iter().enumerate() {
@@ -196,15 +212,15 @@ fn clamped_clamped_backbone_slope_matches_the_galerkin_model() {
     let slope = 0.75 * k3 / k * h * h; // per (amplitude / thickness)²
 
     let m = cc_model(20, "lumped");
-    let settings = Settings { steps_per_period: 128, max_points: 40, initial_step: 0.05, max_step: 0.1, ..Settings::default() };
+    let params = with(Params::default(), |p| { p.integrator.steps_per_period = 128; p.continuation.stops.max_points = 40; p.continuation.initial_step = 0.05; p.continuation.max_step = 0.1; });
     let mut sink = Collect { points: vec![] };
-    let mut c = Continuation::new(m.as_ref(), settings);
+    let mut c = Continuation::with_params(m.as_ref(), params);
     let mut samples = Vec::new();
     let p0 = c.start(&mut sink).unwrap().unwrap();
     let f0 = p0.frequency_hz;
     let mut cp = p0.checkpoint.clone();
     while samples.len() < 40 {
-        let p = c.step_from(&cp, &mut sink).unwrap().unwrap().unwrap();
+        let p = c.step_from(&cp, &mut sink).unwrap().point();
         let amp = p.probes[0][0];
         if amp > 0.3 {
             break;
@@ -229,17 +245,17 @@ fn clamped_clamped_backbone_slope_matches_the_galerkin_model() {
 #[test]
 fn clamped_clamped_nnm1_crosses_the_5_to_1_tongue_with_nnm3() {
     let m = cc_model(10, "lumped");
-    let settings = Settings { steps_per_period: 64, max_points: 800, initial_step: 0.05, max_step: 0.1, ..Settings::default() };
-    let mut c = Continuation::new(m.as_ref(), settings);
+    let params = with(Params::default(), |p| { p.integrator.steps_per_period = 64; p.continuation.stops.max_points = 800; p.continuation.initial_step = 0.05; p.continuation.max_step = 0.1; });
+    let mut c = Continuation::with_params(m.as_ref(), params);
     let mut sink = Collect { points: vec![] };
     let mut cp = c.start(&mut sink).unwrap().unwrap().checkpoint;
     let mut folds = Vec::new();
     let mut last = None;
     for _ in 0..800 {
-        let p = c.step_from(&cp, &mut sink).unwrap().unwrap().unwrap();
+        let p = c.step_from(&cp, &mut sink).unwrap().point();
         assert!(p.residual < 1e-8);
-        if p.fold {
-            folds.push((p.seq, p.frequency_hz, p.interaction.clone()));
+        if p.is_fold() {
+            folds.push((p.seq, p.frequency_hz, p.fold_label()));
         }
         cp = p.checkpoint.clone();
         let done = p.probes[0][0] >= 3.0;
@@ -264,35 +280,35 @@ fn clamped_clamped_nnm1_crosses_the_5_to_1_tongue_with_nnm3() {
 #[test]
 fn a_skipped_tongue_is_jumped_and_the_jump_resumes_exactly() {
     let m = cc_model(10, "lumped");
-    let settings = Settings { steps_per_period: 64, max_points: 800, initial_step: 0.05, max_step: 0.1, skip_tongues_from_harmonic: Some(5), ..Settings::default() };
-    let mut c = Continuation::new(m.as_ref(), settings.clone());
+    let params = with(Params::default(), |p| { p.integrator.steps_per_period = 64; p.continuation.stops.max_points = 800; p.continuation.initial_step = 0.05; p.continuation.max_step = 0.1; p.tongues.skip_from_harmonic = Some(5); });
+    let mut c = Continuation::with_params(m.as_ref(), params.clone());
     let mut sink = Collect { points: vec![] };
     let first = c.start(&mut sink).unwrap().unwrap();
     let mut points = vec![first];
     while points.last().unwrap().probes[0][0] < 3.0 && points.len() < 800 {
-        let p = c.step_from(&points.last().unwrap().checkpoint, &mut sink).unwrap().unwrap().unwrap();
+        let p = c.step_from(&points.last().unwrap().checkpoint, &mut sink).unwrap().point();
         assert!(p.residual < 1e-8);
         points.push(p);
     }
     let last = points.last().unwrap();
-    let jumps: Vec<&BranchPoint> = points.iter().filter(|p| p.skipped.is_some()).collect();
+    let jumps: Vec<&BranchPoint> = points.iter().filter(|p| p.jump_label().is_some()).collect();
     eprintln!(
         "{} points to {:.3} thicknesses; jumps {:?}",
         points.len(),
         last.probes[0][0],
-        jumps.iter().map(|p| (p.seq, p.skipped.clone(), p.step, p.frequency_hz, p.checkpoint.tongue_share)).collect::<Vec<_>>()
+        jumps.iter().map(|p| (p.seq, p.jump_label(), p.step, p.frequency_hz, p.checkpoint.tongue_share)).collect::<Vec<_>>()
     );
     assert!(last.probes[0][0] >= 3.0, "stopped at {} thicknesses", last.probes[0][0]);
     assert_eq!(jumps.len(), 1, "one tongue jumped");
     let landing = jumps[0];
-    assert_eq!(landing.skipped.as_deref(), Some("5:1 with NNM3"));
+    assert_eq!(landing.jump_label().as_deref(), Some("5:1 with NNM3"));
     let before = &points[landing.seq as usize - 1];
     assert!(landing.frequency_hz > before.frequency_hz && landing.checkpoint.tongue_share == 0.0);
-    assert!(points.iter().all(|p| !p.fold), "no fold: the tongue was not traced");
+    assert!(points.iter().all(|p| !p.is_fold()), "no fold: the tongue was not traced");
     assert!(points.len() < 400, "{} points: the jump should save the tongue's ~240", points.len());
     // exact resume across the jump: from the stored checkpoint of the point before it
     let cp = crate::store::checkpoint::decode(&crate::store::checkpoint::encode(&before.checkpoint)).unwrap();
-    let again = Continuation::new(m.as_ref(), settings).step_from(&cp, &mut Collect { points: vec![] }).unwrap().unwrap().unwrap();
+    let again = Continuation::with_params(m.as_ref(), params).step_from(&cp, &mut Collect { points: vec![] }).unwrap().point();
     assert_eq!(crate::store::checkpoint::encode(&again.checkpoint), crate::store::checkpoint::encode(&landing.checkpoint));
     assert_eq!(again, *landing);
 }
@@ -317,9 +333,9 @@ fn frequency_at(points: &[BranchPoint], amp: f64) -> f64 {
 }
 
 fn branch(m: &dyn Model, steps: usize, points: usize, max_step: f64) -> Vec<BranchPoint> {
-    let settings = Settings { steps_per_period: steps, max_points: points, initial_step: 0.05, max_step, ..Settings::default() };
+    let params = with(Params::default(), |p| { p.integrator.steps_per_period = steps; p.continuation.stops.max_points = points; p.continuation.initial_step = 0.05; p.continuation.max_step = max_step; });
     let mut sink = Collect { points: vec![] };
-    Continuation::new(m, settings).run(None, 0, &mut sink).unwrap();
+    Continuation::with_params(m, params).run(None, 0, &mut sink).unwrap();
     sink.points
 }
 
@@ -365,9 +381,9 @@ fn von_karman_cantilever_softens_with_reduced_and_stiffens_with_full_integration
 #[test]
 fn first_step_on_a_flat_backbone_is_predicted_well() {
     let m = model_of(include_str!("../../jobs/cantilever-nnm1-se2.json"), 10, |_| {});
-    let settings = Settings { steps_per_period: 1024, max_points: 3, start_amplitude_m: 1e-3, initial_step: 0.05, max_step: 1.0, ..Settings::default() };
+    let params = with(Params::default(), |p| { p.integrator.steps_per_period = 1024; p.continuation.stops.max_points = 3; p.problem.start_amplitude_m = 1e-3; p.continuation.initial_step = 0.05; p.continuation.max_step = 1.0; });
     let mut sink = Collect { points: vec![] };
-    Continuation::new(m.as_ref(), settings).run(None, 0, &mut sink).unwrap();
+    Continuation::with_params(m.as_ref(), params).run(None, 0, &mut sink).unwrap();
     let p = &sink.points;
     assert_eq!(p.len(), 3);
     // no halving: each step was taken at the length the control asked for, in few iterations
@@ -387,17 +403,17 @@ fn first_step_on_a_flat_backbone_is_predicted_well() {
 fn half_period_shooting_finds_full_period_orbits() {
     use crate::integrate::{Columns, Silent};
     let m = cc_model(10, "lumped");
-    let settings = |half_period| Settings { steps_per_period: 64, max_points: 12, initial_step: 0.1, max_step: 0.3, half_period, ..Settings::default() };
+    let params = |half_period| with(Params::default(), |p| { p.integrator.steps_per_period = 64; p.continuation.stops.max_points = 12; p.continuation.initial_step = 0.1; p.continuation.max_step = 0.3; p.integrator.half_period = half_period; });
     let trace = |half| {
         let mut sink = Collect { points: vec![] };
-        Continuation::new(m.as_ref(), settings(half)).run(None, 0, &mut sink).unwrap();
+        Continuation::with_params(m.as_ref(), params(half)).run(None, 0, &mut sink).unwrap();
         sink.points
     };
     let (full, half) = (trace(false), trace(true));
     assert_eq!(half.len(), 12);
     assert!(half[11].probes[0][0] > 0.35, "reached {} thicknesses", half[11].probes[0][0]);
     assert!((full[0].frequency_hz - half[0].frequency_hz).abs() < 1e-9 * full[0].frequency_hz);
-    let mut shooter = super::shooting::Shooter::new(m.as_ref(), 64, 1.0);
+    let mut shooter = Shooter::new(m.as_ref(), &IntegratorOptions { steps_per_period: 64, ..Default::default() });
     let zero = vec![0.0; m.ndof()];
     for b in &half {
         let cp = &b.checkpoint;
@@ -424,7 +440,7 @@ fn half_period_shooting_finds_full_period_orbits() {
 /// A half-period branch resumed from a stored checkpoint is bit-identical too.
 #[test]
 fn half_period_resume_is_bit_identical() {
-    assert_resume_is_bit_identical(|points| Settings { half_period: true, ..small_settings(points) }, 3, 6);
+    assert_resume_is_bit_identical(|points| with(small_params(points), |p| { p.integrator.half_period = true; }), 3, 6);
 }
 
 /// A tongue the time step cannot follow is jumped (`continuation.skip_unresolved_tongues`):
@@ -440,15 +456,15 @@ fn a_tongue_the_time_step_cannot_resolve_is_jumped() {
     let spec = JobSpec::from_json(include_str!("../../jobs/cantilever-nnm2-se2.json")).unwrap();
     let model = build::model(&spec).unwrap();
     let cp = crate::store::checkpoint::decode(include_bytes!("../../tests/data/cantilever-nnm2-se2-point-1030.lnc")).unwrap();
-    let settings = Settings { steps_per_period: 256, ..build::settings(&spec) };
-    assert!(settings.skip_unresolved_tongues, "the job skips unresolved tongues");
-    let next = |settings: Settings| Continuation::new(model.as_ref(), settings).step_from(&cp, &mut Collect { points: vec![] }).unwrap().unwrap().unwrap();
-    let followed = next(Settings { skip_unresolved_tongues: false, ..settings.clone() });
-    let jumped = next(settings);
-    eprintln!("followed: {:.4} Hz; jumped: {:.4} Hz, {:?}", followed.frequency_hz, jumped.frequency_hz, jumped.skipped);
-    assert!(followed.skipped.is_none() && followed.frequency_hz > 47.7, "{:.4} Hz", followed.frequency_hz);
-    assert!(jumped.skipped.as_deref().is_some_and(|s| s.ends_with("(unresolved)")), "{:?}", jumped.skipped);
-    assert!(jumped.frequency_hz < 47.6 && !jumped.fold && jumped.residual < 1e-8, "{:.4} Hz, fold {}", jumped.frequency_hz, jumped.fold);
+    let params = with(build::params(&spec, 1), |p| { p.integrator.steps_per_period = 256; });
+    assert!(params.tongues.skip_unresolved, "the job skips unresolved tongues");
+    let next = |params: Params| Continuation::with_params(model.as_ref(), params).step_from(&cp, &mut Collect { points: vec![] }).unwrap().point();
+    let followed = next(with(params.clone(), |p| { p.tongues.skip_unresolved = false; }));
+    let jumped = next(params);
+    eprintln!("followed: {:.4} Hz; jumped: {:.4} Hz, {:?}", followed.frequency_hz, jumped.frequency_hz, jumped.jump_label());
+    assert!(followed.jump_label().is_none() && followed.frequency_hz > 47.7, "{:.4} Hz", followed.frequency_hz);
+    assert!(jumped.jump_label().is_some_and(|s| s.ends_with("(unresolved)")), "{:?}", jumped.jump_label());
+    assert!(jumped.frequency_hz < 47.6 && !jumped.is_fold() && jumped.residual < 1e-8, "{:.4} Hz, fold {}", jumped.frequency_hz, jumped.is_fold());
 }
 
 /// `floquet::mode_multiplier` at low amplitude, where the orbit's modes are the linear ones:
@@ -462,9 +478,9 @@ fn a_modes_floquet_multiplier_gives_its_frequency_ratio_at_low_amplitude() {
     let m = cc_model(10, "lumped");
     let modes = crate::modal::linear_modes(m.as_ref()).unwrap();
     let steps = 128;
-    let mut c = Continuation::new(m.as_ref(), Settings { steps_per_period: steps, ..Settings::default() });
+    let mut c = Continuation::with_params(m.as_ref(), with(Params::default(), |p| { p.integrator.steps_per_period = steps; }));
     let p = c.start(&mut Collect { points: vec![] }).unwrap().unwrap();
-    let mut shooter = super::shooting::Shooter::new(m.as_ref(), steps, 1.0);
+    let mut shooter = Shooter::new(m.as_ref(), &IntegratorOptions { steps_per_period: steps, ..Default::default() });
     for md in &modes[1..8] {
         let expected = super::harmonics::discrete_frequency(md.frequency_hz, p.frequency_hz, steps) / p.frequency_hz;
         let r = crate::job::crossings::mode_multiplier_at(&mut shooter, md, &p.checkpoint).unwrap();
@@ -488,14 +504,13 @@ fn branch_switching_at_a_floquet_crossing_enters_the_41_1_tongue() {
     let model = build::model(&spec).unwrap();
     let m = model.as_ref();
     let cp = crate::store::checkpoint::decode(include_bytes!("../../tests/data/cantilever-nnm2-se2-point-589.lnc")).unwrap();
-    let settings = build::settings(&spec);
-    assert_eq!(settings.steps_per_period, 384, "the checkpoint was stored at 384 steps");
+    let params = build::params(&spec, 1);
+    assert_eq!(params.integrator.steps_per_period, 384, "the checkpoint was stored at 384 steps");
     let modes = crate::modal::linear_modes(m).unwrap();
     let nnm11 = &modes[10];
     let f_cp = 1.0 / cp.period_s;
     // the crossing: NNM11's multiplier at +1, its ratio 41
-    let mut shooter = super::shooting::Shooter::new(m, settings.steps_per_period, 1.0);
-    shooter.half_period = settings.half_period;
+    let mut shooter = Shooter::new(m, &params.integrator);
     let r = crate::job::crossings::mode_multiplier_at(&mut shooter, nnm11, &cp).unwrap();
     assert!((r.ratio - 41.0).abs() < 2e-3 && r.distance() < 2e-2, "ratio {} (pick {:e})", r.ratio, r.distance());
     // NNM11's share of the modal energy at harmonic 41
@@ -505,7 +520,7 @@ fn branch_switching_at_a_floquet_crossing_enters_the_41_1_tongue() {
         let e = super::harmonics::harmonic_energies(&rec.samples, &modes);
         e[10][41] / e.iter().flatten().sum::<f64>()
     };
-    let mut c = Continuation::new(m, Settings { skip_unresolved_tongues: false, ..settings });
+    let mut c = Continuation::with_params(m, with(params, |p| { p.tongues.skip_unresolved = false; }));
     let mut sink = Collect { points: vec![] };
     let p = c.switch_branch(&cp, 11, 1e-5, cp.seq + 1, &mut sink).unwrap().expect("the corrector converges");
     let (s_cp, s_p) = (share(&cp), share(&p.checkpoint));
@@ -514,7 +529,7 @@ fn branch_switching_at_a_floquet_crossing_enters_the_41_1_tongue() {
     assert!((p.frequency_hz - f_cp).abs() < 1e-3 && p.residual < 1e-8, "{} Hz", p.frequency_hz);
     let mut last = p;
     for _ in 0..3 {
-        let q = c.step_from(&last.checkpoint, &mut sink).unwrap().unwrap().unwrap();
+        let q = c.step_from(&last.checkpoint, &mut sink).unwrap().point();
         let s = share(&q.checkpoint);
         eprintln!("{:.5} Hz, {:.4} J, share {s:.2e}", q.frequency_hz, q.energy_j);
         assert!(q.energy_j > last.energy_j && (q.frequency_hz - f_cp).abs() < 1e-2, "{} Hz, {} J", q.frequency_hz, q.energy_j);

@@ -1,0 +1,170 @@
+//! What a continuation produces: converged points with their special points as data, the
+//! checkpoint each carries (everything the next step needs), and why a branch stopped.
+//! Labels such as "5:1 with NNM3" are rendered from these values at the edges (store, CLI,
+//! API, plots), never parsed back.
+
+use super::harmonics::Interaction;
+use serde::{Deserialize, Serialize};
+
+/// All the continuation needs to take its next step.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Checkpoint {
+    /// seq of the point this checkpoint belongs to
+    pub seq: u64,
+    /// converged `q_j(0)`: the base of the next chart
+    pub q_base: Vec<f64>,
+    pub period_s: f64,
+    /// unit branch tangent `[u_q; λ]` in scaled unknowns (n + 1): the predictor's direction
+    pub tangent: Vec<f64>,
+    /// step size for the next step (scaled units)
+    pub step: f64,
+    /// T of the linear mode (scale of the period unknown)
+    pub period_scale_s: f64,
+    /// energy share of what the point holds of the tongues the run skips
+    /// ([`super::tongues::Tongues::skippable`]), 0 when under the policy's threshold or when the
+    /// run skips none: a jump is tried only when a step crosses from 0 to above
+    pub tongue_share: f64,
+}
+
+/// What makes a point special.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SpecialKind {
+    /// the branch turned back in frequency between the previous point and this one
+    Fold,
+    /// the point was reached by jumping over a tongue the run skips
+    TongueJump,
+    /// the first point of a branch switched onto another mode's tongue
+    BranchSwitch,
+}
+
+/// A special point of a branch, with the internal resonance it concerns.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SpecialPoint {
+    pub kind: SpecialKind,
+    /// the interaction: the orbit's strongest at a fold (when it holds at least the tongue
+    /// share; a fold without one is a turning point of the backbone itself), the skipped
+    /// tongue's at a jump
+    pub interaction: Option<Interaction>,
+    /// `Some(r)`: the skipped content lies above harmonic `r`, which the time step does not
+    /// resolve (the interaction, if any, is the strongest one there)
+    pub unresolved_above: Option<usize>,
+}
+
+impl SpecialPoint {
+    pub fn fold(interaction: Option<Interaction>) -> Self {
+        SpecialPoint { kind: SpecialKind::Fold, interaction, unresolved_above: None }
+    }
+
+    /// The label of its interaction: "5:1 with NNM3", "35:1 with NNM10 (unresolved)",
+    /// "harmonics above 16 (unresolved)"; `None` for a fold of the backbone itself.
+    pub fn label(&self) -> Option<String> {
+        match (&self.interaction, self.unresolved_above) {
+            (Some(i), None) => Some(i.label()),
+            (Some(i), Some(_)) => Some(format!("{} (unresolved)", i.label())),
+            (None, Some(r)) => Some(format!("harmonics above {r} (unresolved)")),
+            (None, None) => None,
+        }
+    }
+}
+
+/// One converged orbit of the branch.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BranchPoint {
+    pub seq: u64,
+    pub period_s: f64,
+    pub frequency_hz: f64,
+    /// total energy = strain energy at t = 0 (v(0) = 0)
+    pub energy_j: f64,
+    /// per probe: max over the orbit of |transverse|, |axial| displacement / length scale
+    pub probes: Vec<[f64; 2]>,
+    /// Floquet multipliers (re, im)
+    pub multipliers: Vec<[f64; 2]>,
+    pub stable: bool,
+    /// corrector iterations of this point
+    pub iterations: usize,
+    /// relative shooting residual at convergence
+    pub residual: f64,
+    /// step that produced the point (0 for the first)
+    pub step: f64,
+    /// folds, tongue jumps, branch switches (at most one of each kind)
+    pub special: Vec<SpecialPoint>,
+    pub checkpoint: Checkpoint,
+}
+
+impl BranchPoint {
+    /// The special point of this kind, if the point is one.
+    pub fn special(&self, kind: SpecialKind) -> Option<&SpecialPoint> {
+        self.special.iter().find(|s| s.kind == kind)
+    }
+
+    /// The branch turned back in frequency at this point.
+    pub fn is_fold(&self) -> bool {
+        self.special(SpecialKind::Fold).is_some()
+    }
+
+    /// The label of the interaction at a fold ("5:1 with NNM3"), as stored and plotted.
+    pub fn fold_label(&self) -> Option<String> {
+        self.special(SpecialKind::Fold).and_then(SpecialPoint::label)
+    }
+
+    /// The label of the tongue jumped over to reach this point, as stored and plotted.
+    pub fn jump_label(&self) -> Option<String> {
+        self.special(SpecialKind::TongueJump).map(|s| s.label().unwrap_or_default())
+    }
+}
+
+/// Why a branch stopped.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StopReason {
+    MaxPoints,
+    MaxEnergy,
+    MinFrequency,
+    MaxFrequency,
+    MaxProbeAmplitude,
+    /// the corrector failed down to the minimum step
+    MinStep,
+    /// the corrector failed down to the minimum step, but came within a factor of the
+    /// tolerance: the residual's round-off floor (deep in a tongue, or back at rest) lies at
+    /// the tolerance, which a looser `tolerance` would pass
+    ResidualFloor,
+    Cancelled,
+}
+
+impl StopReason {
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            StopReason::MaxPoints => "max_points",
+            StopReason::MaxEnergy => "max_energy",
+            StopReason::MinFrequency => "min_frequency",
+            StopReason::MaxFrequency => "max_frequency",
+            StopReason::MaxProbeAmplitude => "max_probe_amplitude",
+            StopReason::MinStep => "min_step",
+            StopReason::ResidualFloor => "residual_floor",
+            StopReason::Cancelled => "cancelled",
+        }
+    }
+}
+
+/// The outcome of one continuation step: a new point, or the reason the branch ends there.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Step {
+    Point(Box<BranchPoint>),
+    Stop(StopReason),
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn labels_render_the_stored_strings() {
+        let i = Interaction { mode: 3, harmonic: 5, share: 0.2 };
+        assert_eq!(SpecialPoint::fold(Some(i.clone())).label().as_deref(), Some("5:1 with NNM3"));
+        assert_eq!(SpecialPoint::fold(None).label(), None);
+        let jump = |interaction, unresolved_above| SpecialPoint { kind: SpecialKind::TongueJump, interaction, unresolved_above };
+        assert_eq!(jump(Some(i), Some(16)).label().as_deref(), Some("5:1 with NNM3 (unresolved)"));
+        assert_eq!(jump(None, Some(16)).label().as_deref(), Some("harmonics above 16 (unresolved)"));
+    }
+}

@@ -1,0 +1,285 @@
+//! The Newton corrector of pseudo-arclength continuation ([P] (34)-(35), formulation.md §5.3)
+//! and the finishing of a converged orbit into a [`BranchPoint`]: its full evaluation, branch
+//! tangent ([P] (32)), monodromy, Floquet multipliers ([P] §3.3) and probe amplitudes.
+
+use super::branch::{BranchPoint, Checkpoint};
+use super::continuation::{Continuation, EngineError, Sink};
+use super::harmonics::ModalRecorder;
+use super::shooting::{Evaluation, norm};
+use crate::floquet;
+use crate::integrate::{Both, Columns, IntegrateError, Observer, ProbeRecorder, Silent, State};
+use crate::linalg::dense::lstsq_min_norm;
+
+/// A corrector iterate whose predecessor's residual is below this is expected to converge,
+/// so it is integrated re-based and with all columns and recorders: when it converges it is
+/// the orbit's full evaluation, saving one integration per point. A wrong guess costs the n
+/// velocity columns (0.8 of an iteration with the n + 1 corrector columns), a missed one a
+/// whole full evaluation (1.8), so the threshold leans to guessing. Measured on the
+/// clamped-clamped NNM1 backbone (step 0.3): the second iterate's residual is 2e-6 to 4e-4
+/// and the third's 1e-10 to 2e-8 (r₃ ≈ 0.05-0.6 r₂²). At 1e-5 most points take three
+/// corrector integrations and a fourth, full one; at 3e-4 the third is the full one, and the
+/// whole branch (264 points, full-period shooting) takes 46 s instead of 52 s.
+const FULL_BELOW: f64 = 3e-4;
+
+/// Where a corrector run starts from: the chart's base, the previous branch tangent (which
+/// orients the new one) and the period scale of the unknowns.
+pub(super) struct Chart<'a> {
+    pub q_base: &'a [f64],
+    pub previous_tangent: &'a [f64],
+    pub t_ref: f64,
+    /// orient the new tangent towards growing deformation instead of by the previous one
+    /// (the first point, whose "previous tangent" is the start mode's border)
+    pub orient_by_energy: bool,
+}
+
+/// A converged corrector run. `q_base` is already re-based on the orbit (`q_base ∘ exp(q̄)`);
+/// `finished` is its full evaluation when the converging iterate was integrated as one.
+pub(super) struct Converged {
+    q_base: Vec<f64>,
+    period: f64,
+    iterations: usize,
+    residual: f64,
+    finished: Option<Finished>,
+}
+
+pub(super) enum Corrected {
+    Converged(Converged),
+    Failed,
+    Cancelled,
+}
+
+/// A converged orbit's full evaluation: all sensitivity columns at q̄ = 0 on its own base,
+/// with the probe maxima and modal coordinates recorded along it.
+struct Finished {
+    ev: Evaluation,
+    probes: Vec<(f64, f64)>,
+    modal: Vec<Vec<f64>>,
+}
+
+/// Wraps an observer with the sink's cancellation.
+struct Cancellable<'a> {
+    sink: &'a dyn Sink,
+    inner: &'a mut dyn Observer,
+}
+
+impl Observer for Cancellable<'_> {
+    fn observe(&mut self, step: usize, t: f64, s: &State) {
+        self.inner.observe(step, t, s);
+    }
+    fn cancelled(&self) -> bool {
+        self.sink.cancelled()
+    }
+}
+
+/// What one corrector iterate's integration gave.
+enum Evaluated {
+    /// the iterate at `q̄ ≠ 0` with the corrector's columns
+    Corrector(Evaluation),
+    /// the re-based iterate with all columns and recorders ([`FULL_BELOW`])
+    Full(Finished),
+}
+
+impl Evaluated {
+    fn evaluation(&self) -> &Evaluation {
+        match self {
+            Evaluated::Corrector(ev) => ev,
+            Evaluated::Full(f) => &f.ev,
+        }
+    }
+}
+
+impl Continuation<'_> {
+    /// Scaled least-squares solve of the bordered system `[W J D; border] Δy = [W rhs; b]`
+    /// (W: rows of ψ_v times T_ref, all over ℓ; D = diag(ℓ.., T_ref)). Returns Δy. The
+    /// residual has 2n rows `[ψ_q; ψ_v]`, or n rows `ψ_v` for half-period shooting.
+    fn bordered(&self, jac: &[f64], border: &[f64], rhs: &[f64], rhs_border: f64, t_ref: f64) -> Vec<f64> {
+        let n = self.model.ndof();
+        let m = self.shooter.rows();
+        let (rows, cols) = (m + 1, n + 1);
+        let l = self.problem.length_scale_m;
+        // the first m - n rows are ψ_q (none for half periods), the rest ψ_v
+        let weight = |i: usize| if i < m - n { 1.0 / l } else { t_ref / l };
+        let mut a = vec![0.0; rows * cols];
+        for j in 0..cols {
+            let dj = if j < n { l } else { t_ref };
+            for i in 0..m {
+                a[j * rows + i] = weight(i) * jac[j * m + i] * dj;
+            }
+            a[j * rows + m] = border[j];
+        }
+        let mut b = vec![0.0; rows];
+        for i in 0..m {
+            b[i] = rhs[i] * weight(i);
+        }
+        b[m] = rhs_border;
+        lstsq_min_norm(&a, rows, cols, &b, 1e-13).unwrap_or_else(|_| vec![f64::NAN; cols])
+    }
+
+    /// Integrates one corrector iterate: re-based and in full when `full`, else with the
+    /// corrector's columns only.
+    fn evaluate_iterate(&mut self, base: &mut Vec<f64>, qbar: &mut [f64], period: f64, full: bool, sink: &dyn Sink) -> Result<Evaluated, IntegrateError> {
+        if full {
+            self.rebase(base, qbar);
+            return self.evaluate_full(base, period, sink).map(Evaluated::Full);
+        }
+        let mut quiet = Silent;
+        let mut obs = Cancellable { sink, inner: &mut quiet };
+        self.shooter.evaluate(base, qbar, period, Some(Columns::CORRECTOR), &mut obs).map(Evaluated::Corrector)
+    }
+
+    /// Newton corrector on (q̄, T) from `(qbar, period)` in `chart`, corrections orthogonal to
+    /// `border` (scaled unknowns), [P] (34). An iterate expected to converge ([`FULL_BELOW`])
+    /// is first re-based (`q_base ← q_base ∘ exp(q̄)`, `q̄ ← 0`) and integrated in full.
+    pub(super) fn correct(&mut self, chart: &Chart<'_>, mut qbar: Vec<f64>, mut period: f64, border: &[f64], seq: u64, sink: &mut dyn Sink) -> Corrected {
+        let n = self.model.ndof();
+        let l = self.problem.length_scale_m;
+        let mut base = chart.q_base.to_vec();
+        let mut previous = f64::INFINITY;
+        for k in 0..=self.params.max_iterations {
+            let full = previous < FULL_BELOW;
+            let evaluated = match self.evaluate_iterate(&mut base, &mut qbar, period, full, &*sink) {
+                Ok(e) => e,
+                Err(IntegrateError::Cancelled) => return Corrected::Cancelled,
+                Err(e @ IntegrateError::Step { .. }) => {
+                    tracing::debug!(seq, iteration = k, error = %e, "corrector: integration failed");
+                    return Corrected::Failed;
+                }
+            };
+            let ev = evaluated.evaluation();
+            let res = self.shooter.relative_residual(ev, period);
+            sink.progress(seq, k, res);
+            tracing::trace!(seq, iteration = k, residual = res, period, "corrector");
+            self.best_residual = self.best_residual.min(res);
+            if !res.is_finite() {
+                return Corrected::Failed;
+            }
+            if res < self.params.tolerance {
+                if !full {
+                    self.rebase(&mut base, &mut qbar);
+                }
+                let finished = match evaluated {
+                    Evaluated::Full(f) => Some(f),
+                    Evaluated::Corrector(_) => None,
+                };
+                return Corrected::Converged(Converged { q_base: base, period, iterations: k, residual: res, finished });
+            }
+            if k == self.params.max_iterations {
+                return Corrected::Failed;
+            }
+            let minus_psi: Vec<f64> = ev.psi.iter().map(|v| -v).collect();
+            let dy = self.bordered(ev.jacobian.as_ref().expect("corrector columns"), border, &minus_psi, 0.0, chart.t_ref);
+            if dy.iter().any(|v| !v.is_finite()) {
+                return Corrected::Failed;
+            }
+            for i in 0..n {
+                qbar[i] += l * dy[i];
+            }
+            period += chart.t_ref * dy[n];
+            if !(period > 0.0) {
+                return Corrected::Failed;
+            }
+            previous = res;
+        }
+        Corrected::Failed
+    }
+
+    /// `base ← base ∘ exp(q̄)`, `q̄ ← 0` ([P] (42)).
+    fn rebase(&self, base: &mut Vec<f64>, qbar: &mut [f64]) {
+        let mut rebased = vec![0.0; base.len()];
+        self.model.retract(base, qbar, &mut rebased);
+        *base = rebased;
+        qbar.fill(0.0);
+    }
+
+    /// One period from `q_base` at rest with all sensitivity columns at q̄ = 0, recording the
+    /// probe maxima and the modal coordinates. The modes must be loaded.
+    fn evaluate_full(&mut self, q_base: &[f64], period: f64, sink: &dyn Sink) -> Result<Finished, IntegrateError> {
+        let zero = vec![0.0; self.model.ndof()];
+        let mut probes = ProbeRecorder::new(self.model, self.problem.probes.clone());
+        let mut modal = ModalRecorder::new(self.model, &self.modes);
+        let ev = {
+            let mut both = Both(&mut probes, &mut modal);
+            let mut obs = Cancellable { sink, inner: &mut both };
+            self.shooter.evaluate(q_base, &zero, period, Some(Columns::ALL), &mut obs)?
+        };
+        let mut samples = modal.samples;
+        if self.shooter.options.half_period {
+            // the second half retraces the first backwards: q(T - t) = q(t)
+            let half = samples.len() - 1;
+            for k in 1..=half {
+                samples.push(samples[half - k].clone());
+            }
+        }
+        // (the probe maxima over the first half are those over the period, for the same reason)
+        Ok(Finished { ev, probes: probes.max, modal: samples })
+    }
+
+    /// Unit branch tangent at a re-based point from its full Jacobian, oriented by the
+    /// previous tangent ([P] (32)).
+    fn branch_tangent(&self, jac: &[f64], previous: &[f64], t_ref: f64) -> Vec<f64> {
+        let mut p = self.bordered(jac, previous, &vec![0.0; self.shooter.rows()], 1.0, t_ref);
+        let s = norm(&p);
+        for v in p.iter_mut() {
+            *v /= s;
+        }
+        p
+    }
+
+    /// `tangent`, turned to point towards growing deformation from the reference at `q_base`.
+    /// [0..0 1] as the first bordering row fixes dT > 0, which on a hardening branch points to
+    /// lower energy (formulation.md §10, 6).
+    fn orient_by_energy(&self, q_base: &[f64], tangent: &mut [f64]) {
+        let n = self.model.ndof();
+        let mut abs = vec![0.0; n];
+        self.model.difference(self.model.reference(), q_base, &mut abs);
+        let dot: f64 = abs.iter().zip(&tangent[..n]).map(|(a, b)| a * b).sum();
+        if dot < 0.0 {
+            for v in tangent.iter_mut() {
+                *v = -*v;
+            }
+        }
+    }
+
+    /// Builds the point `seq` of a converged orbit after re-basing on it: its full evaluation
+    /// (all sensitivity columns at q̄ = 0, made by the corrector or here) gives the Jacobian for
+    /// the branch tangent, the monodromy and the probe amplitudes. Its special points are left
+    /// for [`Self::classify`]; `Ok(None)` when cancelled.
+    pub(super) fn finish_point(&mut self, seq: u64, c: Converged, chart: &Chart<'_>, step: f64, sink: &mut dyn Sink) -> Result<Option<BranchPoint>, EngineError> {
+        self.modes()?;
+        let Converged { q_base, period, iterations, residual, finished } = c;
+        let Finished { ev, probes, modal } = match finished {
+            Some(f) => f,
+            None => match self.evaluate_full(&q_base, period, &*sink) {
+                Ok(f) => f,
+                Err(IntegrateError::Cancelled) => return Ok(None),
+                Err(e) => return Err(EngineError::Start(format!("re-evaluation of a converged orbit failed: {e}"))),
+            },
+        };
+        let jac = ev.jacobian.as_ref().expect("all columns");
+        let mut tangent = self.branch_tangent(jac, chart.previous_tangent, chart.t_ref);
+        if chart.orient_by_energy {
+            self.orient_by_energy(&q_base, &mut tangent);
+        }
+        let (phi, full_period_residual) = self.shooter.monodromy_and_residual(&ev, period).map_or((None, None), |(phi, r)| (Some(phi), r));
+        let mu = phi.map(|phi| floquet::multipliers(self.model, &phi)).transpose().map_err(|e| EngineError::Modes(e.to_string()))?.unwrap_or_default();
+        let stable = mu.iter().all(|(re, im)| re.hypot(*im) <= 1.0 + self.params.stability_tolerance);
+        let l = self.problem.length_scale_m;
+        let point = BranchPoint {
+            seq,
+            period_s: period,
+            frequency_hz: 1.0 / period,
+            energy_j: self.model.strain_energy(&q_base),
+            probes: probes.iter().map(|(t, a)| [t / l, a / l]).collect(),
+            multipliers: mu.iter().map(|(re, im)| [*re, *im]).collect(),
+            stable,
+            iterations,
+            // half-period shooting: the full-period residual it implies (same meaning)
+            residual: full_period_residual.unwrap_or(residual),
+            step,
+            special: Vec::new(),
+            checkpoint: Checkpoint { seq, q_base, period_s: period, tangent, step: 0.0, period_scale_s: chart.t_ref, tongue_share: 0.0 },
+        };
+        self.last_modal = modal;
+        Ok(Some(point))
+    }
+}
