@@ -402,7 +402,7 @@ pub fn run(opts: Options, progress: &mut dyn FnMut(&str)) -> Result<String, Stri
          (counted from the nonzeros it applies) at the dense-GEMM rate of this core, {rate:.1} GFLOP/s \
          (faer, n = 512): no implementation of this recursion can beat it. *Half period* = one Newton \
          iteration of half-period shooting (`integration.half_period`: N/2 steps, the same orbits; \
-         README), whose bound is half the one given.\n"
+         docs/method.md), whose bound is half the one given.\n"
     );
     let _ = writeln!(md, "| model | elements | n | steps | plain period ms | Newton iteration ms | same, 2 threads | full ms | bound ms | half period ms | Newton it/step |");
     let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|---|");
