@@ -252,6 +252,9 @@ fn simulate(path: &str, amplitude: f64, periods: usize, as_json: bool) -> Result
             println!("probe x/L = {}: max |transverse| {:.6e} m, max |axial| {:.6e} m", p.x_over_length, p.transverse_m, p.axial_m);
         }
         println!("{:.2} Newton iterations per step, {seconds:.3} s", r.newton_iterations_per_step);
+        if r.subdivided_steps > 0 {
+            println!("{} steps split into {} substeps (the integrator could not take them whole)", r.subdivided_steps, r.substeps);
+        }
     }
     Ok(())
 }

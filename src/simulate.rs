@@ -28,6 +28,10 @@ pub struct FreeVibration {
     pub periods: usize,
     pub steps_per_period: usize,
     pub newton_iterations_per_step: f64,
+    /// output steps the integrator could not take whole and split into substeps
+    /// ([`integrate::step_subdivided`]), and the substeps they took
+    pub subdivided_steps: usize,
+    pub substeps: usize,
     /// per probe station: largest |transverse| and |axial| displacement over the run, m
     pub probes: Vec<ProbeMax>,
 }
@@ -138,11 +142,15 @@ pub fn free_vibration_with_probes(
     let mut s = st.initial_state(&q0, &vec![0.0; n]).map_err(|e| fail(0, e))?;
     tracker.observe(0, 0.0, &s);
     probes.observe(0, 0.0, &s);
-    let (mut newton, mut k) = (0usize, 0usize);
+    let (mut newton, mut k, mut subdivided, mut substeps) = (0usize, 0usize, 0usize, 0usize);
     while k < max_steps && tracker.maxima.len() <= periods {
         k += 1;
-        st.step(&mut s, h).map_err(|e| fail(k, e))?;
-        newton += st.newton_iterations;
+        let taken = integrate::step_subdivided(&mut st, &mut s, h)
+            .map_err(|(substeps, source)| IntegrateError::Subdivided { step: k, steps: max_steps, time_s: (k - 1) as f64 * h, substeps, source })?;
+        newton += taken.newton_iterations;
+        if taken.taken > 1 {
+            (subdivided, substeps) = (subdivided + 1, substeps + taken.taken);
+        }
         tracker.observe(k, k as f64 * h, &s);
         probes.observe(k, k as f64 * h, &s);
     }
@@ -164,6 +172,57 @@ pub fn free_vibration_with_probes(
         periods,
         steps_per_period,
         newton_iterations_per_step: newton as f64 / k.max(1) as f64,
+        subdivided_steps: subdivided,
+        substeps,
         probes: probes.stations.iter().zip(&probes.max).map(|(x, m)| ProbeMax { x_over_length: *x, transverse_m: m.0, axial_m: m.1 }).collect(),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::job::{JobSpec, build};
+
+    /// Released from its linear mode at 5 thicknesses (256 steps per period), the cantilever
+    /// has steps that neither Newton iteration solves whole; split into halves they go
+    /// through, and the motion runs its four periods. The split steps are counted.
+    #[test]
+    fn steps_the_integrator_cannot_take_whole_are_subdivided() {
+        let spec = JobSpec::from_json(include_str!("../jobs/cantilever-nnm1-se2.json")).unwrap();
+        let model = build::model(&spec).unwrap();
+        let modes = crate::modal::linear_modes(model.as_ref()).unwrap();
+        let r = free_vibration(model.as_ref(), &modes[0], 0.05, 4, 256, 1.0).unwrap();
+        assert!(r.subdivided_steps > 0 && r.substeps >= 2 * r.subdivided_steps, "{} steps split into {}", r.subdivided_steps, r.substeps);
+        assert!(r.max_energy_deviation_rel.is_finite());
+        // each split step took at least two substeps and at most 2^MAX_SUBDIVISION
+        assert!(r.substeps <= r.subdivided_steps << integrate::MAX_SUBDIVISION);
+    }
+
+    /// A subdivided step is the same arithmetic as its substeps taken one by one.
+    #[test]
+    fn a_split_step_equals_its_halves_taken_in_turn() {
+        let spec = JobSpec::from_json(include_str!("../jobs/cantilever-nnm1-se2.json")).unwrap();
+        let model = build::model(&spec).unwrap();
+        let m = model.as_ref();
+        let modes = crate::modal::linear_modes(m).unwrap();
+        let q0 = m.displaced(&modes[0].shape, transverse_scale(m, &modes[0].shape, 0.05));
+        let h = 2.0 * std::f64::consts::PI / modes[0].omega / 256.0;
+        let mut st = Stepper::new(m, 1.0);
+        let mut s = st.initial_state(&q0, &vec![0.0; m.ndof()]).unwrap();
+        // the first step that fails whole
+        let mut trial = s.clone();
+        while st.step(&mut trial, h).is_ok() {
+            s = trial.clone();
+        }
+        let mut split = s.clone();
+        let taken = integrate::step_subdivided(&mut Stepper::new(m, 1.0), &mut split, h).unwrap();
+        assert!(taken.taken >= 2);
+        if taken.taken == 2 {
+            let mut by_hand = s.clone();
+            let mut st2 = Stepper::new(m, 1.0);
+            st2.step(&mut by_hand, 0.5 * h).unwrap();
+            st2.step(&mut by_hand, 0.5 * h).unwrap();
+            assert_eq!(by_hand, split);
+        }
+    }
 }

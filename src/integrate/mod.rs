@@ -28,8 +28,55 @@ impl Observer for Silent {
 pub enum IntegrateError {
     #[error("step {step} of {steps} failed: {source}")]
     Step { step: usize, steps: usize, source: StepError },
+    /// a step that failed whole and in [`MAX_SUBDIVISION`] levels of halves
+    #[error(
+        "step {step} of {steps} (t = {time_s:.6e} s) failed even when split into {substeps} substeps: {source}; \
+         the motion is too violent for this time step: use more steps per period, or a gentler release"
+    )]
+    Subdivided { step: usize, steps: usize, time_s: f64, substeps: usize, source: StepError },
     #[error("cancelled")]
     Cancelled,
+}
+
+/// Levels of halving [`step_subdivided`] may use: a step of h is tried whole, then as 2, 4,
+/// ... up to 2^6 = 64 substeps. The stiff components that make a step fail (shear and axial
+/// modes a violent release excites) are resolved once the substep is a few times below their
+/// period; 64 puts 256 steps per period at 16384 substeps per period, past any mode a 30-element
+/// beam has in its lowest few hundred.
+pub const MAX_SUBDIVISION: u32 = 6;
+
+/// What [`step_subdivided`] took to advance one output step.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Substeps {
+    /// steps actually taken (1: the step succeeded whole)
+    pub taken: usize,
+    /// Newton iterations summed over them
+    pub newton_iterations: usize,
+}
+
+/// Advances `s` by `h`; a step the time integrator cannot solve (its simplified and its damped
+/// Newton iteration both fail) is replaced by two of `h/2`, recursively, up to
+/// [`MAX_SUBDIVISION`] levels. On error `s` is unchanged and the error is the last failed
+/// (smallest) step's. For free motion (`lienm simulate`): continuation keeps its own rule, a
+/// failed integration halves the arclength step, and never subdivides (the sensitivities are
+/// those of N equal steps).
+pub fn step_subdivided(st: &mut Stepper, s: &mut State, h: f64) -> Result<Substeps, (usize, StepError)> {
+    subdivide(st, s, h, 0)
+}
+
+fn subdivide(st: &mut Stepper, s: &mut State, h: f64, depth: u32) -> Result<Substeps, (usize, StepError)> {
+    match st.step(s, h) {
+        Ok(()) => Ok(Substeps { taken: 1, newton_iterations: st.newton_iterations }),
+        Err(e) if depth == MAX_SUBDIVISION => Err((1 << depth, e)),
+        Err(_) => {
+            // on a clone: if the second half fails, `s` must stay at the start of the step
+            let mut trial = s.clone();
+            let a = subdivide(st, &mut trial, 0.5 * h, depth + 1)?;
+            let b = subdivide(st, &mut trial, 0.5 * h, depth + 1)?;
+            *s = trial;
+            Ok(Substeps { taken: a.taken + b.taken, newton_iterations: a.newton_iterations + b.newton_iterations })
+        }
+    }
 }
 
 /// End of an integration.

@@ -140,7 +140,7 @@ impl Continuation<'_> {
             let evaluated = match self.evaluate_iterate(&mut base, &mut qbar, period, full, &*sink) {
                 Ok(e) => e,
                 Err(IntegrateError::Cancelled) => return Corrected::Cancelled,
-                Err(e @ IntegrateError::Step { .. }) => {
+                Err(e) => {
                     tracing::debug!(seq, iteration = k, error = %e, "corrector: integration failed");
                     return Corrected::Failed;
                 }
