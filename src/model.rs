@@ -203,10 +203,10 @@ pub trait Model: Send + Sync {
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum NodalOp {
-    /// `T(x)`
-    Tangent,
-    /// `T(x)^{-1}`
-    TangentInv,
+    /// `T(x)`, the right Jacobian of exp (`LieGroup::rjac`)
+    Rjac,
+    /// `T(x)^{-1}` (`LieGroup::rjac_inv`)
+    RjacInv,
     /// `Ad_{exp(-x)}`
-    AdjointExpNeg,
+    AdjExpNeg,
 }

@@ -58,6 +58,7 @@ pub fn solve_end_load(beam: &SeBeam, load: EndLoad, steps: usize) -> Result<Stat
 /// Jacobian of the load term is taken by central differences of that exact expression (dense:
 /// O(n³) per iteration, meant for cantilevers of up to a few hundred elements).
 pub fn solve_cantilever_intrinsic(beam: &SeBeam, load: EndLoad, steps: usize) -> Result<StaticSolution, StaticError> {
+    use crate::lie::LieGroup;
     use crate::lie::se2::{self, Se2, Vec3};
     let els = &beam.elements;
     let ne = els.len();
@@ -67,7 +68,7 @@ pub fn solve_cantilever_intrinsic(beam: &SeBeam, load: EndLoad, steps: usize) ->
         let mut q = Vec::with_capacity(ne + 1);
         q.push(root);
         for e in 0..ne {
-            let next = q[e].plus(&d[e]);
+            let next = q[e].rplus(&d[e]);
             q.push(next);
         }
         q
@@ -81,7 +82,7 @@ pub fn solve_cantilever_intrinsic(beam: &SeBeam, load: EndLoad, steps: usize) ->
         let mut g = Vec::with_capacity(3 * ne);
         for e in 0..ne {
             let ge = q[e + 1].between(&tip);
-            let a = se2::adjoint(&ge.inverse()) * se2::tangent(&d[e]);
+            let a = se2::adj(&ge.inverse()) * se2::rjac(&d[e]);
             let strain = d[e] - els[e].d0;
             let sigma = Vec3::new(k.ea * strain[0], k.gas * strain[1], k.ei * strain[2]) / els[e].l;
             let r = sigma - a.transpose() * w;
@@ -289,6 +290,7 @@ impl<'a> Newton<'a> {
 mod tests {
     use super::*;
     use crate::beam::{BeamParams, Geometry, MassKind, SectionInertia, SectionStiffness, Support};
+    use crate::lie::LieGroup;
     use std::f64::consts::PI;
 
     fn cantilever(ne: usize) -> SeBeam {

@@ -8,6 +8,7 @@
 //! - `consistent_linear`: velocities interpolated linearly in the local frames.
 //! - `frozen_exact`: velocities of the exact exponential interpolation, frozen at the reference.
 
+use crate::lie::LieGroup;
 use crate::lie::se2::{self, Mat3, Se2, Vec3};
 use nalgebra::Matrix3x6;
 use serde::{Deserialize, Serialize};
@@ -82,8 +83,8 @@ impl ConsistentInertia {
                 gauss01(4)
                     .into_iter()
                     .map(|(xi, w)| {
-                        let mut n = xi * se2::tangent(&(xi * e.d0)) * p0;
-                        let ad = se2::adjoint(&Se2::exp(&(-xi * e.d0)));
+                        let mut n = xi * se2::rjac(&(xi * e.d0)) * p0;
+                        let ad = se2::adj(&Se2::exp(&(-xi * e.d0)));
                         for i in 0..3 {
                             for j in 0..3 {
                                 n[(i, j)] += ad[(i, j)];
@@ -139,7 +140,7 @@ mod tests {
 
     fn element() -> SeElement {
         let a = Se2::new(0.0, 0.0, 0.1);
-        SeElement::new(0, 1, &a, &a.plus(&Vec3::new(1.0 / 30.0, 0.0, -1.0 / (30.0 * 12.5))))
+        SeElement::new(0, 1, &a, &a.rplus(&Vec3::new(1.0 / 30.0, 0.0, -1.0 / (30.0 * 12.5))))
     }
 
     #[test]

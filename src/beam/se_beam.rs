@@ -4,6 +4,7 @@
 use super::geometry::{DofMap, Geometry, Support, scatter_matrix};
 use super::mass::{ConsistentInertia, MassKind, SectionInertia, gyroscopic_density};
 use super::se_element::{Mat6, SectionStiffness, SeElement, Vec6, relative};
+use crate::lie::LieGroup;
 use crate::lie::se2::{self, Mat3, Se2, Vec3};
 use crate::linalg::BandMatrix;
 use crate::model::{DofRole, Model, NodalBlocks, NodalOp};
@@ -126,7 +127,7 @@ impl SeBeam {
         let xi = s - i as f64;
         let e = &self.elements[i];
         let (a, b) = (node(q, e.a), node(q, e.b));
-        a.plus(&(xi * relative(&a, &b)))
+        a.rplus(&(xi * relative(&a, &b)))
     }
 
     /// Elementwise strains `(axial, shear, curvature change)`.
@@ -167,7 +168,7 @@ impl Model for SeBeam {
     fn retract(&self, q: &[f64], x: &[f64], out: &mut [f64]) {
         for k in 0..self.dofs.node_dofs.len() {
             let h = self.node_vec(x, k);
-            set_node(out, k, &node(q, k).plus(&h));
+            set_node(out, k, &node(q, k).rplus(&h));
         }
     }
 
@@ -189,9 +190,9 @@ impl Model for SeBeam {
         for k in 0..self.dofs.node_dofs.len() {
             let h = self.node_vec(x, k);
             out.blocks[k] = match op {
-                NodalOp::Tangent => se2::tangent(&h),
-                NodalOp::TangentInv => se2::tangent_inv(&h),
-                NodalOp::AdjointExpNeg => se2::adjoint_exp_neg(&h),
+                NodalOp::Rjac => se2::rjac(&h),
+                NodalOp::RjacInv => se2::rjac_inv(&h),
+                NodalOp::AdjExpNeg => se2::adj_exp_neg(&h),
             };
         }
     }

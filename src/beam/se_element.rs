@@ -3,6 +3,7 @@
 //! `W = (1/2l)(d-d0)ᵀ K_c (d-d0)`, forces `g = Pᵀσ` and the exact tangent (material +
 //! geometric), all in the nodes' local frames (formulation.md §2.1-2.4).
 
+use crate::lie::LieGroup;
 use crate::lie::se2::{self, Mat3, Se2, Vec3};
 use nalgebra::{Matrix3x6, Matrix6, Vector6};
 
@@ -37,8 +38,8 @@ pub fn relative(a: &Se2, b: &Se2) -> Vec3 {
 /// `P(d) = [-T^{-1}(-d), T^{-1}(d)]`: `δd = P [δh_A; δh_B]`.
 pub fn strain_operator(d: &Vec3) -> Matrix3x6<f64> {
     let mut p = Matrix3x6::zeros();
-    p.fixed_view_mut::<3, 3>(0, 0).copy_from(&(-se2::tangent_inv(&(-d))));
-    p.fixed_view_mut::<3, 3>(0, 3).copy_from(&se2::tangent_inv(d));
+    p.fixed_view_mut::<3, 3>(0, 0).copy_from(&(-se2::rjac_inv(&(-d))));
+    p.fixed_view_mut::<3, 3>(0, 3).copy_from(&se2::rjac_inv(d));
     p
 }
 
@@ -79,8 +80,8 @@ impl SeElement {
         let g = p.transpose() * sigma;
         if let Some(kt) = tangent {
             let mat = p.transpose() * (k.diag() / self.l) * p;
-            let ga = se2::tangent_inv_t_derivative(&(-d), &sigma) * p;
-            let gb = se2::tangent_inv_t_derivative(d, &sigma) * p;
+            let ga = se2::rjac_inv_tr_mul_jac(&(-d), &sigma) * p;
+            let gb = se2::rjac_inv_tr_mul_jac(d, &sigma) * p;
             *kt = mat;
             for j in 0..6 {
                 for i in 0..3 {
@@ -108,11 +109,11 @@ mod tests {
         for kappa0 in [0.0, -1.0 / 12.5] {
             let l = 1.0 / 30.0;
             let h0a = Se2::new(0.1, 0.0, 0.0);
-            let h0b = h0a.plus(&Vec3::new(l, 0.0, kappa0 * l));
+            let h0b = h0a.rplus(&Vec3::new(l, 0.0, kappa0 * l));
             let e = SeElement::new(0, 1, &h0a, &h0b);
             let rigid = Se2::new(0.3, -0.2, 2.5);
-            let ha = rigid.compose(&h0a).plus(&Vec3::new(1e-4, -2e-4, 0.03));
-            let hb = rigid.compose(&h0b).plus(&Vec3::new(-3e-4, 5e-4, -0.4));
+            let ha = rigid.compose(&h0a).rplus(&Vec3::new(1e-4, -2e-4, 0.03));
+            let hb = rigid.compose(&h0b).rplus(&Vec3::new(-3e-4, 5e-4, -0.4));
             v.push((e, ha, hb));
         }
         v
@@ -121,7 +122,7 @@ mod tests {
     fn perturbed(h: &Se2, j: usize, eps: f64) -> Se2 {
         let mut dh = Vec3::zeros();
         dh[j] = eps;
-        h.plus(&dh)
+        h.rplus(&dh)
     }
 
     #[test]

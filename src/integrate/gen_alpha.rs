@@ -202,7 +202,7 @@ impl<'m> Stepper<'m> {
         if model.is_vector_space() {
             self.st.add_scaled(1.0, &self.kt);
         } else {
-            model.nodal(&self.x, NodalOp::Tangent, &mut self.tan);
+            model.nodal(&self.x, NodalOp::Rjac, &mut self.tan);
             self.tan.band_times(&self.kt, &mut self.kt_t);
             self.st.add_scaled(1.0, &self.kt_t);
         }
@@ -382,7 +382,7 @@ impl<'m> Stepper<'m> {
             // tangents and the factored S_t at the converged state, for the sensitivities
             self.factor_iteration_matrix(h, bp, gp)?;
             if !model.is_vector_space() {
-                model.nodal(&self.x, NodalOp::AdjointExpNeg, &mut self.adj);
+                model.nodal(&self.x, NodalOp::AdjExpNeg, &mut self.adj);
             }
         }
         for i in 0..n {

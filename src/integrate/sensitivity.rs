@@ -116,7 +116,7 @@ impl Sensitivity {
         let (inc, vel, _) = columns.offsets(n);
         let mut tan = model.nodal_layout();
         if !model.is_vector_space() {
-            model.nodal(qbar, NodalOp::Tangent, &mut tan);
+            model.nodal(qbar, NodalOp::Rjac, &mut tan);
         }
         let mut e = vec![0.0; n];
         if let Some(o) = inc {

@@ -6,6 +6,7 @@
 //! SO(2): relative rotations are plain differences of angles, so no ±π branch cut exists anywhere
 //! in the beam model (formulation.md §1.2, "node parametrisation").
 
+use super::group::LieGroup;
 use super::series;
 use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
 
@@ -74,45 +75,6 @@ impl Se2 {
         let r = self.rotation();
         Mat3::new(r[(0, 0)], r[(0, 1)], self.x, r[(1, 0)], r[(1, 1)], self.y, 0.0, 0.0, 1.0)
     }
-
-    /// `self ∘ other`.
-    pub fn compose(&self, other: &Se2) -> Se2 {
-        let p = self.translation() + self.rotation() * other.translation();
-        Se2::new(p.x, p.y, self.theta + other.theta)
-    }
-
-    pub fn inverse(&self) -> Se2 {
-        let p = -(self.rotation().transpose() * self.translation());
-        Se2::new(p.x, p.y, -self.theta)
-    }
-
-    /// `self^{-1} ∘ other`, computed without forming the inverse.
-    pub fn between(&self, other: &Se2) -> Se2 {
-        let p = self.rotation().transpose() * (other.translation() - self.translation());
-        Se2::new(p.x, p.y, other.theta - self.theta)
-    }
-
-    /// exp: se(2) -> SE(2); the angle of the result is exactly `h[2]` (unwrapped).
-    pub fn exp(h: &Vec3) -> Se2 {
-        let p = v_mat(h[2]) * Vector2::new(h[0], h[1]);
-        Se2::new(p.x, p.y, h[2])
-    }
-
-    /// log of an unwrapped element: the rotation part is θ itself (valid for |θ| < 2π).
-    pub fn log(&self) -> Vec3 {
-        let u = v_inv(self.theta) * self.translation();
-        Vec3::new(u.x, u.y, self.theta)
-    }
-
-    /// Right plus: `self ∘ exp(h)`.
-    pub fn plus(&self, h: &Vec3) -> Se2 {
-        self.compose(&Se2::exp(h))
-    }
-
-    /// Right minus: `log(other^{-1} ∘ self)`.
-    pub fn minus(&self, other: &Se2) -> Vec3 {
-        other.between(self).log()
-    }
 }
 
 /// log of a homogeneous matrix (angle from atan2, in (-π, π]); for data given as matrices.
@@ -121,7 +83,7 @@ pub fn log_matrix(m: &Mat3) -> Vec3 {
     Se2::new(m[(0, 2)], m[(1, 2)], theta).log()
 }
 
-/// tilde: R^3 -> se(2) as a 3x3 matrix `[φJ u; 0 0]`.
+/// tilde (hat): R^3 -> se(2) as a 3x3 matrix `[φJ u; 0 0]` (formulation.md §1.2).
 pub fn hat(h: &Vec3) -> Mat3 {
     Mat3::new(0.0, -h[2], h[0], h[2], 0.0, h[1], 0.0, 0.0, 0.0)
 }
@@ -131,7 +93,7 @@ pub fn vee(m: &Mat3) -> Vec3 {
     Vec3::new(m[(0, 2)], m[(1, 2)], m[(1, 0)])
 }
 
-/// ad_h = `[φJ  -Ju; 0 0]`, so that `ad_a b = vee([hat a, hat b])`.
+/// ad_h = `[φJ  -Ju; 0 0]`, so that `ad_a b = vee([hat a, hat b])` (formulation.md §1.2).
 pub fn ad(h: &Vec3) -> Mat3 {
     let p = h[2];
     Mat3::new(0.0, -p, h[1], p, 0.0, -h[0], 0.0, 0.0, 0.0)
@@ -144,20 +106,24 @@ pub fn breve(w: &Vec3) -> Mat3 {
     Mat3::new(0.0, 0.0, w[1], 0.0, 0.0, -w[0], -w[1], w[0], 0.0)
 }
 
-/// Ad_H = `[R  -Jx; 0 1]`: `Ad_H ξ = vee(H hat(ξ) H^{-1})`.
-pub fn adjoint(g: &Se2) -> Mat3 {
+/// Ad_H = `[R  -Jx; 0 1]`: `Ad_H ξ = vee(H hat(ξ) H^{-1})` (formulation.md §1.2).
+pub fn adj(g: &Se2) -> Mat3 {
     let r = g.rotation();
     Mat3::new(r[(0, 0)], r[(0, 1)], g.y, r[(1, 0)], r[(1, 1)], -g.x, 0.0, 0.0, 1.0)
 }
 
 /// Ad_{exp(-h)}: transports a right-trivialised perturbation across an increment h
 /// (formulation.md §4: δq_{n+1} = Ad_{exp(-x)} δq_n + T(x) δx).
-pub fn adjoint_exp_neg(h: &Vec3) -> Mat3 {
-    adjoint(&Se2::exp(&(-h)))
+pub fn adj_exp_neg(h: &Vec3) -> Mat3 {
+    adj(&Se2::exp(&(-h)))
 }
 
-/// Tangent operator T(h): `exp(h)^{-1} d exp(h) = hat(T(h) dh)` ([P] A.19-A.21).
-pub fn tangent(h: &Vec3) -> Mat3 {
+/// Right Jacobian of exp, the paper's tangent operator T(h): `exp(h)^{-1} d exp(h) = hat(T(h) dh)`
+/// ([P] (A.19)-(A.21); formulation.md §1.2):
+/// `T(h) = [ (sinφ/φ) I - ((1-cosφ)/φ) J,  ((φ-sinφ)/φ² I + ((1-cosφ)/φ²) J) u;  0  1 ]`.
+/// Series for |φ| < 1e-3 (sinφ/φ, (1-cosφ)/φ, (1-cosφ)/φ²) and |φ| < 0.1 ((φ-sinφ)/φ²), see
+/// [`series`].
+pub fn rjac(h: &Vec3) -> Mat3 {
     let p = h[2];
     let a = series::sinc(p);
     let b = series::cosc1(p);
@@ -169,8 +135,9 @@ pub fn tangent(h: &Vec3) -> Mat3 {
     Mat3::new(a, b, tr0, -b, a, tr1, 0.0, 0.0, 1.0)
 }
 
-/// T(h)^{-1} = `[α I + (φ/2) J,  β u - ½ J u; 0 1]`.
-pub fn tangent_inv(h: &Vec3) -> Mat3 {
+/// Inverse right Jacobian T(h)^{-1} = `[α I + (φ/2) J,  β u - ½ J u; 0 1]`, α = (φ/2) cot(φ/2),
+/// β = (1-α)/φ (formulation.md §1.2; series for |φ| < 1e-2; singular at φ = ±2π).
+pub fn rjac_inv(h: &Vec3) -> Mat3 {
     let p = h[2];
     let a = series::alpha(p);
     let b = series::beta(p);
@@ -179,14 +146,85 @@ pub fn tangent_inv(h: &Vec3) -> Mat3 {
     Mat3::new(a, -0.5 * p, tr.x, 0.5 * p, a, tr.y, 0.0, 0.0, 1.0)
 }
 
-/// G(d, σ) = ∂(T^{-T}(d) σ)/∂d, the geometric part of the element tangent (formulation.md §2.4).
-pub fn tangent_inv_t_derivative(d: &Vec3, sigma: &Vec3) -> Mat3 {
+/// G(d, σ) = ∂(T^{-T}(d) σ)/∂d: the Jacobian w.r.t. d of `rjac_inv(d)ᵀ σ`, the geometric part
+/// of the element stiffness (formulation.md §2.4):
+/// `G = [0_2x2, (α' I - ½ J) σ_U; (β σ_U + ½ J σ_U)ᵀ, β' (u·σ_U)]` (series for |φ| < 1e-2).
+pub fn rjac_inv_tr_mul_jac(d: &Vec3, sigma: &Vec3) -> Mat3 {
     let p = d[2];
     let su = Vector2::new(sigma[0], sigma[1]);
     let u = Vector2::new(d[0], d[1]);
     let top = series::alpha_prime(p) * su - 0.5 * jv(su);
     let bot = series::beta(p) * su + 0.5 * jv(su);
     Mat3::new(0.0, 0.0, top.x, 0.0, 0.0, top.y, bot.x, bot.y, series::beta_prime(p) * u.dot(&su))
+}
+
+/// SE(2) with an unwrapped angle (formulation.md §1.2). `compose`, `inverse`, `between`, `exp` and
+/// `log` act on `(x, y, θ)` directly, so the angle is never wrapped.
+impl LieGroup for Se2 {
+    type Tangent = Vec3;
+    type Jac = Mat3;
+    type Algebra = Mat3;
+
+    fn identity() -> Self {
+        Se2::IDENTITY
+    }
+
+    /// `self ∘ other`.
+    fn compose(&self, other: &Se2) -> Se2 {
+        let p = self.translation() + self.rotation() * other.translation();
+        Se2::new(p.x, p.y, self.theta + other.theta)
+    }
+
+    /// `(-R(θ)ᵀ x, -θ)`.
+    fn inverse(&self) -> Se2 {
+        let p = -(self.rotation().transpose() * self.translation());
+        Se2::new(p.x, p.y, -self.theta)
+    }
+
+    /// `self^{-1} ∘ other`, computed without forming the inverse.
+    fn between(&self, other: &Se2) -> Se2 {
+        let p = self.rotation().transpose() * (other.translation() - self.translation());
+        Se2::new(p.x, p.y, other.theta - self.theta)
+    }
+
+    /// `exp(h) = [R(φ) V(φ)u; 0 1]` (formulation.md §1.2; V's series for |φ| < 1e-3); the angle of
+    /// the result is exactly `h[2]` (unwrapped).
+    fn exp(h: &Vec3) -> Se2 {
+        let p = v_mat(h[2]) * Vector2::new(h[0], h[1]);
+        Se2::new(p.x, p.y, h[2])
+    }
+
+    /// log of an unwrapped element, `(V(θ)^{-1} x, θ)` with `V^{-1} = α I - (θ/2) J`
+    /// (formulation.md §1.2; α's series for |θ| < 1e-2): the rotation part is θ itself, valid
+    /// for |θ| < 2π.
+    fn log(&self) -> Vec3 {
+        let u = v_inv(self.theta) * self.translation();
+        Vec3::new(u.x, u.y, self.theta)
+    }
+
+    fn adj(&self) -> Mat3 {
+        adj(self)
+    }
+
+    fn ad(h: &Vec3) -> Mat3 {
+        ad(h)
+    }
+
+    fn hat(h: &Vec3) -> Mat3 {
+        hat(h)
+    }
+
+    fn vee(m: &Mat3) -> Vec3 {
+        vee(m)
+    }
+
+    fn rjac(h: &Vec3) -> Mat3 {
+        rjac(h)
+    }
+
+    fn rjac_inv(h: &Vec3) -> Mat3 {
+        rjac_inv(h)
+    }
 }
 
 #[cfg(test)]
@@ -225,10 +263,10 @@ mod tests {
     }
 
     #[test]
-    fn tangent_matches_central_differences_of_exp() {
+    fn rjac_matches_central_differences_of_exp() {
         for &p in &ANGLES {
             let h = Vec3::new(0.4, 0.25, p);
-            let t = tangent(&h);
+            let t = rjac(&h);
             let e = Se2::exp(&h);
             for j in 0..3 {
                 let mut dh = Vec3::zeros();
@@ -244,27 +282,27 @@ mod tests {
     }
 
     #[test]
-    fn tangent_inverse_is_inverse() {
+    fn rjac_inv_is_inverse() {
         for &p in &ANGLES {
             let h = Vec3::new(-1.3, 0.6, p);
-            let prod = tangent(&h) * tangent_inv(&h);
+            let prod = rjac(&h) * rjac_inv(&h);
             assert!((prod - Mat3::identity()).norm() < 1e-13, "φ = {p}");
         }
     }
 
     #[test]
-    fn adjoint_and_ad_identities() {
+    fn adj_and_ad_identities() {
         let g = Se2::new(0.3, -1.1, 0.8);
         let xi = Vec3::new(0.2, 0.5, -0.4);
         let m = g.to_matrix();
-        let lhs = adjoint(&g) * xi;
+        let lhs = adj(&g) * xi;
         let rhs = vee(&(m * hat(&xi) * m.try_inverse().unwrap()));
         assert!((lhs - rhs).norm() < 1e-14);
         // Ad_{exp(x)} = expm(ad_x)
         let x = Vec3::new(0.7, -0.2, 1.3);
-        assert!(rel(&adjoint(&Se2::exp(&x)), &expm(&ad(&x))) < 1e-13);
+        assert!(rel(&adj(&Se2::exp(&x)), &expm(&ad(&x))) < 1e-13);
         // T(-x) = Ad_{exp(x)} T(x)
-        assert!(rel(&tangent(&(-x)), &(adjoint(&Se2::exp(&x)) * tangent(&x))) < 1e-13);
+        assert!(rel(&rjac(&(-x)), &(adj(&Se2::exp(&x)) * rjac(&x))) < 1e-13);
         // ad_a b = vee([hat a, hat b]); ad_xᵀ w = breve(w) x
         let a = Vec3::new(0.1, 0.9, -0.3);
         let b = Vec3::new(-0.5, 0.2, 0.6);
@@ -275,15 +313,15 @@ mod tests {
     }
 
     #[test]
-    fn geometric_tangent_matches_finite_differences() {
+    fn rjac_inv_tr_mul_jac_matches_finite_differences() {
         let sigma = Vec3::new(3.0, -1.5, 0.7);
         for &p in &[1e-9, 1e-4, 0.3, 2.4, -3.1] {
             let d = Vec3::new(0.04, -0.01, p);
-            let g = tangent_inv_t_derivative(&d, &sigma);
+            let g = rjac_inv_tr_mul_jac(&d, &sigma);
             for j in 0..3 {
                 let mut dd = Vec3::zeros();
                 dd[j] = 1e-6;
-                let f = |x: Vec3| tangent_inv(&x).transpose() * sigma;
+                let f = |x: Vec3| rjac_inv(&x).transpose() * sigma;
                 let col = (f(d + dd) - f(d - dd)) / 2e-6;
                 assert!((col - g.column(j)).norm() < 1e-7, "φ = {p}, column {j}");
             }
@@ -314,9 +352,9 @@ mod tests {
         }
 
         #[test]
-        fn tangent_times_inverse_is_identity(u1 in -3.0..3.0f64, u2 in -3.0..3.0f64, p in -(std::f64::consts::PI - 1e-6)..(std::f64::consts::PI - 1e-6)) {
+        fn rjac_times_rjac_inv_is_identity(u1 in -3.0..3.0f64, u2 in -3.0..3.0f64, p in -(std::f64::consts::PI - 1e-6)..(std::f64::consts::PI - 1e-6)) {
             let h = Vec3::new(u1, u2, p);
-            prop_assert!((tangent(&h) * tangent_inv(&h) - Mat3::identity()).norm() < 1e-12);
+            prop_assert!((rjac(&h) * rjac_inv(&h) - Mat3::identity()).norm() < 1e-12);
         }
     }
 }

@@ -2,6 +2,7 @@
 //! trivialisation (formulation.md §1.1). The planar scenes of the paper run on [`super::se2`];
 //! SE(3) is provided, tested and ready for the spatial model.
 
+use super::group::LieGroup;
 use super::series;
 use nalgebra::{Matrix3, Matrix4, Matrix6, Vector3, Vector6};
 
@@ -36,65 +37,33 @@ pub struct Se3 {
 }
 
 impl Se3 {
-    pub fn identity() -> Self {
-        Se3 { r: M3::identity(), x: V3::zeros() }
-    }
-
     pub fn to_matrix(&self) -> Matrix4<f64> {
         let mut m = Matrix4::identity();
         m.fixed_view_mut::<3, 3>(0, 0).copy_from(&self.r);
         m.fixed_view_mut::<3, 1>(0, 3).copy_from(&self.x);
         m
     }
-
-    pub fn compose(&self, o: &Se3) -> Se3 {
-        Se3 { r: self.r * o.r, x: self.x + self.r * o.x }
-    }
-
-    pub fn inverse(&self) -> Se3 {
-        let rt = self.r.transpose();
-        Se3 { r: rt, x: -(rt * self.x) }
-    }
-
-    /// `self^{-1} ∘ other`.
-    pub fn between(&self, o: &Se3) -> Se3 {
-        let rt = self.r.transpose();
-        Se3 { r: rt * o.r, x: rt * (o.x - self.x) }
-    }
-
-    /// exp(h) = `[exp_SO3(Ω)  T_SO3(Ω)ᵀ U; 0 1]`.
-    pub fn exp(h: &Vec6) -> Se3 {
-        let (u, w) = split(h);
-        Se3 { r: so3_exp(&w), x: so3_tangent(&w).transpose() * u }
-    }
-
-    /// log via a Shepperd quaternion (accurate near 0 and near π; formulation.md §1.1).
-    pub fn log(&self) -> Vec6 {
-        let w = so3_log(&self.r);
-        let u = so3_tangent_inv(&w).transpose() * self.x;
-        Vec6::new(u.x, u.y, u.z, w.x, w.y, w.z)
-    }
-
-    pub fn plus(&self, h: &Vec6) -> Se3 {
-        self.compose(&Se3::exp(h))
-    }
 }
 
+/// exp_SO3(Ω) = I + a Ω̃ + b Ω̃², a = sin φ/φ, b = (1-cos φ)/φ² (formulation.md §1.1; series for
+/// φ < 1e-3).
 pub fn so3_exp(w: &V3) -> M3 {
     let p = w.norm();
     let s = skew(w);
     M3::identity() + series::sinc(p) * s + series::cosc2(p) * s * s
 }
 
-/// T_SO3(Ω) = I - b Ω̃ + c Ω̃².
-pub fn so3_tangent(w: &V3) -> M3 {
+/// Right Jacobian of exp_SO3, `Rᵀ dR = skew(T_SO3(Ω) dΩ)`: T_SO3(Ω) = I - b Ω̃ + c Ω̃²,
+/// b = (1-cos φ)/φ², c = (φ-sin φ)/φ³ (formulation.md §1.1; series: b for φ < 1e-3, c for φ < 0.1).
+pub fn so3_rjac(w: &V3) -> M3 {
     let p = w.norm();
     let s = skew(w);
     M3::identity() - series::cosc2(p) * s + series::sinc3(p) * s * s
 }
 
-/// T_SO3^{-1}(Ω) = I + ½ Ω̃ + k Ω̃².
-pub fn so3_tangent_inv(w: &V3) -> M3 {
+/// Inverse right Jacobian of exp_SO3: T_SO3^{-1}(Ω) = I + ½ Ω̃ + k Ω̃²,
+/// k = (1 - (φ/2)cot(φ/2))/φ² (formulation.md §1.1; series for φ < 1e-2; singular at φ = 2π).
+pub fn so3_rjac_inv(w: &V3) -> M3 {
     let p = w.norm();
     let s = skew(w);
     M3::identity() + 0.5 * s + series::kcoef(p) * s * s
@@ -146,7 +115,7 @@ pub fn so3_log(r: &M3) -> V3 {
     }
 }
 
-/// tilde: R^6 -> se(3) as a 4x4 matrix.
+/// tilde (hat): R^6 -> se(3) as the 4x4 matrix `[Ω̃ U; 0 0]` (formulation.md §1.1).
 pub fn hat(h: &Vec6) -> Matrix4<f64> {
     let (u, w) = split(h);
     let mut m = Matrix4::zeros();
@@ -159,7 +128,7 @@ pub fn vee(m: &Matrix4<f64>) -> Vec6 {
     Vec6::new(m[(0, 3)], m[(1, 3)], m[(2, 3)], m[(2, 1)], m[(0, 2)], m[(1, 0)])
 }
 
-/// ad_h = `[Ω̃ Ũ; 0 Ω̃]`.
+/// ad_h = `[Ω̃ Ũ; 0 Ω̃]`, `ad_a b = vee([tilde a, tilde b])` ([P] (A.8)-(A.11), formulation.md §1.1).
 pub fn ad(h: &Vec6) -> Mat6 {
     let (u, w) = split(h);
     let sw = skew(&w);
@@ -173,13 +142,15 @@ pub fn breve(w: &Vec6) -> Mat6 {
     blocks(&M3::zeros(), &sf, &sf, &skew(&m))
 }
 
-/// Ad_H = `[R  x̃R; 0 R]`.
-pub fn adjoint(g: &Se3) -> Mat6 {
+/// Ad_H = `[R  x̃R; 0 R]`, `Ad_H ξ = vee(H tilde(ξ) H^{-1})` (formulation.md §1.1).
+pub fn adj(g: &Se3) -> Mat6 {
     blocks(&g.r, &(skew(&g.x) * g.r), &M3::zeros(), &g.r)
 }
 
-/// T(h) of [P] (A.19)-(A.21): `exp(h)^{-1} d exp(h) = hat(T(h) dh)`.
-pub fn tangent(h: &Vec6) -> Mat6 {
+/// Right Jacobian of exp, the paper's T(h) ([P] (A.19)-(A.21)): `exp(h)^{-1} d exp(h) =
+/// tilde(T(h) dh)`, `T(h) = [T_SO3(Ω) T_UΩ; 0 T_SO3(Ω)]` with T_UΩ of formulation.md §1.1 (its
+/// series for φ < 1e-3, error O(φ⁴)).
+pub fn rjac(h: &Vec6) -> Mat6 {
     let (u, w) = split(h);
     let p = w.norm();
     let su = skew(&u);
@@ -196,12 +167,14 @@ pub fn tangent(h: &Vec6) -> Mat6 {
         let p2 = p * p;
         -(0.5 * b) * su + ((1.0 - a) / p2) * (su * sw + sw * su) + (wu / p2) * ((b - a) * sw + (0.5 * b - 3.0 * (1.0 - a) / p2) * sw * sw)
     };
-    let t = so3_tangent(&w);
+    let t = so3_rjac(&w);
     blocks(&t, &tuw, &M3::zeros(), &t)
 }
 
-/// T(h)^{-1} with the corrected coefficient f6 (formulation.md §1.1).
-pub fn tangent_inv(h: &Vec6) -> Mat6 {
+/// Inverse right Jacobian T(h)^{-1} = `[T_SO3^{-1} T^{-1}_UΩ; 0 T_SO3^{-1}]`,
+/// `T^{-1}_UΩ = ½Ũ + f6 (ŨΩ̃ + Ω̃Ũ) + f8 (ΩᵀU) Ω̃²` with the corrected coefficient f6
+/// (formulation.md §1.1; series for f6, f8 for φ < 1e-2).
+pub fn rjac_inv(h: &Vec6) -> Mat6 {
     let (u, w) = split(h);
     let p = w.norm();
     let su = skew(&u);
@@ -216,9 +189,75 @@ pub fn tangent_inv(h: &Vec6) -> Mat6 {
             (p * p.sin() + 4.0 * p.cos() + p * p - 4.0) / (4.0 * p.powi(4) * s2 * s2),
         )
     };
-    let ti = so3_tangent_inv(&w);
+    let ti = so3_rjac_inv(&w);
     let tiuw = 0.5 * su + f6 * (su * sw + sw * su) + f8 * w.dot(&u) * sw * sw;
     blocks(&ti, &tiuw, &M3::zeros(), &ti)
+}
+
+/// SE(3) (formulation.md §1.1).
+impl LieGroup for Se3 {
+    type Tangent = Vec6;
+    type Jac = Mat6;
+    type Algebra = Matrix4<f64>;
+
+    fn identity() -> Self {
+        Se3 { r: M3::identity(), x: V3::zeros() }
+    }
+
+    /// `(R_a R_b, x_a + R_a x_b)`.
+    fn compose(&self, o: &Se3) -> Se3 {
+        Se3 { r: self.r * o.r, x: self.x + self.r * o.x }
+    }
+
+    /// `(Rᵀ, -Rᵀ x)`.
+    fn inverse(&self) -> Se3 {
+        let rt = self.r.transpose();
+        Se3 { r: rt, x: -(rt * self.x) }
+    }
+
+    /// `self^{-1} ∘ other`, computed without forming the inverse.
+    fn between(&self, o: &Se3) -> Se3 {
+        let rt = self.r.transpose();
+        Se3 { r: rt * o.r, x: rt * (o.x - self.x) }
+    }
+
+    /// exp(h) = `[exp_SO3(Ω)  T_SO3(Ω)ᵀ U; 0 1]` (formulation.md §1.1).
+    fn exp(h: &Vec6) -> Se3 {
+        let (u, w) = split(h);
+        Se3 { r: so3_exp(&w), x: so3_rjac(&w).transpose() * u }
+    }
+
+    /// log via a Shepperd quaternion, `U = T_SO3^{-T}(Ω) x` (accurate near 0 and near π; |Ω| ≤ π;
+    /// formulation.md §1.1).
+    fn log(&self) -> Vec6 {
+        let w = so3_log(&self.r);
+        let u = so3_rjac_inv(&w).transpose() * self.x;
+        Vec6::new(u.x, u.y, u.z, w.x, w.y, w.z)
+    }
+
+    fn adj(&self) -> Mat6 {
+        adj(self)
+    }
+
+    fn ad(h: &Vec6) -> Mat6 {
+        ad(h)
+    }
+
+    fn hat(h: &Vec6) -> Matrix4<f64> {
+        hat(h)
+    }
+
+    fn vee(m: &Matrix4<f64>) -> Vec6 {
+        vee(m)
+    }
+
+    fn rjac(h: &Vec6) -> Mat6 {
+        rjac(h)
+    }
+
+    fn rjac_inv(h: &Vec6) -> Mat6 {
+        rjac_inv(h)
+    }
 }
 
 #[cfg(test)]
@@ -261,10 +300,10 @@ mod tests {
     }
 
     #[test]
-    fn tangent_matches_central_differences_of_exp() {
+    fn rjac_matches_central_differences_of_exp() {
         for &p in &ANGLES {
             let h = h_with_angle(p);
-            let t = tangent(&h);
+            let t = rjac(&h);
             let e = Se3::exp(&h);
             for j in 0..6 {
                 let mut dh = Vec6::zeros();
@@ -279,20 +318,20 @@ mod tests {
     }
 
     #[test]
-    fn tangent_inverse_and_adjoint_identities() {
+    fn rjac_inv_and_adj_identities() {
         for &p in &ANGLES {
             let h = h_with_angle(p);
-            assert!((tangent(&h) * tangent_inv(&h) - Mat6::identity()).norm() < 1e-12, "φ = {p}");
+            assert!((rjac(&h) * rjac_inv(&h) - Mat6::identity()).norm() < 1e-12, "φ = {p}");
             // T(-x) = Ad_{exp(x)} T(x)
-            let lhs = tangent(&(-h));
-            let rhs = adjoint(&Se3::exp(&h)) * tangent(&h);
+            let lhs = rjac(&(-h));
+            let rhs = adj(&Se3::exp(&h)) * rjac(&h);
             assert!((lhs - rhs).norm() < 1e-12, "φ = {p}");
         }
         let g = Se3::exp(&h_with_angle(1.2));
         let xi = Vec6::new(0.1, 0.2, -0.3, 0.5, -0.1, 0.4);
         let m = g.to_matrix();
         let rhs = vee(&(m * hat(&xi) * m.try_inverse().unwrap()));
-        assert!((adjoint(&g) * xi - rhs).norm() < 1e-13);
+        assert!((adj(&g) * xi - rhs).norm() < 1e-13);
         let w = Vec6::new(1.0, -2.0, 0.5, 0.3, 0.7, -0.2);
         assert!((ad(&xi).transpose() * w - breve(&w) * xi).norm() < 1e-14);
     }

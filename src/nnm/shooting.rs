@@ -86,9 +86,9 @@ impl<'m> Shooter<'m> {
             let (mut ti_e, mut ti_me, mut t_qbar) = (model.nodal_layout(), model.nodal_layout(), model.nodal_layout());
             if !flat {
                 let me: Vec<f64> = e.iter().map(|x| -x).collect();
-                model.nodal(&e, NodalOp::TangentInv, &mut ti_e);
-                model.nodal(&me, NodalOp::TangentInv, &mut ti_me);
-                model.nodal(qbar, NodalOp::Tangent, &mut t_qbar);
+                model.nodal(&e, NodalOp::RjacInv, &mut ti_e);
+                model.nodal(&me, NodalOp::RjacInv, &mut ti_me);
+                model.nodal(qbar, NodalOp::Rjac, &mut t_qbar);
             }
             let mut jac = vec![0.0; 2 * n * (n + 1)];
             let mut unit = vec![0.0; n];
