@@ -166,8 +166,8 @@ pub trait Model: Send + Sync {
     /// Constant mass matrix (banded).
     fn mass(&self) -> &BandMatrix;
 
-    /// Internal forces `g_int(q)` and optionally the tangent stiffness w.r.t. right-trivialised
-    /// perturbations.
+    /// Internal forces `g_int(q)` and optionally the stiffness matrix `K_t = ∂g_int/∂q` w.r.t.
+    /// right-trivialised perturbations (formulation.md §0, §2.4).
     fn internal(&self, q: &[f64], g: &mut [f64], kt: Option<&mut BandMatrix>);
 
     /// Gyroscopic forces `g_gyr(v)` and optionally their derivative `C_t`. Returns false (and

@@ -225,11 +225,11 @@ impl<'a> Newton<'a> {
         }
     }
 
-    /// Residual `f_ext - g_int` at load level s (into `self.r`), with the tangent of
-    /// `g_int - f_ext` into `self.k` when asked; returns (max |r|, force scale).
-    fn residual(&mut self, q: &[f64], s: f64, tangent: bool) -> (f64, f64) {
+    /// Residual `f_ext - g_int` at load level s (into `self.r`), with the stiffness matrix
+    /// `∂(g_int - f_ext)/∂q` into `self.k` when asked; returns (max |r|, force scale).
+    fn residual(&mut self, q: &[f64], s: f64, stiffness: bool) -> (f64, f64) {
         let dofs = self.beam.dofs.node_dofs[self.tip];
-        self.beam.internal(q, &mut self.g, tangent.then_some(&mut self.k));
+        self.beam.internal(q, &mut self.g, stiffness.then_some(&mut self.k));
         let f = Vector2::new(self.load.force_n[0], self.load.force_n[1]) * s;
         let fl = rot(q[3 * self.tip + 2]).transpose() * f;
         let ext = [fl.x, fl.y, s * self.load.moment_nm];
@@ -244,7 +244,7 @@ impl<'a> Newton<'a> {
                 scale = scale.max(ext[c].abs());
             }
         }
-        if tangent {
+        if stiffness {
             // load stiffness: ∂(R(θ)ᵀF)/∂φ = -J R(θ)ᵀF enters the Jacobian of (g - f_ext) as +J R(θ)ᵀF
             if let Some(jp) = dofs[2] {
                 let jf = [-fl.y, fl.x];

@@ -1,5 +1,5 @@
 //! The assembled SE(2) beam: nodes on SE(2) (3 dofs each), fixed components removed, element
-//! forces, tangents and inertia scattered into banded free-dof matrices. Implements [`Model`].
+//! forces, stiffness matrices and inertia scattered into banded free-dof matrices. Implements [`Model`].
 
 use super::geometry::{DofMap, Geometry, Support, scatter_matrix};
 use super::mass::{ConsistentInertia, MassKind, SectionInertia, gyroscopic_density};
@@ -335,7 +335,7 @@ mod tests {
     }
 
     #[test]
-    fn assembled_forces_are_the_energy_gradient_and_tangent_their_derivative() {
+    fn assembled_forces_are_the_energy_gradient_and_stiffness_their_derivative() {
         for (start, end, rise) in [(Support::Clamped, Support::Free, 0.0), (Support::Clamped, Support::Clamped, 0.01), (Support::Pinned, Support::Pinned, 0.0)] {
             let b = paper_beam(start, end, rise, MassKind::Lumped, 6);
             let n = b.ndof();

@@ -1,6 +1,6 @@
 //! The SE(2) beam element of [P] §2.4 / [S14]: interpolation `H(s) = H_A exp((s/l) d)`,
 //! `d = log(H_A^{-1} H_B)`, constant strain `ε = (d - d0)/l`, exact strain energy
-//! `W = (1/2l)(d-d0)ᵀ K_c (d-d0)`, forces `g = Pᵀσ` and the exact tangent (material +
+//! `W = (1/2l)(d-d0)ᵀ K_c (d-d0)`, forces `g = Pᵀσ` and the exact stiffness matrix (material +
 //! geometric), all in the nodes' local frames (formulation.md §2.1-2.4).
 
 use crate::lie::LieGroup;
@@ -72,13 +72,13 @@ impl SeElement {
         0.5 * self.l * e.dot(&k.apply(&e))
     }
 
-    /// Internal forces `g = Pᵀ σ` (6, local frames) and, optionally, the tangent
+    /// Internal forces `g = Pᵀ σ` (6, local frames) and, optionally, the stiffness matrix
     /// `K = Pᵀ (K_c/l) P + [G(-d,σ); G(d,σ)] P`.
-    pub fn forces(&self, k: &SectionStiffness, d: &Vec3, tangent: Option<&mut Mat6>) -> Vec6 {
+    pub fn forces(&self, k: &SectionStiffness, d: &Vec3, k_t: Option<&mut Mat6>) -> Vec6 {
         let sigma = k.apply(&self.strain(d));
         let p = strain_operator(d);
         let g = p.transpose() * sigma;
-        if let Some(kt) = tangent {
+        if let Some(kt) = k_t {
             let mat = p.transpose() * (k.diag() / self.l) * p;
             let ga = se2::rjac_inv_tr_mul_jac(&(-d), &sigma) * p;
             let gb = se2::rjac_inv_tr_mul_jac(d, &sigma) * p;
@@ -143,7 +143,7 @@ mod tests {
     }
 
     #[test]
-    fn tangent_is_the_derivative_of_the_forces() {
+    fn stiffness_is_the_derivative_of_the_forces() {
         let k = stiff();
         for (e, ha, hb) in cases() {
             let mut kt = Mat6::zeros();

@@ -6,7 +6,7 @@
 //!
 //! The membrane integration rule is a model option: `reduced` (1 Gauss point, the paper's
 //! choice, Reddy's remedy against membrane locking) or `full` (5 points: exact, the integrands
-//! are of degree 8). Forces, tangent and energy always use the same rule; bending terms use 2
+//! are of degree 8). Forces, stiffness and energy always use the same rule; bending terms use 2
 //! points (exact).
 //!
 //! The arch is built from straight chord elements between the arc's nodes, each rotated by its
@@ -139,11 +139,11 @@ impl VkBeam {
         V6::new(q[3 * e.a], q[3 * e.a + 1], q[3 * e.a + 2], q[3 * e.b], q[3 * e.b + 1], q[3 * e.b + 2])
     }
 
-    /// Local forces, tangent and energy of one element from its local displacements.
-    pub fn element(&self, l: f64, ql: &V6, tangent: Option<&mut M6>) -> (V6, f64) {
+    /// Local forces, stiffness matrix and energy of one element from its local displacements.
+    pub fn element(&self, l: f64, ql: &V6, k_t: Option<&mut M6>) -> (V6, f64) {
         let mut f = V6::zeros();
         let mut wsum = 0.0;
-        let mut k = tangent;
+        let mut k = k_t;
         if let Some(k) = k.as_deref_mut() {
             k.fill(0.0);
         }
@@ -358,10 +358,10 @@ mod tests {
         VkBeam::new(VkParams { geometry, start: Support::Clamped, end: Support::Clamped, ea: 2.1e7, ei: 175.0, rho_a: 0.785, rho_i: 0.0, membrane_points: points })
     }
 
-    /// Forces are the gradient of the energy and the tangent their derivative, for the 1-, 3-
+    /// Forces are the gradient of the energy and the stiffness matrix their derivative, for the 1-, 3-
     /// and 5-point membrane rules (formulation.md §9 row 18).
     #[test]
-    fn forces_and_tangent_match_finite_differences_for_each_rule() {
+    fn forces_and_stiffness_match_finite_differences_for_each_rule() {
         for points in [1, 3, 5] {
             for rise in [0.0, 0.01] {
                 let b = beam(points, 5, rise);

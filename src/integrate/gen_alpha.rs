@@ -14,7 +14,7 @@
 //! The Newton iteration is *simplified* (Hairer-Wanner IV.8): it keeps the factored `S_t` of
 //! the previous step and refactors only when the observed contraction `θ = |Δx_k| / |Δx_{k-1}|`
 //! is slow. Over one step `S_t` changes by O(h) relative, so θ ≈ 0.01-0.05 and a few residual
-//! evaluations (no tangent, no factorisation) replace the 4 full iterations plus the
+//! evaluations (no stiffness matrix, no factorisation) replace the 4 full iterations plus the
 //! refactorisation a full Newton needs: the plain period is ~3x cheaper (BENCHMARKS.md). The
 //! stopping test estimates the error left after the last correction, `θ/(1-θ) |Δx|`, instead of
 //! asking for one more iteration. When sensitivities are propagated, `S_t` is refactored once at
@@ -115,7 +115,7 @@ pub struct Stepper<'m> {
     pub(crate) st: BandMatrix,
     kt_t: BandMatrix,
     pub(crate) lu: BandLu,
-    pub(crate) tan: NodalBlocks,
+    pub(crate) rjac: NodalBlocks,
     pub(crate) adj: NodalBlocks,
     g: Vec<f64>,
     gg: Vec<f64>,
@@ -155,7 +155,7 @@ impl<'m> Stepper<'m> {
             st: band(),
             kt_t: band(),
             lu: BandLu::new(n, w, w),
-            tan: model.nodal_layout(),
+            rjac: model.nodal_layout(),
             adj: model.nodal_layout(),
             g: vec![0.0; n],
             gg: vec![0.0; n],
@@ -187,8 +187,8 @@ impl<'m> Stepper<'m> {
         Ok(State { q: q0.to_vec(), v: v0.to_vec(), a: vdot.clone(), vdot })
     }
 
-    /// Forms `S_t = β' M + γ' C_t + K_t T(x)` at the current (q_next, v_new) with tangents
-    /// assembled into `kt`, `ct`, and factors it.
+    /// Forms `S_t = β' M + γ' C_t + K_t T(x)` at the current (q_next, v_new) with the stiffness
+    /// `K_t` and the gyroscopic derivative `C_t` assembled into `kt`, `ct`, and factors it.
     fn factor_iteration_matrix(&mut self, h: f64, bp: f64, gp: f64) -> Result<(), StepError> {
         let model = self.model;
         self.lu_h = f64::NAN;
@@ -202,8 +202,8 @@ impl<'m> Stepper<'m> {
         if model.is_vector_space() {
             self.st.add_scaled(1.0, &self.kt);
         } else {
-            model.nodal(&self.x, NodalOp::Rjac, &mut self.tan);
-            self.tan.band_times(&self.kt, &mut self.kt_t);
+            model.nodal(&self.x, NodalOp::Rjac, &mut self.rjac);
+            self.rjac.band_times(&self.kt, &mut self.kt_t);
             self.st.add_scaled(1.0, &self.kt_t);
         }
         self.lu.factor(&self.st)?;
@@ -211,7 +211,7 @@ impl<'m> Stepper<'m> {
         Ok(())
     }
 
-    /// Internal and gyroscopic forces at the current (q_next, v_new), without tangents.
+    /// Internal and gyroscopic forces at the current (q_next, v_new), without `K_t`, `C_t`.
     fn forces(&mut self) {
         self.model.internal(&self.q_next, &mut self.g, None);
         self.model.gyroscopic(&self.v_new, &mut self.gg, None);
@@ -379,7 +379,7 @@ impl<'m> Stepper<'m> {
         }
         model.retract(&s.q, &self.x, &mut self.q_next);
         if self.converged_tangents {
-            // tangents and the factored S_t at the converged state, for the sensitivities
+            // K_t, C_t and the factored S_t at the converged state, for the sensitivities
             self.factor_iteration_matrix(h, bp, gp)?;
             if !model.is_vector_space() {
                 model.nodal(&self.x, NodalOp::AdjExpNeg, &mut self.adj);

@@ -114,9 +114,9 @@ impl Sensitivity {
         let mut q = vec![0.0; n * m];
         let mut v = vec![0.0; n * m];
         let (inc, vel, _) = columns.offsets(n);
-        let mut tan = model.nodal_layout();
+        let mut rjac = model.nodal_layout();
         if !model.is_vector_space() {
-            model.nodal(qbar, NodalOp::Rjac, &mut tan);
+            model.nodal(qbar, NodalOp::Rjac, &mut rjac);
         }
         let mut e = vec![0.0; n];
         if let Some(o) = inc {
@@ -127,7 +127,7 @@ impl Sensitivity {
                 if model.is_vector_space() {
                     col.copy_from_slice(&e);
                 } else {
-                    tan.apply(&e, col);
+                    rjac.apply(&e, col);
                 }
             }
         }
@@ -208,7 +208,7 @@ pub(crate) struct Linearisation<'a> {
     pub kt: &'a BandMatrix,
     pub ct: &'a BandMatrix,
     pub lu: &'a BandLu,
-    pub tan: &'a NodalBlocks,
+    pub rjac: &'a NodalBlocks,
     pub adj: &'a NodalBlocks,
     pub x: &'a [f64],
     pub a_prev: &'a [f64],
@@ -224,7 +224,7 @@ impl<'a> Linearisation<'a> {
             kt: &st.kt,
             ct: &st.ct,
             lu: &st.lu,
-            tan: &st.tan,
+            rjac: &st.rjac,
             adj: &st.adj,
             x: &st.x,
             a_prev: &st.a_prev,
@@ -242,7 +242,7 @@ pub(crate) struct Snapshot {
     kt: BandMatrix,
     ct: BandMatrix,
     lu: BandLu,
-    tan: NodalBlocks,
+    rjac: NodalBlocks,
     adj: NodalBlocks,
     x: Vec<f64>,
     a_prev: Vec<f64>,
@@ -259,7 +259,7 @@ impl Snapshot {
             kt: l.kt.clone(),
             ct: l.ct.clone(),
             lu: l.lu.clone(),
-            tan: l.tan.clone(),
+            rjac: l.rjac.clone(),
             adj: l.adj.clone(),
             x: l.x.to_vec(),
             a_prev: l.a_prev.to_vec(),
@@ -273,7 +273,7 @@ impl Snapshot {
         self.kt.copy_from(l.kt);
         self.ct.copy_from(l.ct);
         self.lu.copy_from(l.lu);
-        self.tan.blocks.copy_from_slice(&l.tan.blocks);
+        self.rjac.blocks.copy_from_slice(&l.rjac.blocks);
         self.adj.blocks.copy_from_slice(&l.adj.blocks);
         self.x.copy_from_slice(l.x);
         self.a_prev.copy_from_slice(l.a_prev);
@@ -288,7 +288,7 @@ impl Snapshot {
             kt: &self.kt,
             ct: &self.ct,
             lu: &self.lu,
-            tan: &self.tan,
+            rjac: &self.rjac,
             adj: &self.adj,
             x: &self.x,
             a_prev: &self.a_prev,
@@ -359,7 +359,7 @@ pub(crate) fn propagate_chunks(chunks: &mut [Chunk], work: &mut Work, lin: &Line
             }
         } else {
             lin.adj.apply_lanes(q, w, false);
-            lin.tan.apply_lanes(xp, w, true);
+            lin.rjac.apply_lanes(xp, w, true);
         }
         // S_t Y = -β' (C_t v_p + K_t w)
         y.fill([0.0; LANES]);
@@ -398,7 +398,7 @@ pub(crate) fn propagate_chunks(chunks: &mut [Chunk], work: &mut Work, lin: &Line
             }
         } else {
             q.copy_from_slice(w);
-            lin.tan.apply_lanes(xp, q, true);
+            lin.rjac.apply_lanes(xp, q, true);
         }
     }
 }
