@@ -58,6 +58,7 @@ pub fn solve_end_load(beam: &SeBeam, load: EndLoad, steps: usize) -> Result<Stat
 /// Jacobian of the load term is taken by central differences of that exact expression (dense:
 /// O(n³) per iteration, meant for cantilevers of up to a few hundred elements).
 pub fn solve_cantilever_intrinsic(beam: &SeBeam, load: EndLoad, steps: usize) -> Result<StaticSolution, StaticError> {
+    use crate::lie::LieGroup;
     use crate::lie::se2::{self, Se2, Vec3};
     let els = &beam.elements;
     let ne = els.len();
@@ -67,7 +68,7 @@ pub fn solve_cantilever_intrinsic(beam: &SeBeam, load: EndLoad, steps: usize) ->
         let mut q = Vec::with_capacity(ne + 1);
         q.push(root);
         for e in 0..ne {
-            let next = q[e].plus(&d[e]);
+            let next = q[e].rplus(&d[e]);
             q.push(next);
         }
         q
@@ -81,7 +82,7 @@ pub fn solve_cantilever_intrinsic(beam: &SeBeam, load: EndLoad, steps: usize) ->
         let mut g = Vec::with_capacity(3 * ne);
         for e in 0..ne {
             let ge = q[e + 1].between(&tip);
-            let a = se2::adjoint(&ge.inverse()) * se2::tangent(&d[e]);
+            let a = se2::adj(&ge.inverse()) * se2::rjac(&d[e]);
             let strain = d[e] - els[e].d0;
             let sigma = Vec3::new(k.ea * strain[0], k.gas * strain[1], k.ei * strain[2]) / els[e].l;
             let r = sigma - a.transpose() * w;
@@ -224,11 +225,11 @@ impl<'a> Newton<'a> {
         }
     }
 
-    /// Residual `f_ext - g_int` at load level s (into `self.r`), with the tangent of
-    /// `g_int - f_ext` into `self.k` when asked; returns (max |r|, force scale).
-    fn residual(&mut self, q: &[f64], s: f64, tangent: bool) -> (f64, f64) {
+    /// Residual `f_ext - g_int` at load level s (into `self.r`), with the stiffness matrix
+    /// `∂(g_int - f_ext)/∂q` into `self.k` when asked; returns (max |r|, force scale).
+    fn residual(&mut self, q: &[f64], s: f64, stiffness: bool) -> (f64, f64) {
         let dofs = self.beam.dofs.node_dofs[self.tip];
-        self.beam.internal(q, &mut self.g, tangent.then_some(&mut self.k));
+        self.beam.internal(q, &mut self.g, stiffness.then_some(&mut self.k));
         let f = Vector2::new(self.load.force_n[0], self.load.force_n[1]) * s;
         let fl = rot(q[3 * self.tip + 2]).transpose() * f;
         let ext = [fl.x, fl.y, s * self.load.moment_nm];
@@ -243,7 +244,7 @@ impl<'a> Newton<'a> {
                 scale = scale.max(ext[c].abs());
             }
         }
-        if tangent {
+        if stiffness {
             // load stiffness: ∂(R(θ)ᵀF)/∂φ = -J R(θ)ᵀF enters the Jacobian of (g - f_ext) as +J R(θ)ᵀF
             if let Some(jp) = dofs[2] {
                 let jf = [-fl.y, fl.x];
@@ -289,6 +290,7 @@ impl<'a> Newton<'a> {
 mod tests {
     use super::*;
     use crate::beam::{BeamParams, Geometry, MassKind, SectionInertia, SectionStiffness, Support};
+    use crate::lie::LieGroup;
     use std::f64::consts::PI;
 
     fn cantilever(ne: usize) -> SeBeam {
