@@ -4,7 +4,7 @@
 //!
 //! ```sh
 //! cargo run --release --example continue_with_steps -- runs.db JOB SEQ STEPS POINTS
-//! # the cantilever NNM2 branch from point 1000 with 512 and 1024 steps (README, issue 4 note)
+//! # the cantilever NNM2 branch from point 1000 with 512 and 1024 steps (docs/time-step.md)
 //! cargo run --release --example continue_with_steps -- runs.db JOB 1000 512 400
 //! # why a tongue jump missed: every guess, logged (to stderr)
 //! RUST_LOG=lienm=debug cargo run --release --example continue_with_steps -- runs.db JOB 1149 256 3

@@ -1,6 +1,6 @@
 //! Steps per period each model needs for a given frequency accuracy: cantilever NNM1 (10
 //! elements) traced to a tip amplitude of 5 thicknesses with N steps per period, frequency at
-//! that amplitude interpolated, error against N = 2048 (from N = 4096 on, the SE(2) corrector no longer reaches the relative residual 1e-8: round-off over that many steps; see the issue 4 note).
+//! that amplitude interpolated, error against N = 2048 (from N = 4096 on, the SE(2) corrector no longer reaches the relative residual 1e-8: round-off over that many steps; docs/time-step.md).
 //!
 //! ```sh
 //! cargo run --release --example steps_for_accuracy

@@ -1,4 +1,4 @@
-//! Speed against error (`lienm bench`, issue 8): what one shooting Newton iteration and one
+//! Speed against error (`lienm bench`): what one shooting Newton iteration and one
 //! plain period cost against the mesh and the step count, and how the frequency error at a
 //! fixed amplitude falls with that cost, for both models. Timings are measured and reported,
 //! never asserted (tests assert numbers that do not depend on the machine's load).
@@ -375,21 +375,49 @@ fn spec_of(text: &str) -> JobSpec {
 /// Runs the studies and returns the Markdown report; `progress` sees one line per measurement.
 pub fn run(opts: Options, progress: &mut dyn FnMut(&str)) -> Result<String, String> {
     let mut md = String::new();
-    if !opts.studies {
-        if opts.branches > 0 {
-            md.push_str(&branches(opts.branches, progress));
-        }
-        return Ok(md);
+    if opts.studies {
+        let scenes = Scenes {
+            cc: spec_of(include_str!("../jobs/cc-nnm1-se2.json")),
+            cc_vk: spec_of(include_str!("../jobs/cc-nnm1-vk.json")),
+            cant: spec_of(include_str!("../jobs/cantilever-nnm1-se2.json")),
+            cant_vk: spec_of(include_str!("../jobs/cantilever-nnm1-vk.json")),
+            reps: if opts.quick { 2 } else { 5 },
+            quick: opts.quick,
+        };
+        let rate = gemm_gflops();
+        progress(&format!("dense GEMM on one core: {rate:.1} GFLOP/s"));
+        cost_section(&mut md, &scenes, rate, progress)?;
+        lu_section(&mut md, &scenes, progress)?;
+        exudyn_section(&mut md, &scenes, progress)?;
+        work_precision_section(&mut md, &scenes, progress);
     }
-    let cc = spec_of(include_str!("../jobs/cc-nnm1-se2.json"));
-    let cc_vk = spec_of(include_str!("../jobs/cc-nnm1-vk.json"));
-    let cant = spec_of(include_str!("../jobs/cantilever-nnm1-se2.json"));
-    let cant_vk = spec_of(include_str!("../jobs/cantilever-nnm1-vk.json"));
-    let reps = if opts.quick { 2 } else { 5 };
-    let rate = gemm_gflops();
-    progress(&format!("dense GEMM on one core: {rate:.1} GFLOP/s"));
+    if opts.branches > 0 {
+        md.push_str(&branches(opts.branches, progress));
+    }
+    Ok(md)
+}
 
-    // 1. cost against the mesh and the step count
+/// The specs the studies measure, and how hard they measure.
+struct Scenes {
+    cc: JobSpec,
+    cc_vk: JobSpec,
+    cant: JobSpec,
+    cant_vk: JobSpec,
+    /// best of this many runs
+    reps: usize,
+    quick: bool,
+}
+
+impl Scenes {
+    fn meshes(&self) -> &'static [usize] {
+        if self.quick { &[15, 30] } else { &[15, 30, 60, 120, 240] }
+    }
+}
+
+/// Cost of a period and of a Newton iteration against the mesh and the step count.
+fn cost_section(md: &mut String, sc: &Scenes, rate: f64, progress: &mut dyn FnMut(&str)) -> Result<(), String> {
+    let (reps, meshes) = (sc.reps, sc.meshes());
+    let (cc, cc_vk) = (&sc.cc, &sc.cc_vk);
     let _ = writeln!(md, "## Cost of one period and of one shooting Newton iteration\n");
     let _ = writeln!(
         md,
@@ -405,15 +433,14 @@ pub fn run(opts: Options, progress: &mut dyn FnMut(&str)) -> Result<String, Stri
     );
     let _ = writeln!(md, "| model | elements | n | steps | plain period ms | Newton iteration ms | same, 2 threads | full ms | bound ms | half period ms | Newton it/step |");
     let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|---|");
-    let meshes: &[usize] = if opts.quick { &[15, 30] } else { &[15, 30, 60, 120, 240] };
     let mut rows = Vec::new();
-    for (name, spec) in [("SE(2)", &cc), ("von Karman", &cc_vk)] {
+    for (name, spec) in [("SE(2)", cc), ("von Karman", cc_vk)] {
         for &ne in meshes {
             let c = cost(spec, ne, 256, if ne >= 120 { 2 } else { reps })?;
             progress(&format!("{name} {ne} elements 256 steps: plain {:.2} ms, Newton {:.2} ms", c.plain_ms, c.newton_ms));
             rows.push((name, c));
         }
-        let steps: &[usize] = if opts.quick { &[64] } else { &[64, 128, 512, 1024] };
+        let steps: &[usize] = if sc.quick { &[64] } else { &[64, 128, 512, 1024] };
         for &ns in steps {
             let c = cost(spec, 30, ns, reps)?;
             progress(&format!("{name} 30 elements {ns} steps: plain {:.2} ms, Newton {:.2} ms", c.plain_ms, c.newton_ms));
@@ -437,7 +464,12 @@ pub fn run(opts: Options, progress: &mut dyn FnMut(&str)) -> Result<String, Stri
         );
     }
 
-    // 1a. banded against dense LU for the iteration matrix and its n + 1 right-hand sides
+    Ok(())
+}
+
+/// Banded against dense LU for the iteration matrix and its n + 1 right-hand sides.
+fn lu_section(md: &mut String, sc: &Scenes, progress: &mut dyn FnMut(&str)) -> Result<(), String> {
+    let (reps, meshes, cc) = (sc.reps, sc.meshes(), &sc.cc);
     let _ = writeln!(md, "\n## Banded against dense LU: the iteration matrix and n + 1 right-hand sides\n");
     let _ = writeln!(
         md,
@@ -454,11 +486,16 @@ pub fn run(opts: Options, progress: &mut dyn FnMut(&str)) -> Result<String, Stri
         let _ = writeln!(md, "| {ne} | {n} | {band_us:.1} | {dense_us:.1} | {:.1} | {diff:.1e} |", dense_us / band_us);
     }
 
-    // 1b. the same period in Exudyn, side by side in this run
+    Ok(())
+}
+
+/// The same plain period in Exudyn, side by side in this run.
+fn exudyn_section(md: &mut String, sc: &Scenes, progress: &mut dyn FnMut(&str)) -> Result<(), String> {
+    let (reps, cc) = (sc.reps, &sc.cc);
     let _ = writeln!(md, "\n## One plain period against Exudyn\n");
     let mut consistent = cc.clone();
     consistent.model.mass = crate::beam::MassKind::ConsistentLinear;
-    let lumped = cost(&cc, 30, 256, reps)?;
+    let lumped = cost(cc, 30, 256, reps)?;
     let cons = cost(&consistent, 30, 256, reps)?;
     progress(&format!("consistent mass 30 elements: plain {:.2} ms", cons.plain_ms));
     let _ = writeln!(
@@ -492,7 +529,13 @@ pub fn run(opts: Options, progress: &mut dyn FnMut(&str)) -> Result<String, Stri
         }
     }
 
-    // 2. work-precision at a fixed amplitude
+    Ok(())
+}
+
+/// Work-precision: the frequency at a fixed amplitude against mesh, step and model. A failed
+/// measurement is reported in its table, not fatal.
+fn work_precision_section(md: &mut String, sc: &Scenes, progress: &mut dyn FnMut(&str)) {
+    let (cc, cc_vk, cant, cant_vk) = (&sc.cc, &sc.cc_vk, &sc.cant, &sc.cant_vk);
     let _ = writeln!(md, "\n## Work-precision: frequency at a fixed amplitude\n");
     // 0.5 thickness keeps the clamped-clamped orbit below its 5:1 tongue (near 1 thickness the 10-element
     // branch has two orbits of the same amplitude, one in the tongue)
@@ -507,8 +550,8 @@ pub fn run(opts: Options, progress: &mut dyn FnMut(&str)) -> Result<String, Stri
          counts). The von Karman rows therefore include the model's own error, which no step or \
          mesh removes. *s/orbit* is the mean wall time of one converged orbit along the branch.\n"
     );
-    let (meshes, steps): (&[usize], &[usize]) = if opts.quick { (&[10], &[64, 128]) } else { (&[10, 20, 40], &[64, 128, 256, 512, 1024]) };
-    for (scene, se, vk, amp) in [("clamped-clamped NNM1", &cc, &cc_vk, cc_amp), ("cantilever NNM1", &cant, &cant_vk, cant_amp)] {
+    let (meshes, steps): (&[usize], &[usize]) = if sc.quick { (&[10], &[64, 128]) } else { (&[10, 20, 40], &[64, 128, 256, 512, 1024]) };
+    for (scene, se, vk, amp) in [("clamped-clamped NNM1", cc, cc_vk, cc_amp), ("cantilever NNM1", cant, cant_vk, cant_amp)] {
         let fine = *meshes.last().unwrap();
         let (na, nb) = (steps[steps.len() - 2], steps[steps.len() - 1]);
         // a failed reference is reported in the table, not fatal: the rest stays measured
@@ -551,10 +594,6 @@ pub fn run(opts: Options, progress: &mut dyn FnMut(&str)) -> Result<String, Stri
         }
         let _ = writeln!(md);
     }
-    if opts.branches > 0 {
-        md.push_str(&branches(opts.branches, progress));
-    }
-    Ok(md)
 }
 
 #[cfg(test)]

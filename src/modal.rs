@@ -90,7 +90,7 @@ mod tests {
         assert!(((got - want) / want).abs() < rel, "{what}: {got:.3} Hz vs {want} Hz ({:.3}%)", 100.0 * (got - want) / want);
     }
 
-    /// Timoshenko continuum frequencies (ν = 0.3, k_s = 5/6; values of issue 2) against the
+    /// Timoshenko continuum frequencies (ν = 0.3, k_s = 5/6) against the
     /// 30-element SE(2) beam with the default lumped mass: within 1 %.
     #[test]
     fn low_modes_match_the_timoshenko_continuum() {

@@ -6,7 +6,8 @@
 //! planar dead couple is configuration independent.
 
 use crate::beam::SeBeam;
-use crate::lie::se2::rot;
+use crate::lie::LieGroup;
+use crate::lie::se2::{self, Se2, Vec3, rot};
 use crate::linalg::{BandLu, BandMatrix};
 use crate::model::Model;
 use nalgebra::Vector2;
@@ -58,24 +59,48 @@ pub fn solve_end_load(beam: &SeBeam, load: EndLoad, steps: usize) -> Result<Stat
 /// Jacobian of the load term is taken by central differences of that exact expression (dense:
 /// O(n³) per iteration, meant for cantilevers of up to a few hundred elements).
 pub fn solve_cantilever_intrinsic(beam: &SeBeam, load: EndLoad, steps: usize) -> Result<StaticSolution, StaticError> {
-    use crate::lie::LieGroup;
-    use crate::lie::se2::{self, Se2, Vec3};
-    let els = &beam.elements;
-    let ne = els.len();
-    let k = beam.stiffness;
-    let root = beam.geometry.nodes[0];
-    let chain = |d: &[Vec3]| {
+    let sys = Intrinsic { beam, load };
+    let mut d: Vec<Vec3> = beam.elements.iter().map(|e| e.d0).collect();
+    let mut iterations = Vec::with_capacity(steps);
+    for step in 1..=steps {
+        let s = step as f64 / steps as f64;
+        let it = sys.newton(&mut d, s).map_err(|(iterations, residual)| StaticError::NoConvergence { step, steps, iterations, residual })?;
+        iterations.push(it);
+    }
+    let q = sys.chain(&d);
+    let mut out = vec![0.0; beam.config_len()];
+    for (i, h) in q.iter().enumerate() {
+        out[3 * i] = h.x;
+        out[3 * i + 1] = h.y;
+        out[3 * i + 2] = h.theta;
+    }
+    Ok(StaticSolution { q: out, iterations })
+}
+
+/// The cantilever of [`solve_cantilever_intrinsic`] in its element unknowns `d_e`.
+struct Intrinsic<'a> {
+    beam: &'a SeBeam,
+    load: EndLoad,
+}
+
+impl Intrinsic<'_> {
+    /// The nodal frames `q_{e+1} = q_e ∘ exp(d_e)` from the clamped root.
+    fn chain(&self, d: &[Vec3]) -> Vec<Se2> {
+        let ne = self.beam.elements.len();
         let mut q = Vec::with_capacity(ne + 1);
-        q.push(root);
+        q.push(self.beam.geometry.nodes[0]);
         for e in 0..ne {
             let next = q[e].rplus(&d[e]);
             q.push(next);
         }
         q
-    };
-    // gradient of the potential at load level s
-    let gradient = |d: &[Vec3], s: f64| -> Vec<f64> {
-        let q = chain(d);
+    }
+
+    /// Gradient of the potential at load level `s`: `K_c (d_e - d0_e)/l - (Ad_{g_e^{-1}} T(d_e))ᵀ w`.
+    fn gradient(&self, d: &[Vec3], s: f64) -> Vec<f64> {
+        let (els, k, load) = (&self.beam.elements, self.beam.stiffness, self.load);
+        let ne = els.len();
+        let q = self.chain(d);
         let tip: Se2 = q[ne];
         let fl = rot(tip.theta).transpose() * (s * Vector2::new(load.force_n[0], load.force_n[1]));
         let w = Vec3::new(fl.x, fl.y, s * load.moment_nm);
@@ -89,71 +114,72 @@ pub fn solve_cantilever_intrinsic(beam: &SeBeam, load: EndLoad, steps: usize) ->
             g.extend_from_slice(&[r[0], r[1], r[2]]);
         }
         g
-    };
-    let n = 3 * ne;
-    let mut d: Vec<Vec3> = els.iter().map(|e| e.d0).collect();
-    let mut iterations = Vec::with_capacity(steps);
-    for step in 1..=steps {
-        let s = step as f64 / steps as f64;
+    }
+
+    /// Force scale of the residual test at load level `s`: the section forces and the load.
+    fn force_scale(&self, d: &[Vec3], s: f64) -> f64 {
+        let (els, k, load) = (&self.beam.elements, self.beam.stiffness, self.load);
+        (0..els.len())
+            .map(|e| {
+                let st = (d[e] - els[e].d0) / els[e].l;
+                (k.ea * st[0]).abs().max((k.gas * st[1]).abs()).max((k.ei * st[2]).abs())
+            })
+            .fold(s * load.moment_nm.abs().max(load.force_n[0].hypot(load.force_n[1])), f64::max)
+    }
+
+    /// Jacobian of [`Self::gradient`] by central differences of that exact expression (dense,
+    /// column-major).
+    fn jacobian(&self, d: &[Vec3], s: f64) -> Vec<f64> {
+        let n = 3 * d.len();
+        let mut jac = vec![0.0; n * n];
+        for j in 0..n {
+            let (e, c) = (j / 3, j % 3);
+            let h = 1e-7 * (1.0 + d[e][c].abs());
+            let mut dp = d.to_vec();
+            dp[e][c] += h;
+            let gp = self.gradient(&dp, s);
+            let mut dm = d.to_vec();
+            dm[e][c] -= h;
+            let gm = self.gradient(&dm, s);
+            for i in 0..n {
+                jac[j * n + i] = (gp[i] - gm[i]) / (2.0 * h);
+            }
+        }
+        jac
+    }
+
+    /// Newton at load level `s` from `d`; its iterations, or (iterations, residual) on failure.
+    fn newton(&self, d: &mut [Vec3], s: f64) -> Result<usize, (usize, f64)> {
+        let n = 3 * d.len();
         let mut it = 0;
         loop {
-            let g = gradient(&d, s);
-            // force scale: the section forces and the applied load
-            let scale = (0..ne)
-                .map(|e| {
-                    let st = (d[e] - els[e].d0) / els[e].l;
-                    (k.ea * st[0]).abs().max((k.gas * st[1]).abs()).max((k.ei * st[2]).abs())
-                })
-                .fold(s * load.moment_nm.abs().max(load.force_n[0].hypot(load.force_n[1])), f64::max);
+            let g = self.gradient(d, s);
+            let scale = self.force_scale(d, s);
             let res = g.iter().fold(0.0f64, |m, v| m.max(v.abs()));
             if !res.is_finite() {
-                return Err(StaticError::NoConvergence { step, steps, iterations: it, residual: res });
+                return Err((it, res));
             }
             if res <= 1e-10 * scale.max(1e-300) {
-                break;
+                return Ok(it);
             }
             if it == 60 {
-                return Err(StaticError::NoConvergence { step, steps, iterations: it, residual: res });
+                return Err((it, res));
             }
-            // Jacobian: exact material part K_c/l (block diagonal) + central differences of the load term
-            let mut jac = vec![0.0; n * n];
-            for j in 0..n {
-                let (e, c) = (j / 3, j % 3);
-                let h = 1e-7 * (1.0 + d[e][c].abs());
-                let mut dp = d.clone();
-                dp[e][c] += h;
-                let gp = gradient(&dp, s);
-                let mut dm = d.clone();
-                dm[e][c] -= h;
-                let gm = gradient(&dm, s);
-                for i in 0..n {
-                    jac[j * n + i] = (gp[i] - gm[i]) / (2.0 * h);
-                }
-            }
-            let dx = crate::linalg::dense::solve_square(&jac, n, &g);
+            let dx = crate::linalg::dense::solve_square(&self.jacobian(d, s), n, &g);
             if dx.iter().any(|v| !v.is_finite()) {
-                return Err(StaticError::NoConvergence { step, steps, iterations: it, residual: res });
+                return Err((it, res));
             }
-            for e in 0..ne {
+            for (e, de) in d.iter_mut().enumerate() {
                 for c in 0..3 {
-                    d[e][c] -= dx[3 * e + c];
+                    de[c] -= dx[3 * e + c];
                 }
             }
             it += 1;
             if dx.iter().fold(0.0f64, |m, v| m.max(v.abs())) < 1e-15 {
-                break;
+                return Ok(it);
             }
         }
-        iterations.push(it);
     }
-    let q = chain(&d);
-    let mut out = vec![0.0; beam.config_len()];
-    for (i, h) in q.iter().enumerate() {
-        out[3 * i] = h.x;
-        out[3 * i + 1] = h.y;
-        out[3 * i + 2] = h.theta;
-    }
-    Ok(StaticSolution { q: out, iterations })
 }
 
 /// Load-stepped Newton in nodal unknowns, for any supports. An increment whose Newton

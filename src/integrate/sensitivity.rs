@@ -298,6 +298,11 @@ impl Snapshot {
 }
 
 /// The recursion over one step for `chunks`; `per` is the period column, if propagated.
+///
+/// One function on purpose: it is the innermost loop of shooting (n + 1 or 2n + 1 columns per
+/// step), and its stages (right-hand side, banded solve, group updates) work on the same
+/// chunk while it is in L1; split into calls over whole columns each stage would stream the
+/// chunks through memory again.
 pub(crate) fn propagate_chunks(chunks: &mut [Chunk], work: &mut Work, lin: &Linearisation<'_>, h: f64, steps: usize, per: Option<usize>) {
     // (an AVX2 + FMA build of this function, chosen at run time, measured no faster: the
     // recursion is bound by moving the chunks through L1, not by arithmetic)

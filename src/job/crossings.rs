@@ -1,5 +1,5 @@
 //! Where a stored branch crosses the K:1 resonances with one linear mode (`lienm crossings`,
-//! README "Tracing a narrow tongue"). Per point, the mode's frequency on the orbit as a multiple
+//! docs/tongues.md). Per point, the mode's frequency on the orbit as a multiple
 //! of the orbit's ([`crate::floquet::mode_multiplier`]), recomputed from the checkpoint; a K:1
 //! tongue branches where that ratio passes the integer K, however narrow the tongue, so a
 //! crossing is found even where the branch stepped past the tongue's neck.

@@ -126,7 +126,7 @@ pub enum MembraneQuadrature {
     Full,
 }
 
-/// Model options that change the physics; defaults documented in the README.
+/// Model options that change the physics; defaults documented in docs/spec.md.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ModelSpec {
@@ -159,8 +159,7 @@ pub struct NnmSpec {
     /// largest transverse displacement of the first orbit, m (default 1% of the thickness)
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub start_amplitude_m: Option<f64>,
-    /// start instead by branch switching from a point of another stored job (README "Tracing a
-    /// narrow tongue"): `mode` replaces the linear start
+    /// start instead by branch switching from a point of another stored job (docs/tongues.md): `mode` replaces the linear start
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub switch: Option<SwitchSpec>,
 }

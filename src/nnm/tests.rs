@@ -340,8 +340,7 @@ fn branch(m: &dyn Model, steps: usize, points: usize, max_step: f64) -> Vec<Bran
 }
 
 /// Clamped-clamped NNM1: the von Karman and SE(2) backbones agree within 1 % (paper §4.1),
-/// here up to half a thickness on 10 elements (the 30-element comparison to 2 thicknesses is
-/// in the note on issue 5).
+/// here up to half a thickness on 10 elements.
 #[test]
 fn von_karman_and_se2_backbones_agree_on_the_clamped_clamped_beam() {
     let se = model_of(include_str!("../../jobs/cc-nnm1-se2.json"), 10, |_| {});
@@ -497,7 +496,7 @@ fn a_modes_floquet_multiplier_gives_its_frequency_ratio_at_low_amplitude() {
 /// of the modal energy at harmonic 41; with its coordinate fixed 1e-5 m above the backbone's
 /// the corrector converges at the same frequency on an orbit holding 7.3e-6 there, and the
 /// continuation from it climbs in energy at constant frequency, with NNM11's share growing: the
-/// 41:1 tongue of README "Tracing a narrow tongue".
+/// 41:1 tongue of docs/tongues.md.
 #[test]
 fn branch_switching_at_a_floquet_crossing_enters_the_41_1_tongue() {
     let spec = JobSpec::from_json(include_str!("../../jobs/cantilever-nnm2-se2.json")).unwrap();
