@@ -1,9 +1,11 @@
 //! Beam models: reference geometry and supports, the SE(2) element, its inertia, and the
-//! assembled SE(2) beam; the SE(3) section and element.
+//! assembled SE(2) beam; the SE(3) section, element and
+//! assembled beam.
 
 pub mod geometry;
 pub mod mass;
 pub mod section;
+pub mod se3_beam;
 pub mod se3_element;
 pub mod se_beam;
 pub mod se_element;

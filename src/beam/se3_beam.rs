@@ -1,0 +1,341 @@
+//! The assembled SE(3) beam: a chain of nodes on SE(3) (6 dofs each, `[translation; rotation]`
+//! in the node's frame), fixed components removed, element forces, tangents and inertia
+//! scattered into banded free-dof matrices. It offers the operations of [`crate::model::Model`]
+//! with 6x6 nodal blocks; the trait itself still carries 3x3 blocks.
+//!
+//! A configuration is a flat array of 12 numbers per node: the position, then the rotation
+//! matrix column by column. Increments are applied on the right (`H ∘ exp(h)`), so rotations
+//! never pass through a parametrisation and a node may turn any number of times.
+
+use super::geometry::Support;
+use super::mass::MassKind;
+use super::se3_element::{Mat12, Se3Element, Se3Inertia, Vec12, nodal_operator, relative};
+use super::section::{Material, Section, SectionInertia3, SectionStiffness3};
+use crate::lie::se3::{Mat6, Se3, Vec6};
+use crate::linalg::BandMatrix;
+use crate::linalg::dense::{DenseError, generalized_symmetric_eigen};
+use crate::model::NodalOp;
+use nalgebra::{Matrix3, Vector3};
+
+/// Numbers per node in a configuration array.
+pub const NODE_LEN: usize = 12;
+
+/// Which nodal components are free and their index among the free dofs; nodes are numbered
+/// along the chain, so every assembled matrix is banded (half-bandwidth 11).
+#[derive(Clone, Debug, PartialEq)]
+pub struct DofMap6 {
+    pub node_dofs: Vec<[Option<usize>; 6]>,
+    pub n: usize,
+}
+
+impl DofMap6 {
+    /// End supports in 3D: clamped fixes all six components, pinned the three translations.
+    pub fn chain(nodes: usize, start: Support, end: Support) -> Self {
+        let mut node_dofs = Vec::with_capacity(nodes);
+        let mut n = 0;
+        for i in 0..nodes {
+            let support = if i == 0 { Some(start) } else if i == nodes - 1 { Some(end) } else { None };
+            let first_free = match support {
+                Some(Support::Clamped) => 6,
+                Some(Support::Pinned) => 3,
+                Some(Support::Free) | None => 0,
+            };
+            let mut d = [None; 6];
+            for slot in d.iter_mut().skip(first_free) {
+                *slot = Some(n);
+                n += 1;
+            }
+            node_dofs.push(d);
+        }
+        DofMap6 { node_dofs, n }
+    }
+
+    /// The 12 dof indices of the element between nodes `a` and `b`.
+    pub fn element(&self, a: usize, b: usize) -> [Option<usize>; 12] {
+        let mut m = [None; 12];
+        m[..6].copy_from_slice(&self.node_dofs[a]);
+        m[6..].copy_from_slice(&self.node_dofs[b]);
+        m
+    }
+
+    /// Half-bandwidth of any matrix assembled over elements `(i, i+1)`.
+    pub fn bandwidth(&self) -> usize {
+        (0..self.node_dofs.len().saturating_sub(1))
+            .filter_map(|i| {
+                let e = self.element(i, i + 1);
+                let lo = e.iter().flatten().min()?;
+                let hi = e.iter().flatten().max()?;
+                Some(hi - lo)
+            })
+            .max()
+            .unwrap_or(0)
+    }
+}
+
+/// Reference frames of a straight beam from `origin` along `direction`: axis 1 is the
+/// direction, axis 2 the part of `reference` normal to it (the section's height direction),
+/// axis 3 completes the right-handed frame. None if `reference` is parallel to `direction`.
+pub fn straight_frames(origin: Vector3<f64>, direction: Vector3<f64>, reference: Vector3<f64>, length: f64, elements: usize) -> Option<Vec<Se3>> {
+    let e1 = direction.try_normalize(1e-12)?;
+    let e2 = (reference - reference.dot(&e1) * e1).try_normalize(1e-9 * reference.norm())?;
+    let r = Matrix3::from_columns(&[e1, e2, e1.cross(&e2)]);
+    Some((0..=elements).map(|i| Se3 { r, x: origin + e1 * (length * i as f64 / elements as f64) }).collect())
+}
+
+/// Physical description of a spatial beam.
+#[derive(Clone, Debug)]
+pub struct Se3BeamParams {
+    /// reference frames of the nodes, in chain order
+    pub nodes: Vec<Se3>,
+    pub start: Support,
+    pub end: Support,
+    pub section: Section,
+    pub material: Material,
+    pub mass: MassKind,
+}
+
+/// Dominant motion of a linear mode, from its kinetic energy per component.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ModeKind3 {
+    Axial,
+    /// displacement along axis 2, rotation about axis 3
+    BendingAbout3,
+    /// displacement along axis 3, rotation about axis 2
+    BendingAbout2,
+    Torsion,
+}
+
+/// A linear mode: frequency and M-orthonormal shape over the free dofs.
+#[derive(Clone, Debug)]
+pub struct Mode3 {
+    pub frequency_hz: f64,
+    pub kind: ModeKind3,
+    pub shape: Vec<f64>,
+}
+
+/// A geometrically exact spatial beam on SE(3).
+#[derive(Clone, Debug)]
+pub struct Se3Beam {
+    pub dofs: DofMap6,
+    pub elements: Vec<Se3Element>,
+    pub stiffness: SectionStiffness3,
+    pub section_inertia: SectionInertia3,
+    inertia: Vec<Se3Inertia>,
+    mass: BandMatrix,
+    reference: Vec<f64>,
+}
+
+pub fn node(q: &[f64], k: usize) -> Se3 {
+    let c = &q[NODE_LEN * k..NODE_LEN * (k + 1)];
+    Se3 { x: Vector3::new(c[0], c[1], c[2]), r: Matrix3::from_column_slice(&c[3..12]) }
+}
+
+pub fn set_node(q: &mut [f64], k: usize, h: &Se3) {
+    let c = &mut q[NODE_LEN * k..NODE_LEN * (k + 1)];
+    c[..3].copy_from_slice(h.x.as_slice());
+    c[3..].copy_from_slice(h.r.as_slice());
+}
+
+fn scatter_vector(map: &[Option<usize>; 12], ge: &Vec12, g: &mut [f64]) {
+    for (r, i) in map.iter().enumerate() {
+        if let Some(i) = i {
+            g[*i] += ge[r];
+        }
+    }
+}
+
+fn scatter_matrix(map: &[Option<usize>; 12], ke: &Mat12, k: &mut BandMatrix) {
+    for (c, j) in map.iter().enumerate() {
+        let Some(j) = j else { continue };
+        for (r, i) in map.iter().enumerate() {
+            if let Some(i) = i {
+                k.add(*i, *j, ke[(r, c)]);
+            }
+        }
+    }
+}
+
+impl Se3Beam {
+    pub fn new(p: Se3BeamParams) -> Self {
+        let nn = p.nodes.len();
+        let dofs = DofMap6::chain(nn, p.start, p.end);
+        let elements: Vec<Se3Element> = (0..nn - 1).map(|i| Se3Element::new(i, i + 1, &p.nodes[i], &p.nodes[i + 1])).collect();
+        let section_inertia = p.section.inertia(&p.material);
+        let inertia: Vec<Se3Inertia> = elements.iter().map(|e| Se3Inertia::new(p.mass, e, &section_inertia)).collect();
+        let w = dofs.bandwidth();
+        let mut mass = BandMatrix::zeros(dofs.n, w, w);
+        for (e, m) in elements.iter().zip(&inertia) {
+            scatter_matrix(&dofs.element(e.a, e.b), &m.mass, &mut mass);
+        }
+        let mut reference = vec![0.0; NODE_LEN * nn];
+        for (k, h) in p.nodes.iter().enumerate() {
+            set_node(&mut reference, k, h);
+        }
+        Se3Beam { dofs, elements, stiffness: p.section.stiffness(&p.material), section_inertia, inertia, mass, reference }
+    }
+
+    pub fn ndof(&self) -> usize {
+        self.dofs.n
+    }
+
+    pub fn half_bandwidth(&self) -> usize {
+        self.dofs.bandwidth()
+    }
+
+    pub fn reference(&self) -> &[f64] {
+        &self.reference
+    }
+
+    pub fn config_len(&self) -> usize {
+        self.reference.len()
+    }
+
+    pub fn nodes(&self) -> usize {
+        self.dofs.node_dofs.len()
+    }
+
+    /// Nodal vector (6 components, zeros where fixed) of node k from a free-dof vector.
+    pub fn node_vec(&self, x: &[f64], k: usize) -> Vec6 {
+        let d = &self.dofs.node_dofs[k];
+        Vec6::from_fn(|c, _| d[c].map_or(0.0, |i| x[i]))
+    }
+
+    fn element_vec(&self, x: &[f64], e: &Se3Element) -> Vec12 {
+        let mut v = Vec12::zeros();
+        v.fixed_rows_mut::<6>(0).copy_from(&self.node_vec(x, e.a));
+        v.fixed_rows_mut::<6>(6).copy_from(&self.node_vec(x, e.b));
+        v
+    }
+
+    /// `out = q ∘ exp(x)` nodewise.
+    pub fn retract(&self, q: &[f64], x: &[f64], out: &mut [f64]) {
+        for k in 0..self.nodes() {
+            set_node(out, k, &node(q, k).plus(&self.node_vec(x, k)));
+        }
+    }
+
+    /// `out = log(q_a^{-1} q_b)` nodewise over the free dofs (relative rotations below π).
+    pub fn difference(&self, qa: &[f64], qb: &[f64], out: &mut [f64]) {
+        for (k, d) in self.dofs.node_dofs.iter().enumerate() {
+            if d.iter().all(Option::is_none) {
+                continue;
+            }
+            let h = node(qa, k).between(&node(qb, k)).log();
+            for (c, i) in d.iter().enumerate() {
+                if let Some(i) = i {
+                    out[*i] = h[c];
+                }
+            }
+        }
+    }
+
+    /// Nodewise 6x6 operator of the increment x, one block per node (fixed components of a
+    /// node are zero in x and their rows and columns are not used).
+    pub fn nodal(&self, x: &[f64], op: NodalOp, out: &mut [Mat6]) {
+        for (k, b) in out.iter_mut().enumerate() {
+            *b = nodal_operator(&self.node_vec(x, k), op);
+        }
+    }
+
+    /// Constant mass matrix (banded).
+    pub fn mass(&self) -> &BandMatrix {
+        &self.mass
+    }
+
+    /// Internal forces and optionally the tangent stiffness (right-trivialised perturbations).
+    pub fn internal(&self, q: &[f64], g: &mut [f64], kt: Option<&mut BandMatrix>) {
+        g.fill(0.0);
+        let mut kt = kt;
+        if let Some(k) = kt.as_deref_mut() {
+            k.set_zero();
+        }
+        let mut ke = Mat12::zeros();
+        for e in &self.elements {
+            let d = relative(&node(q, e.a), &node(q, e.b));
+            let map = self.dofs.element(e.a, e.b);
+            let ge = e.forces(&self.stiffness, &d, kt.is_some().then_some(&mut ke));
+            scatter_vector(&map, &ge, g);
+            if let Some(k) = kt.as_deref_mut() {
+                scatter_matrix(&map, &ke, k);
+            }
+        }
+    }
+
+    /// Gyroscopic forces `g_gyr(v)` and optionally their velocity derivative `C_t`.
+    pub fn gyroscopic(&self, v: &[f64], g: &mut [f64], ct: Option<&mut BandMatrix>) {
+        g.fill(0.0);
+        let mut ct = ct;
+        if let Some(c) = ct.as_deref_mut() {
+            c.set_zero();
+        }
+        let mut ce = Mat12::zeros();
+        for (e, m) in self.elements.iter().zip(&self.inertia) {
+            let map = self.dofs.element(e.a, e.b);
+            let ge = m.gyroscopic(&self.element_vec(v, e), ct.is_some().then_some(&mut ce));
+            scatter_vector(&map, &ge, g);
+            if let Some(c) = ct.as_deref_mut() {
+                scatter_matrix(&map, &ce, c);
+            }
+        }
+    }
+
+    pub fn strain_energy(&self, q: &[f64]) -> f64 {
+        self.elements.iter().map(|e| e.energy(&self.stiffness, &relative(&node(q, e.a), &node(q, e.b)))).sum()
+    }
+
+    /// `½ vᵀ M v`.
+    pub fn kinetic_energy(&self, v: &[f64]) -> f64 {
+        let mut mv = vec![0.0; v.len()];
+        self.mass.mul_vec_add(1.0, v, &mut mv);
+        0.5 * v.iter().zip(&mv).map(|(a, b)| a * b).sum::<f64>()
+    }
+
+    /// Global node positions.
+    pub fn node_positions(&self, q: &[f64]) -> Vec<Vector3<f64>> {
+        (0..self.nodes()).map(|k| node(q, k).x).collect()
+    }
+
+    /// Linear modes about the reference state, `K_0 φ = ω² M φ`, ascending.
+    pub fn linear_modes(&self) -> Result<Vec<Mode3>, DenseError> {
+        let n = self.ndof();
+        let w = self.half_bandwidth();
+        let mut k = BandMatrix::zeros(n, w, w);
+        let mut g = vec![0.0; n];
+        self.internal(&self.reference, &mut g, Some(&mut k));
+        let (vals, vecs) = generalized_symmetric_eigen(&k.to_dense(), &self.mass.to_dense(), n)?;
+        Ok(vals
+            .iter()
+            .enumerate()
+            .map(|(j, &lam)| {
+                let shape = vecs[j * n..(j + 1) * n].to_vec();
+                Mode3 { frequency_hz: lam.max(0.0).sqrt() / (2.0 * std::f64::consts::PI), kind: self.classify(&shape), shape }
+            })
+            .collect())
+    }
+
+    /// Largest share of the mode's kinetic energy `½ φᵀ M φ` among axial motion, the two
+    /// bending planes and torsion (local components; a lumped or consistent M alike).
+    fn classify(&self, shape: &[f64]) -> ModeKind3 {
+        let n = self.ndof();
+        let mut mphi = vec![0.0; n];
+        self.mass.mul_vec_add(1.0, shape, &mut mphi);
+        let mut share = [0.0; 4];
+        for d in &self.dofs.node_dofs {
+            for (c, i) in d.iter().enumerate() {
+                let Some(i) = i else { continue };
+                let slot = match c {
+                    0 => 0,
+                    1 | 5 => 1,
+                    2 | 4 => 2,
+                    _ => 3,
+                };
+                share[slot] += shape[*i] * mphi[*i];
+            }
+        }
+        let best = (0..4).max_by(|a, b| share[*a].total_cmp(&share[*b])).unwrap_or(0);
+        [ModeKind3::Axial, ModeKind3::BendingAbout3, ModeKind3::BendingAbout2, ModeKind3::Torsion][best]
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,298 @@
+//! Checks of the assembled SE(3) beam: assembled derivatives, invariance, rigid modes, the
+//! linear modes of the rectangular cantilever against the continuum, the planar modes against
+//! the SE(2) beam, and the closed-form large-rotation statics (roll-up, full twist).
+
+use super::*;
+use crate::beam::geometry::Geometry;
+use crate::beam::mass::SectionInertia;
+use crate::beam::se_beam::{BeamParams, SeBeam};
+use crate::beam::se_element::SectionStiffness;
+use crate::linalg::BandLu;
+use std::f64::consts::PI;
+
+fn steel() -> Material {
+    Material { youngs_modulus_pa: 2.1e11, density_kg_m3: 7850.0, poisson_ratio: 0.3 }
+}
+
+/// The 10 mm x 5 mm section: 5 mm (height) along axis 2, so bending about axis 3 is
+/// the weak direction.
+fn rectangle() -> Section {
+    Section::rectangle(0.010, 0.005)
+}
+
+fn beam(dir: Vector3<f64>, start: Support, end: Support, mass: MassKind, ne: usize) -> Se3Beam {
+    let nodes = straight_frames(Vector3::new(0.2, -0.1, 0.3), dir, Vector3::new(0.0, 0.0, 1.0), 1.0, ne).unwrap();
+    Se3Beam::new(Se3BeamParams { nodes, start, end, section: rectangle(), material: steel(), mass })
+}
+
+fn skew_dir() -> Vector3<f64> {
+    Vector3::new(1.0, 2.0, -0.5)
+}
+
+/// A large smooth 3D deformation: bending in both planes, twist and stretch, tip rotations of
+/// about 1 rad.
+fn deformed(b: &Se3Beam) -> Vec<f64> {
+    let x: Vec<f64> = (0..b.ndof()).map(|i| 0.002 * ((i as f64) * 0.37).sin() + if i % 6 >= 3 { 0.03 * (i / 6) as f64 } else { 0.0 }).collect();
+    let mut q = vec![0.0; b.config_len()];
+    b.retract(b.reference(), &x, &mut q);
+    q
+}
+
+fn norm(v: &[f64]) -> f64 {
+    v.iter().map(|x| x * x).sum::<f64>().sqrt()
+}
+
+#[test]
+fn assembled_forces_are_the_energy_gradient_and_tangent_their_derivative() {
+    for (start, end) in [(Support::Clamped, Support::Free), (Support::Pinned, Support::Pinned), (Support::Free, Support::Free)] {
+        let b = beam(skew_dir(), start, end, MassKind::Lumped, 5);
+        let n = b.ndof();
+        let q = deformed(&b);
+        let w = b.half_bandwidth();
+        let mut g = vec![0.0; n];
+        let mut k = BandMatrix::zeros(n, w, w);
+        b.internal(&q, &mut g, Some(&mut k));
+        let kd = k.to_dense();
+        let (gn, kn) = (norm(&g), norm(&kd));
+        let (mut g_err, mut k_err) = (0.0f64, 0.0f64);
+        let mut qp = q.clone();
+        let eps = 1e-7;
+        for j in 0..n {
+            let mut at = |s: f64| {
+                let mut dx = vec![0.0; n];
+                dx[j] = s;
+                b.retract(&q, &dx, &mut qp);
+                let mut gs = vec![0.0; n];
+                b.internal(&qp, &mut gs, None);
+                (b.strain_energy(&qp), gs)
+            };
+            let ((wp, gp), (wm, gm)) = (at(eps), at(-eps));
+            g_err = g_err.max(((wp - wm) / (2.0 * eps) - g[j]).abs() / gn);
+            for i in 0..n {
+                k_err = k_err.max(((gp[i] - gm[i]) / (2.0 * eps) - kd[j * n + i]).abs() / kn);
+            }
+        }
+        eprintln!("{start:?}-{end:?}: forces vs FD {g_err:.2e}, tangent vs FD {k_err:.2e} (max entry / norm)");
+        assert!(g_err < 1e-8 && k_err < 1e-8, "{start:?}-{end:?}");
+    }
+}
+
+#[test]
+fn assembled_gyroscopic_derivative_matches_fd_and_does_no_work() {
+    for mass in [MassKind::Lumped, MassKind::ConsistentLinear, MassKind::FrozenExact] {
+        let b = beam(skew_dir(), Support::Clamped, Support::Free, mass, 4);
+        let n = b.ndof();
+        let v: Vec<f64> = (0..n).map(|i| ((i as f64) * 1.3).cos() * if i % 6 >= 3 { 20.0 } else { 1.0 }).collect();
+        let w = b.half_bandwidth();
+        let mut g = vec![0.0; n];
+        let mut c = BandMatrix::zeros(n, w, w);
+        b.gyroscopic(&v, &mut g, Some(&mut c));
+        let power = v.iter().zip(&g).map(|(a, b)| a * b).sum::<f64>() / (norm(&g) * norm(&v));
+        let cd = c.to_dense();
+        let mut err = 0.0f64;
+        for j in 0..n {
+            let (mut vp, mut vm) = (v.clone(), v.clone());
+            vp[j] += 1e-6;
+            vm[j] -= 1e-6;
+            let (mut gp, mut gm) = (vec![0.0; n], vec![0.0; n]);
+            b.gyroscopic(&vp, &mut gp, None);
+            b.gyroscopic(&vm, &mut gm, None);
+            for i in 0..n {
+                err = err.max(((gp[i] - gm[i]) / 2e-6 - cd[j * n + i]).abs() / norm(&cd));
+            }
+        }
+        eprintln!("{mass:?}: relative power {power:.1e}, C vs FD {err:.2e}");
+        assert!(power.abs() < 1e-14 && err < 1e-9, "{mass:?}");
+    }
+}
+
+#[test]
+fn superposed_rigid_motion_leaves_energy_and_local_forces_unchanged() {
+    let b = beam(skew_dir(), Support::Free, Support::Free, MassKind::Lumped, 6);
+    let q = deformed(&b);
+    let m = Se3::exp(&Vec6::new(2.0, -3.0, 1.0, 0.4, 2.2, -1.3));
+    let mut q2 = q.clone();
+    for k in 0..b.nodes() {
+        set_node(&mut q2, k, &m.compose(&node(&q, k)));
+    }
+    let (mut g1, mut g2) = (vec![0.0; b.ndof()], vec![0.0; b.ndof()]);
+    b.internal(&q, &mut g1, None);
+    b.internal(&q2, &mut g2, None);
+    let g_err = g1.iter().zip(&g2).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max) / norm(&g1);
+    let w_err = (b.strain_energy(&q) - b.strain_energy(&q2)).abs() / b.strain_energy(&q);
+    eprintln!("rigid motion: forces {g_err:.2e}, energy {w_err:.2e}");
+    assert!(g_err < 1e-10 && w_err < 1e-11);
+}
+
+#[test]
+fn free_beam_has_six_rigid_modes_and_a_stress_free_reference() {
+    let b = beam(skew_dir(), Support::Free, Support::Free, MassKind::Lumped, 10);
+    let mut g = vec![0.0; b.ndof()];
+    b.internal(b.reference(), &mut g, None);
+    assert!(norm(&g) < 1e-6 && b.strain_energy(b.reference()) < 1e-20);
+    let modes = b.linear_modes().unwrap();
+    // rigid modes: zero up to the eigensolver's round-off, eps λ_max with λ_max ≈ 1e14 s⁻²
+    // (shear against rotary inertia of the 5 mm direction), i.e. a few 1e-2 Hz
+    let f: Vec<f64> = modes[..7].iter().map(|m| m.frequency_hz).collect();
+    eprintln!("free-free: first seven frequencies {f:?} Hz");
+    assert!(f[..6].iter().all(|f| *f < 0.1) && f[6] > 10.0, "{f:?}");
+}
+
+fn first_of(modes: &[Mode3], kind: ModeKind3, count: usize) -> Vec<f64> {
+    modes.iter().filter(|m| m.kind == kind).take(count).map(|m| m.frequency_hz).collect()
+}
+
+fn within(got: f64, want: f64, rel: f64, what: &str) {
+    let e = (got - want) / want;
+    eprintln!("{what}: {got:.4} Hz vs {want} Hz ({:+.3} %)", 100.0 * e);
+    assert!(e.abs() < rel, "{what}: {got} Hz vs {want} Hz");
+}
+
+/// 10 mm x 5 mm steel cantilever, L = 1 m, 30 elements, lumped mass, against the Timoshenko
+/// continuum (bending), Saint-Venant torsion `(1/4L)√(GJ/ρI_p)` and the axial rod `(1/4L)√(E/ρ)`.
+/// The beam points in a skew direction: the spectrum is that of the beam along x.
+#[test]
+fn rectangular_cantilever_modes_match_the_continuum() {
+    let b = beam(skew_dir(), Support::Clamped, Support::Free, MassKind::Lumped, 30);
+    let modes = b.linear_modes().unwrap();
+    let weak = first_of(&modes, ModeKind3::BendingAbout3, 2);
+    let strong = first_of(&modes, ModeKind3::BendingAbout2, 2);
+    within(weak[0], 4.178, 0.01, "weak bending 1");
+    within(weak[1], 26.18, 0.01, "weak bending 2");
+    within(strong[0], 8.354, 0.01, "strong bending 1");
+    within(strong[1], 52.33, 0.01, "strong bending 2");
+    within(first_of(&modes, ModeKind3::Torsion, 1)[0], 594.1, 0.005, "torsion 1");
+    within(first_of(&modes, ModeKind3::Axial, 1)[0], 1293.0, 0.001, "axial 1");
+    let along_x = beam(Vector3::x(), Support::Clamped, Support::Free, MassKind::Lumped, 30).linear_modes().unwrap();
+    let err = modes.iter().zip(&along_x).take(20).map(|(a, b)| (a.frequency_hz - b.frequency_hz).abs() / b.frequency_hz).fold(0.0, f64::max);
+    eprintln!("skew direction against x: first 20 frequencies differ by {err:.1e} relative");
+    assert!(err < 1e-4);
+}
+
+/// The in-plane modes (axial and bending about axis 3) of the SE(3) cantilever are those of
+/// the SE(2) beam with the same section.
+#[test]
+fn in_plane_modes_are_the_se2_modes() {
+    for mass in [MassKind::Lumped, MassKind::FrozenExact] {
+        let b3 = beam(Vector3::x(), Support::Clamped, Support::Free, mass, 30);
+        let (k, i) = (b3.stiffness, b3.section_inertia);
+        let b2 = SeBeam::new(BeamParams {
+            geometry: Geometry::straight(1.0, 30),
+            start: Support::Clamped,
+            end: Support::Free,
+            stiffness: SectionStiffness { ea: k.ea, gas: k.ga2, ei: k.ei3 },
+            inertia: SectionInertia { rho_a: i.rho_a, rho_i: i.rho_i3 },
+            mass,
+        });
+        // the in-plane restrictions of K_0 and M are the SE(2) matrices ...
+        let (n2, n3) = (crate::model::Model::ndof(&b2), b3.ndof());
+        let (k2, m2d) = (reference_tangent_se2(&b2), crate::model::Model::mass(&b2).to_dense());
+        let (k3, m3d) = (reference_tangent(&b3), b3.mass().to_dense());
+        let planar: Vec<usize> = (0..n3).filter(|i| [0, 1, 5].contains(&(i % 6))).collect();
+        let (mut k_err, mut m_err) = (0.0f64, 0.0f64);
+        for (c2, &c3) in planar.iter().enumerate() {
+            for (r2, &r3) in planar.iter().enumerate() {
+                k_err = k_err.max((k3[c3 * n3 + r3] - k2[c2 * n2 + r2]).abs());
+                m_err = m_err.max((m3d[c3 * n3 + r3] - m2d[c2 * n2 + r2]).abs());
+            }
+        }
+        let (k_err, m_err) = (k_err / norm(&k2), m_err / norm(&m2d));
+        // ... so the spectra agree up to the eigensolver's round-off, eps λ_max/λ, ~1e-5 for
+        // the lowest mode (λ_max ≈ 1e14 s⁻² here, against 1e13 for SE(2))
+        let m2 = crate::modal::linear_modes(&b2).unwrap();
+        let m3: Vec<f64> = b3.linear_modes().unwrap().iter().filter(|m| matches!(m.kind, ModeKind3::Axial | ModeKind3::BendingAbout3)).map(|m| m.frequency_hz).collect();
+        let err = m2.iter().zip(&m3).take(20).map(|(a, b)| (a.frequency_hz - b).abs() / a.frequency_hz).fold(0.0, f64::max);
+        eprintln!("{mass:?}: in-plane K_0 {k_err:.1e}, M {m_err:.1e}; first 20 in-plane modes, SE(3) vs SE(2): max relative difference {err:.1e}");
+        assert!(k_err < 1e-14 && m_err < 1e-14, "{mass:?}");
+        assert!(err < 1e-4, "{mass:?}: {err}");
+    }
+}
+
+fn reference_tangent(b: &Se3Beam) -> Vec<f64> {
+    let (n, w) = (b.ndof(), b.half_bandwidth());
+    let (mut g, mut k) = (vec![0.0; n], BandMatrix::zeros(n, w, w));
+    b.internal(b.reference(), &mut g, Some(&mut k));
+    k.to_dense()
+}
+
+fn reference_tangent_se2(b: &SeBeam) -> Vec<f64> {
+    use crate::model::Model;
+    let (n, w) = (b.ndof(), b.half_bandwidth());
+    let (mut g, mut k) = (vec![0.0; n], BandMatrix::zeros(n, w, w));
+    b.internal(b.reference(), &mut g, Some(&mut k));
+    k.to_dense()
+}
+
+/// Load-stepped Newton under a body-fixed (follower) end moment, which has no load stiffness;
+/// returns the converged configuration and the most iterations a step took. The first
+/// (linear) iterate of each step stretches the elements by O(Δθ²) and Newton only converges
+/// from there if the rotation per step is small (about 0.03 rad here).
+fn end_moment_statics(b: &Se3Beam, local_moment: Vector3<f64>, steps: usize) -> (Vec<f64>, usize) {
+    let n = b.ndof();
+    let w = b.half_bandwidth();
+    let tip = b.nodes() - 1;
+    let mut q = b.reference().to_vec();
+    let mut qn = q.clone();
+    let (mut g, mut k, mut lu) = (vec![0.0; n], BandMatrix::zeros(n, w, w), BandLu::new(n, w, w));
+    let mut most = 0;
+    for step in 1..=steps {
+        let lambda = step as f64 / steps as f64;
+        let mut last = f64::INFINITY;
+        for it in 1.. {
+            b.internal(&q, &mut g, Some(&mut k));
+            let mut r: Vec<f64> = g.iter().map(|v| -v).collect();
+            for c in 0..3 {
+                r[b.dofs.node_dofs[tip][3 + c].unwrap()] += lambda * local_moment[c];
+            }
+            lu.factor(&k).unwrap();
+            lu.solve_in_place(&mut r);
+            b.retract(&q, &r, &mut qn);
+            std::mem::swap(&mut q, &mut qn);
+            // converged, or stagnating at the round-off of the forces (EA ε to ~1e-9 N)
+            let dx = norm(&r);
+            if dx < 1e-12 || (dx < 1e-9 && dx > 0.1 * last) {
+                most = most.max(it);
+                break;
+            }
+            last = dx;
+            assert!(it < 25, "step {step}: Newton did not converge (|dx| = {dx})");
+        }
+    }
+    (q, most)
+}
+
+/// End moment `2π EI/L` about either bending axis rolls the cantilever into a closed circle of
+/// radius `L/2π` (the element represents constant curvature exactly).
+#[test]
+fn end_moment_rolls_the_cantilever_into_a_circle() {
+    let b = beam(skew_dir(), Support::Clamped, Support::Free, MassKind::Lumped, 30);
+    let h0 = node(b.reference(), 0);
+    for (axis, ei) in [(2, b.stiffness.ei3), (1, b.stiffness.ei2)] {
+        let mut m = Vector3::zeros();
+        m[axis] = 2.0 * PI * ei;
+        let (q, most) = end_moment_statics(&b, m, 200);
+        let tip = node(&q, b.nodes() - 1);
+        let closure = (tip.x - h0.x).norm();
+        let frame = (tip.r - h0.r).norm();
+        // centre: from the root, a radius L/2π along the direction the beam bends towards
+        // (κ3 > 0 turns the tangent towards +axis 2, κ2 > 0 towards -axis 3)
+        let towards = if axis == 2 { h0.r.column(1).into_owned() } else { -h0.r.column(2) };
+        let centre = h0.x + towards / (2.0 * PI);
+        let off_circle = b.node_positions(&q).iter().map(|x| ((x - centre).norm() - 1.0 / (2.0 * PI)).abs()).fold(0.0, f64::max);
+        eprintln!("moment about axis {}: tip closure {closure:.1e} m, tip frame {frame:.1e}, nodes off the circle {off_circle:.1e} m; at most {most} Newton iterations per step", axis + 1);
+        assert!(closure < 1e-8 && frame < 1e-8 && off_circle < 1e-8);
+    }
+}
+
+/// End torque `2π GJ/L` twists the tip once round, back to its reference frame.
+#[test]
+fn end_torque_twists_the_tip_once_round() {
+    let b = beam(skew_dir(), Support::Clamped, Support::Free, MassKind::Lumped, 30);
+    let (q, most) = end_moment_statics(&b, Vector3::new(2.0 * PI * b.stiffness.gj, 0.0, 0.0), 40);
+    let (tip, tip0) = (node(&q, b.nodes() - 1), node(b.reference(), b.nodes() - 1));
+    let mid = node(&q, 15);
+    let half_turn = mid.r.column(1).dot(&node(b.reference(), 15).r.column(1));
+    eprintln!("torque: tip position {:.1e} m, tip frame {:.1e}; mid-span axis 2 turned to cos = {half_turn:.6}; at most {most} Newton iterations per step", (tip.x - tip0.x).norm(), (tip.r - tip0.r).norm());
+    assert!((tip.x - tip0.x).norm() < 1e-8 && (tip.r - tip0.r).norm() < 1e-8);
+    assert!((half_turn + 1.0).abs() < 1e-8, "mid-span is half a turn round");
+}
