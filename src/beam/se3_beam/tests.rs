@@ -131,8 +131,8 @@ fn free_beam_has_six_rigid_modes_and_a_stress_free_reference() {
     b.internal(b.reference(), &mut g, None);
     assert!(norm(&g) < 1e-6 && b.strain_energy(b.reference()) < 1e-20);
     let modes = b.linear_modes().unwrap();
-    // rigid modes: zero up to the eigensolver's round-off, eps λ_max with λ_max ≈ 1e14 s⁻²
-    // (shear against rotary inertia of the 5 mm direction), i.e. a few 1e-2 Hz
+    // rigid modes: zero up to the eigensolver's resolution, about n eps λ_max with
+    // λ_max ≈ 4e12 s⁻² (shear against the rotary inertia of the 5 mm direction): < 0.1 Hz
     let f: Vec<f64> = modes[..7].iter().map(|m| m.frequency_hz).collect();
     eprintln!("free-free: first seven frequencies {f:?} Hz");
     assert!(f[..6].iter().all(|f| *f < 0.1) && f[6] > 10.0, "{f:?}");
@@ -155,6 +155,8 @@ fn within(got: f64, want: f64, rel: f64, what: &str) {
 fn rectangular_cantilever_modes_match_the_continuum() {
     let b = beam(skew_dir(), Support::Clamped, Support::Free, MassKind::Lumped, 30);
     let modes = b.linear_modes().unwrap();
+    let top = modes.last().unwrap().frequency_hz;
+    eprintln!("highest frequency {top:.3e} Hz: λ_max = {:.2e} s⁻²", (2.0 * PI * top).powi(2));
     let weak = first_of(&modes, ModeKind3::BendingAbout3, 2);
     let strong = first_of(&modes, ModeKind3::BendingAbout2, 2);
     within(weak[0], 4.178, 0.01, "weak bending 1");
@@ -165,6 +167,7 @@ fn rectangular_cantilever_modes_match_the_continuum() {
     within(first_of(&modes, ModeKind3::Axial, 1)[0], 1293.0, 0.001, "axial 1");
     let along_x = beam(Vector3::x(), Support::Clamped, Support::Free, MassKind::Lumped, 30).linear_modes().unwrap();
     let err = modes.iter().zip(&along_x).take(20).map(|(a, b)| (a.frequency_hz - b.frequency_hz).abs() / b.frequency_hz).fold(0.0, f64::max);
+    // same local matrices up to round-off; the eigensolver resolves λ to about n eps λ_max
     eprintln!("skew direction against x: first 20 frequencies differ by {err:.1e} relative");
     assert!(err < 1e-4);
 }
@@ -197,8 +200,8 @@ fn in_plane_modes_are_the_se2_modes() {
             }
         }
         let (k_err, m_err) = (k_err / norm(&k2), m_err / norm(&m2d));
-        // ... so the spectra agree up to the eigensolver's round-off, eps λ_max/λ, ~1e-5 for
-        // the lowest mode (λ_max ≈ 1e14 s⁻² here, against 1e13 for SE(2))
+        // ... so the spectra agree up to the eigensolver's resolution, about n eps λ_max
+        // (λ_max ≈ 4e12 s⁻²), i.e. ~1e-5 relative for the lowest modes
         let m2 = crate::modal::linear_modes(&b2).unwrap();
         let m3: Vec<f64> = b3.linear_modes().unwrap().iter().filter(|m| matches!(m.kind, ModeKind3::Axial | ModeKind3::BendingAbout3)).map(|m| m.frequency_hz).collect();
         let err = m2.iter().zip(&m3).take(20).map(|(a, b)| (a.frequency_hz - b).abs() / a.frequency_hz).fold(0.0, f64::max);

@@ -114,9 +114,9 @@ fn bernoulli_tangent_inv(x: &Vec6) -> Mat6 {
     let mut ak = a;
     let mut t = Mat6::identity() + 0.5 * a;
     for c in BERNOULLI_EVEN {
-        ak = ak * a;
+        ak *= a;
         t += c * ak;
-        ak = ak * a;
+        ak *= a;
     }
     t
 }
