@@ -11,7 +11,7 @@ use super::geometry::Support;
 use super::mass::MassKind;
 use super::se3_element::{Mat12, Se3Element, Se3Inertia, Vec12, nodal_operator, relative};
 use super::section::{Material, Section, SectionInertia3, SectionStiffness3};
-use crate::lie::se3::{Mat6, Se3, Vec6};
+use crate::lie::se3::{Mat6, Se3, Vec6, so3_exp};
 use crate::linalg::BandMatrix;
 use crate::linalg::dense::{DenseError, generalized_symmetric_eigen};
 use crate::model::NodalOp;
@@ -295,20 +295,71 @@ impl Se3Beam {
         (0..self.nodes()).map(|k| node(q, k).x).collect()
     }
 
-    /// Linear modes about the reference state, `K_0 φ = ω² M φ`, ascending.
+    /// Frame of the reference line at arc-length fraction `station` (uniform mesh), by the
+    /// element's own exponential interpolation ([P] (25)).
+    pub fn frame_at(&self, q: &[f64], station: f64) -> Se3 {
+        let ne = self.elements.len();
+        let s = station.clamp(0.0, 1.0) * ne as f64;
+        let i = (s.floor() as usize).min(ne - 1);
+        let e = &self.elements[i];
+        let (a, b) = (node(q, e.a), node(q, e.b));
+        a.plus(&((s - i as f64) * relative(&a, &b)))
+    }
+
+    /// Global displacement of the reference-line point at `station` from its reference position.
+    pub fn displacement_at(&self, q: &[f64], station: f64) -> Vector3<f64> {
+        self.frame_at(q, station).x - self.frame_at(&self.reference, station).x
+    }
+
+    /// Configuration reached from the reference by `amplitude * φ` (free dofs, local
+    /// components), by the SE(2) beam's additive retraction (formulation.md §5.2): positions
+    /// `x = x0 + R0 a φ_U`, rotations `R = R0 exp(a φ_Ω)`. It agrees with `q0 ∘ exp(a φ)` to
+    /// first order; the two differ in their O(a²) strains (compared in the tests).
+    pub fn displaced(&self, phi: &[f64], amplitude: f64) -> Vec<f64> {
+        let mut q = self.reference.clone();
+        for k in 0..self.nodes() {
+            let h = amplitude * self.node_vec(phi, k);
+            let h0 = node(&self.reference, k);
+            let moved = Se3 { r: h0.r * so3_exp(&h.fixed_rows::<3>(3).into_owned()), x: h0.x + h0.r * h.fixed_rows::<3>(0) };
+            set_node(&mut q, k, &moved);
+        }
+        q
+    }
+
+    /// Linear modes about the reference state, `K_0 φ = ω² M φ`, ascending, M-orthonormal.
+    ///
+    /// Solved as `M φ = μ (K_0 + σM) φ`, `μ = 1/(ω² + σ)`: a dense symmetric solver resolves
+    /// eigenvalues to about `n eps` of the largest, and the direct problem's largest, the shear
+    /// modes against the thin direction's rotary inertia (4e12 s⁻² for a 5 mm section), would
+    /// leave the lowest bending modes (700 s⁻²) with 1e-4 relative error; inverted, the lowest
+    /// modes are the largest and come out to round-off. σ = 0 when K_0 is positive definite
+    /// (supported beams); a free beam's rigid modes need a shift, taken at 1e-8 of the largest
+    /// diagonal ratio `K_ii/M_ii` (well above the low modes and far below the top of the spectrum).
     pub fn linear_modes(&self) -> Result<Vec<Mode3>, DenseError> {
         let n = self.ndof();
         let w = self.half_bandwidth();
-        let mut k = BandMatrix::zeros(n, w, w);
+        let mut kt = BandMatrix::zeros(n, w, w);
         let mut g = vec![0.0; n];
-        self.internal(&self.reference, &mut g, Some(&mut k));
-        let (vals, vecs) = generalized_symmetric_eigen(&k.to_dense(), &self.mass.to_dense(), n)?;
-        Ok(vals
-            .iter()
-            .enumerate()
-            .map(|(j, &lam)| {
-                let shape = vecs[j * n..(j + 1) * n].to_vec();
-                Mode3 { frequency_hz: lam.max(0.0).sqrt() / (2.0 * std::f64::consts::PI), kind: self.classify(&shape), shape }
+        self.internal(&self.reference, &mut g, Some(&mut kt));
+        let (k, m) = (kt.to_dense(), self.mass.to_dense());
+        let shifted = |sigma: f64| -> Vec<f64> { k.iter().zip(&m).map(|(k, m)| k + sigma * m).collect() };
+        let (sigma, (mu, vecs)) = match generalized_symmetric_eigen(&m, &shifted(0.0), n) {
+            Ok(r) => (0.0, r),
+            Err(DenseError::NotPositiveDefinite) => {
+                let top = (0..n).map(|i| k[i * n + i] / m[i * n + i]).fold(0.0, f64::max);
+                let sigma = 1e-8 * top;
+                (sigma, generalized_symmetric_eigen(&m, &shifted(sigma), n)?)
+            }
+            Err(e) => return Err(e),
+        };
+        // μ ascending is ω² descending; the solver's vectors satisfy φᵀ(K + σM)φ = 1, so
+        // φᵀMφ = μ
+        Ok((0..n)
+            .rev()
+            .map(|j| {
+                let omega2 = 1.0 / mu[j] - sigma;
+                let shape: Vec<f64> = vecs[j * n..(j + 1) * n].iter().map(|v| v / mu[j].sqrt()).collect();
+                Mode3 { frequency_hz: omega2.max(0.0).sqrt() / (2.0 * std::f64::consts::PI), kind: self.classify(&shape), shape }
             })
             .collect())
     }

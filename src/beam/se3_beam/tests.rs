@@ -131,11 +131,10 @@ fn free_beam_has_six_rigid_modes_and_a_stress_free_reference() {
     b.internal(b.reference(), &mut g, None);
     assert!(norm(&g) < 1e-6 && b.strain_energy(b.reference()) < 1e-20);
     let modes = b.linear_modes().unwrap();
-    // rigid modes: zero up to the eigensolver's resolution, about n eps λ_max with
-    // λ_max ≈ 4e12 s⁻² (shear against the rotary inertia of the 5 mm direction): < 0.1 Hz
+    // rigid modes: zero to the resolution of the shifted solve, n eps σ (σ = 1e-8 λ_max)
     let f: Vec<f64> = modes[..7].iter().map(|m| m.frequency_hz).collect();
     eprintln!("free-free: first seven frequencies {f:?} Hz");
-    assert!(f[..6].iter().all(|f| *f < 0.1) && f[6] > 10.0, "{f:?}");
+    assert!(f[..6].iter().all(|f| *f < 1e-3) && f[6] > 10.0, "{f:?}");
 }
 
 fn first_of(modes: &[Mode3], kind: ModeKind3, count: usize) -> Vec<f64> {
@@ -167,9 +166,9 @@ fn rectangular_cantilever_modes_match_the_continuum() {
     within(first_of(&modes, ModeKind3::Axial, 1)[0], 1293.0, 0.001, "axial 1");
     let along_x = beam(Vector3::x(), Support::Clamped, Support::Free, MassKind::Lumped, 30).linear_modes().unwrap();
     let err = modes.iter().zip(&along_x).take(20).map(|(a, b)| (a.frequency_hz - b.frequency_hz).abs() / b.frequency_hz).fold(0.0, f64::max);
-    // same local matrices up to round-off; the eigensolver resolves λ to about n eps λ_max
+    // same local matrices up to round-off
     eprintln!("skew direction against x: first 20 frequencies differ by {err:.1e} relative");
-    assert!(err < 1e-4);
+    assert!(err < 1e-8);
 }
 
 /// The in-plane modes (axial and bending about axis 3) of the SE(3) cantilever are those of
@@ -200,14 +199,14 @@ fn in_plane_modes_are_the_se2_modes() {
             }
         }
         let (k_err, m_err) = (k_err / norm(&k2), m_err / norm(&m2d));
-        // ... so the spectra agree up to the eigensolver's resolution, about n eps λ_max
-        // (λ_max ≈ 4e12 s⁻²), i.e. ~1e-5 relative for the lowest modes
+        // ... so the spectra agree, up to the resolution of the SE(2) modes (a direct solve,
+        // about n eps λ_max of the planar spectrum)
         let m2 = crate::modal::linear_modes(&b2).unwrap();
         let m3: Vec<f64> = b3.linear_modes().unwrap().iter().filter(|m| matches!(m.kind, ModeKind3::Axial | ModeKind3::BendingAbout3)).map(|m| m.frequency_hz).collect();
         let err = m2.iter().zip(&m3).take(20).map(|(a, b)| (a.frequency_hz - b).abs() / a.frequency_hz).fold(0.0, f64::max);
         eprintln!("{mass:?}: in-plane K_0 {k_err:.1e}, M {m_err:.1e}; first 20 in-plane modes, SE(3) vs SE(2): max relative difference {err:.1e}");
         assert!(k_err < 1e-14 && m_err < 1e-14, "{mass:?}");
-        assert!(err < 1e-4, "{mass:?}: {err}");
+        assert!(err < 1e-7, "{mass:?}: {err}");
     }
 }
 
@@ -298,4 +297,48 @@ fn end_torque_twists_the_tip_once_round() {
     eprintln!("torque: tip position {:.1e} m, tip frame {:.1e}; mid-span axis 2 turned to cos = {half_turn:.6}; at most {most} Newton iterations per step", (tip.x - tip0.x).norm(), (tip.r - tip0.r).norm());
     assert!((tip.x - tip0.x).norm() < 1e-8 && (tip.r - tip0.r).norm() < 1e-8);
     assert!((half_turn + 1.0).abs() < 1e-8, "mid-span is half a turn round");
+}
+
+/// The modes are eigenpairs to round-off: M-normalised, with Rayleigh quotients equal to ω²
+/// (the inverted solve of `linear_modes`; the direct one is off by 3e-4 on mode 1 here).
+#[test]
+fn modes_are_accurate_eigenpairs() {
+    let b = beam(skew_dir(), Support::Clamped, Support::Free, MassKind::Lumped, 30);
+    let (n, k0, md) = (b.ndof(), reference_tangent(&b), b.mass().to_dense());
+    let quad = |a: &[f64], v: &[f64]| (0..n).map(|j| v[j] * (0..n).map(|i| v[i] * a[j * n + i]).sum::<f64>()).sum::<f64>();
+    for m in &b.linear_modes().unwrap()[..12] {
+        let (kq, mq) = (quad(&k0, &m.shape), quad(&md, &m.shape));
+        let rayleigh = kq / mq / (2.0 * PI * m.frequency_hz).powi(2) - 1.0;
+        eprintln!("{:?} {:.3} Hz: φᵀMφ - 1 = {:.1e}, Rayleigh quotient / ω² - 1 = {rayleigh:.1e}", m.kind, m.frequency_hz, mq - 1.0);
+        assert!((mq - 1.0).abs() < 1e-10 && rayleigh.abs() < 1e-8);
+    }
+}
+
+/// A mode shape applied by the additive retraction stores the linear strain energy
+/// `½ a² ω²` (M-normalised φ) up to O(a²), and moves the tip by the requested amount; the
+/// nodewise exponential is printed beside it for comparison.
+#[test]
+fn displaced_mode_stores_the_linear_energy() {
+    let b = beam(skew_dir(), Support::Clamped, Support::Free, MassKind::Lumped, 30);
+    let modes = b.linear_modes().unwrap();
+    for m in &modes[..4] {
+        let lambda = (2.0 * PI * m.frequency_hz).powi(2);
+        let unit = b.displaced(&m.shape, 1e-6);
+        for tip in [1e-5, 1e-4, 1e-3] {
+            let a = 1e-6 * tip / b.displacement_at(&unit, 1.0).norm();
+            let linear = 0.5 * a * a * lambda;
+            let q = b.displaced(&m.shape, a);
+            let additive = b.strain_energy(&q) / linear - 1.0;
+            let x: Vec<f64> = m.shape.iter().map(|v| a * v).collect();
+            let mut qe = vec![0.0; b.config_len()];
+            b.retract(b.reference(), &x, &mut qe);
+            let exponential = b.strain_energy(&qe) / linear - 1.0;
+            eprintln!("{:?} {:.3} Hz, tip {tip:.0e} m: energy excess additive {additive:.1e}, exponential {exponential:.1e}", m.kind, m.frequency_hz);
+            assert!((b.displacement_at(&q, 1.0).norm() - tip).abs() < 1e-3 * tip);
+            // O(a²): 1e-5 relative at a 10 µm tip displacement
+            if tip == 1e-5 {
+                assert!(additive.abs() < 2e-5, "{additive}");
+            }
+        }
+    }
 }
