@@ -330,9 +330,9 @@ impl Se3Beam {
     ///
     /// Solved as `M φ = μ (K_0 + σM) φ`, `μ = 1/(ω² + σ)`: a dense symmetric solver resolves
     /// eigenvalues to about `n eps` of the largest, and the direct problem's largest, the shear
-    /// modes against the thin direction's rotary inertia (4e12 s⁻² for a 5 mm section), would
-    /// leave the lowest bending modes (700 s⁻²) with 1e-4 relative error; inverted, the lowest
-    /// modes are the largest and come out to round-off. σ = 0 when K_0 is positive definite
+    /// modes against the thin direction's rotary inertia (4e12 s⁻² for a 5 mm section), left
+    /// the first bending mode (700 s⁻²) with a Rayleigh quotient 3e-4 off its eigenvalue;
+    /// inverted, the lowest modes are the largest and agree to 1e-10. σ = 0 when K_0 is positive definite
     /// (supported beams); a free beam's rigid modes need a shift, taken at 1e-8 of the largest
     /// diagonal ratio `K_ii/M_ii` (well above the low modes and far below the top of the spectrum).
     pub fn linear_modes(&self) -> Result<Vec<Mode3>, DenseError> {
