@@ -7,6 +7,7 @@
 //! matrix column by column. Increments are applied on the right (`H ∘ exp(h)`), so rotations
 //! never pass through a parametrisation and a node may turn any number of times.
 
+use crate::lie::LieGroup;
 use super::geometry::Support;
 use super::mass::MassKind;
 use super::se3_element::{Mat12, Se3Element, Se3Inertia, Vec12, nodal_operator, relative};
@@ -210,7 +211,7 @@ impl Se3Beam {
     /// `out = q ∘ exp(x)` nodewise.
     pub fn retract(&self, q: &[f64], x: &[f64], out: &mut [f64]) {
         for k in 0..self.nodes() {
-            set_node(out, k, &node(q, k).plus(&self.node_vec(x, k)));
+            set_node(out, k, &node(q, k).rplus(&self.node_vec(x, k)));
         }
     }
 
@@ -303,7 +304,7 @@ impl Se3Beam {
         let i = (s.floor() as usize).min(ne - 1);
         let e = &self.elements[i];
         let (a, b) = (node(q, e.a), node(q, e.b));
-        a.plus(&((s - i as f64) * relative(&a, &b)))
+        a.rplus(&((s - i as f64) * relative(&a, &b)))
     }
 
     /// Global displacement of the reference-line point at `station` from its reference position.

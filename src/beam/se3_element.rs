@@ -5,6 +5,7 @@
 //! in the nodes' local frames, right-trivialised; element vectors are `[node A (6); node B (6)]`,
 //! each `[translation; rotation]`.
 
+use crate::lie::LieGroup;
 use super::mass::MassKind;
 use super::section::{SectionInertia3, SectionStiffness3};
 use crate::lie::se3::{self, Mat6, Se3, Vec6};
@@ -25,8 +26,8 @@ pub fn relative(a: &Se3, b: &Se3) -> Vec6 {
 /// `P(d) = [-T^{-1}(-d), T^{-1}(d)]`: `δd = P [δh_A; δh_B]` (formulation.md §2.3).
 pub fn strain_operator(d: &Vec6) -> Mat6x12 {
     let mut p = Mat6x12::zeros();
-    p.fixed_view_mut::<6, 6>(0, 0).copy_from(&(-se3::tangent_inv(&(-d))));
-    p.fixed_view_mut::<6, 6>(0, 6).copy_from(&se3::tangent_inv(d));
+    p.fixed_view_mut::<6, 6>(0, 0).copy_from(&(-se3::rjac_inv(&(-d))));
+    p.fixed_view_mut::<6, 6>(0, 6).copy_from(&se3::rjac_inv(d));
     p
 }
 
@@ -34,9 +35,9 @@ pub fn strain_operator(d: &Vec6) -> Mat6x12 {
 /// `T(h)`, `T(h)^{-1}` or `Ad_{exp(-h)}` (formulation.md §1.1, §3-4).
 pub fn nodal_operator(h: &Vec6, op: NodalOp) -> Mat6 {
     match op {
-        NodalOp::Tangent => se3::tangent(h),
-        NodalOp::TangentInv => se3::tangent_inv(h),
-        NodalOp::AdjointExpNeg => se3::adjoint(&Se3::exp(&(-h))),
+        NodalOp::Rjac => se3::rjac(h),
+        NodalOp::RjacInv => se3::rjac_inv(h),
+        NodalOp::AdjExpNeg => se3::adj(&Se3::exp(&(-h))),
     }
 }
 
@@ -213,9 +214,9 @@ fn linear_interpolation(xi: f64) -> Mat6x12 {
 }
 
 fn frozen_exact_interpolation(xi: f64, d0: &Vec6) -> Mat6x12 {
-    let mut n = xi * se3::tangent(&(xi * d0)) * strain_operator(d0);
+    let mut n = xi * se3::rjac(&(xi * d0)) * strain_operator(d0);
     let mut left = n.fixed_view_mut::<6, 6>(0, 0);
-    left += se3::adjoint(&Se3::exp(&(-xi * d0)));
+    left += se3::adj(&Se3::exp(&(-xi * d0)));
     n
 }
 

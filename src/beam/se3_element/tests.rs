@@ -2,6 +2,7 @@
 //! perturbation `H exp(δ)`, frame invariance, the work of the gyroscopic forces, and the planar
 //! restriction against the SE(2) element.
 
+use crate::lie::LieGroup;
 use super::*;
 use crate::beam::mass::{ConsistentInertia, SectionInertia, gyroscopic_density as gyroscopic_density_se2};
 use crate::beam::section::{Material, Section};
@@ -44,11 +45,11 @@ fn cases() -> Vec<(Se3Element, Se3, Se3)> {
     let mut v = Vec::new();
     for d0 in refs {
         let h0a = Se3::exp(&v6([0.1, -0.2, 0.3, 0.0, 0.0, 0.0]));
-        let h0b = h0a.plus(&d0);
+        let h0b = h0a.rplus(&d0);
         let e = Se3Element::new(0, 1, &h0a, &h0b);
         let rigid = Se3::exp(&v6([0.3, -0.2, 0.5, 1.1, -2.0, 0.7]));
-        let ha = rigid.compose(&h0a).plus(&v6([1e-4, -2e-4, 3e-4, 0.03, 0.1, -0.05]));
-        let hb = rigid.compose(&h0b).plus(&v6([-3e-4, 5e-4, 2e-4, 0.2, -0.3, 0.25]));
+        let ha = rigid.compose(&h0a).rplus(&v6([1e-4, -2e-4, 3e-4, 0.03, 0.1, -0.05]));
+        let hb = rigid.compose(&h0b).rplus(&v6([-3e-4, 5e-4, 2e-4, 0.2, -0.3, 0.25]));
         v.push((e, ha, hb));
     }
     v
@@ -58,7 +59,7 @@ fn cases() -> Vec<(Se3Element, Se3, Se3)> {
 fn perturbed(ha: &Se3, hb: &Se3, j: usize, s: f64) -> (Se3, Se3) {
     let mut dh = Vec6::zeros();
     dh[j % 6] = s;
-    if j < 6 { (ha.plus(&dh), *hb) } else { (*ha, hb.plus(&dh)) }
+    if j < 6 { (ha.rplus(&dh), *hb) } else { (*ha, hb.rplus(&dh)) }
 }
 
 #[test]
@@ -142,7 +143,7 @@ fn geometric_derivative_matches_finite_differences() {
             fd.set_column(j, &((f(d + dd) - f(d - dd)) / (2.0 * eps)));
         }
         let err = (fd - g).norm() / g.norm();
-        let tinv_err = (bernoulli_tangent_inv(&d) - se3::tangent_inv(&d)).norm();
+        let tinv_err = (bernoulli_tangent_inv(&d) - se3::rjac_inv(&d)).norm();
         eprintln!("G(d, σ) vs FD at φ = {phi}: relative error {err:.2e}; |T^-1 series - closed| {tinv_err:.2e}");
         assert!(err < 1e-8, "φ = {phi}: relative error {err}");
         assert!(tinv_err < 1e-9, "φ = {phi}: series and closed form of T^-1 differ by {tinv_err}");
@@ -257,10 +258,10 @@ fn lumped_mass_is_half_the_element_at_each_node() {
 #[test]
 fn nodal_operators_are_the_lie_kernel_ones() {
     let h = v6([0.1, -0.3, 0.2, 0.4, -0.2, 0.7]);
-    let t = nodal_operator(&h, NodalOp::Tangent);
-    assert!((t * nodal_operator(&h, NodalOp::TangentInv) - Mat6::identity()).norm() < 1e-13);
+    let t = nodal_operator(&h, NodalOp::Rjac);
+    assert!((t * nodal_operator(&h, NodalOp::RjacInv) - Mat6::identity()).norm() < 1e-13);
     // Ad_{exp(-h)} T(-h)... identity T(-h) = Ad_{exp(h)} T(h) ⇒ Ad_{exp(-h)} T(-h) = T(h)
-    let lhs = nodal_operator(&h, NodalOp::AdjointExpNeg) * se3::tangent(&(-h));
+    let lhs = nodal_operator(&h, NodalOp::AdjExpNeg) * se3::rjac(&(-h));
     assert!((lhs - t).norm() < 1e-13);
 }
 
@@ -283,11 +284,11 @@ fn planar_cases() -> Vec<(SeElement, Se2, Se2)> {
     for kappa0 in [0.0, -1.0 / 12.5] {
         let l = 1.0 / 30.0;
         let h0a = Se2::new(0.1, 0.0, 0.0);
-        let h0b = h0a.plus(&se2::Vec3::new(l, 0.0, kappa0 * l));
+        let h0b = h0a.rplus(&se2::Vec3::new(l, 0.0, kappa0 * l));
         let e = SeElement::new(0, 1, &h0a, &h0b);
         let rigid = Se2::new(0.3, -0.2, 2.5);
-        let ha = rigid.compose(&h0a).plus(&se2::Vec3::new(1e-4, -2e-4, 0.03));
-        let hb = rigid.compose(&h0b).plus(&se2::Vec3::new(-3e-4, 5e-4, -0.4));
+        let ha = rigid.compose(&h0a).rplus(&se2::Vec3::new(1e-4, -2e-4, 0.03));
+        let hb = rigid.compose(&h0b).rplus(&se2::Vec3::new(-3e-4, 5e-4, -0.4));
         v.push((e, ha, hb));
     }
     v
@@ -303,7 +304,7 @@ fn planar_state_reproduces_the_se2_element() {
     let k2 = planar_stiffness(&k3);
     for (e2, ha, hb) in planar_cases() {
         let h0a = Se2::new(0.1, 0.0, 0.0);
-        let h0b = h0a.plus(&e2.d0);
+        let h0b = h0a.rplus(&e2.d0);
         let e3 = Se3Element::new(0, 1, &embed(&h0a), &embed(&h0b));
         assert!((e3.l - e2.l).abs() < 1e-15 * e2.l);
         let d2 = se2_element::relative(&ha, &hb);
@@ -348,7 +349,7 @@ fn planar_state_reproduces_the_se2_inertia() {
         v3[planar_dof(i)] = v2[i];
     }
     for (e2, _, _) in planar_cases() {
-        let e3 = Se3Element::new(0, 1, &embed(&Se2::IDENTITY), &embed(&Se2::IDENTITY.plus(&e2.d0)));
+        let e3 = Se3Element::new(0, 1, &embed(&Se2::IDENTITY), &embed(&Se2::IDENTITY.rplus(&e2.d0)));
         for kind in KINDS {
             let mi = Se3Inertia::new(kind, &e3, &s3);
             let (mass2, g2, c2) = match kind {
