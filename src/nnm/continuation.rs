@@ -49,7 +49,7 @@ const FLOOR_FACTOR: f64 = 10.0;
 /// One corrector run from a checkpoint's chart ([`Continuation::attempt`]).
 pub(super) enum Attempt {
     /// converged, finished and classified (its `step` recorded, its next step not yet set)
-    Point(BranchPoint),
+    Point(Box<BranchPoint>),
     Failed,
     Cancelled,
 }
@@ -113,11 +113,11 @@ impl<'m> Continuation<'m> {
         let chart = Chart { q_base: &cp.q_base, previous_tangent: &cp.tangent, t_ref: cp.period_scale_s, orient_by_energy: false };
         match self.correct(&chart, qbar, period, border, cp.seq + 1, sink) {
             Corrected::Converged(c) => {
-                let Some(mut p) = self.finish_point(cp.seq + 1, c, &chart, step, sink)? else {
+                let Some(mut p) = self.finish_point(cp.seq + 1, *c, &chart, step, sink)? else {
                     return Ok(Attempt::Cancelled);
                 };
                 self.classify(&mut p, cp);
-                Ok(Attempt::Point(p))
+                Ok(Attempt::Point(Box::new(p)))
             }
             Corrected::Cancelled => Ok(Attempt::Cancelled),
             Corrected::Failed => Ok(Attempt::Failed),
@@ -157,7 +157,7 @@ impl<'m> Continuation<'m> {
         let chart = Chart { q_base: &reference, previous_tangent: &border, t_ref: t_lin, orient_by_energy: true };
         match self.correct(&chart, qbar, period, &border, 0, sink) {
             Corrected::Converged(c) => {
-                let Some(mut p) = self.finish_point(0, c, &chart, 0.0, sink)? else {
+                let Some(mut p) = self.finish_point(0, *c, &chart, 0.0, sink)? else {
                     return Ok(None);
                 };
                 p.checkpoint.step = self.params.initial_step;
@@ -193,7 +193,7 @@ impl<'m> Continuation<'m> {
             let qbar: Vec<f64> = cp.tangent[..n].iter().map(|u| z * l * u).collect();
             let period = cp.period_s + z * t_ref * cp.tangent[n];
             match self.attempt(cp, qbar, period, &cp.tangent, z, sink)? {
-                Attempt::Point(p) => return self.after_attempt(cp, p, z, sink),
+                Attempt::Point(p) => return self.after_attempt(cp, *p, z, sink),
                 Attempt::Cancelled => return Ok(Step::Stop(StopReason::Cancelled)),
                 Attempt::Failed => {
                     z *= 0.5;
@@ -213,7 +213,7 @@ impl<'m> Continuation<'m> {
             let tongue = self.entered_tongue(p.frequency_hz);
             let label = tongue.label().unwrap_or_default();
             match self.jump(cp, &p, tongue, sink)? {
-                Jump::Landed(q) => return Ok(Step::Point(Box::new(q))),
+                Jump::Landed(q) => return Ok(Step::Point(q)),
                 Jump::Cancelled => return Ok(Step::Stop(StopReason::Cancelled)),
                 Jump::Missed => tracing::info!(seq = p.seq, tongue = label, "no tongue jump landed: following the tongue"),
             }

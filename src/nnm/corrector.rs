@@ -43,7 +43,7 @@ pub(super) struct Converged {
 }
 
 pub(super) enum Corrected {
-    Converged(Converged),
+    Converged(Box<Converged>),
     Failed,
     Cancelled,
 }
@@ -161,7 +161,7 @@ impl Continuation<'_> {
                     Evaluated::Full(f) => Some(f),
                     Evaluated::Corrector(_) => None,
                 };
-                return Corrected::Converged(Converged { q_base: base, period, iterations: k, residual: res, finished });
+                return Corrected::Converged(Box::new(Converged { q_base: base, period, iterations: k, residual: res, finished }));
             }
             if k == self.params.max_iterations {
                 return Corrected::Failed;

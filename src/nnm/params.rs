@@ -86,7 +86,7 @@ impl IntegratorOptions {
         if !(r.is_finite() && (0.0..=1.0).contains(&r)) {
             return Err(ParamError::new("rho_inf", format!("must be in [0, 1], got {r}")));
         }
-        if self.half_period && (r != 1.0 || self.steps_per_period % 2 != 0) {
+        if self.half_period && (r != 1.0 || !self.steps_per_period.is_multiple_of(2)) {
             return Err(ParamError::new("half_period", "needs rho_inf = 1 (a time-reversible step) and an even steps_per_period"));
         }
         within("threads", self.threads, 1, 2)

@@ -36,7 +36,7 @@ const AMPLITUDE_JUMPS: [f64; 8] = [0.02, 0.03, 0.045, 0.07, 0.1, 0.15, 0.22, 0.3
 
 /// The end of a tongue jump.
 pub(super) enum Jump {
-    Landed(BranchPoint),
+    Landed(Box<BranchPoint>),
     Missed,
     Cancelled,
 }
@@ -211,7 +211,7 @@ impl Continuation<'_> {
                 if growth < 0.0 {
                     p.checkpoint.tangent.iter_mut().for_each(|v| *v = -*v);
                 }
-                Ok(Some(p))
+                Ok(Some(*p))
             }
             Attempt::Failed | Attempt::Cancelled => Ok(None),
         }
