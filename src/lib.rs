@@ -45,6 +45,7 @@ pub mod modal;
 pub mod model;
 pub mod nnm;
 pub mod plot;
+pub mod release;
 pub mod server;
 pub mod simulate;
 pub mod statics;

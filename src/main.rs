@@ -30,14 +30,21 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Free vibration from linear mode `nnm.mode`, released at rest with its largest transverse
-    /// displacement equal to --amplitude (m)
+    /// Free vibration in linear mode `nnm.mode`'s shape, released at rest with its largest
+    /// transverse displacement equal to --amplitude (m); e.g. `lienm simulate
+    /// jobs/cantilever-nnm1-se2.json --amplitude 0.2 --periods 6`
     Simulate {
         spec: String,
+        /// largest transverse displacement at the release, m
         #[arg(long)]
         amplitude: f64,
         #[arg(long, default_value_t = 10)]
         periods: usize,
+        /// `static`: at rest in the equilibrium under the mode's inertia pattern λ M φ whose
+        /// largest transverse displacement is the amplitude (SE(2) beams; the default there);
+        /// `mode`: at rest in the linear mode scaled to the amplitude (the default elsewhere)
+        #[arg(long, value_enum)]
+        release: Option<ReleaseArg>,
         #[arg(long)]
         json: bool,
     },
@@ -224,7 +231,15 @@ fn statics(path: &str, as_json: bool) -> Result<(), Failure> {
     Ok(())
 }
 
-fn simulate(path: &str, amplitude: f64, periods: usize, as_json: bool) -> Result<(), Failure> {
+/// `--release` of `lienm simulate`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum ReleaseArg {
+    Static,
+    Mode,
+}
+
+fn simulate(path: &str, amplitude: f64, periods: usize, release: Option<ReleaseArg>, as_json: bool) -> Result<(), Failure> {
+    use lienm::release::{EnergyParts, Release, static_release};
     let spec = read_spec(path)?;
     if !(amplitude.is_finite() && amplitude > 0.0) {
         return Err(Failure::input(format!("--amplitude: must be a finite number > 0, got {amplitude}")));
@@ -232,29 +247,56 @@ fn simulate(path: &str, amplitude: f64, periods: usize, as_json: bool) -> Result
     if !(1..=10_000).contains(&periods) {
         return Err(Failure::input(format!("--periods: must be between 1 and 10000, got {periods}")));
     }
+    let se2 = spec.model.kind == lienm::job::spec::ModelKind::Se2;
+    let release = match release {
+        Some(ReleaseArg::Static) if !se2 => return Err(Failure::input("--release static: needs model.kind = \"se2\" (use --release mode)")),
+        Some(ReleaseArg::Static) => Release::Static,
+        Some(ReleaseArg::Mode) => Release::Mode,
+        None if se2 => Release::Static,
+        None => Release::Mode,
+    };
     let model = build::model(&spec).map_err(|e| Failure::input(e.to_string()))?;
     let modes = lienm::modal::linear_modes(model.as_ref()).map_err(|e| Failure::run(e.to_string()))?;
     let mode = modes.get(spec.nnm.mode - 1).ok_or_else(|| Failure::input(format!("nnm.mode: the model has {} modes", modes.len())))?;
     let started = std::time::Instant::now();
+    let (q0, parts, load_ratio) = match release {
+        Release::Static => {
+            let beam = build::se2_beam(&spec);
+            let r = static_release(&beam, mode, amplitude).map_err(|e| Failure::run(format!("static release: {e}; try --release mode")))?;
+            let parts = EnergyParts::of(&beam, &r.q);
+            (r.q, Some(parts), Some(r.load_ratio))
+        }
+        Release::Mode => {
+            let q0 = model.displaced(&mode.shape, lienm::simulate::transverse_scale(model.as_ref(), &mode.shape, amplitude));
+            let parts = se2.then(|| EnergyParts::of(&build::se2_beam(&spec), &q0));
+            (q0, parts, None)
+        }
+    };
     let stations: Vec<f64> = spec.probes.iter().map(|p| p.x_over_length).collect();
-    let r = lienm::simulate::free_vibration_with_probes(model.as_ref(), mode, amplitude, periods, spec.integration.steps_per_period, spec.integration.rho_inf, &stations)
-        .map_err(|e| Failure::run(e.to_string()))?;
+    let run = lienm::simulate::Run { periods, steps_per_period: spec.integration.steps_per_period, rho_inf: spec.integration.rho_inf };
+    let r = lienm::simulate::free_vibration_from(model.as_ref(), &q0, mode, &run, &stations).map_err(|e| Failure::run(e.to_string()))?;
     let seconds = started.elapsed().as_secs_f64();
     if as_json {
         let mut v = serde_json::to_value(&r).expect("plain struct");
+        v["release"] = json!(release);
+        v["initial_strain_energy"] = json!(parts);
+        v["load_ratio"] = json!(load_ratio);
         v["wall_time_s"] = json!(seconds);
         print_json(&v);
-    } else {
-        println!("{}: mode {} at {amplitude} m, {periods} periods x {} steps", spec.name, mode.index, r.steps_per_period);
-        println!("period {:.9e} s (linear {:.9e} s, trapezoidal-linear {:.9e} s)", r.period_s, r.linear_period_s, r.discrete_linear_period_s);
-        println!("energy {:.6e} J, drift {:.3e}, max deviation {:.3e}", r.energy_j, r.energy_drift_rel, r.max_energy_deviation_rel);
-        for p in &r.probes {
-            println!("probe x/L = {}: max |transverse| {:.6e} m, max |axial| {:.6e} m", p.x_over_length, p.transverse_m, p.axial_m);
-        }
-        println!("{:.2} Newton iterations per step, {seconds:.3} s", r.newton_iterations_per_step);
-        if r.subdivided_steps > 0 {
-            println!("{} steps split into {} substeps (the integrator could not take them whole)", r.subdivided_steps, r.substeps);
-        }
+        return Ok(());
+    }
+    println!("{}: mode {} released {release:?} at {amplitude} m, {periods} periods x {} steps", spec.name, mode.index, r.steps_per_period);
+    if let Some(p) = parts {
+        println!("initial strain energy: axial {:.4e} J, shear {:.4e} J, bending {:.4e} J", p.axial_j, p.shear_j, p.bending_j);
+    }
+    println!("period {:.9e} s (linear {:.9e} s, trapezoidal-linear {:.9e} s)", r.period_s, r.linear_period_s, r.discrete_linear_period_s);
+    println!("energy {:.6e} J, drift {:.3e}, max deviation {:.3e}", r.energy_j, r.energy_drift_rel, r.max_energy_deviation_rel);
+    for p in &r.probes {
+        println!("probe x/L = {}: max |transverse| {:.6e} m, max |axial| {:.6e} m", p.x_over_length, p.transverse_m, p.axial_m);
+    }
+    println!("{:.2} Newton iterations per step, {seconds:.3} s", r.newton_iterations_per_step);
+    if r.subdivided_steps > 0 {
+        println!("{} steps split into {} substeps (the integrator could not take them whole)", r.subdivided_steps, r.substeps);
     }
     Ok(())
 }
@@ -495,7 +537,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Modes { spec, count, json } => modes(&spec, count, json),
         Command::Static { spec, json } => statics(&spec, json),
-        Command::Simulate { spec, amplitude, periods, json } => simulate(&spec, amplitude, periods, json),
+        Command::Simulate { spec, amplitude, periods, release, json } => simulate(&spec, amplitude, periods, release, json),
         Command::Run { spec, db, json } => run(&spec, &db, json),
         Command::Resume { job, db, max_points, max_energy_j, json } => resume(&job, &db, max_points, max_energy_j, json),
         Command::Points { job, db, json } => points(&job, &db, json),

@@ -125,9 +125,25 @@ pub fn free_vibration_with_probes(
     rho_inf: f64,
     stations: &[f64],
 ) -> Result<FreeVibration, IntegrateError> {
+    let q0 = model.displaced(&mode.shape, transverse_scale(model, &mode.shape, amplitude_m));
+    free_vibration_from(model, &q0, mode, &Run { periods, steps_per_period, rho_inf }, stations)
+}
+
+/// How long and how finely a free vibration is integrated.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Run {
+    /// periods of the modal coordinate to follow
+    pub periods: usize,
+    /// steps per linear period of `mode`
+    pub steps_per_period: usize,
+    pub rho_inf: f64,
+}
+
+/// Free vibration released at rest from `q0`, measured by linear mode `mode`'s coordinate:
+/// the run ends at its `periods`-th maximum, or after twice the linear duration.
+pub fn free_vibration_from(model: &dyn Model, q0: &[f64], mode: &Mode, run: &Run, stations: &[f64]) -> Result<FreeVibration, IntegrateError> {
+    let Run { periods, steps_per_period, rho_inf } = *run;
     let n = model.ndof();
-    let scale = transverse_scale(model, &mode.shape, amplitude_m);
-    let q0 = model.displaced(&mode.shape, scale);
     let t_lin = 2.0 * std::f64::consts::PI / mode.omega;
     let h = t_lin / steps_per_period as f64;
     let mut mphi = vec![0.0; n];
@@ -139,7 +155,7 @@ pub fn free_vibration_with_probes(
     // the integrator's driver runs a fixed number of steps; this harness stops at a phase
     let max_steps = 2 * periods * steps_per_period;
     let fail = |step, source| IntegrateError::Step { step, steps: max_steps, source };
-    let mut s = st.initial_state(&q0, &vec![0.0; n]).map_err(|e| fail(0, e))?;
+    let mut s = st.initial_state(q0, &vec![0.0; n]).map_err(|e| fail(0, e))?;
     tracker.observe(0, 0.0, &s);
     probes.observe(0, 0.0, &s);
     let (mut newton, mut k, mut subdivided, mut substeps) = (0usize, 0usize, 0usize, 0usize);

@@ -191,43 +191,70 @@ pub fn solve_end_load_nodal(beam: &SeBeam, load: EndLoad, steps: usize) -> Resul
     if beam.dofs.node_dofs[tip].iter().all(Option::is_none) {
         return Err(StaticError::LoadOnFixedNode);
     }
-    let mut solver = Newton::new(beam, load);
-    let mut q = beam.reference().to_vec();
-    let mut iterations = Vec::with_capacity(steps);
-    let base = 1.0 / steps as f64;
-    let mut lambda = 0.0;
-    let mut dl = base;
-    let mut step = 0;
-    while lambda < 1.0 {
-        let target = if lambda + dl > 1.0 - 1e-12 { 1.0 } else { lambda + dl };
-        match solver.solve(&q, target) {
-            Ok((qn, it)) => {
-                q = qn;
-                lambda = target;
-                step += 1;
-                iterations.push(it);
-                dl = (2.0 * dl).min(base);
-            }
-            Err(e) => {
-                dl *= 0.5;
-                if dl < base / 1024.0 {
-                    return Err(match e {
-                        StaticError::NoConvergence { iterations, residual, .. } => StaticError::NoConvergence { step: step + 1, steps, iterations, residual },
-                        StaticError::Singular { source, .. } => StaticError::Singular { step: step + 1, source },
-                        other => other,
-                    });
+    let mut solver = Newton::new(beam, vec![NodeLoad { node: tip, force_n: load.force_n, moment_nm: load.moment_nm }]);
+    let (q, iterations) = solver.march(beam.reference(), 0.0, 1.0, steps)?;
+    Ok(StaticSolution { q, iterations })
+}
+
+/// Equilibrium under dead nodal `loads` scaled from level `from` to `to`, load-stepped in
+/// `steps` increments (each bisected when its Newton iteration fails) from `q0`, which must
+/// be the equilibrium at `from`. Returns the configuration and each increment's iterations.
+pub fn march_loads(beam: &SeBeam, loads: Vec<NodeLoad>, q0: &[f64], from: f64, to: f64, steps: usize) -> Result<(Vec<f64>, Vec<usize>), StaticError> {
+    Newton::new(beam, loads).march(q0, from, to, steps)
+}
+
+/// A dead load at one node: a global force and a planar couple.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct NodeLoad {
+    pub node: usize,
+    pub force_n: [f64; 2],
+    pub moment_nm: f64,
+}
+
+impl Newton<'_> {
+    /// Load-stepped Newton from `q0` at load level `from` to level `to` in `steps` equal
+    /// increments, each bisected (up to 10 times) when its Newton iteration fails. Returns the
+    /// configuration and the iterations of each increment taken.
+    fn march(&mut self, q0: &[f64], from: f64, to: f64, steps: usize) -> Result<(Vec<f64>, Vec<usize>), StaticError> {
+        let mut q = q0.to_vec();
+        let mut iterations = Vec::with_capacity(steps);
+        let base = 1.0 / steps as f64;
+        // (from 0 to 1 the levels are exactly the increments k/steps)
+        let span = to - from;
+        let mut lambda = 0.0;
+        let mut dl = base;
+        let mut step = 0;
+        while lambda < 1.0 {
+            let target = if lambda + dl > 1.0 - 1e-12 { 1.0 } else { lambda + dl };
+            let level = from + span * target;
+            match self.solve(&q, level) {
+                Ok((qn, it)) => {
+                    q = qn;
+                    lambda = target;
+                    step += 1;
+                    iterations.push(it);
+                    dl = (2.0 * dl).min(base);
+                }
+                Err(e) => {
+                    dl *= 0.5;
+                    if dl < base / 1024.0 {
+                        return Err(match e {
+                            StaticError::NoConvergence { iterations, residual, .. } => StaticError::NoConvergence { step: step + 1, steps, iterations, residual },
+                            StaticError::Singular { source, .. } => StaticError::Singular { step: step + 1, source },
+                            other => other,
+                        });
+                    }
                 }
             }
         }
+        Ok((q, iterations))
     }
-    Ok(StaticSolution { q, iterations })
 }
 
 /// Newton workspace for one load level.
 struct Newton<'a> {
     beam: &'a SeBeam,
-    load: EndLoad,
-    tip: usize,
+    loads: Vec<NodeLoad>,
     g: Vec<f64>,
     r: Vec<f64>,
     dx: Vec<f64>,
@@ -236,13 +263,12 @@ struct Newton<'a> {
 }
 
 impl<'a> Newton<'a> {
-    fn new(beam: &'a SeBeam, load: EndLoad) -> Self {
+    fn new(beam: &'a SeBeam, loads: Vec<NodeLoad>) -> Self {
         let n = beam.ndof();
         let w = beam.half_bandwidth();
         Newton {
             beam,
-            load,
-            tip: beam.dofs.node_dofs.len() - 1,
+            loads,
             g: vec![0.0; n],
             r: vec![0.0; n],
             dx: vec![0.0; n],
@@ -254,29 +280,31 @@ impl<'a> Newton<'a> {
     /// Residual `f_ext - g_int` at load level s (into `self.r`), with the stiffness matrix
     /// `∂(g_int - f_ext)/∂q` into `self.k` when asked; returns (max |r|, force scale).
     fn residual(&mut self, q: &[f64], s: f64, stiffness: bool) -> (f64, f64) {
-        let dofs = self.beam.dofs.node_dofs[self.tip];
         self.beam.internal(q, &mut self.g, stiffness.then_some(&mut self.k));
-        let f = Vector2::new(self.load.force_n[0], self.load.force_n[1]) * s;
-        let fl = rot(q[3 * self.tip + 2]).transpose() * f;
-        let ext = [fl.x, fl.y, s * self.load.moment_nm];
         let mut scale = 0.0f64;
         for (ri, gi) in self.r.iter_mut().zip(&self.g) {
             *ri = -gi;
             scale = scale.max(gi.abs());
         }
-        for c in 0..3 {
-            if let Some(i) = dofs[c] {
-                self.r[i] += ext[c];
-                scale = scale.max(ext[c].abs());
+        for load in &self.loads {
+            let dofs = self.beam.dofs.node_dofs[load.node];
+            let f = Vector2::new(load.force_n[0], load.force_n[1]) * s;
+            let fl = rot(q[3 * load.node + 2]).transpose() * f;
+            let ext = [fl.x, fl.y, s * load.moment_nm];
+            for c in 0..3 {
+                if let Some(i) = dofs[c] {
+                    self.r[i] += ext[c];
+                    scale = scale.max(ext[c].abs());
+                }
             }
-        }
-        if stiffness {
-            // load stiffness: ∂(R(θ)ᵀF)/∂φ = -J R(θ)ᵀF enters the Jacobian of (g - f_ext) as +J R(θ)ᵀF
-            if let Some(jp) = dofs[2] {
-                let jf = [-fl.y, fl.x];
-                for c in 0..2 {
-                    if let Some(i) = dofs[c] {
-                        self.k.add(i, jp, jf[c]);
+            if stiffness {
+                // load stiffness: ∂(R(θ)ᵀF)/∂φ = -J R(θ)ᵀF enters the Jacobian of (g - f_ext) as +J R(θ)ᵀF
+                if let Some(jp) = dofs[2] {
+                    let jf = [-fl.y, fl.x];
+                    for c in 0..2 {
+                        if let Some(i) = dofs[c] {
+                            self.k.add(i, jp, jf[c]);
+                        }
                     }
                 }
             }

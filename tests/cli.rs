@@ -240,3 +240,27 @@ fn crossings_gives_each_points_floquet_ratio() {
         assert!(err.contains("--mode"), "{err}");
     }
 }
+
+/// `lienm simulate` releases the cantilever statically by default (bending, no stretch) and,
+/// with `--release mode`, from the scaled linear mode, whose steps the integrator cannot take
+/// whole are split and counted.
+#[test]
+fn simulate_releases_statically_or_from_the_mode() {
+    let (code, out, err) = lienm(&["simulate", "jobs/cantilever-nnm1-se2.json", "--amplitude", "0.05", "--periods", "2", "--json"], None);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["release"], "static");
+    let e = &v["initial_strain_energy"];
+    assert!(e["bending_j"].as_f64().unwrap() > 100.0 * e["axial_j"].as_f64().unwrap(), "{e}");
+    assert!(v["max_energy_deviation_rel"].as_f64().unwrap() < 1e-4);
+    let (code, out, err) = lienm(&["simulate", "jobs/cantilever-nnm1-se2.json", "--amplitude", "0.05", "--periods", "4", "--release", "mode", "--json"], None);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["release"], "mode");
+    assert!(v["subdivided_steps"].as_u64().unwrap() > 0 && v["substeps"].as_u64().unwrap() > v["subdivided_steps"].as_u64().unwrap());
+    assert!(v["initial_strain_energy"]["axial_j"].as_f64().unwrap() > v["initial_strain_energy"]["bending_j"].as_f64().unwrap());
+    // the von Karman model has no static release: asked for, it is refused by name
+    let (code, _, err) = lienm(&["simulate", "jobs/cantilever-nnm1-vk.json", "--amplitude", "0.01", "--release", "static"], None);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("--release static"), "{err}");
+}
