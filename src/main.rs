@@ -5,7 +5,7 @@
 use clap::{Parser, Subcommand};
 use lienm::job::{JobSpec, build};
 use serde_json::json;
-use lienm::store::Store;
+use lienm::store::{JobState, Store};
 use std::io::Read;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -295,12 +295,10 @@ fn drive(rt: &tokio::runtime::Runtime, store: &Store, db: &str, job: &str, fence
         }
     };
     let outcome = lienm::job::runner::run_job(store, rt.handle(), job, fence, cancel, &mut on_point);
-    let (state, stop, error) = match &outcome {
-        Ok(lienm::nnm::StopReason::Cancelled) => ("cancelled", Some("cancelled"), None),
-        Ok(stop) => ("succeeded", Some(stop.as_str()), None),
-        Err(e) => ("failed", None, Some(e.to_string())),
-    };
-    rt.block_on(store.finish(job, fence, state, stop, error.as_deref())).map_err(|e| Failure::run(e.to_string()))?;
+    // Ctrl-C here is the user's cancel: the job ends cancelled, to be resumed by `lienm resume`
+    if let Some(end) = lienm::job::runner::outcome(&outcome, false) {
+        rt.block_on(store.finish(job, fence, end.state, end.stop_reason, end.error.as_deref())).map_err(|e| Failure::run(e.to_string()))?;
+    }
     let row = rt.block_on(store.job(job)).map_err(|e| Failure::run(e.to_string()))?;
     if as_json {
         print_json(&json!({ "job_id": job, "points": row.points, "stop_reason": row.stop_reason, "state": row.state, "error": row.error }));
@@ -338,7 +336,7 @@ fn run(path: &str, db: &str, as_json: bool) -> Result<(), Failure> {
     let store = open_store(&rt, db)?;
     let id = lienm::store::sqlite::new_job_id();
     let spec_json = serde_json::to_string(&spec).expect("specs serialise");
-    rt.block_on(store.create_job(&id, &spec.name, &spec_json, "queued", None)).map_err(|e| Failure::run(e.to_string()))?;
+    rt.block_on(store.create_job(&id, &spec.name, &spec_json, JobState::Queued, None)).map_err(|e| Failure::run(e.to_string()))?;
     let fence = rt.block_on(store.claim(&id, "cli", 60_000)).map_err(|e| Failure::run(e.to_string()))?.expect("a new job is claimable");
     eprintln!("job {id} ({}) in {db}", spec.name);
     drive(&rt, &store, db, &id, fence, as_json)
@@ -361,7 +359,7 @@ fn resume(job: &str, db: &str, max_points: Option<usize>, max_energy_j: Option<f
     }
     rt.block_on(store.raise_limits(job, max_points.map(|v| v as i64), max_energy_j)).map_err(|e| Failure::run(e.to_string()))?;
     // a job that ended (or whose process died) becomes claimable again
-    rt.block_on(store.transition(job, &["succeeded", "cancelled", "failed", "running", "interrupted"], "interrupted", None, None)).map_err(|e| Failure::run(e.to_string()))?;
+    rt.block_on(store.transition(job, &[JobState::Succeeded, JobState::Cancelled, JobState::Failed, JobState::Running], JobState::Interrupted, None, None)).map_err(|e| Failure::run(e.to_string()))?;
     let Some(fence) = rt.block_on(store.claim(job, "cli", 60_000)).map_err(|e| Failure::run(e.to_string()))? else {
         return Err(Failure::input(format!("job {job} is {} and cannot be resumed", row.state)));
     };

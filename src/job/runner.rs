@@ -5,7 +5,7 @@
 
 use super::{JobSpec, build};
 use crate::nnm::{BranchPoint, Continuation, EngineError, Sink, StopReason};
-use crate::store::{Store, StoreError};
+use crate::store::{JobState, Store, StoreError};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use tokio::runtime::Handle;
@@ -153,4 +153,49 @@ pub fn check_runnable(spec: &JobSpec) -> Result<(), super::SpecError> {
         return Err(super::SpecError::new("integration.rho_inf", "NNM continuation needs 1 (with numerical dissipation no periodic orbit exists)"));
     }
     build::model(spec).map(|_| ())
+}
+
+/// How a run ended, as the store records it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Outcome {
+    pub state: JobState,
+    pub stop_reason: Option<&'static str>,
+    pub error: Option<String>,
+}
+
+/// The record of a run that ended with `result`, for `lienm run` and the workers alike.
+/// `shutdown`: the stop was asked by the process shutting down rather than by a user, so the
+/// job is interrupted (resumed at the next start), not cancelled. `None`: the job was fenced
+/// off, and whoever holds it now records its end.
+pub fn outcome(result: &Result<StopReason, RunError>, shutdown: bool) -> Option<Outcome> {
+    let (state, stop_reason, error) = match result {
+        Ok(StopReason::Cancelled) if shutdown => (JobState::Interrupted, None, None),
+        Ok(StopReason::Cancelled) => (JobState::Cancelled, Some(StopReason::Cancelled.as_str()), None),
+        Ok(stop) => (JobState::Succeeded, Some(stop.as_str()), None),
+        Err(RunError::Store(StoreError::Fenced { .. })) => return None,
+        Err(e) if e.is_storage_full() => (JobState::Failed, None, Some(format!("storage full: {e}; make room and resume the job"))),
+        Err(e) => (JobState::Failed, None, Some(e.to_string())),
+    };
+    Some(Outcome { state, stop_reason, error })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_stop_is_a_cancel_for_a_user_and_an_interruption_for_a_shutdown() {
+        let cancelled = Ok(StopReason::Cancelled);
+        assert_eq!(outcome(&cancelled, false).unwrap(), Outcome { state: JobState::Cancelled, stop_reason: Some("cancelled"), error: None });
+        assert_eq!(outcome(&cancelled, true).unwrap(), Outcome { state: JobState::Interrupted, stop_reason: None, error: None });
+        // a run that reached its limit succeeded, whoever asked it to stop meanwhile
+        let full = Ok(StopReason::MaxPoints);
+        assert_eq!(outcome(&full, true).unwrap().state, JobState::Succeeded);
+        assert_eq!(outcome(&full, false).unwrap().stop_reason, Some("max_points"));
+        let fenced = Err(RunError::Store(StoreError::Fenced { job: "j".into(), fence: 1 }));
+        assert_eq!(outcome(&fenced, false), None);
+        let failed = outcome(&Err(RunError::Spec("bad".into())), false).unwrap();
+        assert_eq!((failed.state, failed.stop_reason), (JobState::Failed, None));
+        assert!(failed.error.unwrap().contains("bad"));
+    }
 }

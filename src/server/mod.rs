@@ -9,7 +9,7 @@
 pub mod workers;
 
 use crate::job::{JobSpec, runner};
-use crate::store::{JobRow, Store, StoreError};
+use crate::store::{JobRow, JobState, Store, StoreError};
 use axum::body::Body;
 use axum::extract::{Path, Query, Request, State};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
@@ -164,7 +164,7 @@ async fn submit(State(st): State<Shared>, req: Request) -> Res {
     }
     let id = crate::store::sqlite::new_job_id();
     let spec_json = serde_json::to_string(&spec).expect("specs serialise");
-    match st.store.create_job(&id, &spec.name, &spec_json, "queued", key.as_deref().map(|k| (k, hash.as_str()))).await {
+    match st.store.create_job(&id, &spec.name, &spec_json, JobState::Queued, key.as_deref().map(|k| (k, hash.as_str()))).await {
         Ok(job) => {
             st.notify_work();
             let mut r = (StatusCode::CREATED, Json(job_json(&job))).into_response();
@@ -195,24 +195,21 @@ struct ListQuery {
     limit: Option<i64>,
 }
 
-const STATES: [&str; 7] = ["queued", "running", "cancelling", "cancelled", "interrupted", "succeeded", "failed"];
-
 #[utoipa::path(get, path = "/v1/jobs", tag = "jobs",
     params(("state" = Option<String>, Query, description = "filter by state"), ("cursor" = Option<i64>, Query, description = "next_cursor of the previous page"), ("limit" = Option<i64>, Query, description = "1..=1000, default 100")),
     responses((status = 200, description = "{jobs, next_cursor}"), (status = 422, description = "bad query")))]
 async fn list(State(st): State<Shared>, headers: HeaderMap, q: Result<Query<ListQuery>, axum::extract::rejection::QueryRejection>) -> Res {
     authorised(&st, &headers)?;
     let Query(q) = q.map_err(|e| Problem::new(StatusCode::UNPROCESSABLE_ENTITY, "invalid query", e.body_text()))?;
-    if let Some(s) = &q.state {
-        if !STATES.contains(&s.as_str()) {
-            return Err(Problem::new(StatusCode::UNPROCESSABLE_ENTITY, "invalid query", format!("state must be one of {STATES:?}")).field("state"));
-        }
-    }
+    let state = match &q.state {
+        Some(s) => Some(s.parse::<JobState>().map_err(|e| Problem::new(StatusCode::UNPROCESSABLE_ENTITY, "invalid query", e).field("state"))?),
+        None => None,
+    };
     let limit = q.limit.unwrap_or(100);
     if !(1..=MAX_PAGE).contains(&limit) {
         return Err(Problem::new(StatusCode::UNPROCESSABLE_ENTITY, "invalid query", format!("limit must be in 1..={MAX_PAGE}")).field("limit"));
     }
-    let rows = st.store.list_jobs(q.state.as_deref(), q.cursor.unwrap_or(0), limit).await?;
+    let rows = st.store.list_jobs(state, q.cursor.unwrap_or(0), limit).await?;
     let next = if rows.len() as i64 == limit { rows.last().map(|r| r.0) } else { None };
     Ok(Json(json!({ "jobs": rows.iter().map(|r| job_json(&r.1)).collect::<Vec<_>>(), "next_cursor": next })).into_response())
 }
@@ -229,18 +226,18 @@ async fn status(State(st): State<Shared>, headers: HeaderMap, Path(id): Path<Str
 async fn cancel(State(st): State<Shared>, headers: HeaderMap, Path(id): Path<String>) -> Res {
     authorised(&st, &headers)?;
     let job = st.store.job(&id).await?;
-    match job.state.as_str() {
-        "queued" | "interrupted" => {
-            if !st.store.transition(&id, &["queued", "interrupted"], "cancelled", Some("cancelled"), None).await? {
+    match job.state {
+        JobState::Queued | JobState::Interrupted => {
+            if !st.store.transition(&id, &[JobState::Queued, JobState::Interrupted], JobState::Cancelled, Some(crate::nnm::StopReason::Cancelled.as_str()), None).await? {
                 // claimed meanwhile: cancel the running job
-                st.store.transition(&id, &["running"], "cancelling", None, None).await?;
+                st.store.transition(&id, &[JobState::Running], JobState::Cancelling, None, None).await?;
             }
         }
-        "running" => {
-            st.store.transition(&id, &["running"], "cancelling", None, None).await?;
+        JobState::Running => {
+            st.store.transition(&id, &[JobState::Running], JobState::Cancelling, None, None).await?;
         }
-        "cancelling" | "cancelled" => {}
-        other => return Err(Problem::new(StatusCode::CONFLICT, "job already ended", format!("job {id} is {other}"))),
+        JobState::Cancelling | JobState::Cancelled => {}
+        other @ (JobState::Succeeded | JobState::Failed) => return Err(Problem::new(StatusCode::CONFLICT, "job already ended", format!("job {id} is {other}"))),
     }
     if let Some(flag) = st.cancel_flags.lock().expect("lock").get(&id) {
         flag.store(true, Ordering::Relaxed);
@@ -284,13 +281,13 @@ async fn resume(State(st): State<Shared>, Path(id): Path<String>, req: Request) 
             return Err(Problem::new(StatusCode::UNPROCESSABLE_ENTITY, "invalid resume body", format!("max_energy_j may only grow (now {cur})")).field("max_energy_j"));
         }
     }
-    match job.state.as_str() {
-        "cancelled" | "failed" | "succeeded" | "interrupted" => {}
-        other => return Err(Problem::new(StatusCode::CONFLICT, "job is active", format!("job {id} is {other}"))),
+    if !job.state.can_become(JobState::Queued) {
+        return Err(Problem::new(StatusCode::CONFLICT, "job is active", format!("job {id} is {}", job.state)));
     }
     st.store.raise_limits(&id, body.max_points, body.max_energy_j).await?;
     st.store.reset_attempts(&id).await?;
-    if !st.store.transition(&id, &["cancelled", "failed", "succeeded", "interrupted"], "queued", None, None).await? {
+    let resumable: Vec<JobState> = JobState::sources(JobState::Queued).collect();
+    if !st.store.transition(&id, &resumable, JobState::Queued, None, None).await? {
         return Err(Problem::new(StatusCode::CONFLICT, "job is active", format!("job {id} changed state")));
     }
     st.notify_work();
@@ -402,7 +399,7 @@ async fn events(State(st): State<Shared>, headers: HeaderMap, Path(id): Path<Str
             let Ok(evs) = st2.store.events(&id, after, 200).await else { break };
             if evs.is_empty() {
                 let Ok(job) = st2.store.job(&id).await else { break };
-                if ["cancelled", "succeeded", "failed"].contains(&job.state.as_str()) {
+                if job.state.is_terminal() {
                     break;
                 }
                 idle += 1;

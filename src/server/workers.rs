@@ -2,8 +2,8 @@
 //! run them through the same runner as `lienm run`, and record how they ended.
 
 use super::AppState;
-use crate::job::runner::{RunError, run_job};
-use crate::nnm::StopReason;
+use crate::job::runner::{outcome, run_job};
+use crate::store::JobState;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
@@ -46,7 +46,7 @@ fn run_one(rt: &Handle, state: &AppState, id: &str, fence: i64) {
     state.cancel_flags.lock().expect("lock").insert(id.to_string(), flag.clone());
     // a cancel that raced the claim
     if let Ok(row) = rt.block_on(state.store.job(id)) {
-        if row.state == "cancelling" {
+        if row.state == JobState::Cancelling {
             flag.store(true, Ordering::Relaxed);
         }
     }
@@ -74,25 +74,19 @@ fn run_one(rt: &Handle, state: &AppState, id: &str, fence: i64) {
         })
     };
     let mut on_point = |p: &crate::nnm::BranchPoint| tracing::debug!(seq = p.seq, f = p.frequency_hz, "point");
-    let outcome = run_job(&state.store, rt, id, fence, flag.clone(), &mut on_point);
+    let result = run_job(&state.store, rt, id, fence, flag.clone(), &mut on_point);
     state.cancel_flags.lock().expect("lock").remove(id);
     done.store(true, Ordering::Relaxed);
     let _ = beat.join();
-    let user_cancelled = rt.block_on(state.store.job(id)).map(|r| r.state == "cancelling").unwrap_or(false);
-    let (to, stop, error): (&str, Option<&str>, Option<String>) = match &outcome {
-        Ok(StopReason::Cancelled) if user_cancelled => ("cancelled", Some("cancelled"), None),
-        // stopped by shutdown: resumed automatically at the next start
-        Ok(StopReason::Cancelled) => ("interrupted", None, None),
-        Ok(stop) => ("succeeded", Some(stop.as_str()), None),
-        Err(RunError::Store(crate::store::StoreError::Fenced { .. })) => {
-            tracing::warn!("fenced off: another worker holds the job");
-            return;
-        }
-        Err(e) if e.is_storage_full() => ("failed", None, Some(format!("storage full: {e}; make room and resume the job"))),
-        Err(e) => ("failed", None, Some(e.to_string())),
+    let user_cancelled = rt.block_on(state.store.job(id)).map(|r| r.state == JobState::Cancelling).unwrap_or(false);
+    // the cancel flag is raised by a user's cancel (the job is then cancelling) or by shutdown
+    let Some(end) = outcome(&result, !user_cancelled) else {
+        tracing::warn!("fenced off: another worker holds the job");
+        return;
     };
+    let (to, stop, error) = (end.state, end.stop_reason, end.error);
     match rt.block_on(state.store.finish(id, fence, to, stop, error.as_deref())) {
-        Ok(true) => tracing::info!(state = to, stop = stop.unwrap_or(""), error = error.as_deref().unwrap_or(""), "finished"),
+        Ok(true) => tracing::info!(state = to.as_str(), stop = stop.unwrap_or(""), error = error.as_deref().unwrap_or(""), "finished"),
         Ok(false) => tracing::warn!("job changed hands before it finished"),
         Err(e) => tracing::error!(error = %e, "could not record the end of the job"),
     }

@@ -8,6 +8,7 @@
 //! was taken over cannot write.
 
 use super::checkpoint;
+use super::state::JobState;
 use crate::nnm::{BranchPoint, Checkpoint};
 use serde::Serialize;
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
@@ -29,6 +30,8 @@ pub enum StoreError {
     OutOfOrder { job: String, seq: u64, stored: i64 },
     #[error("corrupt stored data: {0}")]
     Corrupt(String),
+    #[error("job {job}: a {from} job cannot become {to}")]
+    Transition { job: String, from: JobState, to: JobState },
 }
 
 impl StoreError {
@@ -49,7 +52,7 @@ impl StoreError {
 pub struct JobRow {
     pub id: String,
     pub name: String,
-    pub state: String,
+    pub state: JobState,
     pub created_at: String,
     pub updated_at: String,
     pub points: i64,
@@ -156,7 +159,7 @@ impl Store {
     }
 
     /// Inserts a new job in `state`.
-    pub async fn create_job(&self, id: &str, name: &str, spec_json: &str, state: &str, idempotency: Option<(&str, &str)>) -> Result<JobRow, StoreError> {
+    pub async fn create_job(&self, id: &str, name: &str, spec_json: &str, state: JobState, idempotency: Option<(&str, &str)>) -> Result<JobRow, StoreError> {
         let now = now_rfc3339();
         let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
         sqlx::query("INSERT INTO jobs (id, name, spec, state, created_at, updated_at, idempotency_key, body_sha256) VALUES (?, ?, ?, ?, ?, ?, ?, ?)")
@@ -195,13 +198,23 @@ impl Store {
         }
     }
 
-    /// Compare-and-set of the state; returns whether it happened.
-    pub async fn transition(&self, id: &str, from: &[&str], to: &str, stop_reason: Option<&str>, error: Option<&str>) -> Result<bool, StoreError> {
-        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
-        let row = sqlx::query("SELECT state FROM jobs WHERE id = ?").bind(id).fetch_optional(&mut *tx).await?;
+    /// The state and fence of a job, read inside a write transaction.
+    async fn current(tx: &mut sqlx::Transaction<'_, sqlx::Sqlite>, id: &str) -> Result<(JobState, i64), StoreError> {
+        let row = sqlx::query("SELECT state, fence FROM jobs WHERE id = ?").bind(id).fetch_optional(&mut **tx).await?;
         let Some(row) = row else { return Err(StoreError::NoSuchJob(id.to_string())) };
-        let state: String = row.try_get("state")?;
-        if !from.contains(&state.as_str()) {
+        Ok((row.try_get("state")?, row.try_get("fence")?))
+    }
+
+    /// Compare-and-set of the state: moves the job to `to` when it is in one of `from`;
+    /// returns whether it happened. Asking for a move [`JobState::can_become`] forbids is an
+    /// error, not a silent no-op.
+    pub async fn transition(&self, id: &str, from: &[JobState], to: JobState, stop_reason: Option<&str>, error: Option<&str>) -> Result<bool, StoreError> {
+        if let Some(&bad) = from.iter().find(|f| !f.can_become(to)) {
+            return Err(StoreError::Transition { job: id.to_string(), from: bad, to });
+        }
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let (state, _) = Self::current(&mut tx, id).await?;
+        if !from.contains(&state) {
             return Ok(false);
         }
         sqlx::query("UPDATE jobs SET state = ?, stop_reason = COALESCE(?, stop_reason), error = ?, updated_at = ? WHERE id = ?")
@@ -222,21 +235,23 @@ impl Store {
     /// claimable.
     pub async fn claim(&self, id: &str, owner: &str, lease_ms: i64) -> Result<Option<i64>, StoreError> {
         let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
-        let r = sqlx::query(
-            "UPDATE jobs SET state = 'running', fence = fence + 1, attempts = attempts + 1, lease_owner = ?, lease_until_ms = ?, updated_at = ?, error = NULL \
-             WHERE id = ? AND state IN ('queued', 'interrupted') RETURNING fence",
+        let (state, fence) = Self::current(&mut tx, id).await?;
+        if !state.can_become(JobState::Running) {
+            return Ok(None);
+        }
+        sqlx::query(
+            "UPDATE jobs SET state = ?, fence = fence + 1, attempts = attempts + 1, lease_owner = ?, lease_until_ms = ?, updated_at = ?, error = NULL WHERE id = ?",
         )
+        .bind(JobState::Running)
         .bind(owner)
         .bind(unix_ms() + lease_ms)
         .bind(now_rfc3339())
         .bind(id)
-        .fetch_optional(&mut *tx)
+        .execute(&mut *tx)
         .await?;
-        let Some(r) = r else { return Ok(None) };
-        let fence: i64 = r.try_get("fence")?;
-        Self::event(&mut tx, id, "state", None, &serde_json::json!({ "state": "running" })).await?;
+        Self::event(&mut tx, id, "state", None, &serde_json::json!({ "state": JobState::Running })).await?;
         tx.commit().await?;
-        Ok(Some(fence))
+        Ok(Some(fence + 1))
     }
 
     /// Stores a point with its checkpoint, the job's progress and an event, in one
@@ -246,8 +261,8 @@ impl Store {
         let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
         let row = sqlx::query("SELECT points, fence, state FROM jobs WHERE id = ?").bind(job).fetch_optional(&mut *tx).await?;
         let Some(row) = row else { return Err(StoreError::NoSuchJob(job.to_string())) };
-        let (stored, current, state): (i64, i64, String) = (row.try_get("points")?, row.try_get("fence")?, row.try_get("state")?);
-        if current != fence || !(state == "running" || state == "cancelling") {
+        let (stored, current, state): (i64, i64, JobState) = (row.try_get("points")?, row.try_get("fence")?, row.try_get("state")?);
+        if current != fence || !state.is_active() {
             return Err(StoreError::Fenced { job: job.to_string(), fence });
         }
         if stored != p.seq as i64 {
@@ -288,23 +303,23 @@ impl Store {
     }
 
     /// Ends a job the worker holds (fence checked): `running|cancelling -> state`.
-    pub async fn finish(&self, job: &str, fence: i64, state: &str, stop_reason: Option<&str>, error: Option<&str>) -> Result<bool, StoreError> {
+    pub async fn finish(&self, job: &str, fence: i64, state: JobState, stop_reason: Option<&str>, error: Option<&str>) -> Result<bool, StoreError> {
         let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
-        let r = sqlx::query(
-            "UPDATE jobs SET state = ?, stop_reason = ?, error = ?, lease_owner = NULL, lease_until_ms = NULL, updated_at = ? \
-             WHERE id = ? AND fence = ? AND state IN ('running', 'cancelling')",
-        )
-        .bind(state)
-        .bind(stop_reason)
-        .bind(error)
-        .bind(now_rfc3339())
-        .bind(job)
-        .bind(fence)
-        .execute(&mut *tx)
-        .await?;
-        if r.rows_affected() == 0 {
+        let (current, held) = Self::current(&mut tx, job).await?;
+        if held != fence || !current.is_active() {
             return Ok(false);
         }
+        if !current.can_become(state) {
+            return Err(StoreError::Transition { job: job.to_string(), from: current, to: state });
+        }
+        sqlx::query("UPDATE jobs SET state = ?, stop_reason = ?, error = ?, lease_owner = NULL, lease_until_ms = NULL, updated_at = ? WHERE id = ?")
+            .bind(state)
+            .bind(stop_reason)
+            .bind(error)
+            .bind(now_rfc3339())
+            .bind(job)
+            .execute(&mut *tx)
+            .await?;
         Self::event(&mut tx, job, "state", None, &serde_json::json!({ "state": state, "stop_reason": stop_reason, "error": error })).await?;
         tx.commit().await?;
         Ok(true)
@@ -323,7 +338,7 @@ impl Store {
     }
 
     /// Jobs in submission order after the cursor (a rowid), optionally of one state.
-    pub async fn list_jobs(&self, state: Option<&str>, after: i64, limit: i64) -> Result<Vec<(i64, JobRow)>, StoreError> {
+    pub async fn list_jobs(&self, state: Option<JobState>, after: i64, limit: i64) -> Result<Vec<(i64, JobRow)>, StoreError> {
         let rows = sqlx::query("SELECT rowid AS cursor, * FROM jobs WHERE rowid > ? AND (? IS NULL OR state = ?) ORDER BY rowid LIMIT ?")
             .bind(after)
             .bind(state)
@@ -336,7 +351,9 @@ impl Store {
 
     /// The oldest job a worker may claim: queued, or interrupted within the attempt budget.
     pub async fn next_claimable(&self, max_attempts: i64) -> Result<Option<String>, StoreError> {
-        let row = sqlx::query("SELECT id FROM jobs WHERE state = 'queued' OR (state = 'interrupted' AND attempts < ?) ORDER BY rowid LIMIT 1")
+        let row = sqlx::query("SELECT id FROM jobs WHERE state = ? OR (state = ? AND attempts < ?) ORDER BY rowid LIMIT 1")
+            .bind(JobState::Queued)
+            .bind(JobState::Interrupted)
             .bind(max_attempts)
             .fetch_optional(&self.pool)
             .await?;
@@ -352,16 +369,35 @@ impl Store {
     pub async fn recover(&self, max_attempts: i64) -> Result<u64, StoreError> {
         let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
         let now = now_rfc3339();
-        let ids: Vec<String> = sqlx::query("SELECT id FROM jobs WHERE state IN ('running', 'cancelling')").fetch_all(&mut *tx).await?.iter().map(|r| r.try_get("id")).collect::<Result<_, _>>()?;
-        let r = sqlx::query("UPDATE jobs SET state = 'interrupted', lease_owner = NULL, lease_until_ms = NULL, updated_at = ? WHERE state = 'running'").bind(&now).execute(&mut *tx).await?;
-        sqlx::query("UPDATE jobs SET state = 'cancelled', stop_reason = 'cancelled', lease_owner = NULL, updated_at = ? WHERE state = 'cancelling'").bind(&now).execute(&mut *tx).await?;
-        sqlx::query("UPDATE jobs SET state = 'failed', error = 'interrupted too often (attempt budget spent)', updated_at = ? WHERE state = 'interrupted' AND attempts >= ?")
+        let ids: Vec<String> = sqlx::query("SELECT id FROM jobs WHERE state IN (?, ?)")
+            .bind(JobState::Running)
+            .bind(JobState::Cancelling)
+            .fetch_all(&mut *tx)
+            .await?
+            .iter()
+            .map(|r| r.try_get("id"))
+            .collect::<Result<_, _>>()?;
+        let r = sqlx::query("UPDATE jobs SET state = ?, lease_owner = NULL, lease_until_ms = NULL, updated_at = ? WHERE state = ?")
+            .bind(JobState::Interrupted)
             .bind(&now)
+            .bind(JobState::Running)
+            .execute(&mut *tx)
+            .await?;
+        sqlx::query("UPDATE jobs SET state = ?, stop_reason = 'cancelled', lease_owner = NULL, updated_at = ? WHERE state = ?")
+            .bind(JobState::Cancelled)
+            .bind(&now)
+            .bind(JobState::Cancelling)
+            .execute(&mut *tx)
+            .await?;
+        sqlx::query("UPDATE jobs SET state = ?, error = 'interrupted too often (attempt budget spent)', updated_at = ? WHERE state = ? AND attempts >= ?")
+            .bind(JobState::Failed)
+            .bind(&now)
+            .bind(JobState::Interrupted)
             .bind(max_attempts)
             .execute(&mut *tx)
             .await?;
         for id in &ids {
-            Self::event(&mut tx, id, "state", None, &serde_json::json!({ "state": "interrupted" })).await?;
+            Self::event(&mut tx, id, "state", None, &serde_json::json!({ "state": JobState::Interrupted })).await?;
         }
         tx.commit().await?;
         Ok(r.rows_affected())
@@ -388,10 +424,12 @@ impl Store {
     /// Extends the lease of a job held with `fence` (no-op for a stale fence).
     pub async fn renew_lease(&self, job: &str, fence: i64, lease_ms: i64) -> Result<bool, StoreError> {
         let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
-        let r = sqlx::query("UPDATE jobs SET lease_until_ms = ? WHERE id = ? AND fence = ? AND state IN ('running', 'cancelling')")
+        let r = sqlx::query("UPDATE jobs SET lease_until_ms = ? WHERE id = ? AND fence = ? AND state IN (?, ?)")
             .bind(unix_ms() + lease_ms)
             .bind(job)
             .bind(fence)
+            .bind(JobState::Running)
+            .bind(JobState::Cancelling)
             .execute(&mut *tx)
             .await?;
         tx.commit().await?;
