@@ -240,3 +240,14 @@ fn crossings_gives_each_points_floquet_ratio() {
         assert!(err.contains("--mode"), "{err}");
     }
 }
+
+/// A spec is one JSON document: bytes after it are refused, whitespace is not.
+#[test]
+fn trailing_bytes_after_the_spec_are_refused() {
+    let good = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/jobs/cc-nnm1-se2.json")).unwrap();
+    let (code, _, err) = lienm(&["modes", "-"], Some(&format!("{good} xyz")));
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("trailing"), "{err}");
+    let (code, _, err) = lienm(&["modes", "-", "--count", "1"], Some(&format!("{good}\n\n")));
+    assert_eq!(code, 0, "{err}");
+}

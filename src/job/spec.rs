@@ -343,13 +343,15 @@ impl JobSpec {
     /// Parses and validates a JSON document.
     pub fn from_json(text: &str) -> Result<JobSpec, SpecError> {
         let de = &mut serde_json::Deserializer::from_str(text);
-        let spec: JobSpec = serde_path_to_error::deserialize(de).map_err(|e| {
+        let spec: JobSpec = serde_path_to_error::deserialize(&mut *de).map_err(|e| {
             let path = e.path().to_string();
             let inner = e.into_inner();
             let syntax = matches!(inner.classify(), serde_json::error::Category::Syntax | serde_json::error::Category::Eof | serde_json::error::Category::Io);
             let field = if path.is_empty() { ".".to_string() } else { path };
             SpecError { field, message: inner.to_string(), syntax }
         })?;
+        // one document: anything after it but whitespace is an error, not ignored
+        de.end().map_err(|e| SpecError { field: ".".into(), message: format!("trailing characters after the JSON document: {e}"), syntax: true })?;
         spec.validate()?;
         Ok(spec)
     }
@@ -513,6 +515,13 @@ mod tests {
 
     fn err(text: &str) -> SpecError {
         JobSpec::from_json(text).unwrap_err()
+    }
+
+    #[test]
+    fn trailing_bytes_after_the_document_are_refused() {
+        let e = err(&format!("{CC} xyz"));
+        assert!(e.syntax && e.message.contains("trailing"), "{e}");
+        assert!(JobSpec::from_json(&format!("{CC} \n\t ")).is_ok());
     }
 
     #[test]
