@@ -18,5 +18,7 @@ COPY --from=build /src/jobs /opt/lienm/jobs
 USER lienm
 WORKDIR /data
 EXPOSE 8080
-# inside a container the service must listen beyond loopback; set LIENM_TOKEN to require a bearer token
+# Inside a container the service must listen beyond loopback, so it refuses to start without a
+# bearer token: docker run -e LIENM_TOKEN=$(openssl rand -hex 32) ... (or append --insecure on a
+# network nobody else reaches). SIGTERM (docker stop) is a planned stop: jobs resume at the next start.
 ENTRYPOINT ["lienm", "serve", "--db", "/data/lienm.db", "--bind", "0.0.0.0:8080"]

@@ -113,12 +113,18 @@ enum Command {
         /// require `Authorization: Bearer TOKEN`
         #[arg(long, env = "LIENM_TOKEN")]
         token: Option<String>,
-        /// how often a job interrupted by a crash is requeued before it fails
+        /// how many times a job may be started before a crash (kill -9, power loss) fails it:
+        /// with 3, the third crash in a row fails the job; a shutdown by SIGTERM or Ctrl-C
+        /// spends nothing, and a resume starts the count again
         #[arg(long, default_value_t = 3)]
         max_attempts: i64,
         /// cap the database file at this many pages (4 KiB each): a quota
         #[arg(long)]
         max_db_pages: Option<u64>,
+        /// listen beyond loopback without a bearer token (anyone who reaches the port can
+        /// submit, cancel and resume jobs)
+        #[arg(long)]
+        insecure: bool,
     },
     /// Speed against error (release build): cost per period and per shooting Newton iteration
     /// against elements and steps, and frequency error at a fixed amplitude against wall time,
@@ -263,6 +269,15 @@ fn open_store(rt: &tokio::runtime::Runtime, db: &str) -> Result<Store, Failure> 
     rt.block_on(Store::open(db)).map_err(|e| Failure::run(format!("{db}: {e}")))
 }
 
+/// The store of the commands that read or continue stored jobs: a missing file is a mistake
+/// (a wrong --db), not a reason to create an empty database.
+fn existing_store(rt: &tokio::runtime::Runtime, db: &str) -> Result<Store, Failure> {
+    if !std::path::Path::new(db).exists() {
+        return Err(Failure::input(format!("--db {db}: no such database")));
+    }
+    rt.block_on(Store::open_existing(db)).map_err(|e| Failure::run(format!("{db}: {e}")))
+}
+
 /// Drives a claimed job to its end on this thread and records the outcome.
 fn drive(rt: &tokio::runtime::Runtime, store: &Store, db: &str, job: &str, fence: i64, as_json: bool) -> Result<(), Failure> {
     let cancel = Arc::new(AtomicBool::new(false));
@@ -331,7 +346,7 @@ fn cores() -> usize {
 fn run(path: &str, db: &str, as_json: bool) -> Result<(), Failure> {
     lienm::job::runner::set_sensitivity_threads(cores());
     let spec = read_spec(path)?;
-    lienm::job::runner::check_runnable(&spec).map_err(|e| Failure::input(format!("{path}: invalid spec: {e}")))?;
+    lienm::server::admission::admit_alone(&spec).map_err(|p| Failure::input(format!("{path}: invalid spec: {}", p.detail())))?;
     let rt = runtime()?;
     let store = open_store(&rt, db)?;
     let id = lienm::store::sqlite::new_job_id();
@@ -345,7 +360,7 @@ fn run(path: &str, db: &str, as_json: bool) -> Result<(), Failure> {
 fn resume(job: &str, db: &str, max_points: Option<usize>, max_energy_j: Option<f64>, as_json: bool) -> Result<(), Failure> {
     lienm::job::runner::set_sensitivity_threads(cores());
     let rt = runtime()?;
-    let store = open_store(&rt, db)?;
+    let store = existing_store(&rt, db)?;
     let row = rt.block_on(store.job(job)).map_err(|e| Failure::input(e.to_string()))?;
     if let Some(mp) = max_points {
         if !(1..=lienm::job::spec::caps::MAX_POINTS).contains(&mp) {
@@ -368,7 +383,7 @@ fn resume(job: &str, db: &str, max_points: Option<usize>, max_energy_j: Option<f
 
 fn points(job: &str, db: &str, as_json: bool) -> Result<(), Failure> {
     let rt = runtime()?;
-    let store = open_store(&rt, db)?;
+    let store = existing_store(&rt, db)?;
     rt.block_on(store.job(job)).map_err(|e| Failure::input(e.to_string()))?;
     let pts = rt.block_on(store.points(job, -1, i64::MAX)).map_err(|e| Failure::run(e.to_string()))?;
     if as_json {
@@ -389,7 +404,7 @@ fn crossings(job: &str, mode: usize, every: usize, db: &str, as_json: bool) -> R
         return Err(Failure::input("--every: must be at least 1"));
     }
     let rt = runtime()?;
-    let store = open_store(&rt, db)?;
+    let store = existing_store(&rt, db)?;
     let row = rt.block_on(store.job(job)).map_err(|e| Failure::input(e.to_string()))?;
     let spec = JobSpec::from_json(&row.spec).map_err(|e| Failure::run(format!("stored spec: {e}")))?;
     let model = build::model(&spec).map_err(|e| Failure::run(e.to_string()))?;
@@ -433,7 +448,7 @@ fn plot(jobs: &[String], kind: &str, seq: Option<i64>, out: &str, db: &str, divi
         div.push(parsed.ok_or_else(|| Failure::input(format!("--divided: expected JOB:K, got {d:?}")))?);
     }
     let rt = runtime()?;
-    let store = open_store(&rt, db)?;
+    let store = existing_store(&rt, db)?;
     let svg = rt.block_on(lienm::plot::render_with(&store, jobs, kind, seq, &div)).map_err(|e| if e.input { Failure::input(e.message) } else { Failure::run(e.message) })?;
     std::fs::write(out, svg).map_err(|e| Failure::run(format!("{out}: {e}")))?;
     eprintln!("wrote {out}");
@@ -444,10 +459,47 @@ fn serve(cfg: lienm::server::Config) -> Result<(), Failure> {
     if !(1..=64).contains(&cfg.workers) {
         return Err(Failure::input("--workers: must be between 1 and 64"));
     }
+    if cfg.max_attempts < 1 {
+        return Err(Failure::input("--max-attempts: must be at least 1"));
+    }
+    let addrs: Vec<std::net::SocketAddr> = std::net::ToSocketAddrs::to_socket_addrs(&cfg.bind).map_err(|e| Failure::input(format!("--bind {}: {e}", cfg.bind)))?.collect();
+    lienm::server::check_exposure(&addrs, cfg.token.as_deref(), cfg.insecure).map_err(Failure::input)?;
     // a second thread per job only where the cores outnumber the workers
     lienm::job::runner::set_sensitivity_threads(cores() / cfg.workers);
     let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().map_err(|e| Failure::run(e.to_string()))?;
-    rt.block_on(lienm::server::serve(cfg)).map_err(Failure::run)
+    rt.block_on(async {
+        let state = lienm::server::AppState::open(&cfg).await.map_err(Failure::run)?;
+        let listener = tokio::net::TcpListener::bind(&addrs[..]).await.map_err(|e| Failure::run(format!("bind {}: {e}", cfg.bind)))?;
+        let addr = listener.local_addr().map_err(|e| Failure::run(e.to_string()))?;
+        // the line tests and scripts wait for
+        println!("lienm: listening on http://{addr}");
+        tracing::info!(%addr, workers = cfg.workers, "serving");
+        lienm::server::serve(listener, state, cfg.workers, shutdown_signal()).await.map_err(Failure::run)
+    })
+}
+
+/// Ctrl-C or SIGTERM: the service's planned stop.
+async fn shutdown_signal() {
+    let ctrl_c = async {
+        if tokio::signal::ctrl_c().await.is_err() {
+            std::future::pending::<()>().await
+        }
+    };
+    #[cfg(unix)]
+    let term = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(e) => {
+                tracing::warn!(error = %e, "no SIGTERM handler; stop with Ctrl-C");
+                std::future::pending::<()>().await
+            }
+        }
+    };
+    #[cfg(not(unix))]
+    let term = std::future::pending::<()>();
+    tokio::select! { _ = ctrl_c => {}, _ = term => {} }
 }
 
 fn bench(opts: lienm::bench::Options, out: &str) -> Result<(), Failure> {
@@ -482,6 +534,8 @@ fn main() -> ExitCode {
     tracing_subscriber::fmt()
         .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")))
         .with_writer(std::io::stderr)
+        // colour codes only for a person at a terminal, not in files, pipes or journald
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .init();
     let cli = Cli::parse();
     let result = match cli.command {
@@ -494,7 +548,7 @@ fn main() -> ExitCode {
         Command::Crossings { job, mode, every, db, json } => crossings(&job, mode, every, &db, json),
         Command::Plot { jobs, kind, seq, out, db, divided } => plot(&jobs, &kind, seq, &out, &db, &divided),
         Command::Bench { quick, out, branches, no_studies } => bench(lienm::bench::Options { quick, studies: !no_studies, branches: branches.unwrap_or(0) }, &out),
-        Command::Serve { db, bind, workers, token, max_attempts, max_db_pages } => serve(lienm::server::Config { db, bind, workers, token, max_attempts, max_db_pages }),
+        Command::Serve { db, bind, workers, token, max_attempts, max_db_pages, insecure } => serve(lienm::server::Config { db, bind, workers, token, max_attempts, max_db_pages, insecure }),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

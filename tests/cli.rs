@@ -251,3 +251,51 @@ fn trailing_bytes_after_the_spec_are_refused() {
     let (code, _, err) = lienm(&["modes", "-", "--count", "1"], Some(&format!("{good}\n\n")));
     assert_eq!(code, 0, "{err}");
 }
+
+/// The commands that read stored jobs do not create a database where none was; `lienm run`
+/// refuses a static spec (its loads would be ignored).
+#[test]
+fn reading_commands_leave_a_missing_database_alone() {
+    let db = temp_db("missing");
+    std::fs::remove_file(&db).ok();
+    for args in [vec!["points", "x", "--db", &db], vec!["resume", "x", "--db", &db], vec!["crossings", "x", "--mode", "2", "--db", &db]] {
+        let (code, _, err) = lienm(&args, None);
+        assert_eq!(code, 2, "{args:?}: {err}");
+        assert!(err.contains("no such database"), "{err}");
+        assert!(!std::path::Path::new(&db).exists(), "{args:?} created {db}");
+    }
+    let (code, _, err) = lienm(&["run", "jobs/static-rollup.json", "--db", &db], None);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("loads"), "{err}");
+}
+
+/// `lienm serve` beyond loopback needs a token or `--insecure`; logs to a pipe carry no colour
+/// codes.
+#[test]
+fn serve_beyond_loopback_needs_a_token_and_logs_plain_text() {
+    let db = temp_db("exposed");
+    let (code, _, err) = lienm(&["serve", "--db", &db, "--bind", "0.0.0.0:0"], None);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("--insecure") && err.contains("LIENM_TOKEN"), "{err}");
+    assert!(!err.contains('\u{1b}'), "colour codes in {err:?}");
+    for extra in [&["--insecure"][..], &["--token", "s3cret"][..]] {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_lienm"))
+            .args(["serve", "--db", &db, "--bind", "0.0.0.0:0"])
+            .args(extra)
+            .env("RUST_LOG", "info")
+            .env_remove("LIENM_TOKEN")
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let mut line = String::new();
+        std::io::BufRead::read_line(&mut std::io::BufReader::new(child.stdout.take().unwrap()), &mut line).unwrap();
+        assert!(line.starts_with("lienm: listening on http://0.0.0.0:"), "{extra:?}: {line:?}");
+        assert!(Command::new("kill").args(["-TERM", &child.id().to_string()]).status().unwrap().success());
+        let out = child.wait_with_output().unwrap();
+        assert!(out.status.success(), "{:?}", out.status);
+        let log = String::from_utf8_lossy(&out.stderr);
+        assert!(log.contains("serving"), "{log}");
+        assert!(!log.contains('\u{1b}'), "colour codes in {log:?}");
+    }
+}

@@ -1,6 +1,8 @@
-//! The service end to end: the real `lienm` binary over loopback with a real SQLite file.
-//! Jobs are tiny clamped-clamped beams (4 elements, 32 steps per period) so that a branch of
-//! dozens of points takes about a second; the engine is the real one.
+//! The service end to end over loopback with a real SQLite file: in process (`serve` on
+//! `127.0.0.1:0`, stopped through its shutdown future), and as the real `lienm` binary where a
+//! process must die (kill -9, SIGTERM). Jobs are tiny clamped-clamped beams (4 elements, 32
+//! steps per period) so that a branch of dozens of points takes about a second; the engine is
+//! the real one.
 
 use lienm::store::Store;
 use serde_json::{Value, json};
@@ -11,6 +13,60 @@ use std::time::{Duration, Instant};
 struct Server {
     child: Child,
     base: String,
+}
+
+/// Where a running service answers.
+trait Url {
+    fn url(&self, path: &str) -> String;
+}
+
+impl Url for Server {
+    fn url(&self, path: &str) -> String {
+        format!("{}{path}", self.base)
+    }
+}
+
+/// The service in this process: `serve` on 127.0.0.1:0, stopped by `stop`.
+struct InProcess {
+    base: String,
+    stop: Option<tokio::sync::oneshot::Sender<()>>,
+    task: tokio::task::JoinHandle<Result<(), String>>,
+}
+
+impl Url for InProcess {
+    fn url(&self, path: &str) -> String {
+        format!("{}{path}", self.base)
+    }
+}
+
+impl InProcess {
+    async fn start(db: &str, workers: usize, max_attempts: i64, token: Option<&str>) -> InProcess {
+        let cfg = lienm::server::Config {
+            db: db.into(),
+            bind: "127.0.0.1:0".into(),
+            workers,
+            token: token.map(str::to_string),
+            max_attempts,
+            max_db_pages: None,
+            insecure: false,
+        };
+        let state = lienm::server::AppState::open(&cfg).await.unwrap();
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let base = format!("http://{}", listener.local_addr().unwrap());
+        let (tx, rx) = tokio::sync::oneshot::channel::<()>();
+        let task = tokio::spawn(lienm::server::serve(listener, state, workers, async {
+            let _ = rx.await;
+        }));
+        InProcess { base, stop: Some(tx), task }
+    }
+
+    /// Asks for the planned stop and waits until `serve` has returned; how long that took.
+    async fn shutdown(mut self) -> Duration {
+        let t0 = Instant::now();
+        let _ = self.stop.take().unwrap().send(());
+        tokio::time::timeout(Duration::from_secs(30), &mut self.task).await.expect("serve did not return").unwrap().unwrap();
+        t0.elapsed()
+    }
 }
 
 impl Server {
@@ -34,9 +90,6 @@ impl Server {
         self.child.wait().unwrap();
     }
 
-    fn url(&self, path: &str) -> String {
-        format!("{}{path}", self.base)
-    }
 }
 
 impl Drop for Server {
@@ -80,7 +133,7 @@ async fn reference(spec: &Value, tag: &str) -> Vec<Vec<u8>> {
     checkpoints(&db, v["job_id"].as_str().unwrap()).await
 }
 
-async fn submit(c: &reqwest::Client, s: &Server, spec: &Value, key: Option<&str>) -> (u16, Value) {
+async fn submit(c: &reqwest::Client, s: &impl Url, spec: &Value, key: Option<&str>) -> (u16, Value) {
     let mut r = c.post(s.url("/v1/jobs")).header("content-type", "application/json").body(spec.to_string());
     if let Some(k) = key {
         r = r.header("Idempotency-Key", k);
@@ -90,11 +143,11 @@ async fn submit(c: &reqwest::Client, s: &Server, spec: &Value, key: Option<&str>
     (code, resp.json().await.unwrap_or(Value::Null))
 }
 
-async fn job(c: &reqwest::Client, s: &Server, id: &str) -> Value {
+async fn job(c: &reqwest::Client, s: &impl Url, id: &str) -> Value {
     c.get(s.url(&format!("/v1/jobs/{id}"))).send().await.unwrap().json().await.unwrap()
 }
 
-async fn wait_for(c: &reqwest::Client, s: &Server, id: &str, what: impl Fn(&Value) -> bool, timeout: Duration) -> Value {
+async fn wait_for(c: &reqwest::Client, s: &impl Url, id: &str, what: impl Fn(&Value) -> bool, timeout: Duration) -> Value {
     let t0 = Instant::now();
     loop {
         let j = job(c, s, id).await;
@@ -113,7 +166,7 @@ async fn integrity_ok(db: &str) {
     store.pool.close().await;
 }
 
-async fn seqs(c: &reqwest::Client, s: &Server, id: &str) -> Vec<i64> {
+async fn seqs(c: &reqwest::Client, s: &impl Url, id: &str) -> Vec<i64> {
     let v: Value = c.get(s.url(&format!("/v1/jobs/{id}/points"))).send().await.unwrap().json().await.unwrap();
     v["points"].as_array().unwrap().iter().map(|p| p["seq"].as_i64().unwrap()).collect()
 }
@@ -261,6 +314,8 @@ async fn bad_input_matrix() {
     let big = format!("{{\"name\": \"{}\"}}", "x".repeat(300 * 1024));
     let cases: Vec<(&str, String, u16, Option<&str>)> = vec![
         ("application/json", "{ not json".into(), 400, None),
+        ("application/json", format!("{good} xyz"), 400, None),
+        ("application/json", format!("{good}{good}"), 400, None),
         ("application/json", "".into(), 400, None),
         ("application/json", unknown.to_string(), 422, Some("beam.colour")),
         ("application/json", range.to_string(), 422, Some("beam.elements")),
@@ -286,6 +341,42 @@ async fn bad_input_matrix() {
     assert_eq!(c.get(s.url("/v1/jobs?limit=0")).send().await.unwrap().status().as_u16(), 422);
     assert_eq!(c.get(s.url("/v1/jobs?state=sleeping")).send().await.unwrap().status().as_u16(), 422);
     assert_eq!(c.get(s.url("/v1/healthz")).send().await.unwrap().status().as_u16(), 200);
+    // every refusal is a problem naming what is at fault
+    let refusals: Vec<(reqwest::Method, &str, u16, Option<&str>)> = vec![
+        (reqwest::Method::PUT, "/v1/jobs", 405, None),
+        (reqwest::Method::DELETE, "/v1/jobs/x", 405, None),
+        (reqwest::Method::GET, "/v1/jobs/x/cancel", 405, None),
+        (reqwest::Method::GET, "/v1/jobs/x/points/abc", 422, Some("seq")),
+        (reqwest::Method::GET, "/v1/jobs/x/points/-1", 422, Some("seq")),
+        (reqwest::Method::GET, "/v1/jobs?limit=abc", 422, Some("limit")),
+        (reqwest::Method::GET, "/v1/jobs?limit=0", 422, Some("limit")),
+        (reqwest::Method::GET, "/v1/jobs?state=sleeping", 422, Some("state")),
+        (reqwest::Method::GET, "/v1/jobs?colour=red", 422, Some("colour")),
+        (reqwest::Method::GET, "/v1/jobs?cursor=1&cursor=2", 422, Some("cursor")),
+        (reqwest::Method::GET, "/v1/jobs/x/points?after_seq=z", 422, Some("after_seq")),
+        (reqwest::Method::GET, "/v1/jobs/x/points/0?history=maybe", 422, Some("history")),
+        (reqwest::Method::GET, "/v1/jobs/x/plots/fep.svg?seq=q", 422, Some("seq")),
+        (reqwest::Method::GET, "/v1/jobs/x/plots/colour.svg", 422, Some("kind")),
+        (reqwest::Method::GET, "/v1/nowhere", 404, None),
+    ];
+    for (method, path, want, field) in refusals {
+        let r = c.request(method.clone(), s.url(path)).send().await.unwrap();
+        let code = r.status().as_u16();
+        let ctype = r.headers().get("content-type").map(|v| v.to_str().unwrap().to_string());
+        let allow = r.headers().get("allow").is_some();
+        let v: Value = r.json().await.unwrap_or(Value::Null);
+        assert_eq!(code, want, "{method} {path}: {v}");
+        assert_eq!(ctype.as_deref(), Some("application/problem+json"), "{method} {path}");
+        assert_eq!(v["status"], want, "{method} {path}: {v}");
+        if want == 405 {
+            assert!(allow, "{method} {path}: 405 without Allow");
+        }
+        if let Some(f) = field {
+            assert_eq!(v["field"], f, "{method} {path}: {v}");
+        }
+    }
+    let r = c.get(s.url("/v1/jobs/x/events")).header("Last-Event-ID", "abc").send().await.unwrap();
+    assert_eq!(r.status().as_u16(), 422);
     // the generated OpenAPI document lists every route
     let doc: Value = c.get(s.url("/v1/openapi.json")).send().await.unwrap().json().await.unwrap();
     for path in ["/v1/jobs", "/v1/jobs/{id}", "/v1/jobs/{id}/cancel", "/v1/jobs/{id}/resume", "/v1/jobs/{id}/points", "/v1/jobs/{id}/points/{seq}", "/v1/jobs/{id}/events", "/v1/jobs/{id}/plots/{kind}.svg", "/v1/healthz"] {
@@ -342,6 +433,8 @@ async fn bearer_token_and_server_sent_events_with_last_event_id() {
     assert_eq!(c.get(s.url("/v1/healthz")).send().await.unwrap().status().as_u16(), 200);
     let r = c.post(s.url("/v1/jobs")).header("content-type", "application/json").body(tiny_spec(3).to_string()).send().await.unwrap();
     assert_eq!(r.status().as_u16(), 401);
+    assert_eq!(r.headers().get("www-authenticate").map(|v| v.to_str().unwrap()), Some("Bearer realm=\"lienm\""));
+    assert_eq!(r.headers().get("content-type").map(|v| v.to_str().unwrap()), Some("application/problem+json"));
     let r = c.post(s.url("/v1/jobs")).header("content-type", "application/json").bearer_auth("wrong").body(tiny_spec(3).to_string()).send().await.unwrap();
     assert_eq!(r.status().as_u16(), 401);
     let r = c.post(s.url("/v1/jobs")).header("content-type", "application/json").bearer_auth("s3cret").body(tiny_spec(3).to_string()).send().await.unwrap();
@@ -362,8 +455,8 @@ async fn bearer_token_and_server_sent_events_with_last_event_id() {
 
 /// A job submitted with `nnm.switch` starts from a point of a job the service stored before
 /// (README "Tracing a narrow tongue"): its first orbit is its own point 0, and the branch goes
-/// on as any other. A switch whose corrector does not converge (onto NNM3 here), and one from a
-/// job that does not exist, fail that job with the reason.
+/// on as any other. A switch whose corrector does not converge (onto NNM3 here) fails that job
+/// with the reason; one from a job that does not exist is refused at the door.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_submitted_job_can_start_by_branch_switching() {
     let db = temp_db("switch");
@@ -384,7 +477,9 @@ async fn a_submitted_job_can_start_by_branch_switching() {
     let j = wait_for(&c, &s, &b, ended, Duration::from_secs(60)).await;
     assert_eq!(j["state"], "succeeded", "{j}");
     assert_eq!(seqs(&c, &s, &b).await, [0, 1, 2]);
-    for (spec, why) in [(switching(&a, 3), "did not converge"), (switching("nosuchjob", 4), "nosuchjob")] {
+    let (code, v) = submit(&c, &s, &switching("nosuchjob", 4), None).await;
+    assert_eq!((code, v["field"].as_str()), (422, Some("nnm.switch.job")), "{v}");
+    for (spec, why) in [(switching(&a, 3), "did not converge")] {
         let (_, bad) = submit(&c, &s, &spec, None).await;
         let bad = bad["id"].as_str().unwrap().to_string();
         let j = wait_for(&c, &s, &bad, ended, Duration::from_secs(60)).await;
@@ -394,4 +489,247 @@ async fn a_submitted_job_can_start_by_branch_switching() {
     }
     drop(s);
     integrity_ok(&db).await;
+}
+
+/// Opens an event stream and collects it in the background until it ends.
+async fn stream(c: &reqwest::Client, s: &impl Url, id: &str) -> tokio::task::JoinHandle<String> {
+    let resp = c.get(s.url(&format!("/v1/jobs/{id}/events"))).send().await.unwrap();
+    assert_eq!(resp.status().as_u16(), 200);
+    tokio::spawn(async move { resp.text().await.unwrap_or_default() })
+}
+
+/// A planned stop with three event streams open: `serve` returns within 2 s, each stream gets
+/// the job's `interrupted` state and then a final `shutdown` event, and the job resumes at the
+/// next start.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn shutdown_with_open_event_streams_is_prompt_and_streams_get_a_final_event() {
+    let db = temp_db("term");
+    let c = reqwest::Client::new();
+    let s = InProcess::start(&db, 1, 3, None).await;
+    let (code, j) = submit(&c, &s, &tiny_spec(100_000), None).await;
+    assert_eq!(code, 201, "{j}");
+    let id = j["id"].as_str().unwrap().to_string();
+    wait_for(&c, &s, &id, |j| j["progress"]["points"].as_i64().unwrap() >= 2, Duration::from_secs(60)).await;
+    let mut streams = Vec::new();
+    for _ in 0..3 {
+        streams.push(stream(&c, &s, &id).await);
+    }
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let took = s.shutdown().await;
+    assert!(took < Duration::from_secs(2), "shutdown took {took:?}");
+    for h in streams {
+        let body = tokio::time::timeout(Duration::from_secs(2), h).await.expect("stream still open").unwrap();
+        assert!(body.trim_end().ends_with("\"reason\":\"the server is shutting down; reconnect with Last-Event-ID\"}"), "{}", &body[body.len().saturating_sub(300)..]);
+        assert!(body.contains("event: shutdown"));
+        assert!(body.contains("\"state\":\"interrupted\""), "{}", &body[body.len().saturating_sub(300)..]);
+    }
+    let s = InProcess::start(&db, 1, 3, None).await;
+    let j = wait_for(&c, &s, &id, |j| j["state"] == "running", Duration::from_secs(30)).await;
+    assert_eq!(j["attempts"], 1, "a planned stop spent an attempt: {j}");
+    s.shutdown().await;
+}
+
+/// The same through the binary: SIGTERM with three streams open ends the process within 2 s.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn sigterm_with_open_event_streams_exits_promptly() {
+    let db = temp_db("sigterm");
+    let c = reqwest::Client::new();
+    let mut s = Server::start(&db, &[]);
+    let (_, j) = submit(&c, &s, &tiny_spec(100_000), None).await;
+    let id = j["id"].as_str().unwrap().to_string();
+    wait_for(&c, &s, &id, |j| j["progress"]["points"].as_i64().unwrap() >= 2, Duration::from_secs(60)).await;
+    let mut streams = Vec::new();
+    for _ in 0..3 {
+        streams.push(stream(&c, &s, &id).await);
+    }
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let t0 = Instant::now();
+    assert!(Command::new("kill").args(["-TERM", &s.child.id().to_string()]).status().unwrap().success());
+    let status = loop {
+        if let Some(st) = s.child.try_wait().unwrap() {
+            break st;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(2), "still running 2 s after SIGTERM");
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    };
+    assert!(status.success(), "{status:?}");
+    for h in streams {
+        let body = tokio::time::timeout(Duration::from_secs(2), h).await.unwrap().unwrap();
+        assert!(body.contains("event: shutdown"), "{}", &body[body.len().saturating_sub(300)..]);
+    }
+}
+
+/// Five planned restarts with `--max-attempts 1`: none spends the budget, and the branch is
+/// bit-identical to an uninterrupted run. A crash with the budget spent fails the job, with a
+/// `failed` event on its stream.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn planned_restarts_spend_no_attempt_and_keep_the_branch_bit_identical() {
+    let spec = tiny_spec(300);
+    let want = reference(&spec, "restart-ref").await;
+    let db = temp_db("restart");
+    let c = reqwest::Client::new();
+    let s = InProcess::start(&db, 1, 1, None).await;
+    let (_, j) = submit(&c, &s, &spec, None).await;
+    let id = j["id"].as_str().unwrap().to_string();
+    let mut s = Some(s);
+    let mut stops = 0;
+    for round in 0..5 {
+        let srv = s.take().unwrap();
+        let seen = job(&c, &srv, &id).await["progress"]["points"].as_i64().unwrap();
+        let j = wait_for(&c, &srv, &id, |j| j["state"] == "succeeded" || j["progress"]["points"].as_i64().unwrap() > seen + 2, Duration::from_secs(60)).await;
+        if j["state"] == "succeeded" {
+            s = Some(srv);
+            break;
+        }
+        srv.shutdown().await;
+        stops += 1;
+        let srv = InProcess::start(&db, 1, 1, None).await;
+        let j = job(&c, &srv, &id).await;
+        assert_ne!(j["state"], "failed", "round {round}: {j}");
+        s = Some(srv);
+    }
+    let s = s.unwrap();
+    let done = wait_for(&c, &s, &id, |j| j["state"] == "succeeded" || j["state"] == "failed", Duration::from_secs(120)).await;
+    assert_eq!(done["state"], "succeeded", "{done}");
+    assert!(stops >= 3, "the branch finished after {stops} planned stops");
+    assert_eq!(seqs(&c, &s, &id).await, (0..300).collect::<Vec<_>>());
+    s.shutdown().await;
+    assert!(checkpoints(&db, &id).await == want, "restarted branch differs from the uninterrupted one");
+    // one crash with --max-attempts 1 spends the budget
+    let srv = Server::start(&db, &["--max-attempts", "1"]);
+    let (_, j) = submit(&c, &srv, &tiny_spec(100_000), None).await;
+    let id = j["id"].as_str().unwrap().to_string();
+    wait_for(&c, &srv, &id, |j| j["state"] == "running", Duration::from_secs(60)).await;
+    srv.kill9();
+    let srv = Server::start(&db, &["--max-attempts", "1"]);
+    let j = job(&c, &srv, &id).await;
+    assert_eq!(j["state"], "failed", "{j}");
+    assert!(j["error"].as_str().unwrap().contains("attempt budget"), "{j}");
+    let body = c.get(srv.url(&format!("/v1/jobs/{id}/events"))).timeout(Duration::from_secs(10)).send().await.unwrap().text().await.unwrap();
+    assert!(body.trim_end().ends_with(&format!("\"state\":\"failed\"}}")) || body.contains("\"state\":\"failed\""), "{body}");
+    integrity_ok(&db).await;
+}
+
+/// A raw HTTP/1.1 request with a chunked body; the status and the body of the answer.
+async fn chunked(base: &str, path: &str, body: &str) -> (u16, String) {
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+    let addr = base.strip_prefix("http://").unwrap();
+    let mut sock = tokio::net::TcpStream::connect(addr).await.unwrap();
+    let req = format!(
+        "POST {path} HTTP/1.1\r\nHost: {addr}\r\nContent-Type: application/json\r\nTransfer-Encoding: chunked\r\nConnection: close\r\n\r\n{:x}\r\n{body}\r\n0\r\n\r\n",
+        body.len()
+    );
+    sock.write_all(req.as_bytes()).await.unwrap();
+    let mut out = String::new();
+    sock.read_to_string(&mut out).await.unwrap();
+    let code = out.split_whitespace().nth(1).unwrap().parse().unwrap();
+    (code, out)
+}
+
+/// A resume body sent chunked is read like any other: a shrinking limit is refused, a raise is
+/// honoured; trailing bytes after a resume body are refused.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_chunked_resume_body_is_honoured() {
+    let db = temp_db("chunked");
+    let c = reqwest::Client::new();
+    let s = InProcess::start(&db, 1, 3, None).await;
+    let (_, j) = submit(&c, &s, &tiny_spec(4), None).await;
+    let id = j["id"].as_str().unwrap().to_string();
+    wait_for(&c, &s, &id, |j| j["state"] == "succeeded", Duration::from_secs(60)).await;
+    let path = format!("/v1/jobs/{id}/resume");
+    let (code, out) = chunked(&s.base, &path, r#"{"max_points": 2}"#).await;
+    assert_eq!(code, 422, "{out}");
+    assert!(out.contains("\"field\":\"max_points\""), "{out}");
+    let r = c.post(s.url(&path)).header("content-type", "application/json").body(r#"{"max_points": 6} xyz"#).send().await.unwrap();
+    assert_eq!(r.status().as_u16(), 400);
+    let (code, out) = chunked(&s.base, &path, r#"{"max_points": 6}"#).await;
+    assert_eq!(code, 202, "{out}");
+    let j = wait_for(&c, &s, &id, |j| j["state"] == "succeeded", Duration::from_secs(60)).await;
+    assert_eq!(j["progress"]["points"], 6, "{j}");
+    assert_eq!(j["progress"]["max_points"], 6, "{j}");
+    s.shutdown().await;
+}
+
+/// An Idempotency-Key is any UTF-8 text, and it is tied to the spec as parsed: the same spec
+/// with other whitespace and field order is the same job; a key that is not UTF-8 is refused.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn idempotency_keys_are_utf8_and_tied_to_the_spec() {
+    let db = temp_db("utf8key");
+    let c = reqwest::Client::new();
+    let s = InProcess::start(&db, 1, 3, None).await;
+    let spec = tiny_spec(1);
+    let post = |body: String, key: &'static [u8]| {
+        c.post(s.url("/v1/jobs")).header("content-type", "application/json").header("Idempotency-Key", reqwest::header::HeaderValue::from_bytes(key).unwrap()).body(body).send()
+    };
+    let key = "schlüssel-λ-1".as_bytes();
+    let r = post(spec.to_string(), key).await.unwrap();
+    assert_eq!(r.status().as_u16(), 201);
+    let first: Value = r.json().await.unwrap();
+    let r = post(serde_json::to_string_pretty(&spec).unwrap(), key).await.unwrap();
+    assert_eq!(r.status().as_u16(), 200, "whitespace made another spec");
+    let again: Value = r.json().await.unwrap();
+    assert_eq!(again["id"], first["id"]);
+    let r = post(tiny_spec(2).to_string(), key).await.unwrap();
+    assert_eq!(r.status().as_u16(), 409);
+    let r = post(spec.to_string(), b"\xff\xfe").await.unwrap();
+    assert_eq!(r.status().as_u16(), 422);
+    assert_eq!(r.json::<Value>().await.unwrap()["field"], "Idempotency-Key");
+    s.shutdown().await;
+}
+
+/// Checks at the door: a spec that cannot run is refused with 422 naming the field, not queued
+/// to fail later; a resumed job no longer shows how it stopped before.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn specs_that_cannot_run_are_refused_at_the_door() {
+    let db = temp_db("door");
+    let c = reqwest::Client::new();
+    let s = InProcess::start(&db, 1, 3, None).await;
+    let (_, a) = submit(&c, &s, &tiny_spec(3), None).await;
+    let a = a["id"].as_str().unwrap().to_string();
+    wait_for(&c, &s, &a, |j| j["state"] == "succeeded", Duration::from_secs(60)).await;
+    let with = |f: &dyn Fn(&mut Value)| {
+        let mut v = tiny_spec(3);
+        f(&mut v);
+        v
+    };
+    let mut other_beam = tiny_spec(3);
+    other_beam["beam"]["elements"] = 5.into();
+    let rollup: Value = serde_json::from_str(include_str!("../jobs/static-rollup.json")).unwrap();
+    let cases: Vec<(Value, &str)> = vec![
+        (with(&|v| v["nnm"]["mode"] = 150.into()), "nnm.mode"),
+        (with(&|v| v["nnm"]["switch"] = json!({ "job": "nosuchjob", "seq": 0, "mode": 2 })), "nnm.switch.job"),
+        (with(&|v| v["nnm"]["switch"] = json!({ "job": a, "seq": 99, "mode": 2 })), "nnm.switch.seq"),
+        (with(&|v| v["nnm"]["switch"] = json!({ "job": a, "seq": 1, "mode": 150 })), "nnm.switch.mode"),
+        ({ let mut v = other_beam.clone(); v["nnm"]["switch"] = json!({ "job": a, "seq": 1, "mode": 2 }); v }, "nnm.switch.job"),
+        (with(&|v| v["beam"]["length_m"] = json!(1e-320)), "beam.length_m"),
+        (with(&|v| v["beam"]["section"]["thickness_m"] = json!(1e-310)), "beam.section.thickness_m"),
+        (rollup, "loads"),
+    ];
+    for (spec, field) in cases {
+        let (code, v) = submit(&c, &s, &spec, None).await;
+        assert_eq!(code, 422, "{field}: {v}");
+        assert_eq!(v["field"], field, "{v}");
+    }
+    // a huge number is a bad field, not malformed JSON
+    let text = tiny_spec(3).to_string().replace("\"length_m\":1.0", "\"length_m\":1e999");
+    assert!(text.contains("1e999"));
+    let r = c.post(s.url("/v1/jobs")).header("content-type", "application/json").body(text).send().await.unwrap();
+    assert_eq!(r.status().as_u16(), 422);
+    assert_eq!(r.json::<Value>().await.unwrap()["field"], "beam.length_m");
+    // plots name the parameter at fault
+    let r = c.get(s.url(&format!("/v1/jobs/{a}/plots/history.svg?seq=99"))).send().await.unwrap();
+    assert_eq!(r.status().as_u16(), 422);
+    assert_eq!(r.json::<Value>().await.unwrap()["field"], "seq");
+    // cancelled, then resumed: the old stop reason is gone
+    let (_, b) = submit(&c, &s, &tiny_spec(100_000), None).await;
+    let b = b["id"].as_str().unwrap().to_string();
+    wait_for(&c, &s, &b, |j| j["state"] == "running", Duration::from_secs(60)).await;
+    c.post(s.url(&format!("/v1/jobs/{b}/cancel"))).send().await.unwrap();
+    let j = wait_for(&c, &s, &b, |j| j["state"] == "cancelled", Duration::from_secs(60)).await;
+    assert_eq!(j["stop_reason"], "cancelled");
+    let r: Value = c.post(s.url(&format!("/v1/jobs/{b}/resume"))).send().await.unwrap().json().await.unwrap();
+    assert_eq!(r["state"], "queued", "{r}");
+    assert_eq!(r["stop_reason"], Value::Null, "{r}");
+    c.post(s.url(&format!("/v1/jobs/{b}/cancel"))).send().await.unwrap();
+    s.shutdown().await;
 }

@@ -9,6 +9,16 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 use tokio::runtime::Handle;
 
+/// Starts `n` worker threads.
+pub fn spawn(n: usize, rt: Handle, state: Arc<AppState>) -> Vec<std::thread::JoinHandle<()>> {
+    (0..n)
+        .map(|i| {
+            let (h, s) = (rt.clone(), state.clone());
+            std::thread::Builder::new().name(format!("lienm-worker-{i}")).spawn(move || worker_loop(i, h, s)).expect("spawn worker")
+        })
+        .collect()
+}
+
 /// Loops until shutdown: claim the oldest claimable job, run it, repeat; sleep on the
 /// wake-up signal when there is nothing to do.
 pub fn worker_loop(index: usize, rt: Handle, state: Arc<AppState>) {

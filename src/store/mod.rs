@@ -6,5 +6,5 @@ pub mod checkpoint;
 pub mod sqlite;
 pub mod state;
 
-pub use sqlite::{JobRow, PointRow, Store, StoreError};
+pub use sqlite::{Committed, JobRow, PointRow, Store, StoreError};
 pub use state::JobState;

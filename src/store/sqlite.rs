@@ -9,12 +9,13 @@
 
 use super::checkpoint;
 use super::state::JobState;
-use crate::nnm::{BranchPoint, Checkpoint};
+use crate::nnm::{BranchPoint, Checkpoint, StopReason};
 use serde::Serialize;
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
 use sqlx::{Row, SqlitePool};
 use std::str::FromStr;
 use std::time::Duration;
+use tokio::sync::broadcast;
 
 #[derive(Debug, thiserror::Error)]
 pub enum StoreError {
@@ -46,6 +47,9 @@ impl StoreError {
         }
     }
 }
+
+/// Why a job that crashed too often failed.
+const BUDGET_SPENT: &str = "interrupted by crashes too often (attempt budget spent); resume it to try again";
 
 /// A job as stored.
 #[derive(Clone, Debug, Serialize)]
@@ -112,9 +116,20 @@ pub fn now_rfc3339() -> String {
     format!("{year:04}-{month:02}-{day:02}T{:02}:{:02}:{:02}.{:03}Z", rem / 3600, rem % 3600 / 60, rem % 60, d.subsec_millis())
 }
 
+/// A notice that a job has new events in the database (sent after the commit).
+#[derive(Clone, Debug)]
+pub struct Committed {
+    pub job: String,
+}
+
+/// Notices kept for a slow subscriber; one that falls further behind reads the database anyway.
+const FEED_CAPACITY: usize = 1024;
+
 #[derive(Clone, Debug)]
 pub struct Store {
     pub pool: SqlitePool,
+    /// told after every commit that wrote an event, so that event streams need not poll
+    feed: broadcast::Sender<Committed>,
 }
 
 fn job_from_row(r: &sqlx::sqlite::SqliteRow) -> Result<JobRow, sqlx::Error> {
@@ -144,8 +159,17 @@ impl Store {
     /// As [`Store::open`], with an optional cap on the database size in pages (a quota; also how
     /// a full disk is simulated in tests).
     pub async fn open_with_limit(path: &str, max_pages: Option<u64>) -> Result<Store, StoreError> {
+        Self::connect(path, max_pages, true).await
+    }
+
+    /// Opens a database that must exist already (the commands that only read or continue).
+    pub async fn open_existing(path: &str) -> Result<Store, StoreError> {
+        Self::connect(path, None, false).await
+    }
+
+    async fn connect(path: &str, max_pages: Option<u64>, create: bool) -> Result<Store, StoreError> {
         let mut opts = SqliteConnectOptions::from_str(&format!("sqlite://{path}"))?
-            .create_if_missing(true)
+            .create_if_missing(create)
             .journal_mode(SqliteJournalMode::Wal)
             .synchronous(SqliteSynchronous::Full)
             .busy_timeout(Duration::from_secs(10))
@@ -155,7 +179,17 @@ impl Store {
         }
         let pool = SqlitePoolOptions::new().max_connections(4).connect_with(opts).await?;
         sqlx::migrate!("./migrations").run(&pool).await?;
-        Ok(Store { pool })
+        Ok(Store { pool, feed: broadcast::Sender::new(FEED_CAPACITY) })
+    }
+
+    /// Notices of committed events, from now on.
+    pub fn subscribe(&self) -> broadcast::Receiver<Committed> {
+        self.feed.subscribe()
+    }
+
+    fn committed(&self, job: &str) {
+        // no subscriber is no error: nobody is watching
+        let _ = self.feed.send(Committed { job: job.to_string() });
     }
 
     /// Inserts a new job in `state`.
@@ -175,6 +209,7 @@ impl Store {
             .await?;
         Self::event(&mut tx, id, "state", None, &serde_json::json!({ "state": state })).await?;
         tx.commit().await?;
+        self.committed(id);
         self.job(id).await
     }
 
@@ -227,6 +262,26 @@ impl Store {
             .await?;
         Self::event(&mut tx, id, "state", None, &serde_json::json!({ "state": to, "stop_reason": stop_reason, "error": error })).await?;
         tx.commit().await?;
+        self.committed(id);
+        Ok(true)
+    }
+
+    /// Queues an ended or interrupted job again (a resume), forgetting how it last ended.
+    pub async fn requeue(&self, id: &str) -> Result<bool, StoreError> {
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let (state, _) = Self::current(&mut tx, id).await?;
+        if !state.can_become(JobState::Queued) {
+            return Ok(false);
+        }
+        sqlx::query("UPDATE jobs SET state = ?, stop_reason = NULL, error = NULL, updated_at = ? WHERE id = ?")
+            .bind(JobState::Queued)
+            .bind(now_rfc3339())
+            .bind(id)
+            .execute(&mut *tx)
+            .await?;
+        Self::event(&mut tx, id, "state", None, &serde_json::json!({ "state": JobState::Queued })).await?;
+        tx.commit().await?;
+        self.committed(id);
         Ok(true)
     }
 
@@ -240,7 +295,7 @@ impl Store {
             return Ok(None);
         }
         sqlx::query(
-            "UPDATE jobs SET state = ?, fence = fence + 1, attempts = attempts + 1, lease_owner = ?, lease_until_ms = ?, updated_at = ?, error = NULL WHERE id = ?",
+            "UPDATE jobs SET state = ?, fence = fence + 1, attempts = attempts + 1, lease_owner = ?, lease_until_ms = ?, updated_at = ?, stop_reason = NULL, error = NULL WHERE id = ?",
         )
         .bind(JobState::Running)
         .bind(owner)
@@ -251,6 +306,7 @@ impl Store {
         .await?;
         Self::event(&mut tx, id, "state", None, &serde_json::json!({ "state": JobState::Running })).await?;
         tx.commit().await?;
+        self.committed(id);
         Ok(Some(fence + 1))
     }
 
@@ -299,6 +355,7 @@ impl Store {
             .await?;
         Self::event(&mut tx, job, "point", Some(p.seq as i64), &serde_json::json!({ "seq": p.seq, "frequency_hz": p.frequency_hz, "energy_j": p.energy_j })).await?;
         tx.commit().await?;
+        self.committed(job);
         Ok(())
     }
 
@@ -312,16 +369,20 @@ impl Store {
         if !current.can_become(state) {
             return Err(StoreError::Transition { job: job.to_string(), from: current, to: state });
         }
-        sqlx::query("UPDATE jobs SET state = ?, stop_reason = ?, error = ?, lease_owner = NULL, lease_until_ms = NULL, updated_at = ? WHERE id = ?")
+        // a planned stop (shutdown) gives its attempt back: only crashes spend the budget
+        let refund = i64::from(state == JobState::Interrupted);
+        sqlx::query("UPDATE jobs SET state = ?, stop_reason = ?, error = ?, attempts = MAX(attempts - ?, 0), lease_owner = NULL, lease_until_ms = NULL, updated_at = ? WHERE id = ?")
             .bind(state)
             .bind(stop_reason)
             .bind(error)
+            .bind(refund)
             .bind(now_rfc3339())
             .bind(job)
             .execute(&mut *tx)
             .await?;
         Self::event(&mut tx, job, "state", None, &serde_json::json!({ "state": state, "stop_reason": stop_reason, "error": error })).await?;
         tx.commit().await?;
+        self.committed(job);
         Ok(true)
     }
 
@@ -369,38 +430,37 @@ impl Store {
     pub async fn recover(&self, max_attempts: i64) -> Result<u64, StoreError> {
         let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
         let now = now_rfc3339();
-        let ids: Vec<String> = sqlx::query("SELECT id FROM jobs WHERE state IN (?, ?)")
+        let rows = sqlx::query("SELECT id, state, attempts FROM jobs WHERE state IN (?, ?, ?)")
             .bind(JobState::Running)
             .bind(JobState::Cancelling)
+            .bind(JobState::Interrupted)
             .fetch_all(&mut *tx)
-            .await?
-            .iter()
-            .map(|r| r.try_get("id"))
-            .collect::<Result<_, _>>()?;
-        let r = sqlx::query("UPDATE jobs SET state = ?, lease_owner = NULL, lease_until_ms = NULL, updated_at = ? WHERE state = ?")
-            .bind(JobState::Interrupted)
-            .bind(&now)
-            .bind(JobState::Running)
-            .execute(&mut *tx)
             .await?;
-        sqlx::query("UPDATE jobs SET state = ?, stop_reason = 'cancelled', lease_owner = NULL, updated_at = ? WHERE state = ?")
-            .bind(JobState::Cancelled)
-            .bind(&now)
-            .bind(JobState::Cancelling)
-            .execute(&mut *tx)
-            .await?;
-        sqlx::query("UPDATE jobs SET state = ?, error = 'interrupted too often (attempt budget spent)', updated_at = ? WHERE state = ? AND attempts >= ?")
-            .bind(JobState::Failed)
-            .bind(&now)
-            .bind(JobState::Interrupted)
-            .bind(max_attempts)
-            .execute(&mut *tx)
-            .await?;
-        for id in &ids {
-            Self::event(&mut tx, id, "state", None, &serde_json::json!({ "state": JobState::Interrupted })).await?;
+        let mut changed = Vec::new();
+        let mut interrupted = 0;
+        for r in &rows {
+            let (id, state, attempts): (String, JobState, i64) = (r.try_get("id")?, r.try_get("state")?, r.try_get("attempts")?);
+            let (to, stop, error) = match state {
+                JobState::Cancelling => (JobState::Cancelled, Some(StopReason::Cancelled.as_str()), None),
+                _ if attempts >= max_attempts => (JobState::Failed, None, Some(BUDGET_SPENT)),
+                JobState::Running => (JobState::Interrupted, None, None),
+                _ => continue,
+            };
+            interrupted += u64::from(state == JobState::Running && to == JobState::Interrupted);
+            sqlx::query("UPDATE jobs SET state = ?, stop_reason = COALESCE(?, stop_reason), error = COALESCE(?, error), lease_owner = NULL, lease_until_ms = NULL, updated_at = ? WHERE id = ?")
+                .bind(to)
+                .bind(stop)
+                .bind(error)
+                .bind(&now)
+                .bind(&id)
+                .execute(&mut *tx)
+                .await?;
+            Self::event(&mut tx, &id, "state", None, &serde_json::json!({ "state": to, "stop_reason": stop, "error": error })).await?;
+            changed.push(id);
         }
         tx.commit().await?;
-        Ok(r.rows_affected())
+        changed.iter().for_each(|id| self.committed(id));
+        Ok(interrupted)
     }
 
     /// Events of a job after `after_id`.

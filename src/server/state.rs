@@ -1,0 +1,92 @@
+//! What the HTTP handlers and the workers share.
+
+use crate::store::Store;
+use std::collections::HashMap;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Condvar, Mutex};
+use std::time::Duration;
+use tokio::sync::watch;
+
+pub struct Config {
+    pub db: String,
+    pub bind: String,
+    pub workers: usize,
+    pub token: Option<String>,
+    /// how many times a job may be started before a crash fails it (planned stops are free)
+    pub max_attempts: i64,
+    /// cap on the database size in pages (quota)
+    pub max_db_pages: Option<u64>,
+    /// listen beyond loopback without a token
+    pub insecure: bool,
+}
+
+/// Shared by the HTTP handlers and the workers, behind one `Arc`. The `std` mutexes are right
+/// here: nothing awaits while one is held.
+pub struct AppState {
+    pub store: Store,
+    pub token: Option<String>,
+    pub max_attempts: i64,
+    /// set once, when the server begins to shut down; workers stop claiming
+    pub shutdown: AtomicBool,
+    /// cancel flags of running jobs, checked by the engine between time steps
+    pub cancel_flags: Mutex<HashMap<String, Arc<AtomicBool>>>,
+    /// wakes idle workers when a job is queued (a counter, so no wake-up is lost)
+    wake: (Mutex<u64>, Condvar),
+    /// `true` once event streams should send their final event and end
+    closing: watch::Sender<bool>,
+}
+
+impl AppState {
+    /// Opens the store and requeues the jobs a dead process left running.
+    pub async fn open(cfg: &Config) -> Result<Arc<AppState>, String> {
+        let store = Store::open_with_limit(&cfg.db, cfg.max_db_pages).await.map_err(|e| format!("{}: {e}", cfg.db))?;
+        let recovered = store.recover(cfg.max_attempts).await.map_err(|e| e.to_string())?;
+        if recovered > 0 {
+            tracing::warn!(recovered, "jobs left running by a previous process are requeued");
+        }
+        Ok(Arc::new(AppState {
+            store,
+            token: cfg.token.clone(),
+            max_attempts: cfg.max_attempts,
+            shutdown: AtomicBool::new(false),
+            cancel_flags: Mutex::new(HashMap::new()),
+            wake: (Mutex::new(0), Condvar::new()),
+            closing: watch::Sender::new(false),
+        }))
+    }
+
+    pub fn notify_work(&self) {
+        let (m, c) = &self.wake;
+        *m.lock().unwrap_or_else(|p| p.into_inner()) += 1;
+        c.notify_all();
+    }
+
+    pub fn wait_for_work(&self, timeout: Duration) {
+        let (m, c) = &self.wake;
+        let g = m.lock().unwrap_or_else(|p| p.into_inner());
+        let _ = c.wait_timeout(g, timeout);
+    }
+
+    pub fn cancel_flag(&self, job: &str) -> Option<Arc<AtomicBool>> {
+        self.cancel_flags.lock().unwrap_or_else(|p| p.into_inner()).get(job).cloned()
+    }
+
+    /// Workers stop claiming, and running jobs stop at their next time step (to be recorded
+    /// as interrupted and resumed at the next start).
+    pub fn stop_workers(&self) {
+        self.shutdown.store(true, Ordering::Relaxed);
+        for f in self.cancel_flags.lock().unwrap_or_else(|p| p.into_inner()).values() {
+            f.store(true, Ordering::Relaxed);
+        }
+        self.notify_work();
+    }
+
+    /// Ends every event stream (each sends a final event first).
+    pub fn close_streams(&self) {
+        self.closing.send_replace(true);
+    }
+
+    pub fn closing(&self) -> watch::Receiver<bool> {
+        self.closing.subscribe()
+    }
+}
