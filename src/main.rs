@@ -468,38 +468,45 @@ fn serve(cfg: lienm::server::Config) -> Result<(), Failure> {
     lienm::job::runner::set_sensitivity_threads(cores() / cfg.workers);
     let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().map_err(|e| Failure::run(e.to_string()))?;
     rt.block_on(async {
+        let stop = shutdown_signal();
         let state = lienm::server::AppState::open(&cfg).await.map_err(Failure::run)?;
         let listener = tokio::net::TcpListener::bind(&addrs[..]).await.map_err(|e| Failure::run(format!("bind {}: {e}", cfg.bind)))?;
         let addr = listener.local_addr().map_err(|e| Failure::run(e.to_string()))?;
         // the line tests and scripts wait for
         println!("lienm: listening on http://{addr}");
         tracing::info!(%addr, workers = cfg.workers, "serving");
-        lienm::server::serve(listener, state, cfg.workers, shutdown_signal()).await.map_err(Failure::run)
+        lienm::server::serve(listener, state, cfg.workers, stop).await.map_err(Failure::run)
     })
 }
 
-/// Ctrl-C or SIGTERM: the service's planned stop.
-async fn shutdown_signal() {
-    let ctrl_c = async {
+/// Ctrl-C or SIGTERM: the service's planned stop. The handlers are installed here, before the
+/// socket is announced, so that a signal sent right after start-up is a planned stop too and
+/// not the default death. Must be called inside the runtime.
+#[cfg(unix)]
+fn shutdown_signal() -> impl std::future::Future<Output = ()> + Send + 'static {
+    use tokio::signal::unix::{SignalKind, signal};
+    let (term, int) = (signal(SignalKind::terminate()), signal(SignalKind::interrupt()));
+    async move {
+        let wait = |s: std::io::Result<tokio::signal::unix::Signal>| async move {
+            match s {
+                Ok(mut s) => drop(s.recv().await),
+                Err(e) => {
+                    tracing::warn!(error = %e, "a stop signal cannot be handled");
+                    std::future::pending::<()>().await
+                }
+            }
+        };
+        tokio::select! { _ = wait(term) => {}, _ = wait(int) => {} }
+    }
+}
+
+#[cfg(not(unix))]
+fn shutdown_signal() -> impl std::future::Future<Output = ()> + Send + 'static {
+    async {
         if tokio::signal::ctrl_c().await.is_err() {
             std::future::pending::<()>().await
         }
-    };
-    #[cfg(unix)]
-    let term = async {
-        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
-            Ok(mut s) => {
-                s.recv().await;
-            }
-            Err(e) => {
-                tracing::warn!(error = %e, "no SIGTERM handler; stop with Ctrl-C");
-                std::future::pending::<()>().await
-            }
-        }
-    };
-    #[cfg(not(unix))]
-    let term = std::future::pending::<()>();
-    tokio::select! { _ = ctrl_c => {}, _ = term => {} }
+    }
 }
 
 fn bench(opts: lienm::bench::Options, out: &str) -> Result<(), Failure> {
