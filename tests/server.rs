@@ -733,3 +733,33 @@ async fn specs_that_cannot_run_are_refused_at_the_door() {
     c.post(s.url(&format!("/v1/jobs/{b}/cancel"))).send().await.unwrap();
     s.shutdown().await;
 }
+
+/// A job's progress says where the branch is, how close each stopping limit is, how fast it
+/// goes and when it should stop; the event of the newest point carries the same.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn progress_names_the_latest_point_each_limit_the_rate_and_the_expected_stop() {
+    let db = temp_db("progress");
+    let c = reqwest::Client::new();
+    let s = InProcess::start(&db, 1, 3, None).await;
+    let mut spec = tiny_spec(30);
+    spec["continuation"]["max_probe_amplitude"] = json!(50.0);
+    let (_, j) = submit(&c, &s, &spec, None).await;
+    let id = j["id"].as_str().unwrap().to_string();
+    let mut events = stream(&c, &s, &id).await;
+    let j = wait_for(&c, &s, &id, |j| j["progress"]["points"].as_i64().unwrap() >= 10, Duration::from_secs(60)).await;
+    let p = &j["progress"];
+    assert!(p["latest"]["frequency_hz"].as_f64().unwrap() > 0.0, "{p}");
+    assert!(p["latest"]["probe_amplitude"].as_f64().unwrap() > 0.0, "{p}");
+    assert!(p["points_per_minute"].as_f64().unwrap() > 0.0, "{p}");
+    let names: Vec<&str> = p["limits"].as_array().unwrap().iter().map(|l| l["limit"].as_str().unwrap()).collect();
+    assert_eq!(names, ["max_points", "max_probe_amplitude"], "{p}");
+    assert!(p["expected_stop"]["eta_s"].as_f64().is_some(), "{p}");
+    let j = wait_for(&c, &s, &id, |j| j["state"] == "succeeded", Duration::from_secs(60)).await;
+    let p = &j["progress"];
+    assert_eq!(p["latest"]["seq"], 29, "{p}");
+    assert_eq!(p["limits"][0]["fraction"], 1.0, "{p}");
+    let body = tokio::time::timeout(Duration::from_secs(10), &mut events).await.unwrap().unwrap();
+    let last_point = body.split("\n\n").filter(|e| e.contains("event: point")).last().unwrap();
+    assert!(last_point.contains("\"progress\"") && last_point.contains("\"probe_amplitude\""), "{last_point}");
+    s.shutdown().await;
+}

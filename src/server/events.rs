@@ -108,8 +108,9 @@ async fn wait(job: &str, feed: &mut broadcast::Receiver<crate::store::Committed>
 /// store failed.
 async fn send_stored(store: &Store, job: &str, after: &mut i64, tx: &Tx) -> Result<(), ()> {
     loop {
-        let evs = store.events(job, *after, PAGE).await.map_err(|e| tracing::warn!(error = %e, "event stream"))?;
+        let mut evs = store.events(job, *after, PAGE).await.map_err(|e| tracing::warn!(error = %e, "event stream"))?;
         let n = evs.len();
+        with_progress(store, job, &mut evs).await;
         for (eid, kind, data) in evs {
             *after = eid;
             tx.send(Ok(format!("id: {eid}\nevent: {kind}\ndata: {data}\n\n"))).await.map_err(|_| ())?;
@@ -117,5 +118,20 @@ async fn send_stored(store: &Store, job: &str, after: &mut i64, tx: &Tx) -> Resu
         if (n as i64) < PAGE {
             return Ok(());
         }
+    }
+}
+
+/// The event of the job's newest point also carries the job's progress (older points, as
+/// replayed, carry only their own values: the progress of then is not kept).
+async fn with_progress(store: &Store, job: &str, evs: &mut [(i64, String, String)]) {
+    let Some(ev) = evs.iter_mut().rev().find(|e| e.1 == "point") else { return };
+    let Ok(mut data) = serde_json::from_str::<serde_json::Value>(&ev.2) else { return };
+    let Ok(row) = store.job(job).await else { return };
+    if data["seq"].as_i64() != Some(row.points - 1) {
+        return;
+    }
+    if let Ok(p) = super::progress::of_job(store, &row).await {
+        data["progress"] = p;
+        ev.2 = data.to_string();
     }
 }

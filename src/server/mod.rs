@@ -3,13 +3,15 @@
 //!
 //! Layout: [`state`] is what handlers and workers share, [`routes`] the handlers and the
 //! router, [`problem`] the `application/problem+json` errors, [`query`] query strings,
-//! [`admission`] the checks a spec passes before it is queued, [`events`] the server-sent
-//! event streams, [`workers`] the threads that run jobs. [`serve`] ties them together; the
-//! binary binds the socket and turns signals into its `shutdown` future.
+//! [`admission`] the checks a spec passes before it is queued, [`progress`] what a job's
+//! progress means, [`events`] the server-sent event streams, [`workers`] the threads that run
+//! jobs. [`serve`] ties them together; the binary binds the socket and turns signals into its
+//! `shutdown` future.
 
 pub mod admission;
 pub mod events;
 pub mod problem;
+pub mod progress;
 pub mod query;
 pub mod routes;
 pub mod state;

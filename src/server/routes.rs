@@ -30,6 +30,7 @@ pub const MAX_KEY_BYTES: usize = 255;
 type Shared = Arc<AppState>;
 type Res = Result<Response, Problem>;
 
+/// A job as listed: its progress is the point count only (GET /v1/jobs/{id} has the rest).
 fn job_json(j: &JobRow) -> Value {
     let spec: Value = serde_json::from_str(&j.spec).unwrap_or(Value::Null);
     let max_points = j.max_points.map(Value::from).unwrap_or_else(|| spec["continuation"]["max_points"].clone());
@@ -38,6 +39,13 @@ fn job_json(j: &JobRow) -> Value {
         "stop_reason": j.stop_reason, "error": j.error, "attempts": j.attempts,
         "progress": { "points": j.points, "max_points": max_points },
     })
+}
+
+/// A job in full, with the meaning of its progress ([`super::progress`]).
+async fn job_view(st: &AppState, j: &JobRow) -> Result<Value, Problem> {
+    let mut v = job_json(j);
+    v["progress"] = super::progress::of_job(&st.store, j).await?;
+    Ok(v)
 }
 
 /// Equal in time independent of where `a` and `b` differ (their lengths are not secret).
@@ -157,10 +165,11 @@ async fn list(State(st): State<Shared>, headers: HeaderMap, RawQuery(q): RawQuer
 }
 
 #[utoipa::path(get, path = "/v1/jobs/{id}", tag = "jobs", params(("id" = String, Path)),
-    responses((status = 200, description = "state, progress, stop reason or error"), (status = 404, description = "no such job")))]
+    responses((status = 200, description = "state, stop reason or error, and progress: points, max_points, latest {seq, frequency_hz, energy_j, probe_amplitude}, limits [{limit, value, now, fraction}], points_per_minute, expected_stop {limit, points_to_go, eta_s}"), (status = 404, description = "no such job")))]
 async fn status(State(st): State<Shared>, headers: HeaderMap, Path(id): Path<String>) -> Res {
     authorised(&st, &headers)?;
-    Ok(Json(job_json(&st.store.job(&id).await?)).into_response())
+    let job = st.store.job(&id).await?;
+    Ok(Json(job_view(&st, &job).await?).into_response())
 }
 
 #[utoipa::path(post, path = "/v1/jobs/{id}/cancel", tag = "jobs", params(("id" = String, Path)),
@@ -184,7 +193,8 @@ async fn cancel(State(st): State<Shared>, headers: HeaderMap, Path(id): Path<Str
     if let Some(flag) = st.cancel_flag(&id) {
         flag.store(true, Ordering::Relaxed);
     }
-    Ok((StatusCode::ACCEPTED, Json(job_json(&st.store.job(&id).await?))).into_response())
+    let job = st.store.job(&id).await?;
+    Ok((StatusCode::ACCEPTED, Json(job_view(&st, &job).await?)).into_response())
 }
 
 #[derive(Deserialize, Default)]
@@ -234,7 +244,8 @@ async fn resume(State(st): State<Shared>, Path(id): Path<String>, req: Request) 
         return Err(Problem::new(StatusCode::CONFLICT, "job is active", format!("job {id} changed state")));
     }
     st.notify_work();
-    Ok((StatusCode::ACCEPTED, Json(job_json(&st.store.job(&id).await?))).into_response())
+    let job = st.store.job(&id).await?;
+    Ok((StatusCode::ACCEPTED, Json(job_view(&st, &job).await?)).into_response())
 }
 
 #[utoipa::path(get, path = "/v1/jobs/{id}/points", tag = "points",

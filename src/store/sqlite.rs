@@ -125,6 +125,24 @@ pub struct Committed {
 /// Notices kept for a slow subscriber; one that falls further behind reads the database anyway.
 const FEED_CAPACITY: usize = 1024;
 
+/// Unix milliseconds of a timestamp written by [`now_rfc3339`] (None for any other text).
+pub fn rfc3339_ms(s: &str) -> Option<i64> {
+    let n = |r: std::ops::Range<usize>| s.get(r)?.parse::<i64>().ok();
+    if s.len() != 24 || !s.ends_with('Z') {
+        return None;
+    }
+    let (y, m, d) = (n(0..4)?, n(5..7)?, n(8..10)?);
+    let (hh, mm, ss, ms) = (n(11..13)?, n(14..16)?, n(17..19)?, n(20..23)?);
+    // days-from-civil (Howard Hinnant's algorithm), the inverse of now_rfc3339's
+    let y = if m <= 2 { y - 1 } else { y };
+    let era = y.div_euclid(400);
+    let yoe = y - era * 400;
+    let doy = (153 * (if m > 2 { m - 3 } else { m + 9 }) + 2) / 5 + d - 1;
+    let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
+    let days = era * 146097 + doe - 719468;
+    Some(((days * 86400 + hh * 3600 + mm * 60 + ss) * 1000) + ms)
+}
+
 #[derive(Clone, Debug)]
 pub struct Store {
     pub pool: SqlitePool,
@@ -353,7 +371,7 @@ impl Store {
             .bind(job)
             .execute(&mut *tx)
             .await?;
-        Self::event(&mut tx, job, "point", Some(p.seq as i64), &serde_json::json!({ "seq": p.seq, "frequency_hz": p.frequency_hz, "energy_j": p.energy_j })).await?;
+        Self::event(&mut tx, job, "point", Some(p.seq as i64), &serde_json::json!({ "seq": p.seq, "frequency_hz": p.frequency_hz, "energy_j": p.energy_j, "probe_amplitude": p.probes.first().map(|v| v[0]) })).await?;
         tx.commit().await?;
         self.committed(job);
         Ok(())
@@ -461,6 +479,29 @@ impl Store {
         tx.commit().await?;
         changed.iter().for_each(|id| self.committed(id));
         Ok(interrupted)
+    }
+
+    /// (seq, unix ms) of the newest `limit` points of the job's current run (since it was last
+    /// claimed), from their events: how fast it goes now.
+    pub async fn recent_point_times(&self, job: &str, limit: i64) -> Result<Vec<(i64, i64)>, StoreError> {
+        let rows = sqlx::query(
+            "SELECT seq, at FROM events WHERE job_id = ? AND kind = 'point' \
+             AND id > (SELECT COALESCE(MAX(id), 0) FROM events WHERE job_id = ? AND kind = 'state' AND data LIKE ?) ORDER BY id DESC LIMIT ?",
+        )
+        .bind(job)
+        .bind(job)
+        .bind(format!("%\"state\":\"{}\"%", JobState::Running))
+        .bind(limit)
+        .fetch_all(&self.pool)
+        .await?;
+        let mut out = Vec::new();
+        for r in &rows {
+            let (seq, at): (Option<i64>, String) = (r.try_get("seq")?, r.try_get("at")?);
+            if let (Some(seq), Some(ms)) = (seq, rfc3339_ms(&at)) {
+                out.push((seq, ms));
+            }
+        }
+        Ok(out)
     }
 
     /// Events of a job after `after_id`.
@@ -580,4 +621,19 @@ pub fn new_job_id() -> String {
     x = (x ^ (x >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
     x ^= x >> 31;
     format!("{x:016x}")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn timestamps_read_back_to_the_millisecond() {
+        assert_eq!(rfc3339_ms("1970-01-01T00:00:00.000Z"), Some(0));
+        assert_eq!(rfc3339_ms("2000-03-01T12:34:56.789Z"), Some(951_914_096_789));
+        let now = unix_ms();
+        let back = rfc3339_ms(&now_rfc3339()).unwrap();
+        assert!((back - now).abs() < 1000, "{back} vs {now}");
+        assert_eq!(rfc3339_ms("yesterday"), None);
+    }
 }
