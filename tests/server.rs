@@ -312,7 +312,20 @@ async fn bad_input_matrix() {
     let mut huge = tiny_spec(1);
     huge["beam"]["elements"] = 1_000_000.into();
     let big = format!("{{\"name\": \"{}\"}}", "x".repeat(300 * 1024));
+    let with = |f: &dyn Fn(&mut Value)| {
+        let mut v = tiny_spec(1);
+        f(&mut v);
+        v.to_string()
+    };
+    let rollup = include_str!("../jobs/static-rollup.json").to_string();
+    let huge_number = good.replace("\"length_m\":1.0", "\"length_m\":1e999");
+    assert!(huge_number.contains("1e999"));
     let cases: Vec<(&str, String, u16, Option<&str>)> = vec![
+        ("application/json", with(&|v| v["nnm"]["mode"] = 150.into()), 422, Some("nnm.mode")),
+        ("application/json", with(&|v| v["nnm"]["switch"] = json!({ "job": "nosuchjob", "seq": 0, "mode": 2 })), 422, Some("nnm.switch.job")),
+        ("application/json", with(&|v| v["beam"]["length_m"] = json!(1e-320)), 422, Some("beam.length_m")),
+        ("application/json", rollup, 422, Some("loads")),
+        ("application/json", huge_number, 422, Some("beam.length_m")),
         ("application/json", "{ not json".into(), 400, None),
         ("application/json", format!("{good} xyz"), 400, None),
         ("application/json", format!("{good}{good}"), 400, None),
