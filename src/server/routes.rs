@@ -111,10 +111,10 @@ async fn submit(State(st): State<Shared>, req: Request) -> Res {
     // the key is tied to the spec as parsed, so whitespace or field order do not matter
     let hash = format!("{:x}", Sha256::digest(spec_json.as_bytes()));
     let raw_hash = format!("{:x}", Sha256::digest(&body));
-    if let Some(k) = &key {
-        if let Some(resp) = existing_for_key(&st, k, &[&hash, &raw_hash]).await? {
-            return Ok(resp);
-        }
+    if let Some(k) = &key
+        && let Some(resp) = existing_for_key(&st, k, &[&hash, &raw_hash]).await?
+    {
+        return Ok(resp);
     }
     let id = crate::store::sqlite::new_job_id();
     match st.store.create_job(&id, &spec.name, &spec_json, JobState::Queued, key.as_deref().map(|k| (k, hash.as_str()))).await {
@@ -224,10 +224,10 @@ async fn resume(State(st): State<Shared>, Path(id): Path<String>, req: Request) 
     let job = st.store.job(&id).await?;
     let spec: JobSpec = JobSpec::from_json(&job.spec).map_err(|e| Problem::internal("stored spec", e.to_string()))?;
     let current_points = job.max_points.unwrap_or(spec.continuation.max_points as i64);
-    if let Some(mp) = body.max_points {
-        if mp < current_points || mp > crate::job::spec::caps::MAX_POINTS as i64 {
-            return Err(Problem::invalid("invalid resume body", "max_points", format!("max_points may only grow: {current_points}..={}", crate::job::spec::caps::MAX_POINTS)));
-        }
+    if let Some(mp) = body.max_points
+        && (mp < current_points || mp > crate::job::spec::caps::MAX_POINTS as i64)
+    {
+        return Err(Problem::invalid("invalid resume body", "max_points", format!("max_points may only grow: {current_points}..={}", crate::job::spec::caps::MAX_POINTS)));
     }
     if let Some(e) = body.max_energy_j {
         let cur = job.max_energy_j.or(spec.continuation.max_energy_j).unwrap_or(0.0);
@@ -294,10 +294,10 @@ async fn plot(State(st): State<Shared>, headers: HeaderMap, Path((id, file)): Pa
         return Err(Problem::invalid("invalid plot request", "kind", format!("kind must be one of {:?}, got {kind:?}", crate::plot::KINDS)));
     }
     let job = st.store.job(&id).await?;
-    if let Some(s) = seq {
-        if !(0..job.points).contains(&s) {
-            return Err(Problem::invalid("invalid plot request", "seq", format!("job {id} has points 0..{}, not {s}", job.points)));
-        }
+    if let Some(s) = seq
+        && !(0..job.points).contains(&s)
+    {
+        return Err(Problem::invalid("invalid plot request", "seq", format!("job {id} has points 0..{}, not {s}", job.points)));
     }
     let svg = crate::plot::render(&st.store, &[id], kind, seq)
         .await

@@ -55,10 +55,8 @@ fn run_one(rt: &Handle, state: &AppState, id: &str, fence: i64) {
     let flag = Arc::new(AtomicBool::new(false));
     state.cancel_flags.lock().expect("lock").insert(id.to_string(), flag.clone());
     // a cancel that raced the claim
-    if let Ok(row) = rt.block_on(state.store.job(id)) {
-        if row.state == JobState::Cancelling {
-            flag.store(true, Ordering::Relaxed);
-        }
+    if rt.block_on(state.store.job(id)).is_ok_and(|row| row.state == JobState::Cancelling) {
+        flag.store(true, Ordering::Relaxed);
     }
     if state.shutdown.load(Ordering::Relaxed) {
         flag.store(true, Ordering::Relaxed);

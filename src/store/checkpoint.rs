@@ -12,7 +12,7 @@ pub fn f64s_to_bytes(v: &[f64]) -> Vec<u8> {
 }
 
 pub fn bytes_to_f64s(b: &[u8]) -> Result<Vec<f64>, String> {
-    if b.len() % 8 != 0 {
+    if !b.len().is_multiple_of(8) {
         return Err(format!("{} bytes is not a whole number of f64", b.len()));
     }
     Ok(b.chunks_exact(8).map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes"))).collect())
@@ -56,6 +56,8 @@ mod tests {
     use super::*;
 
     #[test]
+    // arbitrary bit patterns, some near well-known constants: not meant as those constants
+    #[allow(clippy::approx_constant, clippy::excessive_precision)]
     fn round_trip_is_bit_exact() {
         let cp = Checkpoint {
             seq: 41,
