@@ -604,7 +604,7 @@ async fn planned_restarts_spend_no_attempt_and_keep_the_branch_bit_identical() {
     let s = s.unwrap();
     let done = wait_for(&c, &s, &id, |j| j["state"] == "succeeded" || j["state"] == "failed", Duration::from_secs(120)).await;
     assert_eq!(done["state"], "succeeded", "{done}");
-    assert!(stops >= 3, "the branch finished after {stops} planned stops");
+    assert_eq!(stops, 5, "the branch finished after {stops} planned stops");
     assert_eq!(seqs(&c, &s, &id).await, (0..300).collect::<Vec<_>>());
     s.shutdown().await;
     assert!(checkpoints(&db, &id).await == want, "restarted branch differs from the uninterrupted one");
