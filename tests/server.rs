@@ -357,7 +357,12 @@ async fn bad_input_matrix() {
     // every refusal is a problem naming what is at fault
     let refusals: Vec<(reqwest::Method, &str, u16, Option<&str>)> = vec![
         (reqwest::Method::PUT, "/v1/jobs", 405, None),
-        (reqwest::Method::DELETE, "/v1/jobs/x", 405, None),
+        (reqwest::Method::PATCH, "/v1/jobs/x", 405, None),
+        (reqwest::Method::DELETE, "/v1/jobs", 405, None),
+        (reqwest::Method::DELETE, "/v1/jobs/x", 404, None),
+        (reqwest::Method::GET, "/v1/jobs/x/spec", 404, None),
+        (reqwest::Method::GET, "/v1/jobs?order=sideways", 422, Some("order")),
+        (reqwest::Method::GET, "/v1/jobs/x/points?format=xml", 422, Some("format")),
         (reqwest::Method::GET, "/v1/jobs/x/cancel", 405, None),
         (reqwest::Method::GET, "/v1/jobs/x/points/abc", 422, Some("seq")),
         (reqwest::Method::GET, "/v1/jobs/x/points/-1", 422, Some("seq")),
@@ -392,7 +397,7 @@ async fn bad_input_matrix() {
     assert_eq!(r.status().as_u16(), 422);
     // the generated OpenAPI document lists every route
     let doc: Value = c.get(s.url("/v1/openapi.json")).send().await.unwrap().json().await.unwrap();
-    for path in ["/v1/jobs", "/v1/jobs/{id}", "/v1/jobs/{id}/cancel", "/v1/jobs/{id}/resume", "/v1/jobs/{id}/points", "/v1/jobs/{id}/points/{seq}", "/v1/jobs/{id}/events", "/v1/jobs/{id}/plots/{kind}.svg", "/v1/healthz"] {
+    for path in ["/v1/jobs", "/v1/jobs/{id}", "/v1/jobs/{id}/cancel", "/v1/jobs/{id}/resume", "/v1/jobs/{id}/points", "/v1/jobs/{id}/points/{seq}", "/v1/jobs/{id}/events", "/v1/jobs/{id}/plots/{kind}.svg", "/v1/jobs/{id}/spec", "/v1/healthz"] {
         assert!(doc["paths"].get(path).is_some(), "openapi.json lacks {path}");
     }
 }
@@ -775,4 +780,56 @@ async fn progress_names_the_latest_point_each_limit_the_rate_and_the_expected_st
     let last_point = body.split("\n\n").filter(|e| e.contains("event: point")).last().unwrap();
     assert!(last_point.contains("\"progress\"") && last_point.contains("\"probe_amplitude\""), "{last_point}");
     s.shutdown().await;
+}
+
+/// The API surface around a job: its stored spec, newest-first listing, whole-branch exports
+/// by `?format=`, and DELETE of an ended job with its points.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn spec_listing_exports_and_delete() {
+    let db = temp_db("surface");
+    let c = reqwest::Client::new();
+    let s = InProcess::start(&db, 1, 3, None).await;
+    let (_, a) = submit(&c, &s, &tiny_spec(1200), None).await;
+    let a = a["id"].as_str().unwrap().to_string();
+    let (_, b) = submit(&c, &s, &tiny_spec(2), None).await;
+    let b = b["id"].as_str().unwrap().to_string();
+    let spec: Value = c.get(s.url(&format!("/v1/jobs/{a}/spec"))).send().await.unwrap().json().await.unwrap();
+    assert_eq!(spec["continuation"]["max_points"], 1200);
+    assert_eq!(spec["integration"]["rho_inf"], 1.0, "defaults are filled in: {spec}");
+    let ids = |v: Value| v["jobs"].as_array().unwrap().iter().map(|j| j["id"].as_str().unwrap().to_string()).collect::<Vec<_>>();
+    assert_eq!(ids(c.get(s.url("/v1/jobs")).send().await.unwrap().json().await.unwrap()), [b.clone(), a.clone()]);
+    assert_eq!(ids(c.get(s.url("/v1/jobs?order=oldest")).send().await.unwrap().json().await.unwrap()), [a.clone(), b.clone()]);
+    let page: Value = c.get(s.url("/v1/jobs?limit=1")).send().await.unwrap().json().await.unwrap();
+    let next = page["next_cursor"].as_i64().unwrap();
+    assert_eq!(ids(c.get(s.url(&format!("/v1/jobs?limit=1&cursor={next}"))).send().await.unwrap().json().await.unwrap()), [a.clone()]);
+    // a running job cannot be deleted
+    wait_for(&c, &s, &a, |j| j["state"] == "running", Duration::from_secs(60)).await;
+    assert_eq!(c.delete(s.url(&format!("/v1/jobs/{a}"))).send().await.unwrap().status().as_u16(), 409);
+    let done = wait_for(&c, &s, &a, |j| j["state"] == "succeeded", Duration::from_secs(120)).await;
+    // the tiny branch ends by itself a little before 1200 points
+    let n = done["progress"]["points"].as_i64().unwrap() as usize;
+    assert!(n > 1000, "{done}");
+    // exports are the whole branch, past the 1000 points of a JSON page
+    let csv = c.get(s.url(&format!("/v1/jobs/{a}/points?format=csv"))).send().await.unwrap().text().await.unwrap();
+    assert_eq!(csv.lines().count(), 1 + n);
+    assert!(csv.starts_with("seq,") && csv.lines().nth(1).unwrap().starts_with("0,"));
+    assert!(csv.lines().last().unwrap().starts_with(&format!("{},", n - 1)));
+    let nd = c.get(s.url(&format!("/v1/jobs/{a}/points?format=ndjson&after_seq=99"))).header("accept", "text/csv").send().await.unwrap().text().await.unwrap();
+    assert_eq!(nd.lines().count(), n - 100);
+    let page = c.get(s.url(&format!("/v1/jobs/{a}/points?format=csv&limit=5"))).send().await.unwrap().text().await.unwrap();
+    assert_eq!(page.lines().count(), 6);
+    let json: Value = c.get(s.url(&format!("/v1/jobs/{a}/points"))).send().await.unwrap().json().await.unwrap();
+    assert_eq!(json["points"].as_array().unwrap().len(), 1000);
+    assert_eq!(json["next_after_seq"], 999);
+    // delete: the job, its points and its events go
+    assert_eq!(c.delete(s.url(&format!("/v1/jobs/{a}"))).send().await.unwrap().status().as_u16(), 204);
+    assert_eq!(c.get(s.url(&format!("/v1/jobs/{a}"))).send().await.unwrap().status().as_u16(), 404);
+    assert_eq!(c.delete(s.url(&format!("/v1/jobs/{a}"))).send().await.unwrap().status().as_u16(), 404);
+    s.shutdown().await;
+    assert!(checkpoints(&db, &a).await.is_empty());
+    let store = Store::open(&db).await.unwrap();
+    let left: (i64,) = sqlx::query_as("SELECT COUNT(*) FROM events WHERE job_id = ?").bind(&a).fetch_one(&store.pool).await.unwrap();
+    assert_eq!(left.0, 0);
+    store.pool.close().await;
+    integrity_ok(&db).await;
 }

@@ -151,15 +151,21 @@ fn limit(p: &Params, default: i64) -> Result<i64, Problem> {
 }
 
 #[utoipa::path(get, path = "/v1/jobs", tag = "jobs",
-    params(("state" = Option<String>, Query, description = "filter by state"), ("cursor" = Option<i64>, Query, description = "next_cursor of the previous page"), ("limit" = Option<i64>, Query, description = "1..=1000, default 100")),
+    params(("state" = Option<String>, Query, description = "filter by state"), ("order" = Option<String>, Query, description = "newest (default) or oldest first"),
+        ("cursor" = Option<i64>, Query, description = "next_cursor of the previous page"), ("limit" = Option<i64>, Query, description = "1..=1000, default 100")),
     responses((status = 200, description = "{jobs, next_cursor}"), (status = 422, description = "bad query, the parameter named in `field`")))]
 async fn list(State(st): State<Shared>, headers: HeaderMap, RawQuery(q): RawQuery) -> Res {
     authorised(&st, &headers)?;
-    let p = Params::parse(q.as_deref(), &["state", "cursor", "limit"])?;
+    let p = Params::parse(q.as_deref(), &["state", "order", "cursor", "limit"])?;
     let state = p.str("state").map(|s| s.parse::<JobState>().map_err(|e| Problem::invalid("invalid query", "state", e))).transpose()?;
+    let newest_first = match p.str("order") {
+        None | Some("newest") => true,
+        Some("oldest") => false,
+        Some(other) => return Err(Problem::invalid("invalid query", "order", format!("order must be newest or oldest, got {other:?}"))),
+    };
     let limit = limit(&p, 100)?;
     let cursor = p.int("cursor")?.unwrap_or(0);
-    let rows = st.store.list_jobs(state, cursor, limit).await?;
+    let rows = st.store.list_jobs(state, cursor, limit, newest_first).await?;
     let next = if rows.len() as i64 == limit { rows.last().map(|r| r.0) } else { None };
     Ok(Json(json!({ "jobs": rows.iter().map(|r| job_json(&r.1)).collect::<Vec<_>>(), "next_cursor": next })).into_response())
 }
@@ -170,6 +176,27 @@ async fn status(State(st): State<Shared>, headers: HeaderMap, Path(id): Path<Str
     authorised(&st, &headers)?;
     let job = st.store.job(&id).await?;
     Ok(Json(job_view(&st, &job).await?).into_response())
+}
+
+#[utoipa::path(get, path = "/v1/jobs/{id}/spec", tag = "jobs", params(("id" = String, Path)),
+    responses((status = 200, description = "the job's spec as stored: parsed, with every default filled in"), (status = 404, description = "no such job")))]
+async fn spec(State(st): State<Shared>, headers: HeaderMap, Path(id): Path<String>) -> Res {
+    authorised(&st, &headers)?;
+    let job = st.store.job(&id).await?;
+    let mut r = (StatusCode::OK, job.spec).into_response();
+    r.headers_mut().insert(header::CONTENT_TYPE, HeaderValue::from_static("application/json"));
+    Ok(r)
+}
+
+#[utoipa::path(delete, path = "/v1/jobs/{id}", tag = "jobs", params(("id" = String, Path)),
+    responses((status = 204, description = "the job, its points and its events are gone"), (status = 404, description = "no such job"), (status = 409, description = "the job has not ended: cancel it first")))]
+async fn delete(State(st): State<Shared>, headers: HeaderMap, Path(id): Path<String>) -> Res {
+    authorised(&st, &headers)?;
+    let job = st.store.job(&id).await?;
+    if !st.store.delete_job(&id).await? {
+        return Err(Problem::new(StatusCode::CONFLICT, "job has not ended", format!("job {id} is {}; cancel it first", job.state)));
+    }
+    Ok(StatusCode::NO_CONTENT.into_response())
 }
 
 #[utoipa::path(post, path = "/v1/jobs/{id}/cancel", tag = "jobs", params(("id" = String, Path)),
@@ -248,30 +275,99 @@ async fn resume(State(st): State<Shared>, Path(id): Path<String>, req: Request) 
     Ok((StatusCode::ACCEPTED, Json(job_view(&st, &job).await?)).into_response())
 }
 
+/// How points are written out.
+#[derive(Clone, Copy, PartialEq)]
+enum Format {
+    Json,
+    Csv,
+    Ndjson,
+}
+
+impl Format {
+    /// `?format=` wins over the Accept header.
+    fn of(p: &Params, headers: &HeaderMap) -> Result<Format, Problem> {
+        match p.str("format") {
+            Some("json") => return Ok(Format::Json),
+            Some("csv") => return Ok(Format::Csv),
+            Some("ndjson") => return Ok(Format::Ndjson),
+            Some(other) => return Err(Problem::invalid("invalid query", "format", format!("format must be json, csv or ndjson, got {other:?}"))),
+            None => {}
+        }
+        let accept = headers.get(header::ACCEPT).and_then(|v| v.to_str().ok()).unwrap_or("");
+        Ok(if accept.contains("text/csv") {
+            Format::Csv
+        } else if accept.contains("application/x-ndjson") {
+            Format::Ndjson
+        } else {
+            Format::Json
+        })
+    }
+
+    fn content_type(self) -> &'static str {
+        match self {
+            Format::Json => "application/json",
+            Format::Csv => "text/csv",
+            Format::Ndjson => "application/x-ndjson",
+        }
+    }
+
+    /// One page of an export (CSV or NDJSON; JSON pages are the handler's); the CSV header
+    /// only on the first.
+    fn page(self, pts: &[crate::store::PointRow], first: bool) -> String {
+        match self {
+            Format::Ndjson | Format::Json => crate::plot::export::ndjson(pts),
+            Format::Csv if first => crate::plot::export::csv(pts),
+            Format::Csv => crate::plot::export::csv(pts).split_once('\n').map(|(_, rows)| rows.to_string()).unwrap_or_default(),
+        }
+    }
+}
+
+/// The whole branch after `after_seq`, read and sent a page at a time.
+fn export(st: &AppState, id: String, after_seq: i64, format: Format) -> Response {
+    let store = st.store.clone();
+    let pages = futures_util::stream::unfold(Some((after_seq, true)), move |at| {
+        let (store, id) = (store.clone(), id.clone());
+        async move {
+            let (after, first) = at?;
+            match store.points(&id, after, MAX_PAGE).await {
+                Ok(pts) if pts.is_empty() && !first => None,
+                Ok(pts) => {
+                    let next = (pts.len() as i64 == MAX_PAGE).then(|| (pts.last().map_or(after, |p| p.seq), false));
+                    Some((Ok::<String, std::io::Error>(format.page(&pts, first)), next))
+                }
+                // the client sees a cut-off body rather than a complete-looking short one
+                Err(e) => Some((Err(std::io::Error::other(e.to_string())), None)),
+            }
+        }
+    });
+    let mut r = Response::new(axum::body::Body::from_stream(pages));
+    r.headers_mut().insert(header::CONTENT_TYPE, HeaderValue::from_static(format.content_type()));
+    r
+}
+
 #[utoipa::path(get, path = "/v1/jobs/{id}/points", tag = "points",
-    params(("id" = String, Path), ("after_seq" = Option<i64>, Query), ("limit" = Option<i64>, Query, description = "1..=1000")),
-    responses((status = 200, description = "JSON {points, next_after_seq}; text/csv or application/x-ndjson on Accept")))]
+    params(("id" = String, Path), ("after_seq" = Option<i64>, Query), ("limit" = Option<i64>, Query, description = "1..=1000; without it a CSV or NDJSON export is the whole branch"),
+        ("format" = Option<String>, Query, description = "json, csv or ndjson (else the Accept header decides)")),
+    responses((status = 200, description = "JSON {points, next_after_seq}; text/csv or application/x-ndjson, streamed")))]
 async fn points(State(st): State<Shared>, headers: HeaderMap, Path(id): Path<String>, RawQuery(q): RawQuery) -> Res {
     authorised(&st, &headers)?;
-    let p = Params::parse(q.as_deref(), &["after_seq", "limit"])?;
+    let p = Params::parse(q.as_deref(), &["after_seq", "limit", "format"])?;
+    let format = Format::of(&p, &headers)?;
+    let whole = format != Format::Json && p.str("limit").is_none();
     let limit = limit(&p, MAX_PAGE)?;
     let after_seq = p.int("after_seq")?.unwrap_or(-1);
     st.store.job(&id).await?;
+    if whole {
+        return Ok(export(&st, id, after_seq, format));
+    }
     let pts = st.store.points(&id, after_seq, limit).await?;
     let next = if pts.len() as i64 == limit { pts.last().map(|p| p.seq) } else { None };
-    let accept = headers.get(header::ACCEPT).and_then(|v| v.to_str().ok()).unwrap_or("");
-    let typed = |ct: &'static str, body: String| {
-        let mut r = (StatusCode::OK, body).into_response();
-        r.headers_mut().insert(header::CONTENT_TYPE, HeaderValue::from_static(ct));
-        r
-    };
-    if accept.contains("text/csv") {
-        return Ok(typed("text/csv", crate::plot::export::csv(&pts)));
+    if format == Format::Json {
+        return Ok(Json(json!({ "points": pts, "next_after_seq": next })).into_response());
     }
-    if accept.contains("application/x-ndjson") {
-        return Ok(typed("application/x-ndjson", crate::plot::export::ndjson(&pts)));
-    }
-    Ok(Json(json!({ "points": pts, "next_after_seq": next })).into_response())
+    let mut r = (StatusCode::OK, format.page(&pts, true)).into_response();
+    r.headers_mut().insert(header::CONTENT_TYPE, HeaderValue::from_static(format.content_type()));
+    Ok(r)
 }
 
 /// `seq` from the path: a point's number, not any text.
@@ -341,7 +437,7 @@ async fn healthz() -> Response {
 #[derive(utoipa::OpenApi)]
 #[openapi(
     info(title = "lienm", description = "Nonlinear normal modes of flexible beams: a batch job service. Errors are application/problem+json."),
-    paths(submit, list, status, cancel, resume, points, point, plot, super::events::events, healthz, openapi)
+    paths(submit, list, status, spec, delete, cancel, resume, points, point, plot, super::events::events, healthz, openapi)
 )]
 pub struct ApiDoc;
 
@@ -387,7 +483,8 @@ pub fn router(state: Shared) -> Router {
         .route("/v1/healthz", get(healthz))
         .route("/v1/openapi.json", get(openapi))
         .route("/v1/jobs", post(submit).get(list))
-        .route("/v1/jobs/{id}", get(status))
+        .route("/v1/jobs/{id}", get(status).delete(delete))
+        .route("/v1/jobs/{id}/spec", get(spec))
         .route("/v1/jobs/{id}/cancel", post(cancel))
         .route("/v1/jobs/{id}/resume", post(resume))
         .route("/v1/jobs/{id}/points", get(points))

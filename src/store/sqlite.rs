@@ -416,10 +416,17 @@ impl Store {
         }
     }
 
-    /// Jobs in submission order after the cursor (a rowid), optionally of one state.
-    pub async fn list_jobs(&self, state: Option<JobState>, after: i64, limit: i64) -> Result<Vec<(i64, JobRow)>, StoreError> {
-        let rows = sqlx::query("SELECT rowid AS cursor, * FROM jobs WHERE rowid > ? AND (? IS NULL OR state = ?) ORDER BY rowid LIMIT ?")
-            .bind(after)
+    /// Jobs in submission order after the cursor (a rowid; 0 for the first page), optionally
+    /// of one state; `newest_first` walks the other way (the cursor is then the last rowid seen).
+    pub async fn list_jobs(&self, state: Option<JobState>, cursor: i64, limit: i64, newest_first: bool) -> Result<Vec<(i64, JobRow)>, StoreError> {
+        let sql = if newest_first {
+            "SELECT rowid AS cursor, * FROM jobs WHERE rowid < ? AND (? IS NULL OR state = ?) ORDER BY rowid DESC LIMIT ?"
+        } else {
+            "SELECT rowid AS cursor, * FROM jobs WHERE rowid > ? AND (? IS NULL OR state = ?) ORDER BY rowid LIMIT ?"
+        };
+        let from = if newest_first && cursor <= 0 { i64::MAX } else { cursor };
+        let rows = sqlx::query(sql)
+            .bind(from)
             .bind(state)
             .bind(state)
             .bind(limit)
@@ -535,6 +542,20 @@ impl Store {
             .await?;
         tx.commit().await?;
         Ok(r.rows_affected() == 1)
+    }
+
+    /// Removes an ended job with its points and events; false when the job has not ended.
+    pub async fn delete_job(&self, id: &str) -> Result<bool, StoreError> {
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let (state, _) = Self::current(&mut tx, id).await?;
+        if !state.is_terminal() {
+            return Ok(false);
+        }
+        for sql in ["DELETE FROM points WHERE job_id = ?", "DELETE FROM events WHERE job_id = ?", "DELETE FROM jobs WHERE id = ?"] {
+            sqlx::query(sql).bind(id).execute(&mut *tx).await?;
+        }
+        tx.commit().await?;
+        Ok(true)
     }
 
     /// A user's resume restarts the attempt budget.
