@@ -61,6 +61,17 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// The jobs of a database, newest first (e.g. `lienm jobs --state failed`)
+    Jobs {
+        #[arg(long, default_value = "lienm.db")]
+        db: String,
+        /// only jobs in this state (queued, running, cancelling, cancelled, interrupted,
+        /// succeeded, failed)
+        #[arg(long)]
+        state: Option<String>,
+        #[arg(long)]
+        json: bool,
+    },
     /// Stored branch points of a job
     Points {
         job: String,
@@ -381,6 +392,33 @@ fn resume(job: &str, db: &str, max_points: Option<usize>, max_energy_j: Option<f
     drive(&rt, &store, db, job, fence, as_json)
 }
 
+fn jobs(db: &str, state: Option<&str>, as_json: bool) -> Result<(), Failure> {
+    let state = state.map(|s| s.parse::<JobState>().map_err(|e| Failure::input(format!("--state: {e}")))).transpose()?;
+    let rt = runtime()?;
+    let store = existing_store(&rt, db)?;
+    let mut rows = Vec::new();
+    let mut cursor = 0;
+    loop {
+        let page = rt.block_on(store.list_jobs(state, cursor, 1000, true)).map_err(|e| Failure::run(e.to_string()))?;
+        let full = page.len() == 1000;
+        cursor = page.last().map_or(cursor, |r| r.0);
+        rows.extend(page.into_iter().map(|r| r.1));
+        if !full {
+            break;
+        }
+    }
+    if as_json {
+        print_json(&json!({ "jobs": rows }));
+        return Ok(());
+    }
+    println!("{:<16} {:<11} {:>6}  {:<24}  {}", "id", "state", "points", "updated_at", "name (stop reason or error)");
+    for j in &rows {
+        let why = j.stop_reason.as_deref().or(j.error.as_deref()).map(|w| format!(" ({w})")).unwrap_or_default();
+        println!("{:<16} {:<11} {:>6}  {:<24}  {}{why}", j.id, j.state, j.points, j.updated_at, j.name);
+    }
+    Ok(())
+}
+
 fn points(job: &str, db: &str, as_json: bool) -> Result<(), Failure> {
     let rt = runtime()?;
     let store = existing_store(&rt, db)?;
@@ -551,6 +589,7 @@ fn main() -> ExitCode {
         Command::Simulate { spec, amplitude, periods, json } => simulate(&spec, amplitude, periods, json),
         Command::Run { spec, db, json } => run(&spec, &db, json),
         Command::Resume { job, db, max_points, max_energy_j, json } => resume(&job, &db, max_points, max_energy_j, json),
+        Command::Jobs { db, state, json } => jobs(&db, state.as_deref(), json),
         Command::Points { job, db, json } => points(&job, &db, json),
         Command::Crossings { job, mode, every, db, json } => crossings(&job, mode, every, &db, json),
         Command::Plot { jobs, kind, seq, out, db, divided } => plot(&jobs, &kind, seq, &out, &db, &divided),

@@ -141,6 +141,16 @@ fn run_points_and_resume_through_a_real_sqlite_file() {
         assert!(p["probes"][0]["axial"].as_f64().is_some());
         assert!(p["stable"].is_boolean());
     }
+    let (code, out, err) = lienm(&["jobs", "--db", &db, "--json"], None);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["jobs"][0]["id"], job.as_str(), "{v}");
+    assert_eq!(v["jobs"][0]["state"], "succeeded", "{v}");
+    let (code, out, _) = lienm(&["jobs", "--db", &db, "--state", "failed"], None);
+    assert_eq!((code, out.lines().count()), (0, 1), "{out}");
+    let (code, _, err) = lienm(&["jobs", "--db", &db, "--state", "sleeping"], None);
+    assert_eq!(code, 2);
+    assert!(err.contains("--state"), "{err}");
     let (code, _, err) = lienm(&["points", "nosuchjob", "--db", &db], None);
     assert_eq!(code, 2, "{err}");
     // continuation needs rho_inf = 1 (full-period shooting: half periods need it anyway)
@@ -258,7 +268,7 @@ fn trailing_bytes_after_the_spec_are_refused() {
 fn reading_commands_leave_a_missing_database_alone() {
     let db = temp_db("missing");
     std::fs::remove_file(&db).ok();
-    for args in [vec!["points", "x", "--db", &db], vec!["resume", "x", "--db", &db], vec!["crossings", "x", "--mode", "2", "--db", &db]] {
+    for args in [vec!["jobs", "--db", &db], vec!["points", "x", "--db", &db], vec!["resume", "x", "--db", &db], vec!["crossings", "x", "--mode", "2", "--db", &db]] {
         let (code, _, err) = lienm(&args, None);
         assert_eq!(code, 2, "{args:?}: {err}");
         assert!(err.contains("no such database"), "{err}");
