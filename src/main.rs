@@ -289,6 +289,14 @@ fn existing_store(rt: &tokio::runtime::Runtime, db: &str) -> Result<Store, Failu
     rt.block_on(Store::open_existing(db)).map_err(|e| Failure::run(format!("{db}: {e}")))
 }
 
+/// The job's progress as the service reports it, in one line under the point's.
+fn progress_line(rt: &tokio::runtime::Runtime, store: &Store, job: &str) {
+    let Ok(row) = rt.block_on(store.job(job)) else { return };
+    if let Ok(p) = rt.block_on(lienm::server::progress::of_job(store, &row)) {
+        eprintln!("             {}", lienm::server::progress::summary(&p));
+    }
+}
+
 /// Drives a claimed job to its end on this thread and records the outcome.
 fn drive(rt: &tokio::runtime::Runtime, store: &Store, db: &str, job: &str, fence: i64, as_json: bool) -> Result<(), Failure> {
     let cancel = Arc::new(AtomicBool::new(false));
@@ -319,6 +327,7 @@ fn drive(rt: &tokio::runtime::Runtime, store: &Store, db: &str, job: &str, fence
         if let Some(t) = &p.skipped {
             eprintln!("             jumped over the {t} tongue (step {:.3})", p.step);
         }
+        progress_line(rt, store, job);
     };
     let outcome = lienm::job::runner::run_job(store, rt.handle(), job, fence, cancel, &mut on_point);
     // Ctrl-C here is the user's cancel: the job ends cancelled, to be resumed by `lienm resume`

@@ -122,6 +122,7 @@ fn run_points_and_resume_through_a_real_sqlite_file() {
     assert_eq!(v["points"], 4);
     assert_eq!(v["stop_reason"], "max_points");
     assert!(err.contains("point    3"), "progress on stderr: {err}");
+    assert!(err.contains("4/4 points"), "limits in the progress line: {err}");
     let job = v["job_id"].as_str().unwrap().to_string();
     let (code, out, err) = lienm(&["resume", &job, "--db", &db, "--max-points", "6", "--json"], None);
     assert_eq!(code, 0, "{err}");

@@ -99,6 +99,28 @@ pub fn progress(spec: &JobSpec, points: i64, recent: &[PointRow], times: &[(i64,
     })
 }
 
+/// One line for a person watching `lienm run`: the limits, the pace and the expected stop.
+pub fn summary(progress: &Value) -> String {
+    let mut parts = Vec::new();
+    for l in progress["limits"].as_array().into_iter().flatten() {
+        let (name, now, value) = (l["limit"].as_str().unwrap_or(""), l["now"].as_f64().unwrap_or(f64::NAN), l["value"].as_f64().unwrap_or(f64::NAN));
+        parts.push(match name {
+            "max_points" => format!("{now:.0}/{value:.0} points"),
+            "max_probe_amplitude" => format!("probe {now:.2}/{value} thick"),
+            "max_energy_j" => format!("E {now:.3e}/{value:e} J"),
+            _ => format!("f {now:.3}/{value} Hz"),
+        });
+    }
+    if let Some(r) = progress["points_per_minute"].as_f64() {
+        parts.push(format!("{r:.1} points/min"));
+    }
+    let stop = &progress["expected_stop"];
+    if let (Some(limit), Some(eta)) = (stop["limit"].as_str(), stop["eta_s"].as_f64()) {
+        parts.push(format!("stop in ~{:.0} s at {limit}", eta));
+    }
+    parts.join(", ")
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -141,6 +163,7 @@ mod tests {
         assert_eq!(v["expected_stop"]["limit"], "max_probe_amplitude", "{v}");
         assert_eq!(v["expected_stop"]["points_to_go"], 10.0, "{v}");
         assert!((v["expected_stop"]["eta_s"].as_f64().unwrap() - 30.0).abs() < 1e-6, "{v}");
+        assert_eq!(summary(&v), "21/400 points, probe 2.00/3 thick, 20.0 points/min, stop in ~30 s at max_probe_amplitude");
         let none = progress(&spec, 0, &[], &[]);
         assert_eq!(none["points"], 0);
     }
