@@ -12,7 +12,12 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::process::ExitCode;
 
 #[derive(Parser)]
-#[command(name = "lienm", version, about = "Nonlinear normal modes of highly flexible beams on SE(2)")]
+#[command(
+    name = "lienm",
+    version,
+    about = "Nonlinear normal modes of highly flexible beams on SE(2)",
+    after_help = "Example: lienm run jobs/cc-nnm1-se2.json, then lienm plot JOB --out fep.svg; lienm serve for the HTTP service"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -21,91 +26,126 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Linear modes about the reference state
+    #[command(after_help = "Example: lienm modes jobs/cc-nnm1-se2.json --count 5")]
     Modes {
+        /// job spec file (JSON, see README "Job spec"), or - for stdin
         spec: String,
         /// number of modes to print
         #[arg(long, default_value_t = 10)]
         count: usize,
+        /// print one JSON document instead of the human summary
         #[arg(long)]
         json: bool,
     },
     /// Free vibration from linear mode `nnm.mode`, released at rest with its largest transverse
     /// displacement equal to --amplitude (m)
+    #[command(after_help = "Example: lienm simulate jobs/cc-nnm1-se2.json --amplitude 0.001 --periods 5")]
     Simulate {
+        /// job spec file (JSON, see README "Job spec"), or - for stdin
         spec: String,
+        /// largest transverse displacement at release, m
         #[arg(long)]
         amplitude: f64,
+        /// periods to integrate (1 to 10000)
         #[arg(long, default_value_t = 10)]
         periods: usize,
+        /// print one JSON document instead of the human summary
         #[arg(long)]
         json: bool,
     },
     /// Runs one continuation job locally (the same code path as a service worker); every
     /// converged point is stored in the SQLite file --db before the next is computed
+    #[command(after_help = "Example: lienm run jobs/cc-nnm1-se2.json --db lienm.db")]
     Run {
+        /// job spec file (JSON, see README "Job spec"), or - for stdin
         spec: String,
+        /// SQLite database file
         #[arg(long, default_value = "lienm.db")]
         db: String,
+        /// print one JSON document instead of the human summary
         #[arg(long)]
         json: bool,
     },
     /// Continues a stored job from its last checkpoint, optionally with larger stopping limits
+    #[command(after_help = "Example: lienm resume JOB --db lienm.db --max-points 800")]
     Resume {
+        /// job id (as `lienm run` printed it, or from `lienm jobs`)
         job: String,
+        /// SQLite database file
         #[arg(long, default_value = "lienm.db")]
         db: String,
+        /// raise continuation.max_points to this
         #[arg(long)]
         max_points: Option<usize>,
+        /// raise continuation.max_energy_j to this (J)
         #[arg(long)]
         max_energy_j: Option<f64>,
+        /// print one JSON document instead of the human summary
         #[arg(long)]
         json: bool,
     },
     /// The jobs of a database, newest first (e.g. `lienm jobs --state failed`)
+    #[command(after_help = "Example: lienm jobs --db lienm.db --state failed")]
     Jobs {
+        /// SQLite database file
         #[arg(long, default_value = "lienm.db")]
         db: String,
         /// only jobs in this state (queued, running, cancelling, cancelled, interrupted,
         /// succeeded, failed)
         #[arg(long)]
         state: Option<String>,
+        /// print one JSON document instead of the human summary
         #[arg(long)]
         json: bool,
     },
     /// Stored branch points of a job
+    #[command(after_help = "Example: lienm points JOB --db lienm.db --json")]
     Points {
+        /// job id (as `lienm run` printed it, or from `lienm jobs`)
         job: String,
+        /// SQLite database file
         #[arg(long, default_value = "lienm.db")]
         db: String,
+        /// print one JSON document instead of the human summary
         #[arg(long)]
         json: bool,
     },
     /// Where a stored branch crosses the K:1 resonances with linear mode --mode, however narrow
     /// their tongues: the mode's Floquet ratio at each point (recomputed from its checkpoint)
     /// and the integers it passes (README "Tracing a narrow tongue")
+    #[command(after_help = "Example: lienm crossings JOB --mode 3 --every 5")]
     Crossings {
+        /// job id (as `lienm run` printed it, or from `lienm jobs`)
         job: String,
+        /// the linear mode whose resonances are looked for (1-based)
         #[arg(long)]
         mode: usize,
         /// every how many stored points (1: all; each costs one full period with sensitivities)
         #[arg(long, default_value_t = 1)]
         every: usize,
+        /// SQLite database file
         #[arg(long, default_value = "lienm.db")]
         db: String,
+        /// print one JSON document instead of the human summary
         #[arg(long)]
         json: bool,
     },
     /// SVG figures of stored branches: fep, amplitude, history, phase, spectrum, shape
+    #[command(after_help = "Example: lienm plot JOB --kind history --seq 120 --out orbit.svg")]
     Plot {
+        /// job ids, overlaid on one figure
         #[arg(required = true)]
         jobs: Vec<String>,
+        /// fep (frequency-energy), amplitude, history, phase, spectrum or shape
         #[arg(long, default_value = "fep")]
         kind: String,
         /// point of the orbit plots (history, phase, spectrum, shape); default: the last point
         #[arg(long)]
         seq: Option<i64>,
+        /// SVG file to write
         #[arg(long)]
         out: String,
+        /// SQLite database file
         #[arg(long, default_value = "lienm.db")]
         db: String,
         /// fep only: another job's branch with its frequency divided by K, as JOB:K (repeatable)
@@ -113,9 +153,12 @@ enum Command {
         divided: Vec<String>,
     },
     /// The HTTP service: queue, workers, SQLite checkpoints (see README)
+    #[command(after_help = "Example: LIENM_TOKEN=s3cret lienm serve --bind 0.0.0.0:8080 --workers 2")]
     Serve {
+        /// SQLite database file
         #[arg(long, default_value = "lienm.db")]
         db: String,
+        /// address to listen on; beyond loopback it needs a token or --insecure
         #[arg(long, default_value = "127.0.0.1:8080")]
         bind: String,
         /// worker threads (each runs one job)
@@ -140,6 +183,7 @@ enum Command {
     /// Speed against error (release build): cost per period and per shooting Newton iteration
     /// against elements and steps, and frequency error at a fixed amplitude against wall time,
     /// both models; writes Markdown tables with the machine and this command
+    #[command(after_help = "Example: cargo run --release -- bench --quick")]
     Bench {
         /// smoke run: small meshes and few repetitions (seconds, not minutes)
         #[arg(long)]
@@ -156,8 +200,11 @@ enum Command {
         out: String,
     },
     /// Static equilibrium under the spec's end `loads`
+    #[command(after_help = "Example: lienm static jobs/static-rollup.json --json")]
     Static {
+        /// job spec file (JSON, see README "Job spec"), or - for stdin
         spec: String,
+        /// print one JSON document instead of the human summary
         #[arg(long)]
         json: bool,
     },

@@ -310,3 +310,17 @@ fn serve_beyond_loopback_needs_a_token_and_logs_plain_text() {
         assert!(!log.contains('\u{1b}'), "colour codes in {log:?}");
     }
 }
+
+/// Every subcommand's help describes each of its arguments and ends with an example.
+#[test]
+fn every_subcommand_help_describes_its_arguments_with_an_example() {
+    for cmd in ["modes", "simulate", "run", "resume", "jobs", "points", "crossings", "plot", "serve", "bench", "static"] {
+        let (code, out, err) = lienm(&[cmd, "--help"], None);
+        assert_eq!(code, 0, "{cmd}: {err}");
+        assert!(out.contains("Example: "), "{cmd} has no example:\n{out}");
+        for line in out.lines().filter(|l| l.starts_with("  -") || l.starts_with("  <")) {
+            let words = line.split_whitespace().filter(|w| !w.starts_with('-') && !w.starts_with('<') && !w.ends_with(',')).count();
+            assert!(words > 0, "{cmd}: undocumented argument {line:?}");
+        }
+    }
+}
