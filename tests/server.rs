@@ -624,7 +624,8 @@ async fn planned_restarts_spend_no_attempt_and_keep_the_branch_bit_identical() {
     assert_eq!(j["state"], "failed", "{j}");
     assert!(j["error"].as_str().unwrap().contains("attempt budget"), "{j}");
     let body = c.get(srv.url(&format!("/v1/jobs/{id}/events"))).timeout(Duration::from_secs(10)).send().await.unwrap().text().await.unwrap();
-    assert!(body.trim_end().ends_with(&format!("\"state\":\"failed\"}}")) || body.contains("\"state\":\"failed\""), "{body}");
+    let last = body.split("\n\n").filter(|e| e.contains("event: ")).last().unwrap_or("");
+    assert!(last.contains("\"state\":\"failed\"") && last.contains("attempt budget"), "{body}");
     integrity_ok(&db).await;
 }
 
@@ -797,11 +798,11 @@ async fn spec_listing_exports_and_delete() {
     assert_eq!(spec["continuation"]["max_points"], 1200);
     assert_eq!(spec["integration"]["rho_inf"], 1.0, "defaults are filled in: {spec}");
     let ids = |v: Value| v["jobs"].as_array().unwrap().iter().map(|j| j["id"].as_str().unwrap().to_string()).collect::<Vec<_>>();
-    assert_eq!(ids(c.get(s.url("/v1/jobs")).send().await.unwrap().json().await.unwrap()), [b.clone(), a.clone()]);
-    assert_eq!(ids(c.get(s.url("/v1/jobs?order=oldest")).send().await.unwrap().json().await.unwrap()), [a.clone(), b.clone()]);
+    assert_eq!(ids(c.get(s.url("/v1/jobs")).send().await.unwrap().json().await.unwrap()), [b.as_str(), a.as_str()]);
+    assert_eq!(ids(c.get(s.url("/v1/jobs?order=oldest")).send().await.unwrap().json().await.unwrap()), [a.as_str(), b.as_str()]);
     let page: Value = c.get(s.url("/v1/jobs?limit=1")).send().await.unwrap().json().await.unwrap();
     let next = page["next_cursor"].as_i64().unwrap();
-    assert_eq!(ids(c.get(s.url(&format!("/v1/jobs?limit=1&cursor={next}"))).send().await.unwrap().json().await.unwrap()), [a.clone()]);
+    assert_eq!(ids(c.get(s.url(&format!("/v1/jobs?limit=1&cursor={next}"))).send().await.unwrap().json().await.unwrap()), [a.as_str()]);
     // a running job cannot be deleted
     wait_for(&c, &s, &a, |j| j["state"] == "running", Duration::from_secs(60)).await;
     assert_eq!(c.delete(s.url(&format!("/v1/jobs/{a}"))).send().await.unwrap().status().as_u16(), 409);
