@@ -6,14 +6,19 @@ use clap::{Parser, Subcommand};
 use lienm::job::{JobSpec, build};
 use serde_json::json;
 use lienm::nnm::SpecialKind;
-use lienm::store::Store;
+use lienm::store::{JobState, Store};
 use std::io::Read;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::process::ExitCode;
 
 #[derive(Parser)]
-#[command(name = "lienm", version, about = "Nonlinear normal modes of highly flexible beams on SE(2)")]
+#[command(
+    name = "lienm",
+    version,
+    about = "Nonlinear normal modes of highly flexible beams on SE(2)",
+    after_help = "Example: lienm run jobs/cc-nnm1-se2.json, then lienm plot JOB --out fep.svg; lienm serve for the HTTP service"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -22,22 +27,27 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Linear modes about the reference state
+    #[command(after_help = "Example: lienm modes jobs/cc-nnm1-se2.json --count 5")]
     Modes {
+        /// job spec file (JSON, docs/spec.md), or - for stdin
         spec: String,
         /// number of modes to print
         #[arg(long, default_value_t = 10)]
         count: usize,
+        /// print one JSON document instead of the human summary
         #[arg(long)]
         json: bool,
     },
     /// Free vibration in linear mode `nnm.mode`'s shape, released at rest with its largest
-    /// transverse displacement equal to --amplitude (m); e.g. `lienm simulate
-    /// jobs/cantilever-nnm1-se2.json --amplitude 0.2 --periods 6`
+    /// transverse displacement equal to --amplitude (m)
+    #[command(after_help = "Example: lienm simulate jobs/cantilever-nnm1-se2.json --amplitude 0.2 --periods 6")]
     Simulate {
+        /// job spec file (JSON, docs/spec.md), or - for stdin
         spec: String,
         /// largest transverse displacement at the release, m
         #[arg(long)]
         amplitude: f64,
+        /// periods to integrate (1 to 10000)
         #[arg(long, default_value_t = 10)]
         periods: usize,
         /// `static`: at rest in the equilibrium under the mode's inertia pattern λ M φ whose
@@ -45,64 +55,103 @@ enum Command {
         /// `mode`: at rest in the linear mode scaled to the amplitude (the default elsewhere)
         #[arg(long, value_enum)]
         release: Option<ReleaseArg>,
+        /// print one JSON document instead of the human summary
         #[arg(long)]
         json: bool,
     },
     /// Runs one continuation job locally (the same code path as a service worker); every
     /// converged point is stored in the SQLite file --db before the next is computed
+    #[command(after_help = "Example: lienm run jobs/cc-nnm1-se2.json --db lienm.db")]
     Run {
+        /// job spec file (JSON, docs/spec.md), or - for stdin
         spec: String,
+        /// SQLite database file
         #[arg(long, default_value = "lienm.db")]
         db: String,
+        /// print one JSON document instead of the human summary
         #[arg(long)]
         json: bool,
     },
     /// Continues a stored job from its last checkpoint, optionally with larger stopping limits
+    #[command(after_help = "Example: lienm resume JOB --db lienm.db --max-points 800")]
     Resume {
+        /// job id (as `lienm run` printed it, or from `lienm jobs`)
         job: String,
+        /// SQLite database file
         #[arg(long, default_value = "lienm.db")]
         db: String,
+        /// raise continuation.max_points to this
         #[arg(long)]
         max_points: Option<usize>,
+        /// raise continuation.max_energy_j to this (J)
         #[arg(long)]
         max_energy_j: Option<f64>,
+        /// print one JSON document instead of the human summary
+        #[arg(long)]
+        json: bool,
+    },
+    /// The jobs of a database, newest first (e.g. `lienm jobs --state failed`)
+    #[command(after_help = "Example: lienm jobs --db lienm.db --state failed")]
+    Jobs {
+        /// SQLite database file
+        #[arg(long, default_value = "lienm.db")]
+        db: String,
+        /// only jobs in this state (queued, running, cancelling, cancelled, interrupted,
+        /// succeeded, failed)
+        #[arg(long)]
+        state: Option<String>,
+        /// print one JSON document instead of the human summary
         #[arg(long)]
         json: bool,
     },
     /// Stored branch points of a job
+    #[command(after_help = "Example: lienm points JOB --db lienm.db --json")]
     Points {
+        /// job id (as `lienm run` printed it, or from `lienm jobs`)
         job: String,
+        /// SQLite database file
         #[arg(long, default_value = "lienm.db")]
         db: String,
+        /// print one JSON document instead of the human summary
         #[arg(long)]
         json: bool,
     },
     /// Where a stored branch crosses the K:1 resonances with linear mode --mode, however narrow
     /// their tongues: the mode's Floquet ratio at each point (recomputed from its checkpoint)
     /// and the integers it passes (docs/tongues.md)
+    #[command(after_help = "Example: lienm crossings JOB --mode 3 --every 5")]
     Crossings {
+        /// job id (as `lienm run` printed it, or from `lienm jobs`)
         job: String,
+        /// the linear mode whose resonances are looked for (1-based)
         #[arg(long)]
         mode: usize,
         /// every how many stored points (1: all; each costs one full period with sensitivities)
         #[arg(long, default_value_t = 1)]
         every: usize,
+        /// SQLite database file
         #[arg(long, default_value = "lienm.db")]
         db: String,
+        /// print one JSON document instead of the human summary
         #[arg(long)]
         json: bool,
     },
     /// SVG figures of stored branches: fep, amplitude, history, phase, spectrum, shape
+    #[command(after_help = "Example: lienm plot JOB --kind history --seq 120 --out orbit.svg")]
     Plot {
+        /// job ids, overlaid on one figure
         #[arg(required = true)]
         jobs: Vec<String>,
+        /// fep (frequency-energy), amplitude, history, phase, spectrum or shape
         #[arg(long, default_value = "fep")]
         kind: String,
         /// point of the orbit plots (history, phase, spectrum, shape); default: the last point
         #[arg(long)]
         seq: Option<i64>,
+        /// SVG file to write
         #[arg(long)]
         out: String,
+        /// SQLite database file
         #[arg(long, default_value = "lienm.db")]
         db: String,
         /// fep only: another job's branch with its frequency divided by K, as JOB:K (repeatable)
@@ -110,9 +159,12 @@ enum Command {
         divided: Vec<String>,
     },
     /// The HTTP service: queue, workers, SQLite checkpoints (docs/service.md)
+    #[command(after_help = "Example: LIENM_TOKEN=s3cret lienm serve --bind 0.0.0.0:8080 --workers 2")]
     Serve {
+        /// SQLite database file
         #[arg(long, default_value = "lienm.db")]
         db: String,
+        /// address to listen on; beyond loopback it needs a token or --insecure
         #[arg(long, default_value = "127.0.0.1:8080")]
         bind: String,
         /// worker threads (each runs one job)
@@ -121,16 +173,23 @@ enum Command {
         /// require `Authorization: Bearer TOKEN`
         #[arg(long, env = "LIENM_TOKEN")]
         token: Option<String>,
-        /// how often a job interrupted by a crash is requeued before it fails
+        /// how many times a job may be started before a crash (kill -9, power loss) fails it:
+        /// with 3, the third crash in a row fails the job; a shutdown by SIGTERM or Ctrl-C
+        /// spends nothing, and a resume starts the count again
         #[arg(long, default_value_t = 3)]
         max_attempts: i64,
         /// cap the database file at this many pages (4 KiB each): a quota
         #[arg(long)]
         max_db_pages: Option<u64>,
+        /// listen beyond loopback without a bearer token (anyone who reaches the port can
+        /// submit, cancel and resume jobs)
+        #[arg(long)]
+        insecure: bool,
     },
     /// Speed against error (release build): cost per period and per shooting Newton iteration
     /// against elements and steps, and frequency error at a fixed amplitude against wall time,
     /// both models; writes Markdown tables with the machine and this command
+    #[command(after_help = "Example: cargo run --release -- bench --quick")]
     Bench {
         /// smoke run: small meshes and few repetitions (seconds, not minutes)
         #[arg(long)]
@@ -147,8 +206,11 @@ enum Command {
         out: String,
     },
     /// Static equilibrium under the spec's end `loads`
+    #[command(after_help = "Example: lienm static jobs/static-rollup.json --json")]
     Static {
+        /// job spec file (JSON, docs/spec.md), or - for stdin
         spec: String,
+        /// print one JSON document instead of the human summary
         #[arg(long)]
         json: bool,
     },
@@ -309,6 +371,23 @@ fn open_store(rt: &tokio::runtime::Runtime, db: &str) -> Result<Store, Failure> 
     rt.block_on(Store::open(db)).map_err(|e| Failure::run(format!("{db}: {e}")))
 }
 
+/// The store of the commands that read or continue stored jobs: a missing file is a mistake
+/// (a wrong --db), not a reason to create an empty database.
+fn existing_store(rt: &tokio::runtime::Runtime, db: &str) -> Result<Store, Failure> {
+    if !std::path::Path::new(db).exists() {
+        return Err(Failure::input(format!("--db {db}: no such database")));
+    }
+    rt.block_on(Store::open_existing(db)).map_err(|e| Failure::run(format!("{db}: {e}")))
+}
+
+/// The job's progress as the service reports it, in one line under the point's.
+fn progress_line(rt: &tokio::runtime::Runtime, store: &Store, job: &str) {
+    let Ok(row) = rt.block_on(store.job(job)) else { return };
+    if let Ok(p) = rt.block_on(lienm::server::progress::of_job(store, &row)) {
+        eprintln!("             {}", lienm::server::progress::summary(&p));
+    }
+}
+
 /// Drives a claimed job to its end on this thread and records the outcome.
 fn drive(rt: &tokio::runtime::Runtime, store: &Store, db: &str, job: &str, fence: i64, as_json: bool) -> Result<(), Failure> {
     let cancel = Arc::new(AtomicBool::new(false));
@@ -341,14 +420,13 @@ fn drive(rt: &tokio::runtime::Runtime, store: &Store, db: &str, job: &str, fence
         if let Some(t) = p.jump_label() {
             eprintln!("             jumped over the {t} tongue (step {:.3})", p.step);
         }
+        progress_line(rt, store, job);
     };
     let outcome = lienm::job::runner::run_job(store, rt.handle(), job, fence, cancel, &mut on_point);
-    let (state, stop, error) = match &outcome {
-        Ok(lienm::nnm::StopReason::Cancelled) => ("cancelled", Some("cancelled"), None),
-        Ok(stop) => ("succeeded", Some(stop.as_str()), None),
-        Err(e) => ("failed", None, Some(e.to_string())),
-    };
-    rt.block_on(store.finish(job, fence, state, stop, error.as_deref())).map_err(|e| Failure::run(e.to_string()))?;
+    // Ctrl-C here is the user's cancel: the job ends cancelled, to be resumed by `lienm resume`
+    if let Some(end) = lienm::job::runner::outcome(&outcome, false) {
+        rt.block_on(store.finish(job, fence, end.state, end.stop_reason, end.error.as_deref())).map_err(|e| Failure::run(e.to_string()))?;
+    }
     let row = rt.block_on(store.job(job)).map_err(|e| Failure::run(e.to_string()))?;
     if as_json {
         print_json(&json!({ "job_id": job, "points": row.points, "stop_reason": row.stop_reason, "state": row.state, "error": row.error }));
@@ -381,12 +459,12 @@ fn cores() -> usize {
 fn run(path: &str, db: &str, as_json: bool) -> Result<(), Failure> {
     lienm::job::runner::set_sensitivity_threads(cores());
     let spec = read_spec(path)?;
-    lienm::job::runner::check_runnable(&spec).map_err(|e| Failure::input(format!("{path}: invalid spec: {e}")))?;
+    lienm::server::admission::admit_alone(&spec).map_err(|p| Failure::input(format!("{path}: invalid spec: {}", p.detail())))?;
     let rt = runtime()?;
     let store = open_store(&rt, db)?;
     let id = lienm::store::sqlite::new_job_id();
     let spec_json = serde_json::to_string(&spec).expect("specs serialise");
-    rt.block_on(store.create_job(&id, &spec.name, &spec_json, "queued", None)).map_err(|e| Failure::run(e.to_string()))?;
+    rt.block_on(store.create_job(&id, &spec.name, &spec_json, JobState::Queued, None)).map_err(|e| Failure::run(e.to_string()))?;
     let fence = rt.block_on(store.claim(&id, "cli", 60_000)).map_err(|e| Failure::run(e.to_string()))?.expect("a new job is claimable");
     eprintln!("job {id} ({}) in {db}", spec.name);
     drive(&rt, &store, db, &id, fence, as_json)
@@ -395,7 +473,7 @@ fn run(path: &str, db: &str, as_json: bool) -> Result<(), Failure> {
 fn resume(job: &str, db: &str, max_points: Option<usize>, max_energy_j: Option<f64>, as_json: bool) -> Result<(), Failure> {
     lienm::job::runner::set_sensitivity_threads(cores());
     let rt = runtime()?;
-    let store = open_store(&rt, db)?;
+    let store = existing_store(&rt, db)?;
     let row = rt.block_on(store.job(job)).map_err(|e| Failure::input(e.to_string()))?;
     if let Some(mp) = max_points {
         if !(1..=lienm::job::spec::caps::MAX_POINTS).contains(&mp) {
@@ -409,16 +487,43 @@ fn resume(job: &str, db: &str, max_points: Option<usize>, max_energy_j: Option<f
     }
     rt.block_on(store.raise_limits(job, max_points.map(|v| v as i64), max_energy_j)).map_err(|e| Failure::run(e.to_string()))?;
     // a job that ended (or whose process died) becomes claimable again
-    rt.block_on(store.transition(job, &["succeeded", "cancelled", "failed", "running", "interrupted"], "interrupted", None, None)).map_err(|e| Failure::run(e.to_string()))?;
+    rt.block_on(store.transition(job, &[JobState::Succeeded, JobState::Cancelled, JobState::Failed, JobState::Running], JobState::Interrupted, None, None)).map_err(|e| Failure::run(e.to_string()))?;
     let Some(fence) = rt.block_on(store.claim(job, "cli", 60_000)).map_err(|e| Failure::run(e.to_string()))? else {
         return Err(Failure::input(format!("job {job} is {} and cannot be resumed", row.state)));
     };
     drive(&rt, &store, db, job, fence, as_json)
 }
 
+fn jobs(db: &str, state: Option<&str>, as_json: bool) -> Result<(), Failure> {
+    let state = state.map(|s| s.parse::<JobState>().map_err(|e| Failure::input(format!("--state: {e}")))).transpose()?;
+    let rt = runtime()?;
+    let store = existing_store(&rt, db)?;
+    let mut rows = Vec::new();
+    let mut cursor = 0;
+    loop {
+        let page = rt.block_on(store.list_jobs(state, cursor, 1000, true)).map_err(|e| Failure::run(e.to_string()))?;
+        let full = page.len() == 1000;
+        cursor = page.last().map_or(cursor, |r| r.0);
+        rows.extend(page.into_iter().map(|r| r.1));
+        if !full {
+            break;
+        }
+    }
+    if as_json {
+        print_json(&json!({ "jobs": rows }));
+        return Ok(());
+    }
+    println!("{:<16} {:<11} {:>6}  {:<24}  name (stop reason or error)", "id", "state", "points", "updated_at");
+    for j in &rows {
+        let why = j.stop_reason.as_deref().or(j.error.as_deref()).map(|w| format!(" ({w})")).unwrap_or_default();
+        println!("{:<16} {:<11} {:>6}  {:<24}  {}{why}", j.id, j.state, j.points, j.updated_at, j.name);
+    }
+    Ok(())
+}
+
 fn points(job: &str, db: &str, as_json: bool) -> Result<(), Failure> {
     let rt = runtime()?;
-    let store = open_store(&rt, db)?;
+    let store = existing_store(&rt, db)?;
     rt.block_on(store.job(job)).map_err(|e| Failure::input(e.to_string()))?;
     let pts = rt.block_on(store.points(job, -1, i64::MAX)).map_err(|e| Failure::run(e.to_string()))?;
     if as_json {
@@ -439,7 +544,7 @@ fn crossings(job: &str, mode: usize, every: usize, db: &str, as_json: bool) -> R
         return Err(Failure::input("--every: must be at least 1"));
     }
     let rt = runtime()?;
-    let store = open_store(&rt, db)?;
+    let store = existing_store(&rt, db)?;
     let row = rt.block_on(store.job(job)).map_err(|e| Failure::input(e.to_string()))?;
     let spec = JobSpec::from_json(&row.spec).map_err(|e| Failure::run(format!("stored spec: {e}")))?;
     let model = build::model(&spec).map_err(|e| Failure::run(e.to_string()))?;
@@ -483,7 +588,7 @@ fn plot(jobs: &[String], kind: &str, seq: Option<i64>, out: &str, db: &str, divi
         div.push(parsed.ok_or_else(|| Failure::input(format!("--divided: expected JOB:K, got {d:?}")))?);
     }
     let rt = runtime()?;
-    let store = open_store(&rt, db)?;
+    let store = existing_store(&rt, db)?;
     let svg = rt.block_on(lienm::plot::render_with(&store, jobs, kind, seq, &div)).map_err(|e| if e.input { Failure::input(e.message) } else { Failure::run(e.message) })?;
     std::fs::write(out, svg).map_err(|e| Failure::run(format!("{out}: {e}")))?;
     eprintln!("wrote {out}");
@@ -494,10 +599,54 @@ fn serve(cfg: lienm::server::Config) -> Result<(), Failure> {
     if !(1..=64).contains(&cfg.workers) {
         return Err(Failure::input("--workers: must be between 1 and 64"));
     }
+    if cfg.max_attempts < 1 {
+        return Err(Failure::input("--max-attempts: must be at least 1"));
+    }
+    let addrs: Vec<std::net::SocketAddr> = std::net::ToSocketAddrs::to_socket_addrs(&cfg.bind).map_err(|e| Failure::input(format!("--bind {}: {e}", cfg.bind)))?.collect();
+    lienm::server::check_exposure(&addrs, cfg.token.as_deref(), cfg.insecure).map_err(Failure::input)?;
     // a second thread per job only where the cores outnumber the workers
     lienm::job::runner::set_sensitivity_threads(cores() / cfg.workers);
     let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().map_err(|e| Failure::run(e.to_string()))?;
-    rt.block_on(lienm::server::serve(cfg)).map_err(Failure::run)
+    rt.block_on(async {
+        let stop = shutdown_signal();
+        let state = lienm::server::AppState::open(&cfg).await.map_err(Failure::run)?;
+        let listener = tokio::net::TcpListener::bind(&addrs[..]).await.map_err(|e| Failure::run(format!("bind {}: {e}", cfg.bind)))?;
+        let addr = listener.local_addr().map_err(|e| Failure::run(e.to_string()))?;
+        // the line tests and scripts wait for
+        println!("lienm: listening on http://{addr}");
+        tracing::info!(%addr, workers = cfg.workers, "serving");
+        lienm::server::serve(listener, state, cfg.workers, stop).await.map_err(Failure::run)
+    })
+}
+
+/// Ctrl-C or SIGTERM: the service's planned stop. The handlers are installed here, before the
+/// socket is announced, so that a signal sent right after start-up is a planned stop too and
+/// not the default death. Must be called inside the runtime.
+#[cfg(unix)]
+fn shutdown_signal() -> impl std::future::Future<Output = ()> + Send + 'static {
+    use tokio::signal::unix::{SignalKind, signal};
+    let (term, int) = (signal(SignalKind::terminate()), signal(SignalKind::interrupt()));
+    async move {
+        let wait = |s: std::io::Result<tokio::signal::unix::Signal>| async move {
+            match s {
+                Ok(mut s) => drop(s.recv().await),
+                Err(e) => {
+                    tracing::warn!(error = %e, "a stop signal cannot be handled");
+                    std::future::pending::<()>().await
+                }
+            }
+        };
+        tokio::select! { _ = wait(term) => {}, _ = wait(int) => {} }
+    }
+}
+
+#[cfg(not(unix))]
+fn shutdown_signal() -> impl std::future::Future<Output = ()> + Send + 'static {
+    async {
+        if tokio::signal::ctrl_c().await.is_err() {
+            std::future::pending::<()>().await
+        }
+    }
 }
 
 fn bench(opts: lienm::bench::Options, out: &str) -> Result<(), Failure> {
@@ -532,6 +681,8 @@ fn main() -> ExitCode {
     tracing_subscriber::fmt()
         .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")))
         .with_writer(std::io::stderr)
+        // colour codes only for a person at a terminal, not in files, pipes or journald
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .init();
     let cli = Cli::parse();
     let result = match cli.command {
@@ -540,11 +691,12 @@ fn main() -> ExitCode {
         Command::Simulate { spec, amplitude, periods, release, json } => simulate(&spec, amplitude, periods, release, json),
         Command::Run { spec, db, json } => run(&spec, &db, json),
         Command::Resume { job, db, max_points, max_energy_j, json } => resume(&job, &db, max_points, max_energy_j, json),
+        Command::Jobs { db, state, json } => jobs(&db, state.as_deref(), json),
         Command::Points { job, db, json } => points(&job, &db, json),
         Command::Crossings { job, mode, every, db, json } => crossings(&job, mode, every, &db, json),
         Command::Plot { jobs, kind, seq, out, db, divided } => plot(&jobs, &kind, seq, &out, &db, &divided),
         Command::Bench { quick, out, branches, no_studies } => bench(lienm::bench::Options { quick, studies: !no_studies, branches: branches.unwrap_or(0) }, &out),
-        Command::Serve { db, bind, workers, token, max_attempts, max_db_pages } => serve(lienm::server::Config { db, bind, workers, token, max_attempts, max_db_pages }),
+        Command::Serve { db, bind, workers, token, max_attempts, max_db_pages, insecure } => serve(lienm::server::Config { db, bind, workers, token, max_attempts, max_db_pages, insecure }),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

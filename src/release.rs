@@ -146,7 +146,7 @@ mod tests {
 mod acceptance {
     use super::*;
     use crate::job::{JobSpec, build};
-    use crate::nnm::{BranchPoint, Continuation, Sink};
+    use crate::nnm::{BranchPoint, Sink};
 
     struct Collect(Vec<BranchPoint>);
 

@@ -122,6 +122,7 @@ fn run_points_and_resume_through_a_real_sqlite_file() {
     assert_eq!(v["points"], 4);
     assert_eq!(v["stop_reason"], "max_points");
     assert!(err.contains("point    3"), "progress on stderr: {err}");
+    assert!(err.contains("4/4 points"), "limits in the progress line: {err}");
     let job = v["job_id"].as_str().unwrap().to_string();
     let (code, out, err) = lienm(&["resume", &job, "--db", &db, "--max-points", "6", "--json"], None);
     assert_eq!(code, 0, "{err}");
@@ -141,6 +142,16 @@ fn run_points_and_resume_through_a_real_sqlite_file() {
         assert!(p["probes"][0]["axial"].as_f64().is_some());
         assert!(p["stable"].is_boolean());
     }
+    let (code, out, err) = lienm(&["jobs", "--db", &db, "--json"], None);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["jobs"][0]["id"], job.as_str(), "{v}");
+    assert_eq!(v["jobs"][0]["state"], "succeeded", "{v}");
+    let (code, out, _) = lienm(&["jobs", "--db", &db, "--state", "failed"], None);
+    assert_eq!((code, out.lines().count()), (0, 1), "{out}");
+    let (code, _, err) = lienm(&["jobs", "--db", &db, "--state", "sleeping"], None);
+    assert_eq!(code, 2);
+    assert!(err.contains("--state"), "{err}");
     let (code, _, err) = lienm(&["points", "nosuchjob", "--db", &db], None);
     assert_eq!(code, 2, "{err}");
     // continuation needs rho_inf = 1 (full-period shooting: half periods need it anyway)
@@ -263,4 +274,77 @@ fn simulate_releases_statically_or_from_the_mode() {
     let (code, _, err) = lienm(&["simulate", "jobs/cantilever-nnm1-vk.json", "--amplitude", "0.01", "--release", "static"], None);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("--release static"), "{err}");
+}
+
+/// A spec is one JSON document: bytes after it are refused, whitespace is not.
+#[test]
+fn trailing_bytes_after_the_spec_are_refused() {
+    let good = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/jobs/cc-nnm1-se2.json")).unwrap();
+    let (code, _, err) = lienm(&["modes", "-"], Some(&format!("{good} xyz")));
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("trailing"), "{err}");
+    let (code, _, err) = lienm(&["modes", "-", "--count", "1"], Some(&format!("{good}\n\n")));
+    assert_eq!(code, 0, "{err}");
+}
+
+/// The commands that read stored jobs do not create a database where none was; `lienm run`
+/// refuses a static spec (its loads would be ignored).
+#[test]
+fn reading_commands_leave_a_missing_database_alone() {
+    let db = temp_db("missing");
+    std::fs::remove_file(&db).ok();
+    for args in [vec!["jobs", "--db", &db], vec!["points", "x", "--db", &db], vec!["resume", "x", "--db", &db], vec!["crossings", "x", "--mode", "2", "--db", &db]] {
+        let (code, _, err) = lienm(&args, None);
+        assert_eq!(code, 2, "{args:?}: {err}");
+        assert!(err.contains("no such database"), "{err}");
+        assert!(!std::path::Path::new(&db).exists(), "{args:?} created {db}");
+    }
+    let (code, _, err) = lienm(&["run", "jobs/static-rollup.json", "--db", &db], None);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("loads"), "{err}");
+}
+
+/// `lienm serve` beyond loopback needs a token or `--insecure`; logs to a pipe carry no colour
+/// codes.
+#[test]
+fn serve_beyond_loopback_needs_a_token_and_logs_plain_text() {
+    let db = temp_db("exposed");
+    let (code, _, err) = lienm(&["serve", "--db", &db, "--bind", "0.0.0.0:0"], None);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("--insecure") && err.contains("LIENM_TOKEN"), "{err}");
+    assert!(!err.contains('\u{1b}'), "colour codes in {err:?}");
+    for extra in [&["--insecure"][..], &["--token", "s3cret"][..]] {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_lienm"))
+            .args(["serve", "--db", &db, "--bind", "0.0.0.0:0"])
+            .args(extra)
+            .env("RUST_LOG", "info")
+            .env_remove("LIENM_TOKEN")
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let mut line = String::new();
+        std::io::BufRead::read_line(&mut std::io::BufReader::new(child.stdout.take().unwrap()), &mut line).unwrap();
+        assert!(line.starts_with("lienm: listening on http://0.0.0.0:"), "{extra:?}: {line:?}");
+        assert!(Command::new("kill").args(["-TERM", &child.id().to_string()]).status().unwrap().success());
+        let out = child.wait_with_output().unwrap();
+        assert!(out.status.success(), "{:?}", out.status);
+        let log = String::from_utf8_lossy(&out.stderr);
+        assert!(log.contains("serving"), "{log}");
+        assert!(!log.contains('\u{1b}'), "colour codes in {log:?}");
+    }
+}
+
+/// Every subcommand's help describes each of its arguments and ends with an example.
+#[test]
+fn every_subcommand_help_describes_its_arguments_with_an_example() {
+    for cmd in ["modes", "simulate", "run", "resume", "jobs", "points", "crossings", "plot", "serve", "bench", "static"] {
+        let (code, out, err) = lienm(&[cmd, "--help"], None);
+        assert_eq!(code, 0, "{cmd}: {err}");
+        assert!(out.contains("Example: "), "{cmd} has no example:\n{out}");
+        for line in out.lines().filter(|l| l.starts_with("  -") || l.starts_with("  <")) {
+            let words = line.split_whitespace().filter(|w| !w.starts_with('-') && !w.starts_with('<') && !w.ends_with(',')).count();
+            assert!(words > 0, "{cmd}: undocumented argument {line:?}");
+        }
+    }
 }

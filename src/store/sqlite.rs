@@ -8,12 +8,14 @@
 //! was taken over cannot write.
 
 use super::checkpoint;
-use crate::nnm::{BranchPoint, Checkpoint};
+use super::state::JobState;
+use crate::nnm::{BranchPoint, Checkpoint, StopReason};
 use serde::Serialize;
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
 use sqlx::{Row, SqlitePool};
 use std::str::FromStr;
 use std::time::Duration;
+use tokio::sync::broadcast;
 
 #[derive(Debug, thiserror::Error)]
 pub enum StoreError {
@@ -29,6 +31,8 @@ pub enum StoreError {
     OutOfOrder { job: String, seq: u64, stored: i64 },
     #[error("corrupt stored data: {0}")]
     Corrupt(String),
+    #[error("job {job}: a {from} job cannot become {to}")]
+    Transition { job: String, from: JobState, to: JobState },
 }
 
 impl StoreError {
@@ -44,12 +48,15 @@ impl StoreError {
     }
 }
 
+/// Why a job that crashed too often failed.
+const BUDGET_SPENT: &str = "interrupted by crashes too often (attempt budget spent); resume it to try again";
+
 /// A job as stored.
 #[derive(Clone, Debug, Serialize)]
 pub struct JobRow {
     pub id: String,
     pub name: String,
-    pub state: String,
+    pub state: JobState,
     pub created_at: String,
     pub updated_at: String,
     pub points: i64,
@@ -109,9 +116,38 @@ pub fn now_rfc3339() -> String {
     format!("{year:04}-{month:02}-{day:02}T{:02}:{:02}:{:02}.{:03}Z", rem / 3600, rem % 3600 / 60, rem % 60, d.subsec_millis())
 }
 
+/// A notice that a job has new events in the database (sent after the commit).
+#[derive(Clone, Debug)]
+pub struct Committed {
+    pub job: String,
+}
+
+/// Notices kept for a slow subscriber; one that falls further behind reads the database anyway.
+const FEED_CAPACITY: usize = 1024;
+
+/// Unix milliseconds of a timestamp written by [`now_rfc3339`] (None for any other text).
+pub fn rfc3339_ms(s: &str) -> Option<i64> {
+    let n = |r: std::ops::Range<usize>| s.get(r)?.parse::<i64>().ok();
+    if s.len() != 24 || !s.ends_with('Z') {
+        return None;
+    }
+    let (y, m, d) = (n(0..4)?, n(5..7)?, n(8..10)?);
+    let (hh, mm, ss, ms) = (n(11..13)?, n(14..16)?, n(17..19)?, n(20..23)?);
+    // days-from-civil (Howard Hinnant's algorithm), the inverse of now_rfc3339's
+    let y = if m <= 2 { y - 1 } else { y };
+    let era = y.div_euclid(400);
+    let yoe = y - era * 400;
+    let doy = (153 * (if m > 2 { m - 3 } else { m + 9 }) + 2) / 5 + d - 1;
+    let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
+    let days = era * 146097 + doe - 719468;
+    Some(((days * 86400 + hh * 3600 + mm * 60 + ss) * 1000) + ms)
+}
+
 #[derive(Clone, Debug)]
 pub struct Store {
     pub pool: SqlitePool,
+    /// told after every commit that wrote an event, so that event streams need not poll
+    feed: broadcast::Sender<Committed>,
 }
 
 fn job_from_row(r: &sqlx::sqlite::SqliteRow) -> Result<JobRow, sqlx::Error> {
@@ -141,8 +177,17 @@ impl Store {
     /// As [`Store::open`], with an optional cap on the database size in pages (a quota; also how
     /// a full disk is simulated in tests).
     pub async fn open_with_limit(path: &str, max_pages: Option<u64>) -> Result<Store, StoreError> {
+        Self::connect(path, max_pages, true).await
+    }
+
+    /// Opens a database that must exist already (the commands that only read or continue).
+    pub async fn open_existing(path: &str) -> Result<Store, StoreError> {
+        Self::connect(path, None, false).await
+    }
+
+    async fn connect(path: &str, max_pages: Option<u64>, create: bool) -> Result<Store, StoreError> {
         let mut opts = SqliteConnectOptions::from_str(&format!("sqlite://{path}"))?
-            .create_if_missing(true)
+            .create_if_missing(create)
             .journal_mode(SqliteJournalMode::Wal)
             .synchronous(SqliteSynchronous::Full)
             .busy_timeout(Duration::from_secs(10))
@@ -152,11 +197,21 @@ impl Store {
         }
         let pool = SqlitePoolOptions::new().max_connections(4).connect_with(opts).await?;
         sqlx::migrate!("./migrations").run(&pool).await?;
-        Ok(Store { pool })
+        Ok(Store { pool, feed: broadcast::Sender::new(FEED_CAPACITY) })
+    }
+
+    /// Notices of committed events, from now on.
+    pub fn subscribe(&self) -> broadcast::Receiver<Committed> {
+        self.feed.subscribe()
+    }
+
+    fn committed(&self, job: &str) {
+        // no subscriber is no error: nobody is watching
+        let _ = self.feed.send(Committed { job: job.to_string() });
     }
 
     /// Inserts a new job in `state`.
-    pub async fn create_job(&self, id: &str, name: &str, spec_json: &str, state: &str, idempotency: Option<(&str, &str)>) -> Result<JobRow, StoreError> {
+    pub async fn create_job(&self, id: &str, name: &str, spec_json: &str, state: JobState, idempotency: Option<(&str, &str)>) -> Result<JobRow, StoreError> {
         let now = now_rfc3339();
         let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
         sqlx::query("INSERT INTO jobs (id, name, spec, state, created_at, updated_at, idempotency_key, body_sha256) VALUES (?, ?, ?, ?, ?, ?, ?, ?)")
@@ -172,6 +227,7 @@ impl Store {
             .await?;
         Self::event(&mut tx, id, "state", None, &serde_json::json!({ "state": state })).await?;
         tx.commit().await?;
+        self.committed(id);
         self.job(id).await
     }
 
@@ -195,13 +251,23 @@ impl Store {
         }
     }
 
-    /// Compare-and-set of the state; returns whether it happened.
-    pub async fn transition(&self, id: &str, from: &[&str], to: &str, stop_reason: Option<&str>, error: Option<&str>) -> Result<bool, StoreError> {
-        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
-        let row = sqlx::query("SELECT state FROM jobs WHERE id = ?").bind(id).fetch_optional(&mut *tx).await?;
+    /// The state and fence of a job, read inside a write transaction.
+    async fn current(tx: &mut sqlx::Transaction<'_, sqlx::Sqlite>, id: &str) -> Result<(JobState, i64), StoreError> {
+        let row = sqlx::query("SELECT state, fence FROM jobs WHERE id = ?").bind(id).fetch_optional(&mut **tx).await?;
         let Some(row) = row else { return Err(StoreError::NoSuchJob(id.to_string())) };
-        let state: String = row.try_get("state")?;
-        if !from.contains(&state.as_str()) {
+        Ok((row.try_get("state")?, row.try_get("fence")?))
+    }
+
+    /// Compare-and-set of the state: moves the job to `to` when it is in one of `from`;
+    /// returns whether it happened. Asking for a move [`JobState::can_become`] forbids is an
+    /// error, not a silent no-op.
+    pub async fn transition(&self, id: &str, from: &[JobState], to: JobState, stop_reason: Option<&str>, error: Option<&str>) -> Result<bool, StoreError> {
+        if let Some(&bad) = from.iter().find(|f| !f.can_become(to)) {
+            return Err(StoreError::Transition { job: id.to_string(), from: bad, to });
+        }
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let (state, _) = Self::current(&mut tx, id).await?;
+        if !from.contains(&state) {
             return Ok(false);
         }
         sqlx::query("UPDATE jobs SET state = ?, stop_reason = COALESCE(?, stop_reason), error = ?, updated_at = ? WHERE id = ?")
@@ -214,6 +280,26 @@ impl Store {
             .await?;
         Self::event(&mut tx, id, "state", None, &serde_json::json!({ "state": to, "stop_reason": stop_reason, "error": error })).await?;
         tx.commit().await?;
+        self.committed(id);
+        Ok(true)
+    }
+
+    /// Queues an ended or interrupted job again (a resume), forgetting how it last ended.
+    pub async fn requeue(&self, id: &str) -> Result<bool, StoreError> {
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let (state, _) = Self::current(&mut tx, id).await?;
+        if !state.can_become(JobState::Queued) {
+            return Ok(false);
+        }
+        sqlx::query("UPDATE jobs SET state = ?, stop_reason = NULL, error = NULL, updated_at = ? WHERE id = ?")
+            .bind(JobState::Queued)
+            .bind(now_rfc3339())
+            .bind(id)
+            .execute(&mut *tx)
+            .await?;
+        Self::event(&mut tx, id, "state", None, &serde_json::json!({ "state": JobState::Queued })).await?;
+        tx.commit().await?;
+        self.committed(id);
         Ok(true)
     }
 
@@ -222,21 +308,24 @@ impl Store {
     /// claimable.
     pub async fn claim(&self, id: &str, owner: &str, lease_ms: i64) -> Result<Option<i64>, StoreError> {
         let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
-        let r = sqlx::query(
-            "UPDATE jobs SET state = 'running', fence = fence + 1, attempts = attempts + 1, lease_owner = ?, lease_until_ms = ?, updated_at = ?, error = NULL \
-             WHERE id = ? AND state IN ('queued', 'interrupted') RETURNING fence",
+        let (state, fence) = Self::current(&mut tx, id).await?;
+        if !state.can_become(JobState::Running) {
+            return Ok(None);
+        }
+        sqlx::query(
+            "UPDATE jobs SET state = ?, fence = fence + 1, attempts = attempts + 1, lease_owner = ?, lease_until_ms = ?, updated_at = ?, stop_reason = NULL, error = NULL WHERE id = ?",
         )
+        .bind(JobState::Running)
         .bind(owner)
         .bind(unix_ms() + lease_ms)
         .bind(now_rfc3339())
         .bind(id)
-        .fetch_optional(&mut *tx)
+        .execute(&mut *tx)
         .await?;
-        let Some(r) = r else { return Ok(None) };
-        let fence: i64 = r.try_get("fence")?;
-        Self::event(&mut tx, id, "state", None, &serde_json::json!({ "state": "running" })).await?;
+        Self::event(&mut tx, id, "state", None, &serde_json::json!({ "state": JobState::Running })).await?;
         tx.commit().await?;
-        Ok(Some(fence))
+        self.committed(id);
+        Ok(Some(fence + 1))
     }
 
     /// Stores a point with its checkpoint, the job's progress and an event, in one
@@ -246,8 +335,8 @@ impl Store {
         let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
         let row = sqlx::query("SELECT points, fence, state FROM jobs WHERE id = ?").bind(job).fetch_optional(&mut *tx).await?;
         let Some(row) = row else { return Err(StoreError::NoSuchJob(job.to_string())) };
-        let (stored, current, state): (i64, i64, String) = (row.try_get("points")?, row.try_get("fence")?, row.try_get("state")?);
-        if current != fence || !(state == "running" || state == "cancelling") {
+        let (stored, current, state): (i64, i64, JobState) = (row.try_get("points")?, row.try_get("fence")?, row.try_get("state")?);
+        if current != fence || !state.is_active() {
             return Err(StoreError::Fenced { job: job.to_string(), fence });
         }
         if stored != p.seq as i64 {
@@ -282,31 +371,36 @@ impl Store {
             .bind(job)
             .execute(&mut *tx)
             .await?;
-        Self::event(&mut tx, job, "point", Some(p.seq as i64), &serde_json::json!({ "seq": p.seq, "frequency_hz": p.frequency_hz, "energy_j": p.energy_j })).await?;
+        Self::event(&mut tx, job, "point", Some(p.seq as i64), &serde_json::json!({ "seq": p.seq, "frequency_hz": p.frequency_hz, "energy_j": p.energy_j, "probe_amplitude": p.probes.first().map(|v| v[0]) })).await?;
         tx.commit().await?;
+        self.committed(job);
         Ok(())
     }
 
     /// Ends a job the worker holds (fence checked): `running|cancelling -> state`.
-    pub async fn finish(&self, job: &str, fence: i64, state: &str, stop_reason: Option<&str>, error: Option<&str>) -> Result<bool, StoreError> {
+    pub async fn finish(&self, job: &str, fence: i64, state: JobState, stop_reason: Option<&str>, error: Option<&str>) -> Result<bool, StoreError> {
         let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
-        let r = sqlx::query(
-            "UPDATE jobs SET state = ?, stop_reason = ?, error = ?, lease_owner = NULL, lease_until_ms = NULL, updated_at = ? \
-             WHERE id = ? AND fence = ? AND state IN ('running', 'cancelling')",
-        )
-        .bind(state)
-        .bind(stop_reason)
-        .bind(error)
-        .bind(now_rfc3339())
-        .bind(job)
-        .bind(fence)
-        .execute(&mut *tx)
-        .await?;
-        if r.rows_affected() == 0 {
+        let (current, held) = Self::current(&mut tx, job).await?;
+        if held != fence || !current.is_active() {
             return Ok(false);
         }
+        if !current.can_become(state) {
+            return Err(StoreError::Transition { job: job.to_string(), from: current, to: state });
+        }
+        // a planned stop (shutdown) gives its attempt back: only crashes spend the budget
+        let refund = i64::from(state == JobState::Interrupted);
+        sqlx::query("UPDATE jobs SET state = ?, stop_reason = ?, error = ?, attempts = MAX(attempts - ?, 0), lease_owner = NULL, lease_until_ms = NULL, updated_at = ? WHERE id = ?")
+            .bind(state)
+            .bind(stop_reason)
+            .bind(error)
+            .bind(refund)
+            .bind(now_rfc3339())
+            .bind(job)
+            .execute(&mut *tx)
+            .await?;
         Self::event(&mut tx, job, "state", None, &serde_json::json!({ "state": state, "stop_reason": stop_reason, "error": error })).await?;
         tx.commit().await?;
+        self.committed(job);
         Ok(true)
     }
 
@@ -322,10 +416,17 @@ impl Store {
         }
     }
 
-    /// Jobs in submission order after the cursor (a rowid), optionally of one state.
-    pub async fn list_jobs(&self, state: Option<&str>, after: i64, limit: i64) -> Result<Vec<(i64, JobRow)>, StoreError> {
-        let rows = sqlx::query("SELECT rowid AS cursor, * FROM jobs WHERE rowid > ? AND (? IS NULL OR state = ?) ORDER BY rowid LIMIT ?")
-            .bind(after)
+    /// Jobs in submission order after the cursor (a rowid; 0 for the first page), optionally
+    /// of one state; `newest_first` walks the other way (the cursor is then the last rowid seen).
+    pub async fn list_jobs(&self, state: Option<JobState>, cursor: i64, limit: i64, newest_first: bool) -> Result<Vec<(i64, JobRow)>, StoreError> {
+        let sql = if newest_first {
+            "SELECT rowid AS cursor, * FROM jobs WHERE rowid < ? AND (? IS NULL OR state = ?) ORDER BY rowid DESC LIMIT ?"
+        } else {
+            "SELECT rowid AS cursor, * FROM jobs WHERE rowid > ? AND (? IS NULL OR state = ?) ORDER BY rowid LIMIT ?"
+        };
+        let from = if newest_first && cursor <= 0 { i64::MAX } else { cursor };
+        let rows = sqlx::query(sql)
+            .bind(from)
             .bind(state)
             .bind(state)
             .bind(limit)
@@ -336,7 +437,9 @@ impl Store {
 
     /// The oldest job a worker may claim: queued, or interrupted within the attempt budget.
     pub async fn next_claimable(&self, max_attempts: i64) -> Result<Option<String>, StoreError> {
-        let row = sqlx::query("SELECT id FROM jobs WHERE state = 'queued' OR (state = 'interrupted' AND attempts < ?) ORDER BY rowid LIMIT 1")
+        let row = sqlx::query("SELECT id FROM jobs WHERE state = ? OR (state = ? AND attempts < ?) ORDER BY rowid LIMIT 1")
+            .bind(JobState::Queued)
+            .bind(JobState::Interrupted)
             .bind(max_attempts)
             .fetch_optional(&self.pool)
             .await?;
@@ -352,19 +455,60 @@ impl Store {
     pub async fn recover(&self, max_attempts: i64) -> Result<u64, StoreError> {
         let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
         let now = now_rfc3339();
-        let ids: Vec<String> = sqlx::query("SELECT id FROM jobs WHERE state IN ('running', 'cancelling')").fetch_all(&mut *tx).await?.iter().map(|r| r.try_get("id")).collect::<Result<_, _>>()?;
-        let r = sqlx::query("UPDATE jobs SET state = 'interrupted', lease_owner = NULL, lease_until_ms = NULL, updated_at = ? WHERE state = 'running'").bind(&now).execute(&mut *tx).await?;
-        sqlx::query("UPDATE jobs SET state = 'cancelled', stop_reason = 'cancelled', lease_owner = NULL, updated_at = ? WHERE state = 'cancelling'").bind(&now).execute(&mut *tx).await?;
-        sqlx::query("UPDATE jobs SET state = 'failed', error = 'interrupted too often (attempt budget spent)', updated_at = ? WHERE state = 'interrupted' AND attempts >= ?")
-            .bind(&now)
-            .bind(max_attempts)
-            .execute(&mut *tx)
+        let rows = sqlx::query("SELECT id, state, attempts FROM jobs WHERE state IN (?, ?, ?)")
+            .bind(JobState::Running)
+            .bind(JobState::Cancelling)
+            .bind(JobState::Interrupted)
+            .fetch_all(&mut *tx)
             .await?;
-        for id in &ids {
-            Self::event(&mut tx, id, "state", None, &serde_json::json!({ "state": "interrupted" })).await?;
+        let mut changed = Vec::new();
+        let mut interrupted = 0;
+        for r in &rows {
+            let (id, state, attempts): (String, JobState, i64) = (r.try_get("id")?, r.try_get("state")?, r.try_get("attempts")?);
+            let (to, stop, error) = match state {
+                JobState::Cancelling => (JobState::Cancelled, Some(StopReason::Cancelled.as_str()), None),
+                _ if attempts >= max_attempts => (JobState::Failed, None, Some(BUDGET_SPENT)),
+                JobState::Running => (JobState::Interrupted, None, None),
+                _ => continue,
+            };
+            interrupted += u64::from(state == JobState::Running && to == JobState::Interrupted);
+            sqlx::query("UPDATE jobs SET state = ?, stop_reason = COALESCE(?, stop_reason), error = COALESCE(?, error), lease_owner = NULL, lease_until_ms = NULL, updated_at = ? WHERE id = ?")
+                .bind(to)
+                .bind(stop)
+                .bind(error)
+                .bind(&now)
+                .bind(&id)
+                .execute(&mut *tx)
+                .await?;
+            Self::event(&mut tx, &id, "state", None, &serde_json::json!({ "state": to, "stop_reason": stop, "error": error })).await?;
+            changed.push(id);
         }
         tx.commit().await?;
-        Ok(r.rows_affected())
+        changed.iter().for_each(|id| self.committed(id));
+        Ok(interrupted)
+    }
+
+    /// (seq, unix ms) of the newest `limit` points of the job's current run (since it was last
+    /// claimed), from their events: how fast it goes now.
+    pub async fn recent_point_times(&self, job: &str, limit: i64) -> Result<Vec<(i64, i64)>, StoreError> {
+        let rows = sqlx::query(
+            "SELECT seq, at FROM events WHERE job_id = ? AND kind = 'point' \
+             AND id > (SELECT COALESCE(MAX(id), 0) FROM events WHERE job_id = ? AND kind = 'state' AND data LIKE ?) ORDER BY id DESC LIMIT ?",
+        )
+        .bind(job)
+        .bind(job)
+        .bind(format!("%\"state\":\"{}\"%", JobState::Running))
+        .bind(limit)
+        .fetch_all(&self.pool)
+        .await?;
+        let mut out = Vec::new();
+        for r in &rows {
+            let (seq, at): (Option<i64>, String) = (r.try_get("seq")?, r.try_get("at")?);
+            if let (Some(seq), Some(ms)) = (seq, rfc3339_ms(&at)) {
+                out.push((seq, ms));
+            }
+        }
+        Ok(out)
     }
 
     /// Events of a job after `after_id`.
@@ -388,14 +532,30 @@ impl Store {
     /// Extends the lease of a job held with `fence` (no-op for a stale fence).
     pub async fn renew_lease(&self, job: &str, fence: i64, lease_ms: i64) -> Result<bool, StoreError> {
         let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
-        let r = sqlx::query("UPDATE jobs SET lease_until_ms = ? WHERE id = ? AND fence = ? AND state IN ('running', 'cancelling')")
+        let r = sqlx::query("UPDATE jobs SET lease_until_ms = ? WHERE id = ? AND fence = ? AND state IN (?, ?)")
             .bind(unix_ms() + lease_ms)
             .bind(job)
             .bind(fence)
+            .bind(JobState::Running)
+            .bind(JobState::Cancelling)
             .execute(&mut *tx)
             .await?;
         tx.commit().await?;
         Ok(r.rows_affected() == 1)
+    }
+
+    /// Removes an ended job with its points and events; false when the job has not ended.
+    pub async fn delete_job(&self, id: &str) -> Result<bool, StoreError> {
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let (state, _) = Self::current(&mut tx, id).await?;
+        if !state.is_terminal() {
+            return Ok(false);
+        }
+        for sql in ["DELETE FROM points WHERE job_id = ?", "DELETE FROM events WHERE job_id = ?", "DELETE FROM jobs WHERE id = ?"] {
+            sqlx::query(sql).bind(id).execute(&mut *tx).await?;
+        }
+        tx.commit().await?;
+        Ok(true)
     }
 
     /// A user's resume restarts the attempt budget.
@@ -482,4 +642,19 @@ pub fn new_job_id() -> String {
     x = (x ^ (x >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
     x ^= x >> 31;
     format!("{x:016x}")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn timestamps_read_back_to_the_millisecond() {
+        assert_eq!(rfc3339_ms("1970-01-01T00:00:00.000Z"), Some(0));
+        assert_eq!(rfc3339_ms("2000-03-01T12:34:56.789Z"), Some(951_914_096_789));
+        let now = unix_ms();
+        let back = rfc3339_ms(&now_rfc3339()).unwrap();
+        assert!((back - now).abs() < 1000, "{back} vs {now}");
+        assert_eq!(rfc3339_ms("yesterday"), None);
+    }
 }
