@@ -33,7 +33,11 @@ pub async fn events(State(st): State<Arc<AppState>>, headers: HeaderMap, Path(id
     authorised(&st, &headers)?;
     let after = match headers.get("last-event-id") {
         None => 0,
-        Some(v) => v.to_str().ok().and_then(|v| v.trim().parse::<i64>().ok()).ok_or_else(|| Problem::invalid("invalid header", "Last-Event-ID", "must be the integer id of an event"))?,
+        Some(v) => v
+            .to_str()
+            .ok()
+            .and_then(|v| v.trim().parse::<i64>().ok())
+            .ok_or_else(|| Problem::invalid("invalid header", "Last-Event-ID", "must be the integer id of an event"))?,
     };
     // subscribe before the first read, so that nothing committed in between is missed
     let feed = st.store.subscribe();

@@ -115,7 +115,8 @@ fn unknown_field(message: &str) -> Option<String> {
 
 /// Routes that exist with other methods.
 pub fn method_not_allowed(allow: &'static str) -> Problem {
-    Problem::new(StatusCode::METHOD_NOT_ALLOWED, "method not allowed", format!("this resource answers {allow}")).header(header::ALLOW, HeaderValue::from_static(allow))
+    Problem::new(StatusCode::METHOD_NOT_ALLOWED, "method not allowed", format!("this resource answers {allow}"))
+        .header(header::ALLOW, HeaderValue::from_static(allow))
 }
 
 #[cfg(test)]

@@ -10,8 +10,8 @@ pub struct Params(Vec<(String, String)>);
 impl Params {
     /// Parses `raw` (the part after `?`) and refuses a parameter not in `known`.
     pub fn parse(raw: Option<&str>, known: &[&str]) -> Result<Params, Problem> {
-        let pairs: Vec<(String, String)> = serde_urlencoded::from_str(raw.unwrap_or(""))
-            .map_err(|e| Problem::invalid(TITLE, ".", format!("query string: {e}")))?;
+        let pairs: Vec<(String, String)> =
+            serde_urlencoded::from_str(raw.unwrap_or("")).map_err(|e| Problem::invalid(TITLE, ".", format!("query string: {e}")))?;
         for (i, (k, _)) in pairs.iter().enumerate() {
             if !known.contains(&k.as_str()) {
                 return Err(Problem::invalid(TITLE, k, format!("unknown parameter {k:?}; known: {}", known.join(", "))));

@@ -125,9 +125,11 @@ async fn submit(State(st): State<Shared>, req: Request) -> Res {
             Ok(r)
         }
         // a concurrent submission with the same key won the insert
-        Err(StoreError::Db(sqlx::Error::Database(e))) if e.is_unique_violation() && key.is_some() => existing_for_key(&st, key.as_deref().expect("checked"), &[&hash])
-            .await?
-            .ok_or_else(|| Problem::new(StatusCode::CONFLICT, "conflict", "idempotency key in use")),
+        Err(StoreError::Db(sqlx::Error::Database(e))) if e.is_unique_violation() && key.is_some() => {
+            existing_for_key(&st, key.as_deref().expect("checked"), &[&hash])
+                .await?
+                .ok_or_else(|| Problem::new(StatusCode::CONFLICT, "conflict", "idempotency key in use"))
+        }
         Err(e) => Err(e.into()),
     }
 }
@@ -137,7 +139,9 @@ async fn submit(State(st): State<Shared>, req: Request) -> Res {
 async fn existing_for_key(st: &AppState, key: &str, hashes: &[&str]) -> Result<Option<Response>, Problem> {
     match st.store.job_by_key(key).await? {
         Some((job, stored)) if stored.as_deref().is_some_and(|s| hashes.contains(&s)) => Ok(Some((StatusCode::OK, Json(job_json(&job))).into_response())),
-        Some(_) => Err(Problem::new(StatusCode::CONFLICT, "idempotency key reused", "this Idempotency-Key was used with another spec").field("Idempotency-Key")),
+        Some(_) => {
+            Err(Problem::new(StatusCode::CONFLICT, "idempotency key reused", "this Idempotency-Key was used with another spec").field("Idempotency-Key"))
+        }
         None => Ok(None),
     }
 }
@@ -215,7 +219,9 @@ async fn cancel(State(st): State<Shared>, headers: HeaderMap, Path(id): Path<Str
             st.store.transition(&id, &[JobState::Running], JobState::Cancelling, None, None).await?;
         }
         JobState::Cancelling | JobState::Cancelled => {}
-        other @ (JobState::Succeeded | JobState::Failed) => return Err(Problem::new(StatusCode::CONFLICT, "job already ended", format!("job {id} is {other}"))),
+        other @ (JobState::Succeeded | JobState::Failed) => {
+            return Err(Problem::new(StatusCode::CONFLICT, "job already ended", format!("job {id} is {other}")));
+        }
     }
     if let Some(flag) = st.cancel_flag(&id) {
         flag.store(true, Ordering::Relaxed);
@@ -254,7 +260,11 @@ async fn resume(State(st): State<Shared>, Path(id): Path<String>, req: Request) 
     if let Some(mp) = body.max_points
         && (mp < current_points || mp > crate::job::spec::caps::MAX_POINTS as i64)
     {
-        return Err(Problem::invalid("invalid resume body", "max_points", format!("max_points may only grow: {current_points}..={}", crate::job::spec::caps::MAX_POINTS)));
+        return Err(Problem::invalid(
+            "invalid resume body",
+            "max_points",
+            format!("max_points may only grow: {current_points}..={}", crate::job::spec::caps::MAX_POINTS),
+        ));
     }
     if let Some(e) = body.max_energy_j {
         let cur = job.max_energy_j.or(spec.continuation.max_energy_j).unwrap_or(0.0);
@@ -372,7 +382,10 @@ async fn points(State(st): State<Shared>, headers: HeaderMap, Path(id): Path<Str
 
 /// `seq` from the path: a point's number, not any text.
 fn path_seq(seq: &str) -> Result<i64, Problem> {
-    seq.parse::<i64>().ok().filter(|s| *s >= 0).ok_or_else(|| Problem::invalid("invalid path", "seq", format!("seq must be a point number (an integer >= 0), got {seq:?}")))
+    seq.parse::<i64>()
+        .ok()
+        .filter(|s| *s >= 0)
+        .ok_or_else(|| Problem::invalid("invalid path", "seq", format!("seq must be a point number (an integer >= 0), got {seq:?}")))
 }
 
 /// `GET /v1/jobs/{id}/plots/{kind}.svg`

@@ -25,15 +25,8 @@ pub enum JobState {
 }
 
 impl JobState {
-    pub const ALL: [JobState; 7] = [
-        JobState::Queued,
-        JobState::Running,
-        JobState::Cancelling,
-        JobState::Cancelled,
-        JobState::Interrupted,
-        JobState::Succeeded,
-        JobState::Failed,
-    ];
+    pub const ALL: [JobState; 7] =
+        [JobState::Queued, JobState::Running, JobState::Cancelling, JobState::Cancelled, JobState::Interrupted, JobState::Succeeded, JobState::Failed];
 
     pub fn as_str(self) -> &'static str {
         match self {
