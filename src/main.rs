@@ -335,7 +335,8 @@ fn simulate(path: &str, amplitude: f64, periods: usize, release: Option<ReleaseA
         }
     };
     let stations: Vec<f64> = spec.probes.iter().map(|p| p.x_over_length).collect();
-    let run = lienm::simulate::Run { periods, steps_per_period: spec.integration.steps_per_period, rho_inf: spec.integration.rho_inf };
+    let integrator = build::params(&spec, 1).integrator;
+    let run = lienm::simulate::Run { periods, steps_per_period: integrator.steps_per_period, rho_inf: integrator.rho_inf };
     let r = lienm::simulate::free_vibration_from(model.as_ref(), &q0, mode, &run, &stations).map_err(|e| Failure::run(e.to_string()))?;
     let seconds = started.elapsed().as_secs_f64();
     if as_json {
