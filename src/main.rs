@@ -423,7 +423,7 @@ fn drive(rt: &tokio::runtime::Runtime, store: &Store, db: &str, job: &str, fence
         }
         progress_line(rt, store, job);
     };
-    let outcome = lienm::job::runner::run_job(store, rt.handle(), job, fence, cancel, &mut on_point);
+    let outcome = lienm::job::runner::run_job(store, rt.handle(), job, fence, lienm::job::runner::sensitivity_threads(cores(), 1), cancel, &mut on_point);
     // Ctrl-C here is the user's cancel: the job ends cancelled, to be resumed by `lienm resume`
     if let Some(end) = lienm::job::runner::outcome(&outcome, false) {
         rt.block_on(store.finish(job, fence, end.state, end.stop_reason, end.error.as_deref())).map_err(|e| Failure::run(e.to_string()))?;
@@ -458,7 +458,6 @@ fn cores() -> usize {
 }
 
 fn run(path: &str, db: &str, as_json: bool) -> Result<(), Failure> {
-    lienm::job::runner::set_sensitivity_threads(cores());
     let spec = read_spec(path)?;
     lienm::server::admission::admit_alone(&spec).map_err(|p| Failure::input(format!("{path}: invalid spec: {}", p.detail())))?;
     let rt = runtime()?;
@@ -472,7 +471,6 @@ fn run(path: &str, db: &str, as_json: bool) -> Result<(), Failure> {
 }
 
 fn resume(job: &str, db: &str, max_points: Option<usize>, max_energy_j: Option<f64>, as_json: bool) -> Result<(), Failure> {
-    lienm::job::runner::set_sensitivity_threads(cores());
     let rt = runtime()?;
     let store = existing_store(&rt, db)?;
     let row = rt.block_on(store.job(job)).map_err(|e| Failure::input(e.to_string()))?;
@@ -605,8 +603,6 @@ fn serve(cfg: lienm::server::Config) -> Result<(), Failure> {
     }
     let addrs: Vec<std::net::SocketAddr> = std::net::ToSocketAddrs::to_socket_addrs(&cfg.bind).map_err(|e| Failure::input(format!("--bind {}: {e}", cfg.bind)))?.collect();
     lienm::server::check_exposure(&addrs, cfg.token.as_deref(), cfg.insecure).map_err(Failure::input)?;
-    // a second thread per job only where the cores outnumber the workers
-    lienm::job::runner::set_sensitivity_threads(cores() / cfg.workers);
     let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().map_err(|e| Failure::run(e.to_string()))?;
     rt.block_on(async {
         let stop = shutdown_signal();

@@ -7,7 +7,7 @@ use super::{JobSpec, build};
 use crate::nnm::{BranchPoint, EngineError, Sink, StopReason};
 use crate::store::{JobState, Store, StoreError};
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, Ordering};
 use tokio::runtime::Handle;
 
 #[derive(Debug, thiserror::Error)]
@@ -75,18 +75,18 @@ impl Sink for StoreSink<'_> {
     }
 }
 
-/// Threads each job uses for its sensitivity columns (1 or 2), set once per process:
-/// `lienm run` and `resume` use 2 on a machine with 2 cores or more, `lienm serve` cores /
-/// workers. The results are the same bits either way (resume across settings stays exact).
-static THREADS: AtomicUsize = AtomicUsize::new(1);
-
-pub fn set_sensitivity_threads(n: usize) {
-    THREADS.store(n.clamp(1, 2), Ordering::Relaxed);
+/// Threads for each job's sensitivity columns (1 or 2) on a machine with `cores` running
+/// `jobs` at once: a second thread only where the cores outnumber the jobs. `lienm run` runs
+/// one job, `lienm serve` one per worker. The results are the same bits either way (resume
+/// across machines stays exact).
+pub fn sensitivity_threads(cores: usize, jobs: usize) -> usize {
+    (cores / jobs.max(1)).clamp(1, 2)
 }
 
-/// Runs (or resumes) job `job` held with `fence` until its continuation stops. Blocks: call it
-/// from an OS thread, never from a tokio worker. `rt` is used only for the store's I/O.
-pub fn run_job(store: &Store, rt: &Handle, job: &str, fence: i64, cancel: Arc<AtomicBool>, on_point: OnPoint<'_>) -> Result<StopReason, RunError> {
+/// Runs (or resumes) job `job` held with `fence` until its continuation stops, with `threads`
+/// for the sensitivity columns ([`sensitivity_threads`]). Blocks: call it from an OS thread,
+/// never from a tokio worker. `rt` is used only for the store's I/O.
+pub fn run_job(store: &Store, rt: &Handle, job: &str, fence: i64, threads: usize, cancel: Arc<AtomicBool>, on_point: OnPoint<'_>) -> Result<StopReason, RunError> {
     let row = rt.block_on(store.job(job))?;
     let mut spec = JobSpec::from_json(&row.spec).map_err(|e| RunError::Spec(e.to_string()))?;
     if let Some(mp) = row.max_points {
@@ -102,7 +102,7 @@ pub fn run_job(store: &Store, rt: &Handle, job: &str, fence: i64, cancel: Arc<At
         None => (None, 0),
     };
     let mut sink = StoreSink { store, rt, job, fence, cancel: &cancel, on_point, failure: None };
-    let mut engine = build::continuation(&spec, model.as_ref(), THREADS.load(Ordering::Relaxed));
+    let mut engine = build::continuation(&spec, model.as_ref(), threads);
     let (checkpoint, done) = match (&spec.nnm.switch, checkpoint) {
         // a fresh job that starts by branch switching: its first point comes from another job's
         (Some(w), None) => {

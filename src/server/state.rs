@@ -26,6 +26,8 @@ pub struct AppState {
     pub store: Store,
     pub token: Option<String>,
     pub max_attempts: i64,
+    /// threads for each job's sensitivity columns (`job::runner::sensitivity_threads`)
+    pub sensitivity_threads: usize,
     /// set once, when the server begins to shut down; workers stop claiming
     pub shutdown: AtomicBool,
     /// cancel flags of running jobs, checked by the engine between time steps
@@ -48,6 +50,7 @@ impl AppState {
             store,
             token: cfg.token.clone(),
             max_attempts: cfg.max_attempts,
+            sensitivity_threads: crate::job::runner::sensitivity_threads(std::thread::available_parallelism().map_or(1, |n| n.get()), cfg.workers),
             shutdown: AtomicBool::new(false),
             cancel_flags: Mutex::new(HashMap::new()),
             wake: (Mutex::new(0), Condvar::new()),

@@ -82,7 +82,7 @@ fn run_one(rt: &Handle, state: &AppState, id: &str, fence: i64) {
         })
     };
     let mut on_point = |p: &crate::nnm::BranchPoint| tracing::debug!(seq = p.seq, f = p.frequency_hz, "point");
-    let result = run_job(&state.store, rt, id, fence, flag.clone(), &mut on_point);
+    let result = run_job(&state.store, rt, id, fence, state.sensitivity_threads, flag.clone(), &mut on_point);
     state.cancel_flags.lock().expect("lock").remove(id);
     done.store(true, Ordering::Relaxed);
     let _ = beat.join();
