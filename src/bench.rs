@@ -187,10 +187,12 @@ fn with_mesh(spec: &JobSpec, elements: usize, steps: usize) -> JobSpec {
     spec
 }
 
+/// A scene of the cost tables: the spec, its model, q(0) and the linear period.
+type Released = (JobSpec, Box<dyn Model>, Vec<f64>, f64);
+
 /// The scene of the cost tables: `spec`'s model on another mesh, released at rest from mode 1
-/// with its largest transverse displacement one thickness. Returns the spec, the model, q(0)
-/// and the linear period.
-fn released(spec: &JobSpec, elements: usize, steps: usize) -> Result<(JobSpec, Box<dyn Model>, Vec<f64>, f64), String> {
+/// with its largest transverse displacement one thickness.
+fn released(spec: &JobSpec, elements: usize, steps: usize) -> Result<Released, String> {
     let spec = with_mesh(spec, elements, steps);
     let model = build::model(&spec).map_err(|e| e.to_string())?;
     let modes = crate::modal::linear_modes(model.as_ref()).map_err(|e| e.to_string())?;
@@ -481,7 +483,7 @@ fn lu_section(md: &mut String, sc: &Scenes, progress: &mut dyn FnMut(&str)) -> R
     let _ = writeln!(md, "| elements | n | band µs | dense µs | dense / band | max difference |");
     let _ = writeln!(md, "|---|---|---|---|---|---|");
     for &ne in meshes {
-        let (band_us, dense_us, n, diff) = lu_comparison(&cc, ne, reps)?;
+        let (band_us, dense_us, n, diff) = lu_comparison(cc, ne, reps)?;
         progress(&format!("LU {ne} elements: band {band_us:.1} us, dense {dense_us:.1} us"));
         let _ = writeln!(md, "| {ne} | {n} | {band_us:.1} | {dense_us:.1} | {:.1} | {diff:.1e} |", dense_us / band_us);
     }

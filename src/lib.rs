@@ -34,6 +34,10 @@
 //! the engine's parameter structs in [`nnm::params`] (whose docs say what it does), and the
 //! engine reads it from there.
 
+// `!(x > 0.0)` is how this crate refuses NaN along with the out-of-range values; the
+// `partial_cmp` spelling clippy suggests hides that.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 pub mod beam;
 pub mod bench;
 pub mod floquet;
