@@ -33,6 +33,26 @@ pub enum StoreError {
     Corrupt(String),
     #[error("job {job}: a {from} job cannot become {to}")]
     Transition { job: String, from: JobState, to: JobState },
+    /// a point holding NaN or an infinity: stored, it would poison every resume from it
+    #[error("point {seq} of job {job} is not finite in {field}: refused")]
+    NonFinite { job: String, seq: u64, field: &'static str },
+}
+
+/// The first field of `p` (checkpoint included) that holds NaN or an infinity.
+fn non_finite(p: &BranchPoint) -> Option<&'static str> {
+    let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+    let cp = &p.checkpoint;
+    [
+        ("period_s", finite(&[p.period_s, p.frequency_hz, p.energy_j, p.residual, p.step])),
+        ("probes", p.probes.iter().all(|v| finite(v))),
+        ("multipliers", p.multipliers.iter().all(|v| finite(v))),
+        ("checkpoint.q_base", finite(&cp.q_base)),
+        ("checkpoint.tangent", finite(&cp.tangent)),
+        ("checkpoint", finite(&[cp.period_s, cp.step, cp.period_scale_s, cp.tongue_share])),
+    ]
+    .into_iter()
+    .find(|(_, ok)| !ok)
+    .map(|(field, _)| field)
 }
 
 impl StoreError {
@@ -332,6 +352,9 @@ impl Store {
     /// transaction. The point's seq must be the job's point count (no gap, no duplicate) and
     /// the fence must be current.
     pub async fn insert_point(&self, job: &str, fence: i64, p: &BranchPoint) -> Result<(), StoreError> {
+        if let Some(field) = non_finite(p) {
+            return Err(StoreError::NonFinite { job: job.to_string(), seq: p.seq, field });
+        }
         let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
         let row = sqlx::query("SELECT points, fence, state FROM jobs WHERE id = ?").bind(job).fetch_optional(&mut *tx).await?;
         let Some(row) = row else { return Err(StoreError::NoSuchJob(job.to_string())) };
@@ -656,5 +679,52 @@ mod tests {
         let back = rfc3339_ms(&now_rfc3339()).unwrap();
         assert!((back - now).abs() < 1000, "{back} vs {now}");
         assert_eq!(rfc3339_ms("yesterday"), None);
+    }
+
+    fn point(seq: u64) -> BranchPoint {
+        let checkpoint = Checkpoint { seq, q_base: vec![0.0, 1.0], period_s: 0.02, tangent: vec![0.6, 0.8], step: 0.1, period_scale_s: 0.02, tongue_share: 0.0 };
+        BranchPoint {
+            seq,
+            period_s: 0.02,
+            frequency_hz: 50.0,
+            energy_j: 1e-3,
+            probes: vec![[0.5, 0.01]],
+            multipliers: vec![[1.0, 0.0]],
+            stable: true,
+            iterations: 2,
+            residual: 1e-9,
+            step: 0.1,
+            special: Vec::new(),
+            checkpoint,
+        }
+    }
+
+    /// A point holding NaN or an infinity anywhere, its checkpoint included, is refused and
+    /// nothing of it is stored; the finite point after it goes in as the first.
+    #[tokio::test]
+    async fn no_nan_or_infinity_is_ever_checkpointed() {
+        let path = std::env::temp_dir().join(format!("lienm-nonfinite-{}.db", std::process::id()));
+        let _ = std::fs::remove_file(&path);
+        let store = Store::open(path.to_str().unwrap()).await.unwrap();
+        store.create_job("j", "j", "{}", JobState::Queued, None).await.unwrap();
+        let fence = store.claim("j", "test", 60_000).await.unwrap().unwrap();
+        let poisons: [fn(&mut BranchPoint); 4] = [
+            |p| p.energy_j = f64::NAN,
+            |p| p.multipliers[0][1] = f64::INFINITY,
+            |p| p.checkpoint.q_base[1] = f64::NAN,
+            |p| p.checkpoint.tangent[0] = f64::NEG_INFINITY,
+        ];
+        for poison in poisons {
+            let mut p = point(0);
+            poison(&mut p);
+            assert!(matches!(store.insert_point("j", fence, &p).await, Err(StoreError::NonFinite { .. })));
+        }
+        assert_eq!(store.job("j").await.unwrap().points, 0);
+        store.insert_point("j", fence, &point(0)).await.unwrap();
+        assert_eq!(store.job("j").await.unwrap().points, 1);
+        drop(store);
+        for ext in ["", "-wal", "-shm"] {
+            let _ = std::fs::remove_file(format!("{}{ext}", path.display()));
+        }
     }
 }
