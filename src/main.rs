@@ -293,6 +293,26 @@ fn statics(path: &str, as_json: bool) -> Result<(), Failure> {
     Ok(())
 }
 
+/// The state `lienm simulate` starts from at rest, its strain energy by part (SE(2) beams) and,
+/// for a static release, its load ratio.
+fn released(spec: &JobSpec, model: &dyn lienm::model::Model, mode: &lienm::modal::Mode, release: lienm::release::Release, amplitude: f64) -> Result<(Vec<f64>, Option<lienm::release::EnergyParts>, Option<f64>), Failure> {
+    use lienm::release::{EnergyParts, Release, static_release};
+    let se2 = spec.model.kind == lienm::job::spec::ModelKind::Se2;
+    match release {
+        Release::Static => {
+            let beam = build::se2_beam(spec);
+            let r = static_release(&beam, mode, amplitude).map_err(|e| Failure::run(format!("static release: {e}; try --release mode")))?;
+            let parts = EnergyParts::of(&beam, &r.q);
+            Ok((r.q, Some(parts), Some(r.load_ratio)))
+        }
+        Release::Mode => {
+            let q0 = model.displaced(&mode.shape, lienm::simulate::transverse_scale(model, &mode.shape, amplitude));
+            let parts = se2.then(|| EnergyParts::of(&build::se2_beam(spec), &q0));
+            Ok((q0, parts, None))
+        }
+    }
+}
+
 /// `--release` of `lienm simulate`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 enum ReleaseArg {
@@ -301,7 +321,7 @@ enum ReleaseArg {
 }
 
 fn simulate(path: &str, amplitude: f64, periods: usize, release: Option<ReleaseArg>, as_json: bool) -> Result<(), Failure> {
-    use lienm::release::{EnergyParts, Release, static_release};
+    use lienm::release::Release;
     let spec = read_spec(path)?;
     if !(amplitude.is_finite() && amplitude > 0.0) {
         return Err(Failure::input(format!("--amplitude: must be a finite number > 0, got {amplitude}")));
@@ -321,19 +341,7 @@ fn simulate(path: &str, amplitude: f64, periods: usize, release: Option<ReleaseA
     let modes = lienm::modal::linear_modes(model.as_ref()).map_err(|e| Failure::run(e.to_string()))?;
     let mode = modes.get(spec.nnm.mode - 1).ok_or_else(|| Failure::input(format!("nnm.mode: the model has {} modes", modes.len())))?;
     let started = std::time::Instant::now();
-    let (q0, parts, load_ratio) = match release {
-        Release::Static => {
-            let beam = build::se2_beam(&spec);
-            let r = static_release(&beam, mode, amplitude).map_err(|e| Failure::run(format!("static release: {e}; try --release mode")))?;
-            let parts = EnergyParts::of(&beam, &r.q);
-            (r.q, Some(parts), Some(r.load_ratio))
-        }
-        Release::Mode => {
-            let q0 = model.displaced(&mode.shape, lienm::simulate::transverse_scale(model.as_ref(), &mode.shape, amplitude));
-            let parts = se2.then(|| EnergyParts::of(&build::se2_beam(&spec), &q0));
-            (q0, parts, None)
-        }
-    };
+    let (q0, parts, load_ratio) = released(&spec, model.as_ref(), mode, release, amplitude)?;
     let stations: Vec<f64> = spec.probes.iter().map(|p| p.x_over_length).collect();
     let integrator = build::params(&spec, 1).integrator;
     let run = lienm::simulate::Run { periods, steps_per_period: integrator.steps_per_period, rho_inf: integrator.rho_inf };
