@@ -7,7 +7,6 @@
 //! node for both planar models), which is also what a checkpoint stores.
 
 use crate::linalg::BandMatrix;
-use nalgebra::Matrix3;
 
 /// Role of a free dof, for labelling modes and reading probes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -20,24 +19,32 @@ pub enum DofRole {
 }
 
 /// Block-diagonal nodewise operator over the free dofs (`T(x)`, `T^{-1}(x)` or
-/// `Ad_{exp(-x)}`), one 3x3 block per node of which only the free rows and columns are used.
+/// `Ad_{exp(-x)}`), one b x b block per node (b = 3 on SE(2) and R^n, 6 on SE(3)) of which only
+/// the free rows and columns are used.
+///
+/// Blocks are stored flat and column-major, b² numbers per node; every product runs the same
+/// loops for any b, so the 3x3 results are those of a `Matrix3` block bit for bit (same
+/// products, summed in the same order).
 #[derive(Clone, Debug)]
 pub struct NodalBlocks {
     /// per node: first free dof, number of free components, their component indices
-    layout: Vec<(usize, usize, [usize; 3])>,
-    pub blocks: Vec<Matrix3<f64>>,
+    layout: Vec<(usize, usize, [usize; 6])>,
+    block: usize,
+    data: Vec<f64>,
 }
 
 impl NodalBlocks {
-    /// Layout from `node_dofs[k][c] = Some(free index)`; components of a node are contiguous.
-    pub fn new(node_dofs: &[[Option<usize>; 3]]) -> Self {
+    /// Layout from `node_dofs[k][c] = Some(free index)` with b = N components per node;
+    /// components of a node are contiguous. Blocks start as identities.
+    pub fn new<const N: usize>(node_dofs: &[[Option<usize>; N]]) -> Self {
+        const { assert!(N <= 6, "nodal blocks hold at most 6 components") };
         let layout = node_dofs
             .iter()
             .map(|d| {
-                let mut comps = [0; 3];
+                let mut comps = [0; 6];
                 let mut k = 0;
                 let mut start = usize::MAX;
-                for c in 0..3 {
+                for c in 0..N {
                     if let Some(i) = d[c] {
                         start = start.min(i);
                         comps[k] = c;
@@ -47,12 +54,22 @@ impl NodalBlocks {
                 (if k == 0 { 0 } else { start }, k, comps)
             })
             .collect::<Vec<_>>();
-        let blocks = vec![Matrix3::identity(); layout.len()];
-        NodalBlocks { layout, blocks }
+        let mut data = vec![0.0; N * N * layout.len()];
+        for b in data.chunks_exact_mut(N * N) {
+            for c in 0..N {
+                b[c * N + c] = 1.0;
+            }
+        }
+        NodalBlocks { layout, block: N, data }
     }
 
     pub fn nodes(&self) -> usize {
         self.layout.len()
+    }
+
+    /// Components per node, b.
+    pub fn block_size(&self) -> usize {
+        self.block
     }
 
     /// Entries the blocks apply (free components squared, summed over nodes).
@@ -60,13 +77,33 @@ impl NodalBlocks {
         self.layout.iter().map(|(_, k, _)| k * k).sum()
     }
 
+    /// Block of node k, b² numbers column-major, to be written by the model.
+    pub fn block_mut(&mut self, k: usize) -> &mut [f64] {
+        let bb = self.block * self.block;
+        &mut self.data[k * bb..(k + 1) * bb]
+    }
+
+    /// Copies the blocks of `other`, which has the same layout.
+    #[track_caller]
+    pub fn copy_from(&mut self, other: &NodalBlocks) {
+        assert_eq!(self.block, other.block, "nodal blocks of different sizes");
+        self.data.copy_from_slice(&other.data);
+    }
+
+    /// Per node: (first free dof, free components, their indices) and its block.
+    #[inline(always)]
+    fn nodes_iter(&self) -> impl Iterator<Item = (&(usize, usize, [usize; 6]), &[f64])> {
+        self.layout.iter().zip(self.data.chunks_exact(self.block * self.block))
+    }
+
     /// `y = B x` for one vector of free dofs.
     pub fn apply(&self, x: &[f64], y: &mut [f64]) {
-        for ((start, k, comps), b) in self.layout.iter().zip(&self.blocks) {
+        let nb = self.block;
+        for ((start, k, comps), b) in self.nodes_iter() {
             for r in 0..*k {
                 let mut s = 0.0;
                 for c in 0..*k {
-                    s += b[(comps[r], comps[c])] * x[start + c];
+                    s += b[comps[r] + nb * comps[c]] * x[start + c];
                 }
                 y[start + r] = s;
             }
@@ -75,11 +112,12 @@ impl NodalBlocks {
 
     /// `y += B x`.
     pub fn apply_add(&self, x: &[f64], y: &mut [f64]) {
-        for ((start, k, comps), b) in self.layout.iter().zip(&self.blocks) {
+        let nb = self.block;
+        for ((start, k, comps), b) in self.nodes_iter() {
             for r in 0..*k {
                 let mut s = 0.0;
                 for c in 0..*k {
-                    s += b[(comps[r], comps[c])] * x[start + c];
+                    s += b[comps[r] + nb * comps[c]] * x[start + c];
                 }
                 y[start + r] += s;
             }
@@ -90,11 +128,12 @@ impl NodalBlocks {
     #[inline(always)]
     pub fn apply_lanes(&self, x: &[crate::linalg::band::Lanes], y: &mut [crate::linalg::band::Lanes], add: bool) {
         use crate::linalg::band::LANES;
-        for ((start, k, comps), b) in self.layout.iter().zip(&self.blocks) {
+        let nb = self.block;
+        for ((start, k, comps), b) in self.nodes_iter() {
             for r in 0..*k {
                 let mut acc = if add { y[start + r] } else { [0.0; LANES] };
                 for c in 0..*k {
-                    let f = b[(comps[r], comps[c])];
+                    let f = b[comps[r] + nb * comps[c]];
                     let xc = &x[start + c];
                     for l in 0..LANES {
                         acc[l] += f * xc[l];
@@ -110,12 +149,13 @@ impl NodalBlocks {
     pub fn band_times(&self, a: &BandMatrix, out: &mut BandMatrix) {
         out.set_zero();
         let n = a.n();
-        for ((start, k, comps), b) in self.layout.iter().zip(&self.blocks) {
+        let nb = self.block;
+        for ((start, k, comps), b) in self.nodes_iter() {
             for c in 0..*k {
                 let j = start + c;
                 // column j of A B = Σ_r A[:, start + r] B[r, c]
                 for r in 0..*k {
-                    let brc = b[(comps[r], comps[c])];
+                    let brc = b[comps[r] + nb * comps[c]];
                     if brc == 0.0 {
                         continue;
                     }

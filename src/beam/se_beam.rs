@@ -189,11 +189,12 @@ impl Model for SeBeam {
     fn nodal(&self, x: &[f64], op: NodalOp, out: &mut NodalBlocks) {
         for k in 0..self.dofs.node_dofs.len() {
             let h = self.node_vec(x, k);
-            out.blocks[k] = match op {
+            let b = match op {
                 NodalOp::Rjac => se2::rjac(&h),
                 NodalOp::RjacInv => se2::rjac_inv(&h),
                 NodalOp::AdjExpNeg => se2::adj_exp_neg(&h),
             };
+            out.block_mut(k).copy_from_slice(b.as_slice());
         }
     }
 

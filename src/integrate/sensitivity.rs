@@ -273,8 +273,8 @@ impl Snapshot {
         self.kt.copy_from(l.kt);
         self.ct.copy_from(l.ct);
         self.lu.copy_from(l.lu);
-        self.rjac.blocks.copy_from_slice(&l.rjac.blocks);
-        self.adj.blocks.copy_from_slice(&l.adj.blocks);
+        self.rjac.copy_from(l.rjac);
+        self.adj.copy_from(l.adj);
         self.x.copy_from_slice(l.x);
         self.a_prev.copy_from_slice(l.a_prev);
         self.a_next.copy_from_slice(l.a_next);
