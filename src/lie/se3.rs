@@ -171,17 +171,29 @@ pub fn rjac(h: &Vec6) -> Mat6 {
     blocks(&t, &tuw, &M3::zeros(), &t)
 }
 
+/// Taylor coefficients in φ² of f6 (`|B_2k|/(2k)!`, k = 1..8) and f8 of [`rjac_inv`]; the
+/// ratio of successive terms tends to `(φ/2π)²`, so 8 terms are exact to round-off for φ < 0.3.
+const F6_SERIES: [f64; 8] = [1.0 / 12.0, 1.0 / 720.0, 1.0 / 30240.0, 1.0 / 1209600.0, 1.0 / 47900160.0, 691.0 / 1307674368000.0, 1.0 / 74724249600.0, 3617.0 / 10670622842880000.0];
+const F8_SERIES: [f64; 8] = [1.0 / 360.0, 1.0 / 7560.0, 1.0 / 201600.0, 1.0 / 5987520.0, 691.0 / 130767436800.0, 1.0 / 6227020800.0, 3617.0 / 762187345920000.0, 43867.0 / 319318388573184000.0];
+/// Below this rotation [`rjac_inv`] sums the series: the closed form of f8 cancels to
+/// `ε/φ⁶` relative (its term in T^{-1} to `ε |U|/φ³`, 3e-12 at φ = 0.01, |U| = 0.034).
+const RJAC_INV_SERIES_BELOW: f64 = 0.3;
+
+fn horner(c: &[f64], x: f64) -> f64 {
+    c.iter().rev().fold(0.0, |acc, c| acc * x + c)
+}
+
 /// Inverse right Jacobian T(h)^{-1} = `[T_SO3^{-1} T^{-1}_UΩ; 0 T_SO3^{-1}]`,
 /// `T^{-1}_UΩ = ½Ũ + f6 (ŨΩ̃ + Ω̃Ũ) + f8 (ΩᵀU) Ω̃²` with the corrected coefficient f6
-/// (formulation.md §1.1; series for f6, f8 for φ < 1e-2).
+/// (formulation.md §1.1; series for f6, f8 for φ < 0.3, [`F8_SERIES`]).
 pub fn rjac_inv(h: &Vec6) -> Mat6 {
     let (u, w) = split(h);
     let p = w.norm();
     let su = skew(&u);
     let sw = skew(&w);
-    let (f6, f8) = if p < 1e-2 {
+    let (f6, f8) = if p < RJAC_INV_SERIES_BELOW {
         let p2 = p * p;
-        (1.0 / 12.0 + p2 / 720.0 + p2 * p2 / 30240.0, 1.0 / 360.0 + p2 / 7560.0 + p2 * p2 / 201600.0)
+        (horner(&F6_SERIES, p2), horner(&F8_SERIES, p2))
     } else {
         let s2 = (0.5 * p).sin();
         (
