@@ -9,8 +9,13 @@ use serde::Serialize;
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum ModeKind {
+    /// bending in the reference plane (the only bending of a planar model)
     Bending,
+    /// bending out of the reference plane (SE(3))
+    BendingOutOfPlane,
     Axial,
+    /// twist about the reference tangent (SE(3))
+    Torsion,
     Mixed,
 }
 
@@ -29,27 +34,61 @@ pub struct Mode {
     pub omega: f64,
 }
 
-/// Translational kinetic energy share along the axis; the label uses 10 % / 90 % thresholds.
+/// Kinetic energy shares (diagonal of M) of axial, in-plane and out-of-plane transverse
+/// motion and twist: a mode whose twist exceeds its translations is torsion; otherwise the
+/// axial share of the translational energy labels it with 10 % / 90 % thresholds, bending in
+/// the plane that holds more of it.
 fn classify(model: &dyn Model, roles: &[DofRole], phi: &[f64]) -> (ModeKind, f64) {
     let m = model.mass();
-    let (mut ax, mut tr) = (0.0, 0.0);
+    let (mut ax, mut tr, mut lat, mut tw) = (0.0, 0.0, 0.0, 0.0);
     for (i, r) in roles.iter().enumerate() {
         let e = m.get(i, i) * phi[i] * phi[i];
         match r {
             DofRole::Axial => ax += e,
             DofRole::Transverse => tr += e,
+            DofRole::Lateral => lat += e,
+            DofRole::Twist => tw += e,
             DofRole::Rotation => {}
         }
     }
-    let f = if ax + tr > 0.0 { ax / (ax + tr) } else { 0.0 };
-    let kind = if f > 0.9 {
+    let translation = ax + tr + lat;
+    let f = if translation > 0.0 { ax / translation } else { 0.0 };
+    let kind = if tw > translation {
+        ModeKind::Torsion
+    } else if f > 0.9 {
         ModeKind::Axial
     } else if f < 0.1 {
-        ModeKind::Bending
+        if lat > tr { ModeKind::BendingOutOfPlane } else { ModeKind::Bending }
     } else {
         ModeKind::Mixed
     };
     (kind, f)
+}
+
+/// Eigenpairs of `K φ = λ M φ` (λ ascending, φ M-orthonormal, column j at `j*n..`) from the
+/// inverted problem `M φ = μ (K + σM) φ`, `μ = 1/(λ + σ)`: the low modes are the largest μ,
+/// resolved to `n ε` of themselves rather than of the top of the spectrum. σ = 0 when K is
+/// positive definite (supported structures); rigid modes need a shift, taken at 1e-8 of the
+/// largest diagonal ratio `K_ii/M_ii` (above the low modes, far below the top).
+pub fn inverted_eigen(k: &[f64], m: &[f64], n: usize) -> Result<(Vec<f64>, Vec<f64>), DenseError> {
+    let shifted = |sigma: f64| -> Vec<f64> { k.iter().zip(m).map(|(k, m)| k + sigma * m).collect() };
+    let (sigma, (mu, vecs)) = match generalized_symmetric_eigen(m, &shifted(0.0), n) {
+        Ok(r) => (0.0, r),
+        Err(DenseError::NotPositiveDefinite) => {
+            let top = (0..n).map(|i| k[i * n + i] / m[i * n + i]).fold(0.0, f64::max);
+            let sigma = 1e-8 * top;
+            (sigma, generalized_symmetric_eigen(m, &shifted(sigma), n)?)
+        }
+        Err(e) => return Err(e),
+    };
+    // μ ascending is λ descending; the solver's vectors satisfy φᵀ(K + σM)φ = 1, so φᵀMφ = μ
+    let mut vals = Vec::with_capacity(n);
+    let mut shapes = Vec::with_capacity(n * n);
+    for j in (0..n).rev() {
+        vals.push(1.0 / mu[j] - sigma);
+        shapes.extend(vecs[j * n..(j + 1) * n].iter().map(|v| v / mu[j].sqrt()));
+    }
+    Ok((vals, shapes))
 }
 
 /// All linear modes, lowest first.
@@ -59,7 +98,8 @@ pub fn linear_modes(model: &dyn Model) -> Result<Vec<Mode>, DenseError> {
     let mut k = BandMatrix::zeros(n, w, w);
     let mut g = vec![0.0; n];
     model.internal(model.reference(), &mut g, Some(&mut k));
-    let (vals, vecs) = generalized_symmetric_eigen(&k.to_dense(), &model.mass().to_dense(), n)?;
+    let (k, m) = (k.to_dense(), model.mass().to_dense());
+    let (vals, vecs) = if model.inverted_modal_problem() { inverted_eigen(&k, &m, n)? } else { generalized_symmetric_eigen(&k, &m, n)? };
     let roles = model.dof_roles();
     Ok(vals
         .iter()
@@ -145,5 +185,58 @@ mod vk_tests {
         let c = linear_modes(build::model(&cant).unwrap().as_ref()).unwrap();
         assert_eq!(c[7].kind, ModeKind::Axial, "cantilever mode 8 is axial in both models");
         assert!((c[0].frequency_hz - 8.36).abs() < 0.01);
+    }
+}
+
+#[cfg(test)]
+mod se3_tests {
+    use super::*;
+    use crate::job::{JobSpec, build};
+
+    /// `lienm modes` on the clamped-clamped scene with `model.kind = "se3"` and a 10 mm x 5 mm
+    /// rectangle (5 mm in the plane): the in-plane modes are the SE(2) ones to 1e-8, the
+    /// out-of-plane ones at twice their frequency (I_out = 4 I), torsion and axial labelled.
+    #[test]
+    fn se3_modes_are_labelled_and_the_in_plane_ones_are_the_se2_ones() {
+        let text = include_str!("../jobs/cc-nnm1-se2.json")
+            .replace("\"area_m2\": 0.0001", "\"area_m2\": 5e-5")
+            .replace("8.333333333333334e-10", "1.0416666666666667e-10")
+            .replace("\"thickness_m\": 0.01", "\"thickness_m\": 0.005");
+        let mut spec = JobSpec::from_json(&text).unwrap();
+        let se2 = linear_modes(build::model(&spec).unwrap().as_ref()).unwrap();
+        spec.model.kind = crate::job::spec::ModelKind::Se3;
+        (spec.beam.section.width_m, spec.beam.section.height_m) = (Some(0.01), Some(0.005));
+        spec.validate().unwrap();
+        let se3 = linear_modes(build::model(&spec).unwrap().as_ref()).unwrap();
+        let in_plane: Vec<&Mode> = se3.iter().filter(|m| m.kind == ModeKind::Bending).collect();
+        for (a, b) in se2.iter().filter(|m| m.kind == ModeKind::Bending).zip(&in_plane).take(5) {
+            let rel = (b.frequency_hz / a.frequency_hz - 1.0).abs();
+            eprintln!("in-plane {:.4} Hz (SE(2) {:.4} Hz, {rel:.1e})", b.frequency_hz, a.frequency_hz);
+            assert!(rel < 1e-8, "{} vs {}", b.frequency_hz, a.frequency_hz);
+        }
+        let out: Vec<&Mode> = se3.iter().filter(|m| m.kind == ModeKind::BendingOutOfPlane).collect();
+        let ratio = out[0].frequency_hz / in_plane[0].frequency_hz;
+        assert!((ratio - 2.0).abs() < 0.01, "out-of-plane / in-plane bending 1: {ratio}");
+        let torsion = se3.iter().find(|m| m.kind == ModeKind::Torsion).expect("a torsion mode");
+        let axial = se3.iter().find(|m| m.kind == ModeKind::Axial).expect("an axial mode");
+        eprintln!("bending 1 {:.3} / {:.3} Hz, torsion 1 {:.1} Hz (mode {}), axial 1 {:.1} Hz (mode {})", in_plane[0].frequency_hz, out[0].frequency_hz, torsion.frequency_hz, torsion.index, axial.frequency_hz, axial.index);
+    }
+
+    /// se3 section fields: refused on se2, a rectangle must agree with area and second moment,
+    /// an incomplete section names the missing field.
+    #[test]
+    fn se3_section_fields_are_validated() {
+        let base = include_str!("../jobs/cc-nnm1-se2.json");
+        let err = |edit: &str, kind: &str| {
+            let text = base.replace("\"shear_factor\": 0.8333333333333334", &format!("\"shear_factor\": 0.8333333333333334{edit}")).replace("\"kind\": \"se2\"", &format!("\"kind\": \"{kind}\""));
+            JobSpec::from_json(&text).err().map(|e| e.field)
+        };
+        assert_eq!(err(", \"width_m\": 0.01", "se2").as_deref(), Some("beam.section.width_m"));
+        assert_eq!(err("", "se3").as_deref(), Some("beam.section.second_moment_out_m4"));
+        assert_eq!(err(", \"width_m\": 0.01", "se3").as_deref(), Some("beam.section.height_m"));
+        assert_eq!(err(", \"width_m\": 0.02, \"height_m\": 0.005", "se3").as_deref(), Some("beam.section.second_moment_m4"));
+        assert_eq!(err(", \"second_moment_out_m4\": 1e-9", "se3").as_deref(), Some("beam.section.torsion_constant_m4"));
+        assert_eq!(err(", \"width_m\": 0.01, \"height_m\": 0.01", "se3"), None);
+        assert_eq!(err(", \"second_moment_out_m4\": 1e-9, \"torsion_constant_m4\": 1e-9", "se3"), None);
     }
 }

@@ -13,9 +13,26 @@ use crate::linalg::BandMatrix;
 pub enum DofRole {
     /// translation along the reference tangent
     Axial,
-    /// translation normal to the reference tangent
+    /// translation normal to the reference tangent, in the reference plane (the only normal
+    /// direction of a planar model; the section's axis 2 on SE(3))
     Transverse,
+    /// translation normal to the reference plane (the section's axis 3; SE(3) only)
+    Lateral,
+    /// rotation about the reference tangent (SE(3) only)
+    Twist,
+    /// rotation about a normal to the reference tangent
     Rotation,
+}
+
+impl DofRole {
+    /// A translation normal to the reference tangent, in or out of the reference plane.
+    pub fn is_transverse(self) -> bool {
+        matches!(self, DofRole::Transverse | DofRole::Lateral)
+    }
+
+    pub fn is_translation(self) -> bool {
+        matches!(self, DofRole::Axial | DofRole::Transverse | DofRole::Lateral)
+    }
 }
 
 /// Block-diagonal nodewise operator over the free dofs (`T(x)`, `T^{-1}(x)` or
@@ -227,12 +244,30 @@ pub trait Model: Send + Sync {
     /// Role of each free dof in the reference configuration.
     fn dof_roles(&self) -> Vec<DofRole>;
 
-    /// Global displacement `(dx, dy)` of the reference-line point at `station = x/L`
-    /// (arc length fraction) from its reference position.
+    /// Displacement `(axial, transverse)` of the reference-line point at `station = x/L`
+    /// (arc length fraction) from its reference position: global `(dx, dy)` for the planar
+    /// models; on SE(3) the component along the reference tangent there and the magnitude of
+    /// the part normal to it (a spatial probe has no sign of its own).
     fn displacement_at(&self, q: &[f64], station: f64) -> [f64; 2];
 
-    /// Global positions of the nodes (for shapes).
+    /// Displacement of the reference-line point at `station` in the reference frame there:
+    /// along the tangent, the in-plane normal, and the out-of-plane normal (zero for the
+    /// planar models).
+    fn displacement_local_at(&self, q: &[f64], station: f64) -> [f64; 3] {
+        let [dx, dy] = self.displacement_at(q, station);
+        [dx, dy, 0.0]
+    }
+
+    /// Global positions of the nodes (for shapes), projected on the x-y plane for SE(3).
     fn node_positions(&self, q: &[f64]) -> Vec<[f64; 2]>;
+
+    /// True when the linear modes must come from the inverted problem
+    /// ([`crate::modal::inverted_eigen`]): the direct dense solve resolves eigenvalues only
+    /// to about `n ε` of the largest, too coarse for the low modes of a spectrum as wide as
+    /// the SE(3) beam's (thin-direction shear modes against rotary inertia).
+    fn inverted_modal_problem(&self) -> bool {
+        false
+    }
 
     /// Configuration reached from the reference by a small displacement `amplitude * φ` of a
     /// mode shape φ (free dofs, local components), by an additive retraction on positions and

@@ -3,7 +3,7 @@
 
 use crate::integrate::{self, IntegrateError, Observer, ProbeRecorder, State, Stepper};
 use crate::modal::Mode;
-use crate::model::{DofRole, Model};
+use crate::model::Model;
 use serde::Serialize;
 
 #[derive(Clone, Debug, Serialize)]
@@ -43,10 +43,11 @@ pub struct ProbeMax {
     pub axial_m: f64,
 }
 
-/// Scale factor that makes the largest transverse component of `phi` equal to `amplitude`.
+/// Scale factor that makes the largest transverse component of `phi` (in or out of the
+/// reference plane) equal to `amplitude`.
 pub fn transverse_scale(model: &dyn Model, phi: &[f64], amplitude: f64) -> f64 {
     let roles = model.dof_roles();
-    let m = phi.iter().zip(&roles).filter(|(_, r)| **r == DofRole::Transverse).fold(0.0f64, |m, (p, _)| m.max(p.abs()));
+    let m = phi.iter().zip(&roles).filter(|(_, r)| r.is_transverse()).fold(0.0f64, |m, (p, _)| m.max(p.abs()));
     amplitude / m
 }
 

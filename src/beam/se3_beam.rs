@@ -1,7 +1,6 @@
 //! The assembled SE(3) beam: a chain of nodes on SE(3) (6 dofs each, `[translation; rotation]`
 //! in the node's frame), fixed components removed, element forces, tangents and inertia
-//! scattered into banded free-dof matrices. It offers the operations of [`crate::model::Model`]
-//! with 6x6 nodal blocks; the trait itself still carries 3x3 blocks.
+//! scattered into banded free-dof matrices. Implements [`Model`] with 6x6 nodal blocks.
 //!
 //! A configuration is a flat array of 12 numbers per node: the position, then the rotation
 //! matrix column by column. Increments are applied on the right (`H ∘ exp(h)`), so rotations
@@ -12,10 +11,11 @@ use super::geometry::Support;
 use super::mass::MassKind;
 use super::se3_element::{Mat12, Se3Element, Se3Inertia, Vec12, nodal_operator, relative};
 use super::section::{Material, Section, SectionInertia3, SectionStiffness3};
-use crate::lie::se3::{Mat6, Se3, Vec6, so3_exp};
+use crate::lie::se3::{Se3, Vec6, so3_exp};
 use crate::linalg::BandMatrix;
-use crate::linalg::dense::{DenseError, generalized_symmetric_eigen};
-use crate::model::NodalOp;
+use crate::linalg::dense::DenseError;
+use crate::modal::inverted_eigen;
+use crate::model::{DofRole, Model, NodalBlocks, NodalOp};
 use nalgebra::{Matrix3, Vector3};
 
 /// Numbers per node in a configuration array.
@@ -230,14 +230,6 @@ impl Se3Beam {
         }
     }
 
-    /// Nodewise 6x6 operator of the increment x, one block per node (fixed components of a
-    /// node are zero in x and their rows and columns are not used).
-    pub fn nodal(&self, x: &[f64], op: NodalOp, out: &mut [Mat6]) {
-        for (k, b) in out.iter_mut().enumerate() {
-            *b = nodal_operator(&self.node_vec(x, k), op);
-        }
-    }
-
     /// Constant mass matrix (banded).
     pub fn mass(&self) -> &BandMatrix {
         &self.mass
@@ -329,39 +321,22 @@ impl Se3Beam {
 
     /// Linear modes about the reference state, `K_0 φ = ω² M φ`, ascending, M-orthonormal.
     ///
-    /// Solved as `M φ = μ (K_0 + σM) φ`, `μ = 1/(ω² + σ)`: a dense symmetric solver resolves
+    /// Solved as the inverted problem of [`inverted_eigen`]: a dense symmetric solver resolves
     /// eigenvalues to about `n eps` of the largest, and the direct problem's largest, the shear
     /// modes against the thin direction's rotary inertia (4e12 s⁻² for a 5 mm section), left
     /// the first bending mode (700 s⁻²) with a Rayleigh quotient 3e-4 off its eigenvalue;
-    /// inverted, the lowest modes are the largest and agree to 1e-10. σ = 0 when K_0 is positive definite
-    /// (supported beams); a free beam's rigid modes need a shift, taken at 1e-8 of the largest
-    /// diagonal ratio `K_ii/M_ii` (well above the low modes and far below the top of the spectrum).
+    /// inverted, the lowest modes are the largest and agree to 1e-10.
     pub fn linear_modes(&self) -> Result<Vec<Mode3>, DenseError> {
         let n = self.ndof();
         let w = self.half_bandwidth();
         let mut kt = BandMatrix::zeros(n, w, w);
         let mut g = vec![0.0; n];
         self.internal(&self.reference, &mut g, Some(&mut kt));
-        let (k, m) = (kt.to_dense(), self.mass.to_dense());
-        let shifted = |sigma: f64| -> Vec<f64> { k.iter().zip(&m).map(|(k, m)| k + sigma * m).collect() };
-        let (sigma, (mu, vecs)) = match generalized_symmetric_eigen(&m, &shifted(0.0), n) {
-            Ok(r) => (0.0, r),
-            Err(DenseError::NotPositiveDefinite) => {
-                let top = (0..n).map(|i| k[i * n + i] / m[i * n + i]).fold(0.0, f64::max);
-                let sigma = 1e-8 * top;
-                (sigma, generalized_symmetric_eigen(&m, &shifted(sigma), n)?)
-            }
-            Err(e) => return Err(e),
-        };
-        // μ ascending is ω² descending; the solver's vectors satisfy φᵀ(K + σM)φ = 1, so
-        // φᵀMφ = μ
-        Ok((0..n)
-            .rev()
-            .map(|j| {
-                let omega2 = 1.0 / mu[j] - sigma;
-                let shape: Vec<f64> = vecs[j * n..(j + 1) * n].iter().map(|v| v / mu[j].sqrt()).collect();
-                Mode3 { frequency_hz: omega2.max(0.0).sqrt() / (2.0 * std::f64::consts::PI), kind: self.classify(&shape), shape }
-            })
+        let (omega2, shapes) = inverted_eigen(&kt.to_dense(), &self.mass.to_dense(), n)?;
+        Ok(omega2
+            .iter()
+            .zip(shapes.chunks_exact(n.max(1)))
+            .map(|(w2, shape)| Mode3 { frequency_hz: w2.max(0.0).sqrt() / (2.0 * std::f64::consts::PI), kind: self.classify(shape), shape: shape.to_vec() })
             .collect())
     }
 
@@ -386,6 +361,94 @@ impl Se3Beam {
         }
         let best = (0..4).max_by(|a, b| share[*a].total_cmp(&share[*b])).unwrap_or(0);
         [ModeKind3::Axial, ModeKind3::BendingAbout3, ModeKind3::BendingAbout2, ModeKind3::Torsion][best]
+    }
+}
+
+/// The engine's view: the inherent methods above, 6x6 nodal blocks, probes in the reference
+/// frame of the station.
+impl Model for Se3Beam {
+    fn ndof(&self) -> usize {
+        self.dofs.n
+    }
+
+    fn half_bandwidth(&self) -> usize {
+        self.dofs.bandwidth()
+    }
+
+    fn config_len(&self) -> usize {
+        self.reference.len()
+    }
+
+    fn reference(&self) -> &[f64] {
+        &self.reference
+    }
+
+    fn is_vector_space(&self) -> bool {
+        false
+    }
+
+    fn retract(&self, q: &[f64], x: &[f64], out: &mut [f64]) {
+        Se3Beam::retract(self, q, x, out)
+    }
+
+    fn difference(&self, qa: &[f64], qb: &[f64], out: &mut [f64]) {
+        Se3Beam::difference(self, qa, qb, out)
+    }
+
+    fn nodal(&self, x: &[f64], op: NodalOp, out: &mut NodalBlocks) {
+        for k in 0..self.nodes() {
+            out.block_mut(k).copy_from_slice(nodal_operator(&self.node_vec(x, k), op).as_slice());
+        }
+    }
+
+    fn nodal_layout(&self) -> NodalBlocks {
+        NodalBlocks::new(&self.dofs.node_dofs)
+    }
+
+    fn mass(&self) -> &BandMatrix {
+        &self.mass
+    }
+
+    fn internal(&self, q: &[f64], g: &mut [f64], kt: Option<&mut BandMatrix>) {
+        Se3Beam::internal(self, q, g, kt)
+    }
+
+    fn gyroscopic(&self, v: &[f64], g: &mut [f64], ct: Option<&mut BandMatrix>) -> bool {
+        Se3Beam::gyroscopic(self, v, g, ct);
+        true
+    }
+
+    fn strain_energy(&self, q: &[f64]) -> f64 {
+        Se3Beam::strain_energy(self, q)
+    }
+
+    /// Local components `[u1, u2, u3, ω1, ω2, ω3]`: axial, in-plane and out-of-plane
+    /// translation (the section's axes 2 and 3), twist, two bending rotations.
+    fn dof_roles(&self) -> Vec<DofRole> {
+        const ROLES: [DofRole; 6] = [DofRole::Axial, DofRole::Transverse, DofRole::Lateral, DofRole::Twist, DofRole::Rotation, DofRole::Rotation];
+        self.dofs.node_dofs.iter().flat_map(|d| d.iter().zip(ROLES).filter(|(i, _)| i.is_some()).map(|(_, r)| r)).collect()
+    }
+
+    fn displacement_at(&self, q: &[f64], station: f64) -> [f64; 2] {
+        let [a, t2, t3] = self.displacement_local_at(q, station);
+        [a, t2.hypot(t3)]
+    }
+
+    fn displacement_local_at(&self, q: &[f64], station: f64) -> [f64; 3] {
+        let d = self.frame_at(&self.reference, station).r.transpose() * Se3Beam::displacement_at(self, q, station);
+        [d.x, d.y, d.z]
+    }
+
+    fn node_positions(&self, q: &[f64]) -> Vec<[f64; 2]> {
+        Se3Beam::node_positions(self, q).iter().map(|x| [x.x, x.y]).collect()
+    }
+
+    fn inverted_modal_problem(&self) -> bool {
+        true
+    }
+
+    fn displaced(&self, phi: &[f64], amplitude: f64) -> Vec<f64> {
+        Se3Beam::displaced(self, phi, amplitude)
     }
 }
 

@@ -67,7 +67,7 @@ fn sensitivities_match_central_differences_in_the_linear_regime() {
     check_sensitivities(&b, &b.reference().to_vec(), 1e-6, 1e-4, 0.02, 10);
 }
 
-fn check_sensitivities(b: &SeBeam, qbase: &[f64], qamp: f64, vamp: f64, period: f64, steps: usize) {
+fn check_sensitivities(b: &dyn Model, qbase: &[f64], qamp: f64, vamp: f64, period: f64, steps: usize) {
     let worst = check_sensitivities_at(b, qbase, qamp, vamp, period, steps, 1.0, 1e-2);
     assert!(worst < 1e-6, "worst relative sensitivity error {worst:e}");
 }
@@ -75,16 +75,25 @@ fn check_sensitivities(b: &SeBeam, qbase: &[f64], qamp: f64, vamp: f64, period: 
 /// Worst relative difference between the sensitivity columns and fourth-order central
 /// differences of the flow (ε = 1e-6 on q̄, `eps_v` on v(0), 1e-7 on T).
 #[allow(clippy::too_many_arguments)]
-fn check_sensitivities_at(b: &SeBeam, qbase: &[f64], qamp: f64, vamp: f64, period: f64, steps: usize, rho: f64, eps_v: f64) -> f64 {
+fn check_sensitivities_at(b: &dyn Model, qbase: &[f64], qamp: f64, vamp: f64, period: f64, steps: usize, rho: f64, eps_v: f64) -> f64 {
+    check_sensitivities_tol(b, qbase, qamp, vamp, period, steps, rho, eps_v, 1e-14)
+}
+
+/// [`check_sensitivities_at`] with the step Newton's `rel_tol` (the flow must be converged
+/// well below ε; the SE(3) flow's round-off stalls Newton at 1.4e-14).
+#[allow(clippy::too_many_arguments)]
+fn check_sensitivities_tol(b: &dyn Model, qbase: &[f64], qamp: f64, vamp: f64, period: f64, steps: usize, rho: f64, eps_v: f64, rel_tol: f64) -> f64 {
     let n = b.ndof();
     let qbar: Vec<f64> = (0..n).map(|i| qamp * ((i as f64) * 0.7).sin()).collect();
-    let v0: Vec<f64> = (0..n).map(|i| vamp * if i % 3 == 2 { 1.0 } else { 0.06 } * ((i as f64) * 1.1).cos()).collect();
+    // rotations fast, translations slow (their stiff modes would ring)
+    let roles = b.dof_roles();
+    let v0: Vec<f64> = (0..n).map(|i| vamp * if roles[i].is_translation() { 0.06 } else { 1.0 } * ((i as f64) * 1.1).cos()).collect();
     // ρ∞ = 1 runs the recursion's trapezoidal branch (A = V̇), ρ∞ < 1 the general one
     let flow = |rho: f64, qbar: &[f64], v0: &[f64], t: f64, sens: Option<(Columns, &[f64])>| {
         let mut q0 = vec![0.0; b.config_len()];
         b.retract(qbase, qbar, &mut q0);
         let mut st = Stepper::new(b, rho);
-        st.control.rel_tol = 1e-14;
+        st.control.rel_tol = rel_tol;
         integrate(&mut st, &q0, v0, t, steps, sens, &mut Silent).unwrap()
     };
     {
@@ -133,6 +142,43 @@ fn check_sensitivities_at(b: &SeBeam, qbase: &[f64], qamp: f64, vamp: f64, perio
         }
         worst
     }
+}
+
+/// A 3-element SE(3) cantilever, 10 mm x 10 mm, on the helix of constant strain
+/// `d = l [1, 0, 0, κ]`, `κ = (1.0, 0.8, 1.2)` rad/m (twist and both curvatures, tip rotation
+/// 1.7 rad): the SE(3) analogue of the bent cantilever, stressed in bending and torsion only.
+fn helical_se3_cantilever(ne: usize) -> (crate::beam::se3_beam::Se3Beam, Vec<f64>) {
+    use crate::beam::se3_beam::{node, set_node};
+    use crate::lie::LieGroup;
+    use crate::lie::se3::{Se3, Vec6};
+    let mut spec = JobSpec::from_json(include_str!("../../jobs/cantilever-nnm1-se2.json")).unwrap();
+    spec.model.kind = crate::job::spec::ModelKind::Se3;
+    spec.beam.elements = ne;
+    (spec.beam.section.width_m, spec.beam.section.height_m) = (Some(0.01), Some(0.01));
+    spec.validate().unwrap();
+    let b = build::se3_beam(&spec);
+    let l = 1.0 / ne as f64;
+    let step = Se3::exp(&Vec6::new(l, 0.0, 0.0, l, 0.8 * l, 1.2 * l));
+    let mut q = b.reference().to_vec();
+    for k in 1..=ne {
+        let h = node(&q, k - 1).compose(&step);
+        set_node(&mut q, k, &h);
+    }
+    (b, q)
+}
+
+/// The SE(3) columns (6x6 nodal blocks, gyroscopic derivative, geometric stiffness) are the
+/// derivatives of its discrete flow: the helical cantilever moving in all six components.
+/// The velocity columns need ε = 5e-2 (measured 3.9e-7); at 1e-3 the worst is 1.4e-5 and it
+/// grows as 1/ε, the flow's round-off, not a missing term (whose error would not depend on ε).
+#[test]
+fn se3_sensitivities_match_central_differences_of_the_discrete_flow() {
+    let (b, qbase) = helical_se3_cantilever(3);
+    let coarse = check_sensitivities_tol(&b, &qbase, 1e-3, 0.8, 0.002, 40, 1.0, 5e-2, 5e-14);
+    let fine = check_sensitivities_tol(&b, &qbase, 1e-3, 0.8, 0.002, 40, 1.0, 1e-3, 5e-14);
+    eprintln!("SE(3) worst relative sensitivity error {coarse:e} at ε = 5e-2, {fine:e} at 1e-3");
+    assert!(coarse < 1e-6, "worst relative sensitivity error {coarse:e}");
+    assert!(fine > 3.0 * coarse, "the discrepancy should be round-off, growing as ε shrinks: {fine:e} at 1e-3, {coarse:e} at 5e-2");
 }
 
 fn negated(v: &[f64]) -> Vec<f64> {

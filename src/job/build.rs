@@ -2,7 +2,10 @@
 
 use super::spec::{JobSpec, MembraneQuadrature, ModelKind, SpecError};
 use crate::beam::vk::{VkBeam, VkParams};
+use crate::beam::se3_beam::{Se3Beam, Se3BeamParams, straight_frames};
+use crate::beam::section::{Material, Section, rectangle_torsion_constant};
 use crate::beam::{BeamParams, Geometry, SeBeam, SectionInertia, SectionStiffness};
+use nalgebra::Vector3;
 use crate::model::Model;
 use crate::nnm::{Continuation, ContinuationParams, IntegratorOptions, NnmProblem, ParamError, Params, Shooter, Stops, TonguePolicy};
 
@@ -51,12 +54,29 @@ pub fn vk_beam(spec: &JobSpec) -> VkBeam {
     })
 }
 
+/// The SE(3) beam of a spec: straight along x, the section's axis 2 along y (so a planar scene
+/// stays in the x-y plane of its SE(2) twin), `K_c = diag(EA, k GA, k GA, GJ, EI_out, EI)`
+/// with `second_moment_m4` for bending in the plane (formulation.md §2.2).
+pub fn se3_beam(spec: &JobSpec) -> Se3Beam {
+    let b = &spec.beam;
+    let c = &b.section;
+    let (i_out, j) = match (c.width_m, c.height_m) {
+        (Some(w), Some(h)) => (h * w.powi(3) / 12.0, rectangle_torsion_constant(w, h)),
+        // validate_se3_section admits only a rectangle or the explicit pair
+        _ => (c.second_moment_out_m4.unwrap_or(c.second_moment_m4), c.torsion_constant_m4.unwrap_or(c.second_moment_m4)),
+    };
+    let section = Section::explicit(c.area_m2, i_out, c.second_moment_m4, j, c.shear_factor, c.shear_factor);
+    let material = Material { youngs_modulus_pa: b.material.youngs_modulus_pa, density_kg_m3: b.material.density_kg_m3, poisson_ratio: b.material.poisson_ratio };
+    let nodes = straight_frames(Vector3::zeros(), Vector3::x(), Vector3::y(), b.length_m, b.elements).expect("x and y are not parallel");
+    Se3Beam::new(Se3BeamParams { nodes, start: b.supports.start, end: b.supports.end, section, material, mass: spec.model.mass })
+}
+
 /// The model a job runs on.
 pub fn model(spec: &JobSpec) -> Result<Box<dyn Model>, SpecError> {
     match spec.model.kind {
         ModelKind::Se2 => Ok(Box::new(se2_beam(spec))),
         ModelKind::VonKarman => Ok(Box::new(vk_beam(spec))),
-        other => Err(SpecError::new("model.kind", format!("{other:?} is not available yet"))),
+        ModelKind::Se3 => Ok(Box::new(se3_beam(spec))),
     }
 }
 

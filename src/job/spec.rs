@@ -77,9 +77,22 @@ pub struct SectionSpec {
     pub area_m2: f64,
     pub second_moment_m4: f64,
     pub thickness_m: f64,
-    /// Timoshenko shear correction factor k_s (5/6 for a rectangle)
+    /// Timoshenko shear correction factor k_s (5/6 for a rectangle); se3: both directions
     #[serde(default = "default_shear_factor")]
     pub shear_factor: f64,
+    /// se3 only: a rectangle, `height_m` in the beam's plane (x-y), `width_m` out of it (z);
+    /// gives the out-of-plane second moment and the torsion constant
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub width_m: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub height_m: Option<f64>,
+    /// se3 only, instead of a rectangle: second moment for out-of-plane bending (about the
+    /// in-plane normal y), m⁴
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub second_moment_out_m4: Option<f64>,
+    /// se3 only, instead of a rectangle: Saint-Venant torsion constant J, m⁴
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub torsion_constant_m4: Option<f64>,
 }
 
 fn default_shear_factor() -> f64 {
@@ -112,7 +125,7 @@ pub enum ModelKind {
     /// planar geometrically exact beam on SE(2), 3 dofs per node
     #[default]
     Se2,
-    /// spatial beam on SE(3) (not yet available)
+    /// spatial beam on SE(3), 6 dofs per node (straight beams along x)
     Se3,
     /// von Karman Euler-Bernoulli reference beam on R^n
     VonKarman,
@@ -355,6 +368,14 @@ impl JobSpec {
 
     /// Model options that the chosen kind does not have are refused, not ignored.
     fn validate_model(&self) -> Result<(), SpecError> {
+        if self.model.kind != ModelKind::Se3 {
+            let c = &self.beam.section;
+            for (field, given) in [("width_m", c.width_m), ("height_m", c.height_m), ("second_moment_out_m4", c.second_moment_out_m4), ("torsion_constant_m4", c.torsion_constant_m4)] {
+                if given.is_some() {
+                    return Err(SpecError::new(&format!("beam.section.{field}"), "applies to model.kind = \"se3\" only"));
+                }
+            }
+        }
         match self.model.kind {
             ModelKind::Se2 => {
                 if self.model.membrane_quadrature.is_some() {
@@ -368,7 +389,16 @@ impl JobSpec {
                 }
             }
             ModelKind::Se3 => {
-                return Err(SpecError::new("model.kind", "\"se3\" is not available yet: the paper's planar scenes run on \"se2\""));
+                if self.model.membrane_quadrature.is_some() {
+                    return Err(SpecError::new("model.membrane_quadrature", "applies to model.kind = \"von_karman\" only"));
+                }
+                if self.model.rotary_inertia == Some(false) {
+                    return Err(SpecError::new("model.rotary_inertia", "false makes the SE(3) mass matrix singular (massless rotations)"));
+                }
+                if self.beam.rise_m > 0.0 {
+                    return Err(SpecError::new("beam.rise_m", "model.kind = \"se3\" runs straight beams only (rise_m = 0)"));
+                }
+                return self.validate_se3_section();
             }
             ModelKind::VonKarman => {
                 if self.model.mass != MassKind::Lumped {
@@ -401,6 +431,37 @@ impl JobSpec {
     }
 
     /// Shear modulus G = E / (2 (1 + ν)).
+    /// The SE(3) section: a rectangle `width_m` x `height_m` that must agree with `area_m2` and
+    /// `second_moment_m4` (so a spec never states two sections), or explicit
+    /// `second_moment_out_m4` and `torsion_constant_m4`; not both.
+    fn validate_se3_section(&self) -> Result<(), SpecError> {
+        let c = &self.beam.section;
+        let f = |name: &str| format!("beam.section.{name}");
+        match (c.width_m, c.height_m, c.second_moment_out_m4, c.torsion_constant_m4) {
+            (Some(w), Some(h), None, None) => {
+                positive(&f("width_m"), w)?;
+                positive(&f("height_m"), h)?;
+                let close = |a: f64, b: f64| (a - b).abs() <= 1e-9 * b.abs();
+                if !close(w * h, c.area_m2) {
+                    return Err(SpecError::new(&f("area_m2"), format!("{} differs from width_m x height_m = {}", c.area_m2, w * h)));
+                }
+                if !close(w * h.powi(3) / 12.0, c.second_moment_m4) {
+                    return Err(SpecError::new(&f("second_moment_m4"), format!("{} differs from width_m height_m³/12 = {}", c.second_moment_m4, w * h.powi(3) / 12.0)));
+                }
+                Ok(())
+            }
+            (None, None, Some(i), Some(j)) => {
+                positive(&f("second_moment_out_m4"), i)?;
+                positive(&f("torsion_constant_m4"), j)
+            }
+            (Some(_), None, ..) => Err(SpecError::new(&f("height_m"), "a rectangle needs both width_m and height_m")),
+            (None, Some(_), ..) => Err(SpecError::new(&f("width_m"), "a rectangle needs both width_m and height_m")),
+            (Some(_), Some(_), ..) => Err(SpecError::new(&f("width_m"), "give a rectangle or second_moment_out_m4 with torsion_constant_m4, not both")),
+            (None, None, None, _) => Err(SpecError::new(&f("second_moment_out_m4"), "model.kind = \"se3\" needs width_m and height_m, or second_moment_out_m4 and torsion_constant_m4")),
+            (None, None, Some(_), None) => Err(SpecError::new(&f("torsion_constant_m4"), "required with second_moment_out_m4")),
+        }
+    }
+
     pub fn shear_modulus_pa(&self) -> f64 {
         self.beam.material.youngs_modulus_pa / (2.0 * (1.0 + self.beam.material.poisson_ratio))
     }

@@ -536,3 +536,159 @@ fn branch_switching_at_a_floquet_crossing_enters_the_41_1_tongue() {
         last = q;
     }
 }
+
+/// The clamped-clamped scene of `cc-nnm1-se2.json` on SE(3): the same in-plane constants, and
+/// explicit out-of-plane ones (`second_moment_out_m4` = 56.25 I, out-of-plane bending 1 at 7.5
+/// times the in-plane one, clear of integer ratios with NNM1; J = 2 I) so that the in-plane
+/// mode 1 is not degenerate (a square section's two bending planes are).
+fn se3_twin(ne: usize) -> Box<dyn Model> {
+    model_of(include_str!("../../jobs/cc-nnm1-se2.json"), ne, |s| {
+        s.model.kind = crate::job::spec::ModelKind::Se3;
+        let i = s.beam.section.second_moment_m4;
+        (s.beam.section.second_moment_out_m4, s.beam.section.torsion_constant_m4) = (Some(56.25 * i), Some(2.0 * i));
+        s.validate().unwrap();
+    })
+}
+
+/// Worst relative difference between the shooting Jacobian `∂ψ/∂(q̄, T)` (full period, its
+/// `T^{-1}(±e)` terms included) and fourth-order central differences of ψ, away from any
+/// periodic orbit.
+fn shooting_jacobian_error(m: &dyn Model, q_base: &[f64], qbar: &[f64], period: f64, steps: usize) -> f64 {
+    let n = m.ndof();
+    let options = IntegratorOptions { steps_per_period: steps, ..IntegratorOptions::default() };
+    let mut shooter = Shooter::new(m, &options);
+    shooter.stepper.control.rel_tol = 5e-14;
+    let ev = shooter.evaluate(q_base, qbar, period, Some(crate::integrate::Columns::CORRECTOR), &mut crate::integrate::Silent).unwrap();
+    let jac = ev.jacobian.unwrap();
+    let rows = 2 * n;
+    let mut worst = 0.0f64;
+    for j in 0..=n {
+        let eps = if j == n { 1e-7 } else { 1e-6 };
+        let mut psi = |k: f64| {
+            let (mut qb, mut t) = (qbar.to_vec(), period);
+            if j < n { qb[j] += k * eps } else { t += k * eps }
+            shooter.evaluate(q_base, &qb, t, None, &mut crate::integrate::Silent).unwrap().psi
+        };
+        let p: Vec<Vec<f64>> = [1.0, -1.0, 2.0, -2.0].iter().map(|&k| psi(k)).collect();
+        let col = &jac[j * rows..(j + 1) * rows];
+        // v rows scaled by the period, as the corrector's relative residual weighs them
+        let w = |i: usize| if i < n { 1.0 } else { period };
+        let fd = |i: usize| (8.0 * (p[0][i] - p[1][i]) - (p[2][i] - p[3][i])) / (12.0 * eps);
+        let err = (0..rows).map(|i| (fd(i) - col[i]).abs() * w(i)).fold(0.0, f64::max);
+        let scale = (0..rows).map(|i| col[i].abs() * w(i)).fold(0.0, f64::max);
+        worst = worst.max(err / scale);
+    }
+    worst
+}
+
+/// The SE(3) shooting Jacobian matches finite differences of the residual, as the SE(2) one
+/// does on the same clamped-clamped beam (6 elements): q̄ is bending mode 1 at 1 thickness
+/// plus, on SE(3), the first out-of-plane mode at 0.3, shot over a quarter of the linear period
+/// (the orbit moves far from q(0), so `e` is large). Measured 1.9e-8 (SE(2)), 6.8e-9 (SE(3)).
+#[test]
+fn se3_shooting_jacobian_matches_central_differences() {
+    for m in [cc_model(6, "lumped"), se3_twin(6)] {
+        let n = m.ndof();
+        let modes = crate::modal::linear_modes(m.as_ref()).unwrap();
+        let mut qbar = vec![0.0; n];
+        for (kind, amplitude) in [(crate::modal::ModeKind::Bending, 0.01), (crate::modal::ModeKind::BendingOutOfPlane, 0.003)] {
+            let Some(mode) = modes.iter().find(|md| md.kind == kind) else { continue };
+            let scale = crate::simulate::transverse_scale(m.as_ref(), &mode.shape, amplitude);
+            qbar.iter_mut().zip(&mode.shape).for_each(|(q, p)| *q += scale * p);
+        }
+        let period = 0.25 * 2.0 * std::f64::consts::PI / modes[0].omega;
+        let worst = shooting_jacobian_error(m.as_ref(), m.reference(), &qbar, period, 40);
+        eprintln!("{} dofs: worst relative shooting Jacobian error {worst:e}", n);
+        assert!(worst < 1e-7, "{n} dofs: worst relative error {worst:e}");
+    }
+}
+
+/// Largest out-of-plane coordinate of an SE(3) configuration: node z and the rotation
+/// entries that couple z to x-y.
+fn out_of_plane(q: &[f64]) -> f64 {
+    q.chunks_exact(crate::beam::se3_beam::NODE_LEN).map(|c| [c[2], c[5], c[8], c[9], c[10]].iter().fold(0.0f64, |m, v| m.max(v.abs()))).fold(0.0, f64::max)
+}
+
+fn backbone(m: &dyn Model, steps: usize, amplitude: f64) -> Vec<BranchPoint> {
+    let params = with(Params::default(), |p| {
+        p.integrator.steps_per_period = steps;
+        p.continuation.stops.max_points = 400;
+        p.continuation.stops.max_probe_amplitude = Some(amplitude);
+        p.continuation.initial_step = 0.05;
+        p.continuation.max_step = 0.3;
+    });
+    let mut sink = Collect { points: vec![] };
+    Continuation::with_params(m, params).run(None, 0, &mut sink).unwrap();
+    sink.points
+}
+
+/// Frequency of `points` at amplitude `amp` by the quadratic through points k-1, k, k+1.
+fn quadratic_frequency_at(points: &[BranchPoint], k: usize, amp: f64) -> f64 {
+    let (x, f) = (|i: usize| points[i].probes[0][0], |i: usize| points[i].frequency_hz);
+    let (a, b, c) = (k - 1, k, k + 1);
+    f(a) * (amp - x(b)) * (amp - x(c)) / ((x(a) - x(b)) * (x(a) - x(c)))
+        + f(b) * (amp - x(a)) * (amp - x(c)) / ((x(b) - x(a)) * (x(b) - x(c)))
+        + f(c) * (amp - x(a)) * (amp - x(b)) / ((x(c) - x(a)) * (x(c) - x(b)))
+}
+
+/// A planar scene on SE(3) has the SE(2) NNM1 backbone: clamped-clamped, 10 elements, 64
+/// steps, to 3 thicknesses. Up to the first tongue (0.8 thickness) the two branches are the
+/// same points (measured 4e-13 relative in frequency). The corrector then lands its jump over
+/// a tongue 1e-6 thickness apart on the two models (within its tolerance, along the
+/// backbone), so each SE(3) point is compared with the SE(2) backbone at its own amplitude:
+/// the quadratic through the SE(2) points of the same and the neighbouring sequence numbers.
+/// That interpolation is exact enough (measured 2.8e-10) where the backbone is smooth; it is
+/// not across a tongue's neck, where the corrector needs more than 2 iterations (the 6 points
+/// left out, up to 4e-8 there). The out-of-plane coordinates stay below 1e-19 m: nothing excites them
+/// (the linear mode's out-of-plane components are round-off, and a planar state stays planar).
+#[test]
+fn planar_se3_backbone_is_the_se2_one() {
+    let (se2, se3) = (cc_model(10, "lumped"), se3_twin(10));
+    let (a, b) = (backbone(se2.as_ref(), 64, 3.0), backbone(se3.as_ref(), 64, 3.0));
+    let top = b.last().unwrap().probes[0][0];
+    eprintln!("{} SE(2) and {} SE(3) points, to {top:.3} thicknesses", a.len(), b.len());
+    assert!(top > 3.0 && b.len() == a.len(), "SE(3): {} points to {top} thicknesses", b.len());
+    let (mut worst, mut compared) = (0.0f64, 0);
+    for k in 1..a.len() - 1 {
+        if a[k].iterations.max(a[k + 1].iterations) > 2 {
+            continue;
+        }
+        let f2 = quadratic_frequency_at(&a, k, b[k].probes[0][0]);
+        worst = worst.max((b[k].frequency_hz / f2 - 1.0).abs());
+        compared += 1;
+    }
+    let planar = b.iter().map(|p| out_of_plane(&p.checkpoint.q_base)).fold(0.0, f64::max);
+    eprintln!("{compared} points compared: worst relative frequency difference {worst:e}; largest out-of-plane coordinate {planar:e}");
+    assert!(compared + 8 >= a.len(), "only {compared} of {} points compared", a.len());
+    assert!(worst < 1e-8, "worst relative frequency difference {worst:e}");
+    assert!(planar < 1e-15, "out-of-plane coordinates reach {planar:e}");
+}
+
+/// Cost of SE(3) against SE(2) on the same planar clamped-clamped beam (30 elements, 256
+/// steps, mode 1 at one thickness): one plain period, and one corrector iteration (a period
+/// with the n + 1 sensitivity columns). Prints the best of 3; run by hand with `--ignored`.
+#[test]
+#[ignore]
+fn se3_against_se2_cost() {
+    let time = |m: &dyn Model, columns: Option<crate::integrate::Columns>| {
+        let modes = crate::modal::linear_modes(m).unwrap();
+        let scale = crate::simulate::transverse_scale(m, &modes[0].shape, 0.01);
+        let q0 = m.displaced(&modes[0].shape, scale);
+        let mut qbar = vec![0.0; m.ndof()];
+        m.difference(m.reference(), &q0, &mut qbar);
+        let period = 2.0 * std::f64::consts::PI / modes[0].omega;
+        let mut shooter = Shooter::new(m, &IntegratorOptions::default());
+        (0..3)
+            .map(|_| {
+                let t = std::time::Instant::now();
+                shooter.evaluate(m.reference(), &qbar, period, columns, &mut crate::integrate::Silent).unwrap();
+                t.elapsed().as_secs_f64()
+            })
+            .fold(f64::INFINITY, f64::min)
+    };
+    let (se2, se3) = (cc_model(30, "lumped"), se3_twin(30));
+    for (what, columns) in [("plain period", None), ("corrector iteration", Some(crate::integrate::Columns::CORRECTOR))] {
+        let (a, b) = (time(se2.as_ref(), columns), time(se3.as_ref(), columns));
+        eprintln!("{what}: SE(2) {:.1} ms ({} dofs), SE(3) {:.1} ms ({} dofs), ratio {:.2}", 1e3 * a, se2.ndof(), 1e3 * b, se3.ndof(), b / a);
+    }
+}
