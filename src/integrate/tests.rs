@@ -169,7 +169,7 @@ fn helical_se3_cantilever(ne: usize) -> (crate::beam::se3_beam::Se3Beam, Vec<f64
 
 /// The SE(3) columns (6x6 nodal blocks, gyroscopic derivative, geometric stiffness) are the
 /// derivatives of its discrete flow: the helical cantilever moving in all six components.
-/// The velocity columns need ε = 5e-2 (measured 3.9e-7); at 1e-3 the worst is 1.4e-5 and it
+/// The velocity columns need ε = 5e-2 (measured 1.5e-7); at 1e-3 the worst is 1.4e-5 and it
 /// grows as 1/ε, the flow's round-off, not a missing term (whose error would not depend on ε).
 #[test]
 fn se3_sensitivities_match_central_differences_of_the_discrete_flow() {
