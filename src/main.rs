@@ -258,7 +258,7 @@ fn modes(path: &str, count: usize, as_json: bool) -> Result<(), Failure> {
         println!("{} ({} free dofs)", spec.name, model.ndof());
         println!("{:>5} {:>14} {:>8} {:>10}", "mode", "frequency_hz", "kind", "axial");
         for m in shown {
-            println!("{:>5} {:>14.3} {:>8} {:>10.4}", m.index, m.frequency_hz, format!("{:?}", m.kind).to_lowercase(), m.axial_fraction);
+            println!("{:>5} {:>14.3} {:>8} {:>10.4}", m.index, m.frequency_hz, serde_json::to_value(m.kind).ok().and_then(|v| v.as_str().map(str::to_string)).unwrap_or_default(), m.axial_fraction);
         }
     }
     Ok(())
