@@ -47,7 +47,8 @@ fn main() {
     println!("cantilever NNM1, 10 elements, frequency at a tip amplitude of {amp} thicknesses\n");
     println!("| model | reference f (N = 2048) | N = 16 | 32 | 64 | 128 | 256 | 512 | 1024 | N for 1e-4 |");
     println!("|---|---|---|---|---|---|---|---|---|---|");
-    for (name, text) in [("SE(2)", include_str!("../jobs/cantilever-nnm1-se2.json")), ("von Karman (reduced)", include_str!("../jobs/cantilever-nnm1-vk.json"))] {
+    for (name, text) in [("SE(2)", include_str!("../jobs/cantilever-nnm1-se2.json")), ("von Karman (reduced)", include_str!("../jobs/cantilever-nnm1-vk.json"))]
+    {
         let Some(reference) = frequency_at(text, 2048, amp) else {
             println!("| {name} | reference branch failed (stderr) | | | | | | | | |");
             continue;

@@ -106,8 +106,11 @@ fn branches(parallel: usize, progress: &mut dyn FnMut(&str)) -> String {
     });
     results.sort_by_key(|r| r.0);
     let mut md = String::new();
-    let _ = writeln!(md, "## Whole branches of the paper's runs
-");
+    let _ = writeln!(
+        md,
+        "## Whole branches of the paper's runs
+"
+    );
     let _ = writeln!(
         md,
         "Each `jobs/` spec run as it is (`lienm run` without the store), {} at a time on one core each, so a \
@@ -233,8 +236,20 @@ pub fn cost(spec: &JobSpec, elements: usize, steps: usize, reps: usize) -> Resul
     shooter.stepper.threads = 1;
     let full_ms = 1e3 * best_of(reps.div_ceil(2), || drop(shooter.evaluate(&q0, &zero, period, Some(Columns::ALL), &mut Silent).expect("full evaluation")));
     shooter.options.half_period = true;
-    let half_newton_ms = 1e3 * best_of(reps, || drop(shooter.evaluate(&q0, &zero, period, Some(Columns::CORRECTOR), &mut Silent).expect("half-period corrector evaluation")));
-    Ok(Cost { elements, ndof: n, steps, plain_ms, newton_ms, newton_2t_ms, full_ms, half_newton_ms, newton_per_step: newton as f64 / steps as f64, recursion_flops: recursion_flops(m, &q0)? * (n + 1) as f64 * steps as f64 })
+    let half_newton_ms =
+        1e3 * best_of(reps, || drop(shooter.evaluate(&q0, &zero, period, Some(Columns::CORRECTOR), &mut Silent).expect("half-period corrector evaluation")));
+    Ok(Cost {
+        elements,
+        ndof: n,
+        steps,
+        plain_ms,
+        newton_ms,
+        newton_2t_ms,
+        full_ms,
+        half_newton_ms,
+        newton_per_step: newton as f64 / steps as f64,
+        recursion_flops: recursion_flops(m, &q0)? * (n + 1) as f64 * steps as f64,
+    })
 }
 
 /// Flops of one column of the sensitivity recursion over one step, counted from the nonzeros
@@ -367,7 +382,13 @@ pub fn at_amplitude(spec: &JobSpec, elements: usize, steps: usize, amplitude: f6
         best = p;
     }
     let seconds = started.elapsed().as_secs_f64();
-    Ok(AtAmplitude { frequency_hz: best.frequency_hz, amplitude: amp_of(&best), points: sink.0.len(), seconds, seconds_per_orbit: seconds / sink.0.len() as f64 })
+    Ok(AtAmplitude {
+        frequency_hz: best.frequency_hz,
+        amplitude: amp_of(&best),
+        points: sink.0.len(),
+        seconds,
+        seconds_per_orbit: seconds / sink.0.len() as f64,
+    })
 }
 
 fn spec_of(text: &str) -> JobSpec {
@@ -433,7 +454,10 @@ fn cost_section(md: &mut String, sc: &Scenes, rate: f64, progress: &mut dyn FnMu
          iteration of half-period shooting (`integration.half_period`: N/2 steps, the same orbits; \
          docs/method.md), whose bound is half the one given.\n"
     );
-    let _ = writeln!(md, "| model | elements | n | steps | plain period ms | Newton iteration ms | same, 2 threads | full ms | bound ms | half period ms | Newton it/step |");
+    let _ = writeln!(
+        md,
+        "| model | elements | n | steps | plain period ms | Newton iteration ms | same, 2 threads | full ms | bound ms | half period ms | Newton it/step |"
+    );
     let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|---|");
     let mut rows = Vec::new();
     for (name, spec) in [("SE(2)", cc), ("von Karman", cc_vk)] {
@@ -521,7 +545,12 @@ fn exudyn_section(md: &mut String, sc: &Scenes, progress: &mut dyn FnMut(&str)) 
                 ("all its defaults (modified, dense LU, relTol 1e-8)", "exudyn_defaults_best_s_per_period", "exudyn_defaults_newton_iterations_per_step"),
             ] {
                 let (ms, its) = (1e3 * x[key].as_f64().unwrap_or(f64::NAN), x[it].as_f64().unwrap_or(f64::NAN));
-                let _ = writeln!(md, "| Exudyn {} | consistent | {label} | {ms:.2} | {its:.2} | {:.1}x faster |", x["exudyn_version"].as_str().unwrap_or("?"), ms / cons.plain_ms);
+                let _ = writeln!(
+                    md,
+                    "| Exudyn {} | consistent | {label} | {ms:.2} | {its:.2} | {:.1}x faster |",
+                    x["exudyn_version"].as_str().unwrap_or("?"),
+                    ms / cons.plain_ms
+                );
             }
             progress("exudyn: measured");
         }
@@ -567,7 +596,8 @@ fn work_precision_section(md: &mut String, sc: &Scenes, progress: &mut dyn FnMut
         };
         let reference = fb.frequency_hz + (fb.frequency_hz - fa.frequency_hz) / (((nb * nb) as f64 / (na * na) as f64) - 1.0);
         progress(&format!("{scene}: reference {reference:.9} Hz"));
-        let _ = writeln!(md, "### {scene}, A = {amp} thickness(es): reference f = {reference:.7} Hz (SE(2), {fine} elements, Richardson of {na} and {nb} steps)\n");
+        let _ =
+            writeln!(md, "### {scene}, A = {amp} thickness(es): reference f = {reference:.7} Hz (SE(2), {fine} elements, Richardson of {na} and {nb} steps)\n");
         let _ = writeln!(md, "| model | elements | steps/period | f Hz | relative error | s/orbit | points to A | s to A |");
         let _ = writeln!(md, "|---|---|---|---|---|---|---|---|");
         for (name, spec) in [("SE(2)", se), ("von Karman", vk)] {
@@ -584,7 +614,11 @@ fn work_precision_section(md: &mut String, sc: &Scenes, progress: &mut dyn FnMut
                         Ok(r) => {
                             let err = (r.frequency_hz - reference) / reference;
                             progress(&format!("{scene} {name} {ne} el {ns} steps: {:.9} Hz, error {err:.2e}", r.frequency_hz));
-                            let _ = writeln!(md, "| {name} | {ne} | {ns} | {:.7} | {err:.2e} | {:.3} | {} | {:.1} |", r.frequency_hz, r.seconds_per_orbit, r.points, r.seconds);
+                            let _ = writeln!(
+                                md,
+                                "| {name} | {ne} | {ns} | {:.7} | {err:.2e} | {:.3} | {} | {:.1} |",
+                                r.frequency_hz, r.seconds_per_orbit, r.points, r.seconds
+                            );
                         }
                         Err(e) => {
                             progress(&format!("{scene} {name} {ne} el {ns} steps: {e}"));

@@ -63,9 +63,7 @@ pub fn mode_multiplier(phi: &[f64], mu: &[(f64, f64)], shape: &[f64], mass: &Ban
     let mut mphi = vec![0.0; n];
     mass.mul_t_vec_add(1.0, shape, &mut mphi);
     // (Mφ)ᵀ Φ_rc φ for the n x n block at rows r0.., columns c0..
-    let block = |r0: usize, c0: usize| -> f64 {
-        (0..n).map(|j| shape[j] * (0..n).map(|i| mphi[i] * phi[(c0 + j) * nn + r0 + i]).sum::<f64>()).sum()
-    };
+    let block = |r0: usize, c0: usize| -> f64 { (0..n).map(|j| shape[j] * (0..n).map(|i| mphi[i] * phi[(c0 + j) * nn + r0 + i]).sum::<f64>()).sum() };
     let (a, b, c, d) = (block(0, 0), omega * block(0, n), block(n, 0) / omega, block(n, n));
     // eigenvalues (a+d)/2 ± sqrt(((a-d)/2)² + bc); for a rotation [[cos, sin], [-sin, cos]]
     // the one of positive imaginary part is e^{iθ}

@@ -4,13 +4,13 @@
 
 use clap::{Parser, Subcommand};
 use lienm::job::{JobSpec, build};
-use serde_json::json;
 use lienm::nnm::SpecialKind;
 use lienm::store::{JobState, Store};
+use serde_json::json;
 use std::io::Read;
+use std::process::ExitCode;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::process::ExitCode;
 
 #[derive(Parser)]
 #[command(
@@ -258,7 +258,13 @@ fn modes(path: &str, count: usize, as_json: bool) -> Result<(), Failure> {
         println!("{} ({} free dofs)", spec.name, model.ndof());
         println!("{:>5} {:>14} {:>8} {:>10}", "mode", "frequency_hz", "kind", "axial");
         for m in shown {
-            println!("{:>5} {:>14.3} {:>8} {:>10.4}", m.index, m.frequency_hz, serde_json::to_value(m.kind).ok().and_then(|v| v.as_str().map(str::to_string)).unwrap_or_default(), m.axial_fraction);
+            println!(
+                "{:>5} {:>14.3} {:>8} {:>10.4}",
+                m.index,
+                m.frequency_hz,
+                serde_json::to_value(m.kind).ok().and_then(|v| v.as_str().map(str::to_string)).unwrap_or_default(),
+                m.axial_fraction
+            );
         }
     }
     Ok(())
@@ -295,7 +301,13 @@ fn statics(path: &str, as_json: bool) -> Result<(), Failure> {
 
 /// The state `lienm simulate` starts from at rest, its strain energy by part (SE(2) beams) and,
 /// for a static release, its load ratio.
-fn released(spec: &JobSpec, model: &dyn lienm::model::Model, mode: &lienm::modal::Mode, release: lienm::release::Release, amplitude: f64) -> Result<(Vec<f64>, Option<lienm::release::EnergyParts>, Option<f64>), Failure> {
+fn released(
+    spec: &JobSpec,
+    model: &dyn lienm::model::Model,
+    mode: &lienm::modal::Mode,
+    release: lienm::release::Release,
+    amplitude: f64,
+) -> Result<(Vec<f64>, Option<lienm::release::EnergyParts>, Option<f64>), Failure> {
     use lienm::release::{EnergyParts, Release, static_release};
     let se2 = spec.model.kind == lienm::job::spec::ModelKind::Se2;
     match release {
@@ -494,7 +506,8 @@ fn resume(job: &str, db: &str, max_points: Option<usize>, max_energy_j: Option<f
     }
     rt.block_on(store.raise_limits(job, max_points.map(|v| v as i64), max_energy_j)).map_err(|e| Failure::run(e.to_string()))?;
     // a job that ended (or whose process died) becomes claimable again
-    rt.block_on(store.transition(job, &[JobState::Succeeded, JobState::Cancelled, JobState::Failed, JobState::Running], JobState::Interrupted, None, None)).map_err(|e| Failure::run(e.to_string()))?;
+    rt.block_on(store.transition(job, &[JobState::Succeeded, JobState::Cancelled, JobState::Failed, JobState::Running], JobState::Interrupted, None, None))
+        .map_err(|e| Failure::run(e.to_string()))?;
     let Some(fence) = rt.block_on(store.claim(job, "cli", 60_000)).map_err(|e| Failure::run(e.to_string()))? else {
         return Err(Failure::input(format!("job {job} is {} and cannot be resumed", row.state)));
     };
@@ -596,7 +609,9 @@ fn plot(jobs: &[String], kind: &str, seq: Option<i64>, out: &str, db: &str, divi
     }
     let rt = runtime()?;
     let store = existing_store(&rt, db)?;
-    let svg = rt.block_on(lienm::plot::render_with(&store, jobs, kind, seq, &div)).map_err(|e| if e.input { Failure::input(e.message) } else { Failure::run(e.message) })?;
+    let svg = rt
+        .block_on(lienm::plot::render_with(&store, jobs, kind, seq, &div))
+        .map_err(|e| if e.input { Failure::input(e.message) } else { Failure::run(e.message) })?;
     std::fs::write(out, svg).map_err(|e| Failure::run(format!("{out}: {e}")))?;
     eprintln!("wrote {out}");
     Ok(())
@@ -609,7 +624,8 @@ fn serve(cfg: lienm::server::Config) -> Result<(), Failure> {
     if cfg.max_attempts < 1 {
         return Err(Failure::input("--max-attempts: must be at least 1"));
     }
-    let addrs: Vec<std::net::SocketAddr> = std::net::ToSocketAddrs::to_socket_addrs(&cfg.bind).map_err(|e| Failure::input(format!("--bind {}: {e}", cfg.bind)))?.collect();
+    let addrs: Vec<std::net::SocketAddr> =
+        std::net::ToSocketAddrs::to_socket_addrs(&cfg.bind).map_err(|e| Failure::input(format!("--bind {}: {e}", cfg.bind)))?.collect();
     lienm::server::check_exposure(&addrs, cfg.token.as_deref(), cfg.insecure).map_err(Failure::input)?;
     let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().map_err(|e| Failure::run(e.to_string()))?;
     rt.block_on(async {
@@ -661,7 +677,10 @@ fn bench(opts: lienm::bench::Options, out: &str) -> Result<(), Failure> {
     }
     let started = std::time::Instant::now();
     let body = lienm::bench::run(opts, &mut |line| eprintln!("[{:7.1} s] {line}", started.elapsed().as_secs_f64())).map_err(Failure::run)?;
-    let cpu = std::fs::read_to_string("/proc/cpuinfo").ok().and_then(|c| c.lines().find(|l| l.starts_with("model name")).map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())).unwrap_or_else(|| "unknown".into());
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|c| c.lines().find(|l| l.starts_with("model name")).map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string()))
+        .unwrap_or_else(|| "unknown".into());
     let cores = std::thread::available_parallelism().map_or(0, |n| n.get());
     let mut command = String::from(if quick { "cargo run --release -- bench --quick" } else { "cargo run --release -- bench" });
     if opts.branches > 0 {
@@ -673,7 +692,13 @@ fn bench(opts: lienm::bench::Options, out: &str) -> Result<(), Failure> {
     let text = format!(
         "# lienm benchmarks ({})\n\nGenerated by `{command}` in {:.0} s on {cpu}, {cores} cores (one used per measurement), lienm {}. \
          Timings are wall-clock best-of-N on a possibly shared machine; docs/speed.md explains the numbers.\n\n{body}",
-        if !opts.studies { "whole branches" } else if quick { "quick" } else { "full" },
+        if !opts.studies {
+            "whole branches"
+        } else if quick {
+            "quick"
+        } else {
+            "full"
+        },
         started.elapsed().as_secs_f64(),
         env!("CARGO_PKG_VERSION"),
     );
@@ -700,8 +725,12 @@ fn main() -> ExitCode {
         Command::Points { job, db, json } => points(&job, &db, json),
         Command::Crossings { job, mode, every, db, json } => crossings(&job, mode, every, &db, json),
         Command::Plot { jobs, kind, seq, out, db, divided } => plot(&jobs, &kind, seq, &out, &db, &divided),
-        Command::Bench { quick, out, branches, no_studies } => bench(lienm::bench::Options { quick, studies: !no_studies, branches: branches.unwrap_or(0) }, &out),
-        Command::Serve { db, bind, workers, token, max_attempts, max_db_pages, insecure } => serve(lienm::server::Config { db, bind, workers, token, max_attempts, max_db_pages, insecure }),
+        Command::Bench { quick, out, branches, no_studies } => {
+            bench(lienm::bench::Options { quick, studies: !no_studies, branches: branches.unwrap_or(0) }, &out)
+        }
+        Command::Serve { db, bind, workers, token, max_attempts, max_db_pages, insecure } => {
+            serve(lienm::server::Config { db, bind, workers, token, max_attempts, max_db_pages, insecure })
+        }
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -219,7 +219,10 @@ mod se3_tests {
         assert!((ratio - 2.0).abs() < 0.01, "out-of-plane / in-plane bending 1: {ratio}");
         let torsion = se3.iter().find(|m| m.kind == ModeKind::Torsion).expect("a torsion mode");
         let axial = se3.iter().find(|m| m.kind == ModeKind::Axial).expect("an axial mode");
-        eprintln!("bending 1 {:.3} / {:.3} Hz, torsion 1 {:.1} Hz (mode {}), axial 1 {:.1} Hz (mode {})", in_plane[0].frequency_hz, out[0].frequency_hz, torsion.frequency_hz, torsion.index, axial.frequency_hz, axial.index);
+        eprintln!(
+            "bending 1 {:.3} / {:.3} Hz, torsion 1 {:.1} Hz (mode {}), axial 1 {:.1} Hz (mode {})",
+            in_plane[0].frequency_hz, out[0].frequency_hz, torsion.frequency_hz, torsion.index, axial.frequency_hz, axial.index
+        );
     }
 
     /// se3 section fields: refused on se2, a rectangle must agree with area and second moment,
@@ -228,7 +231,9 @@ mod se3_tests {
     fn se3_section_fields_are_validated() {
         let base = include_str!("../jobs/cc-nnm1-se2.json");
         let err = |edit: &str, kind: &str| {
-            let text = base.replace("\"shear_factor\": 0.8333333333333334", &format!("\"shear_factor\": 0.8333333333333334{edit}")).replace("\"kind\": \"se2\"", &format!("\"kind\": \"{kind}\""));
+            let text = base
+                .replace("\"shear_factor\": 0.8333333333333334", &format!("\"shear_factor\": 0.8333333333333334{edit}"))
+                .replace("\"kind\": \"se2\"", &format!("\"kind\": \"{kind}\""));
             JobSpec::from_json(&text).err().map(|e| e.field)
         };
         assert_eq!(err(", \"width_m\": 0.01", "se2").as_deref(), Some("beam.section.width_m"));

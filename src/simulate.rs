@@ -112,7 +112,14 @@ impl Observer for Tracker<'_> {
 /// largest transverse displacement equal to `amplitude_m`, with `steps_per_period` steps per
 /// linear period. The run ends at the `periods`-th maximum of the modal coordinate (the
 /// nonlinear period differs from the linear one), or after twice the linear duration.
-pub fn free_vibration(model: &dyn Model, mode: &Mode, amplitude_m: f64, periods: usize, steps_per_period: usize, rho_inf: f64) -> Result<FreeVibration, IntegrateError> {
+pub fn free_vibration(
+    model: &dyn Model,
+    mode: &Mode,
+    amplitude_m: f64,
+    periods: usize,
+    steps_per_period: usize,
+    rho_inf: f64,
+) -> Result<FreeVibration, IntegrateError> {
     free_vibration_with_probes(model, mode, amplitude_m, periods, steps_per_period, rho_inf, &[])
 }
 
@@ -162,8 +169,13 @@ pub fn free_vibration_from(model: &dyn Model, q0: &[f64], mode: &Mode, run: &Run
     let (mut newton, mut k, mut subdivided, mut substeps) = (0usize, 0usize, 0usize, 0usize);
     while k < max_steps && tracker.maxima.len() <= periods {
         k += 1;
-        let taken = integrate::step_subdivided(&mut st, &mut s, h)
-            .map_err(|(substeps, source)| IntegrateError::Subdivided { step: k, steps: max_steps, time_s: (k - 1) as f64 * h, substeps, source })?;
+        let taken = integrate::step_subdivided(&mut st, &mut s, h).map_err(|(substeps, source)| IntegrateError::Subdivided {
+            step: k,
+            steps: max_steps,
+            time_s: (k - 1) as f64 * h,
+            substeps,
+            source,
+        })?;
         newton += taken.newton_iterations;
         if taken.taken > 1 {
             (subdivided, substeps) = (subdivided + 1, substeps + taken.taken);
@@ -173,11 +185,8 @@ pub fn free_vibration_from(model: &dyn Model, q0: &[f64], mode: &Mode, run: &Run
     }
     let mx = &tracker.maxima;
     let done = mx.len() > periods;
-    let (period, t_end, e_end) = if done {
-        (mx[periods] / periods as f64, mx[periods], tracker.maxima_energy[periods])
-    } else {
-        (f64::NAN, k as f64 * h, integrate::energy(model, &s))
-    };
+    let (period, t_end, e_end) =
+        if done { (mx[periods] / periods as f64, mx[periods], tracker.maxima_energy[periods]) } else { (f64::NAN, k as f64 * h, integrate::energy(model, &s)) };
     Ok(FreeVibration {
         period_s: period,
         linear_period_s: t_lin,

@@ -43,11 +43,7 @@ pub fn solve_end_load(beam: &SeBeam, load: EndLoad, steps: usize) -> Result<Stat
     let n = beam.dofs.node_dofs.len();
     let clamped_root = beam.dofs.node_dofs[0].iter().all(Option::is_none);
     let free_rest = beam.dofs.node_dofs[1..].iter().all(|d| d.iter().all(Option::is_some));
-    if n >= 2 && clamped_root && free_rest {
-        solve_cantilever_intrinsic(beam, load, steps)
-    } else {
-        solve_end_load_nodal(beam, load, steps)
-    }
+    if n >= 2 && clamped_root && free_rest { solve_cantilever_intrinsic(beam, load, steps) } else { solve_end_load_nodal(beam, load, steps) }
 }
 
 /// A cantilever in intrinsic unknowns: the relative configurations `d_e` of its elements, with
@@ -239,7 +235,9 @@ impl Newton<'_> {
                     dl *= 0.5;
                     if dl < base / 1024.0 {
                         return Err(match e {
-                            StaticError::NoConvergence { iterations, residual, .. } => StaticError::NoConvergence { step: step + 1, steps, iterations, residual },
+                            StaticError::NoConvergence { iterations, residual, .. } => {
+                                StaticError::NoConvergence { step: step + 1, steps, iterations, residual }
+                            }
                             StaticError::Singular { source, .. } => StaticError::Singular { step: step + 1, source },
                             other => other,
                         });
@@ -266,15 +264,7 @@ impl<'a> Newton<'a> {
     fn new(beam: &'a SeBeam, loads: Vec<NodeLoad>) -> Self {
         let n = beam.ndof();
         let w = beam.half_bandwidth();
-        Newton {
-            beam,
-            loads,
-            g: vec![0.0; n],
-            r: vec![0.0; n],
-            dx: vec![0.0; n],
-            k: BandMatrix::zeros(n, w, w),
-            lu: BandLu::new(n, w, w),
-        }
+        Newton { beam, loads, g: vec![0.0; n], r: vec![0.0; n], dx: vec![0.0; n], k: BandMatrix::zeros(n, w, w), lu: BandLu::new(n, w, w) }
     }
 
     /// Residual `f_ext - g_int` at load level s (into `self.r`), with the stiffness matrix

@@ -293,7 +293,9 @@ fn trailing_bytes_after_the_spec_are_refused() {
 fn reading_commands_leave_a_missing_database_alone() {
     let db = temp_db("missing");
     std::fs::remove_file(&db).ok();
-    for args in [vec!["jobs", "--db", &db], vec!["points", "x", "--db", &db], vec!["resume", "x", "--db", &db], vec!["crossings", "x", "--mode", "2", "--db", &db]] {
+    for args in
+        [vec!["jobs", "--db", &db], vec!["points", "x", "--db", &db], vec!["resume", "x", "--db", &db], vec!["crossings", "x", "--mode", "2", "--db", &db]]
+    {
         let (code, _, err) = lienm(&args, None);
         assert_eq!(code, 2, "{args:?}: {err}");
         assert!(err.contains("no such database"), "{err}");

@@ -4,11 +4,11 @@
 
 pub mod geometry;
 pub mod mass;
-pub mod section;
 pub mod se3_beam;
 pub mod se3_element;
 pub mod se_beam;
 pub mod se_element;
+pub mod section;
 pub mod vk;
 
 pub use geometry::{DofMap, Geometry, Support};

@@ -6,11 +6,11 @@
 //! matrix column by column. Increments are applied on the right (`H ∘ exp(h)`), so rotations
 //! never pass through a parametrisation and a node may turn any number of times.
 
-use crate::lie::LieGroup;
 use super::geometry::Support;
 use super::mass::MassKind;
 use super::se3_element::{Mat12, Se3Element, Se3Inertia, Vec12, nodal_operator, relative};
 use super::section::{Material, Section, SectionInertia3, SectionStiffness3};
+use crate::lie::LieGroup;
 use crate::lie::se3::{Se3, Vec6, so3_exp};
 use crate::linalg::BandMatrix;
 use crate::linalg::dense::DenseError;
@@ -35,7 +35,13 @@ impl DofMap6 {
         let mut node_dofs = Vec::with_capacity(nodes);
         let mut n = 0;
         for i in 0..nodes {
-            let support = if i == 0 { Some(start) } else if i == nodes - 1 { Some(end) } else { None };
+            let support = if i == 0 {
+                Some(start)
+            } else if i == nodes - 1 {
+                Some(end)
+            } else {
+                None
+            };
             let first_free = match support {
                 Some(Support::Clamped) => 6,
                 Some(Support::Pinned) => 3,

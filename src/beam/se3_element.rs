@@ -5,9 +5,9 @@
 //! in the nodes' local frames, right-trivialised; element vectors are `[node A (6); node B (6)]`,
 //! each `[translation; rotation]`.
 
-use crate::lie::LieGroup;
 use super::mass::MassKind;
 use super::section::{SectionInertia3, SectionStiffness3};
+use crate::lie::LieGroup;
 use crate::lie::se3::{self, Mat6, Se3, Vec6};
 use crate::model::NodalOp;
 use nalgebra::{SMatrix, SVector};

@@ -3,7 +3,7 @@
 
 use super::geometry::{DofMap, Geometry, Support, scatter_matrix};
 use super::mass::{ConsistentInertia, MassKind, SectionInertia, gyroscopic_density};
-use super::se_element::{Mat6, SectionStiffness, SeElement, Vec6, relative};
+use super::se_element::{Mat6, SeElement, SectionStiffness, Vec6, relative};
 use crate::lie::LieGroup;
 use crate::lie::se2::{self, Mat3, Se2, Vec3};
 use crate::linalg::BandMatrix;
@@ -55,8 +55,7 @@ impl SeBeam {
     pub fn new(p: BeamParams) -> Self {
         let nn = p.geometry.nodes.len();
         let dofs = DofMap::chain(nn, p.start, p.end);
-        let elements: Vec<SeElement> =
-            (0..nn - 1).map(|i| SeElement::new(i, i + 1, &p.geometry.nodes[i], &p.geometry.nodes[i + 1])).collect();
+        let elements: Vec<SeElement> = (0..nn - 1).map(|i| SeElement::new(i, i + 1, &p.geometry.nodes[i], &p.geometry.nodes[i + 1])).collect();
         let w = dofs.bandwidth();
         let mut mass = BandMatrix::zeros(dofs.n, w, w);
         let inertia = match p.mass {
@@ -88,17 +87,7 @@ impl SeBeam {
         for (k, h) in p.geometry.nodes.iter().enumerate() {
             set_node(&mut reference, k, h);
         }
-        SeBeam {
-            geometry: p.geometry,
-            dofs,
-            elements,
-            stiffness: p.stiffness,
-            section_inertia: p.inertia,
-            inertia,
-            mass,
-            reference,
-            kind: p.mass,
-        }
+        SeBeam { geometry: p.geometry, dofs, elements, stiffness: p.stiffness, section_inertia: p.inertia, inertia, mass, reference, kind: p.mass }
     }
 
     pub fn mass_kind(&self) -> MassKind {
@@ -337,7 +326,8 @@ mod tests {
 
     #[test]
     fn assembled_forces_are_the_energy_gradient_and_stiffness_their_derivative() {
-        for (start, end, rise) in [(Support::Clamped, Support::Free, 0.0), (Support::Clamped, Support::Clamped, 0.01), (Support::Pinned, Support::Pinned, 0.0)] {
+        for (start, end, rise) in [(Support::Clamped, Support::Free, 0.0), (Support::Clamped, Support::Clamped, 0.01), (Support::Pinned, Support::Pinned, 0.0)]
+        {
             let b = paper_beam(start, end, rise, MassKind::Lumped, 6);
             let n = b.ndof();
             let q = deformed(&b);

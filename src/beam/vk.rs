@@ -213,7 +213,12 @@ fn element_mass(l: f64, rho_a: f64, rho_i: f64) -> M6 {
     m[(0, 3)] = ma;
     m[(3, 0)] = ma;
     let c = rho_a * l / 420.0;
-    let hb = [[156.0, 22.0 * l, 54.0, -13.0 * l], [22.0 * l, 4.0 * l * l, 13.0 * l, -3.0 * l * l], [54.0, 13.0 * l, 156.0, -22.0 * l], [-13.0 * l, -3.0 * l * l, -22.0 * l, 4.0 * l * l]];
+    let hb = [
+        [156.0, 22.0 * l, 54.0, -13.0 * l],
+        [22.0 * l, 4.0 * l * l, 13.0 * l, -3.0 * l * l],
+        [54.0, 13.0 * l, 156.0, -22.0 * l],
+        [-13.0 * l, -3.0 * l * l, -22.0 * l, 4.0 * l * l],
+    ];
     for i in 0..4 {
         for j in 0..4 {
             m[(W_SLOTS[i], W_SLOTS[j])] += c * hb[i][j];
@@ -355,7 +360,16 @@ mod tests {
 
     fn beam(points: usize, ne: usize, rise: f64) -> VkBeam {
         let geometry = if rise > 0.0 { Geometry::arch(1.0, rise, ne) } else { Geometry::straight(1.0, ne) };
-        VkBeam::new(VkParams { geometry, start: Support::Clamped, end: Support::Clamped, ea: 2.1e7, ei: 175.0, rho_a: 0.785, rho_i: 0.0, membrane_points: points })
+        VkBeam::new(VkParams {
+            geometry,
+            start: Support::Clamped,
+            end: Support::Clamped,
+            ea: 2.1e7,
+            ei: 175.0,
+            rho_a: 0.785,
+            rho_i: 0.0,
+            membrane_points: points,
+        })
     }
 
     /// Forces are the gradient of the energy and the stiffness matrix their derivative, for the 1-, 3-

@@ -12,11 +12,11 @@
 //! `S_t` is the iteration matrix factored once at the converged state of the step
 //! ([`Stepper::step`] leaves it factored), and is reused for every column.
 
-use super::gen_alpha::{GenAlpha, State, Stepper, StepError};
-use crate::linalg::BandMatrix;
-use crate::model::NodalBlocks;
+use super::gen_alpha::{GenAlpha, State, StepError, Stepper};
 use crate::linalg::BandLu;
+use crate::linalg::BandMatrix;
 use crate::linalg::band::{LANES, Lanes};
+use crate::model::NodalBlocks;
 use crate::model::NodalOp;
 
 /// Which derivative columns to propagate. The shooting corrector needs the increment columns

@@ -104,7 +104,13 @@ fn check_sensitivities_tol(b: &dyn Model, qbase: &[f64], qamp: f64, vamp: f64, p
         let mut worst = 0.0f64;
         for j in 0..m {
             // a velocity perturbation moves q by only h·ε: larger ε keeps FD above Newton round-off
-            let eps = if j == 2 * n { 1e-7 } else if j >= n { eps_v } else { 1e-6 };
+            let eps = if j == 2 * n {
+                1e-7
+            } else if j >= n {
+                eps_v
+            } else {
+                1e-6
+            };
             let run = |sign: f64| {
                 let (mut qb, mut vv, mut t) = (qbar.clone(), v0.clone(), period);
                 if j < n {
@@ -301,7 +307,9 @@ fn linear_monodromy_has_unit_multipliers() {
     let period = 2.0 * std::f64::consts::PI / modes[0].omega;
     let qbar = vec![0.0; n];
     let mut st = Stepper::new(&b, 1.0);
-    let orbit = integrate(&mut st, b.reference(), &vec![0.0; n], period, 256, Some((Columns { increment: true, velocity: true, period: false }, &qbar)), &mut Silent).unwrap();
+    let orbit =
+        integrate(&mut st, b.reference(), &vec![0.0; n], period, 256, Some((Columns { increment: true, velocity: true, period: false }, &qbar)), &mut Silent)
+            .unwrap();
     let s = orbit.sensitivity.unwrap();
     // Φ = [Q_N; V_N] (T(q̄) = I at q̄ = 0)
     let nn = 2 * n;

@@ -1,13 +1,13 @@
 //! From a validated spec to a model: the one place that knows how spec fields map to physics.
 
 use super::spec::{JobSpec, MembraneQuadrature, ModelKind, SpecError};
-use crate::beam::vk::{VkBeam, VkParams};
 use crate::beam::se3_beam::{Se3Beam, Se3BeamParams, straight_frames};
 use crate::beam::section::{Material, Section, rectangle_torsion_constant};
+use crate::beam::vk::{VkBeam, VkParams};
 use crate::beam::{BeamParams, Geometry, SeBeam, SectionInertia, SectionStiffness};
-use nalgebra::Vector3;
 use crate::model::Model;
 use crate::nnm::{Continuation, ContinuationParams, IntegratorOptions, NnmProblem, ParamError, Params, Shooter, Stops, TonguePolicy};
+use nalgebra::Vector3;
 
 /// The reference line of a spec: straight, or a circular arch of the given rise.
 fn geometry(spec: &JobSpec) -> Geometry {
@@ -66,7 +66,8 @@ pub fn se3_beam(spec: &JobSpec) -> Se3Beam {
         _ => (c.second_moment_out_m4.unwrap_or(c.second_moment_m4), c.torsion_constant_m4.unwrap_or(c.second_moment_m4)),
     };
     let section = Section::explicit(c.area_m2, i_out, c.second_moment_m4, j, c.shear_factor, c.shear_factor);
-    let material = Material { youngs_modulus_pa: b.material.youngs_modulus_pa, density_kg_m3: b.material.density_kg_m3, poisson_ratio: b.material.poisson_ratio };
+    let material =
+        Material { youngs_modulus_pa: b.material.youngs_modulus_pa, density_kg_m3: b.material.density_kg_m3, poisson_ratio: b.material.poisson_ratio };
     let nodes = straight_frames(Vector3::zeros(), Vector3::x(), Vector3::y(), b.length_m, b.elements).expect("x and y are not parallel");
     Se3Beam::new(Se3BeamParams { nodes, start: b.supports.start, end: b.supports.end, section, material, mass: spec.model.mass })
 }

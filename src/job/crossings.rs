@@ -48,7 +48,13 @@ pub struct Crossing {
 
 /// The ratio of linear mode `mode` (1-based) at each of `points` (seq, energy, checkpoint) of a
 /// branch of `spec` on its model `m`, calling `progress` with the count done.
-pub fn mode_ratios(spec: &JobSpec, m: &dyn Model, points: &[(u64, f64, Checkpoint)], mode: usize, progress: &mut dyn FnMut(usize)) -> Result<Vec<ModeRatio>, String> {
+pub fn mode_ratios(
+    spec: &JobSpec,
+    m: &dyn Model,
+    points: &[(u64, f64, Checkpoint)],
+    mode: usize,
+    progress: &mut dyn FnMut(usize),
+) -> Result<Vec<ModeRatio>, String> {
     let modes = crate::modal::linear_modes(m).map_err(|e| e.to_string())?;
     let md = modes.get(mode.wrapping_sub(1)).ok_or_else(|| format!("mode {mode} does not exist (the model has {})", modes.len()))?;
     let mut shooter = super::build::shooter(spec, m, 1);

@@ -86,7 +86,15 @@ pub fn sensitivity_threads(cores: usize, jobs: usize) -> usize {
 /// Runs (or resumes) job `job` held with `fence` until its continuation stops, with `threads`
 /// for the sensitivity columns ([`sensitivity_threads`]). Blocks: call it from an OS thread,
 /// never from a tokio worker. `rt` is used only for the store's I/O.
-pub fn run_job(store: &Store, rt: &Handle, job: &str, fence: i64, threads: usize, cancel: Arc<AtomicBool>, on_point: OnPoint<'_>) -> Result<StopReason, RunError> {
+pub fn run_job(
+    store: &Store,
+    rt: &Handle,
+    job: &str,
+    fence: i64,
+    threads: usize,
+    cancel: Arc<AtomicBool>,
+    on_point: OnPoint<'_>,
+) -> Result<StopReason, RunError> {
     let row = rt.block_on(store.job(job))?;
     let mut spec = JobSpec::from_json(&row.spec).map_err(|e| RunError::Spec(e.to_string()))?;
     if let Some(mp) = row.max_points {

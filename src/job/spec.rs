@@ -372,7 +372,12 @@ impl JobSpec {
     fn validate_model(&self) -> Result<(), SpecError> {
         if self.model.kind != ModelKind::Se3 {
             let c = &self.beam.section;
-            for (field, given) in [("width_m", c.width_m), ("height_m", c.height_m), ("second_moment_out_m4", c.second_moment_out_m4), ("torsion_constant_m4", c.torsion_constant_m4)] {
+            for (field, given) in [
+                ("width_m", c.width_m),
+                ("height_m", c.height_m),
+                ("second_moment_out_m4", c.second_moment_out_m4),
+                ("torsion_constant_m4", c.torsion_constant_m4),
+            ] {
                 if given.is_some() {
                     return Err(SpecError::new(&format!("beam.section.{field}"), "applies to model.kind = \"se3\" only"));
                 }
@@ -448,7 +453,10 @@ impl JobSpec {
                     return Err(SpecError::new(&f("area_m2"), format!("{} differs from width_m x height_m = {}", c.area_m2, w * h)));
                 }
                 if !close(w * h.powi(3) / 12.0, c.second_moment_m4) {
-                    return Err(SpecError::new(&f("second_moment_m4"), format!("{} differs from width_m height_m³/12 = {}", c.second_moment_m4, w * h.powi(3) / 12.0)));
+                    return Err(SpecError::new(
+                        &f("second_moment_m4"),
+                        format!("{} differs from width_m height_m³/12 = {}", c.second_moment_m4, w * h.powi(3) / 12.0),
+                    ));
                 }
                 Ok(())
             }
@@ -459,7 +467,10 @@ impl JobSpec {
             (Some(_), None, ..) => Err(SpecError::new(&f("height_m"), "a rectangle needs both width_m and height_m")),
             (None, Some(_), ..) => Err(SpecError::new(&f("width_m"), "a rectangle needs both width_m and height_m")),
             (Some(_), Some(_), ..) => Err(SpecError::new(&f("width_m"), "give a rectangle or second_moment_out_m4 with torsion_constant_m4, not both")),
-            (None, None, None, _) => Err(SpecError::new(&f("second_moment_out_m4"), "model.kind = \"se3\" needs width_m and height_m, or second_moment_out_m4 and torsion_constant_m4")),
+            (None, None, None, _) => Err(SpecError::new(
+                &f("second_moment_out_m4"),
+                "model.kind = \"se3\" needs width_m and height_m, or second_moment_out_m4 and torsion_constant_m4",
+            )),
             (None, None, Some(_), None) => Err(SpecError::new(&f("torsion_constant_m4"), "required with second_moment_out_m4")),
         }
     }

@@ -158,9 +158,7 @@ pub fn rjac(h: &Vec6) -> Mat6 {
     let wu = w.dot(&u);
     let tuw = if p < 1e-3 {
         let p2 = p * p;
-        -0.5 * (1.0 - p2 / 12.0) * su
-            + (1.0 / 6.0 - p2 / 120.0) * (su * sw + sw * su)
-            + wu * ((1.0 / 12.0 - p2 / 180.0) * sw - (1.0 / 60.0) * sw * sw)
+        -0.5 * (1.0 - p2 / 12.0) * su + (1.0 / 6.0 - p2 / 120.0) * (su * sw + sw * su) + wu * ((1.0 / 12.0 - p2 / 180.0) * sw - (1.0 / 60.0) * sw * sw)
     } else {
         let a = p.sin() / p;
         let b = 2.0 * (1.0 - p.cos()) / (p * p);
@@ -173,8 +171,18 @@ pub fn rjac(h: &Vec6) -> Mat6 {
 
 /// Taylor coefficients in φ² of f6 (`|B_2k|/(2k)!`, k = 1..8) and f8 of [`rjac_inv`]; the
 /// ratio of successive terms tends to `(φ/2π)²`, so 8 terms are exact to round-off for φ < 0.3.
-const F6_SERIES: [f64; 8] = [1.0 / 12.0, 1.0 / 720.0, 1.0 / 30240.0, 1.0 / 1209600.0, 1.0 / 47900160.0, 691.0 / 1307674368000.0, 1.0 / 74724249600.0, 3617.0 / 10670622842880000.0];
-const F8_SERIES: [f64; 8] = [1.0 / 360.0, 1.0 / 7560.0, 1.0 / 201600.0, 1.0 / 5987520.0, 691.0 / 130767436800.0, 1.0 / 6227020800.0, 3617.0 / 762187345920000.0, 43867.0 / 319318388573184000.0];
+const F6_SERIES: [f64; 8] =
+    [1.0 / 12.0, 1.0 / 720.0, 1.0 / 30240.0, 1.0 / 1209600.0, 1.0 / 47900160.0, 691.0 / 1307674368000.0, 1.0 / 74724249600.0, 3617.0 / 10670622842880000.0];
+const F8_SERIES: [f64; 8] = [
+    1.0 / 360.0,
+    1.0 / 7560.0,
+    1.0 / 201600.0,
+    1.0 / 5987520.0,
+    691.0 / 130767436800.0,
+    1.0 / 6227020800.0,
+    3617.0 / 762187345920000.0,
+    43867.0 / 319318388573184000.0,
+];
 /// Below this rotation [`rjac_inv`] sums the series: the closed form of f8 cancels to
 /// `ε/φ⁶` relative (its term in T^{-1} to `ε |U|/φ³`, 3e-12 at φ = 0.01, |U| = 0.034).
 const RJAC_INV_SERIES_BELOW: f64 = 0.3;
@@ -196,10 +204,7 @@ pub fn rjac_inv(h: &Vec6) -> Mat6 {
         (horner(&F6_SERIES, p2), horner(&F8_SERIES, p2))
     } else {
         let s2 = (0.5 * p).sin();
-        (
-            (2.0 - p / (0.5 * p).tan()) / (2.0 * p * p),
-            (p * p.sin() + 4.0 * p.cos() + p * p - 4.0) / (4.0 * p.powi(4) * s2 * s2),
-        )
+        ((2.0 - p / (0.5 * p).tan()) / (2.0 * p * p), (p * p.sin() + 4.0 * p.cos() + p * p - 4.0) / (4.0 * p.powi(4) * s2 * s2))
     };
     let ti = so3_rjac_inv(&w);
     let tiuw = 0.5 * su + f6 * (su * sw + sw * su) + f8 * w.dot(&u) * sw * sw;

@@ -32,17 +32,9 @@ fn num_jac<const N: usize>(f: impl Fn(&V<N>) -> V<N>) -> M<N> {
     j
 }
 
-fn close<const N: usize, const C: usize>(
-    what: &str,
-    got: &SMatrix<f64, N, C>,
-    want: &SMatrix<f64, N, C>,
-) -> Result<(), String> {
+fn close<const N: usize, const C: usize>(what: &str, got: &SMatrix<f64, N, C>, want: &SMatrix<f64, N, C>) -> Result<(), String> {
     let err = (got - want).norm();
-    if err <= TOL * (1.0 + want.norm()) {
-        Ok(())
-    } else {
-        Err(format!("{what}: error {err:e}\n got {got}\n want {want}"))
-    }
+    if err <= TOL * (1.0 + want.norm()) { Ok(()) } else { Err(format!("{what}: error {err:e}\n got {got}\n want {want}")) }
 }
 
 /// All checks at base point `x` and tangent `h`. `in_log_domain`: `log(exp(h)) = h` (false for
@@ -113,11 +105,7 @@ where
 {
     let coords = || proptest::array::uniform::<_, N>(-r..r).prop_map(V::<N>::from);
     let mut runner = TestRunner::deterministic();
-    runner
-        .run(&(coords(), coords()), |(a, h)| {
-            check(&G::exp(&a), &h, true).map_err(TestCaseError::fail)
-        })
-        .unwrap();
+    runner.run(&(coords(), coords()), |(a, h)| check(&G::exp(&a), &h, true).map_err(TestCaseError::fail)).unwrap();
 }
 
 const ANGLES: [f64; 7] = [0.0, 1e-8, 1e-5, -1e-5, 1.0, PI - 1e-4, -(PI - 1e-4)];

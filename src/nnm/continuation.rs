@@ -106,7 +106,15 @@ impl<'m> Continuation<'m> {
     /// One corrector run in the chart of `cp` from the predictor `(qbar, period)`, corrections
     /// orthogonal to `border`; a converged orbit is finished (tangent oriented by `cp`'s,
     /// monodromy, probes) and classified, with `step` recorded as the step that produced it.
-    pub(super) fn attempt(&mut self, cp: &Checkpoint, qbar: Vec<f64>, period: f64, border: &[f64], step: f64, sink: &mut dyn Sink) -> Result<Attempt, EngineError> {
+    pub(super) fn attempt(
+        &mut self,
+        cp: &Checkpoint,
+        qbar: Vec<f64>,
+        period: f64,
+        border: &[f64],
+        step: f64,
+        sink: &mut dyn Sink,
+    ) -> Result<Attempt, EngineError> {
         if !(period > 0.0) {
             return Ok(Attempt::Failed);
         }
@@ -179,7 +187,13 @@ impl<'m> Continuation<'m> {
     pub fn step_from(&mut self, cp: &Checkpoint, sink: &mut dyn Sink) -> Result<Step, EngineError> {
         let n = self.model.ndof();
         if cp.q_base.len() != self.model.config_len() || cp.tangent.len() != n + 1 {
-            return Err(EngineError::BadCheckpoint(format!("{} coordinates and {} tangent components for a model of {} and {}", cp.q_base.len(), cp.tangent.len(), self.model.config_len(), n + 1)));
+            return Err(EngineError::BadCheckpoint(format!(
+                "{} coordinates and {} tangent components for a model of {} and {}",
+                cp.q_base.len(),
+                cp.tangent.len(),
+                self.model.config_len(),
+                n + 1
+            )));
         }
         self.modes()?;
         let l = self.problem.length_scale_m;

@@ -244,7 +244,14 @@ impl Continuation<'_> {
     /// (all sensitivity columns at q̄ = 0, made by the corrector or here) gives the Jacobian for
     /// the branch tangent, the monodromy and the probe amplitudes. Its special points are left
     /// for [`Self::classify`]; `Ok(None)` when cancelled.
-    pub(super) fn finish_point(&mut self, seq: u64, c: Converged, chart: &Chart<'_>, step: f64, sink: &mut dyn Sink) -> Result<Option<BranchPoint>, EngineError> {
+    pub(super) fn finish_point(
+        &mut self,
+        seq: u64,
+        c: Converged,
+        chart: &Chart<'_>,
+        step: f64,
+        sink: &mut dyn Sink,
+    ) -> Result<Option<BranchPoint>, EngineError> {
         self.modes()?;
         let Converged { q_base, period, iterations, residual, finished } = c;
         let Finished { ev, probes, modal } = match finished {

@@ -14,8 +14,8 @@
 //! N/2 steps, and the monodromy follows from the half-period one by reversibility,
 //! `Φ_T = R Φ_{T/2}^{-1} R Φ_{T/2}`, `R = diag(I, -I)`.
 
-use crate::integrate::{self, Columns, IntegrateError, Observer, Orbit, Sensitivity, Stepper};
 use super::params::IntegratorOptions;
+use crate::integrate::{self, Columns, IntegrateError, Observer, Orbit, Sensitivity, Stepper};
 use crate::model::{Model, NodalOp};
 
 /// Everything a shooting evaluation returns.
@@ -53,7 +53,14 @@ impl<'m> Shooter<'m> {
 
     /// Integrates one period from `q_base ∘ exp(q̄)` at rest. `columns`: `None` for the residual
     /// only, `Some(CORRECTOR)` for the Jacobian, `Some(ALL)` for the Jacobian and the monodromy.
-    pub fn evaluate(&mut self, q_base: &[f64], qbar: &[f64], period: f64, columns: Option<Columns>, observer: &mut dyn Observer) -> Result<Evaluation, IntegrateError> {
+    pub fn evaluate(
+        &mut self,
+        q_base: &[f64],
+        qbar: &[f64],
+        period: f64,
+        columns: Option<Columns>,
+        observer: &mut dyn Observer,
+    ) -> Result<Evaluation, IntegrateError> {
         let model = self.model;
         let n = model.ndof();
         let mut q0 = vec![0.0; model.config_len()];

@@ -49,7 +49,10 @@ fn first_orbit_matches_the_python_reference() {
     let pmax = phi.iter().fold(0.0f64, |a, v| a.max(v.abs()));
     // the reference scales φ so that its largest component (any dof) is 4 mm
     let transverse_max = phi.iter().zip(m.dof_roles()).filter(|(_, r)| *r == crate::model::DofRole::Transverse).fold(0.0f64, |a, (v, _)| a.max(v.abs()));
-    let params = with(Params::default(), |p| { p.problem.start_amplitude_m = 0.004 * transverse_max / pmax; p.integrator.steps_per_period = 80; });
+    let params = with(Params::default(), |p| {
+        p.problem.start_amplitude_m = 0.004 * transverse_max / pmax;
+        p.integrator.steps_per_period = 80;
+    });
     let mut c = Continuation::with_params(m.as_ref(), params);
     let mut sink = Collect { points: vec![] };
     let p = c.start(&mut sink).unwrap().unwrap();
@@ -65,7 +68,12 @@ fn first_orbit_matches_the_python_reference() {
 fn clamped_clamped_nnm1_hardens_from_the_linear_mode() {
     let m = cc_model(10, "lumped");
     let modes = crate::modal::linear_modes(m.as_ref()).unwrap();
-    let params = with(Params::default(), |p| { p.integrator.steps_per_period = 128; p.continuation.stops.max_points = 12; p.continuation.initial_step = 0.1; p.continuation.max_step = 0.4; });
+    let params = with(Params::default(), |p| {
+        p.integrator.steps_per_period = 128;
+        p.continuation.stops.max_points = 12;
+        p.continuation.initial_step = 0.1;
+        p.continuation.max_step = 0.4;
+    });
     let mut c = Continuation::with_params(m.as_ref(), params);
     let mut sink = Collect { points: vec![] };
     let stop = c.run(None, 0, &mut sink).unwrap();
@@ -80,7 +88,10 @@ fn clamped_clamped_nnm1_hardens_from_the_linear_mode() {
     }
     for p in pts {
         assert!(p.residual <= 1e-8);
-        eprintln!("seq {} f {:.4} E {:.4e} amp {:.4} it {} z {:.3} stable {}", p.seq, p.frequency_hz, p.energy_j, p.probes[0][0], p.iterations, p.step, p.stable);
+        eprintln!(
+            "seq {} f {:.4} E {:.4e} amp {:.4} it {} z {:.3} stable {}",
+            p.seq, p.frequency_hz, p.energy_j, p.probes[0][0], p.iterations, p.step, p.stable
+        );
     }
     let mu = &pts[0].multipliers;
     let dev = mu.iter().map(|z| (z[0].hypot(z[1]) - 1.0).abs()).fold(0.0, f64::max);
@@ -91,7 +102,12 @@ fn clamped_clamped_nnm1_hardens_from_the_linear_mode() {
 }
 
 fn small_params(max_points: usize) -> Params {
-    with(Params::default(), |p| { p.integrator.steps_per_period = 64; p.continuation.stops.max_points = max_points; p.continuation.initial_step = 0.1; p.continuation.max_step = 0.4; })
+    with(Params::default(), |p| {
+        p.integrator.steps_per_period = 64;
+        p.continuation.stops.max_points = max_points;
+        p.continuation.initial_step = 0.1;
+        p.continuation.max_step = 0.4;
+    })
 }
 
 /// Resuming from a stored checkpoint gives bit-identical points: the engine carries no state
@@ -139,7 +155,14 @@ fn failures_halve_the_step_and_stop_cleanly_at_the_minimum() {
     assert!((p.step / 400.0).log2().fract().abs() < 1e-12, "a halving of 400: {}", p.step);
     // one corrector iteration allowed and a minimum step of 0.2: the step is halved from 0.5
     // to 0.25, fails again, and 0.125 is below the minimum
-    let mut strict = Continuation::with_params(m.as_ref(), with(small_params(10), |p| { p.continuation.max_iterations = 1; p.continuation.tolerance = 1e-14; p.continuation.min_step = 0.2; }));
+    let mut strict = Continuation::with_params(
+        m.as_ref(),
+        with(small_params(10), |p| {
+            p.continuation.max_iterations = 1;
+            p.continuation.tolerance = 1e-14;
+            p.continuation.min_step = 0.2;
+        }),
+    );
     let mut start = cp.clone();
     start.step = 0.5;
     assert_eq!(strict.step_from(&start, &mut sink).unwrap(), Step::Stop(StopReason::MinStep));
@@ -147,7 +170,15 @@ fn failures_halve_the_step_and_stop_cleanly_at_the_minimum() {
     // when some iterate came within 10x of the tolerance, and a plain minimum step otherwise
     // (the floor is measured first: an unreachable tolerance, the smallest residual reached;
     // 1.0e-11 on this 6-element beam)
-    let at = |tolerance: f64| Continuation::with_params(m.as_ref(), with(small_params(10), |p| { p.continuation.tolerance = tolerance; p.continuation.min_step = 0.2; }));
+    let at = |tolerance: f64| {
+        Continuation::with_params(
+            m.as_ref(),
+            with(small_params(10), |p| {
+                p.continuation.tolerance = tolerance;
+                p.continuation.min_step = 0.2;
+            }),
+        )
+    };
     let mut probe = at(1e-30);
     start.step = 0.3;
     assert_eq!(probe.step_from(&start, &mut sink).unwrap(), Step::Stop(StopReason::MinStep));
@@ -161,7 +192,12 @@ fn failures_halve_the_step_and_stop_cleanly_at_the_minimum() {
 #[test]
 fn a_branch_of_several_hundred_points() {
     let m = cc_model(4, "lumped");
-    let params = with(Params::default(), |p| { p.integrator.steps_per_period = 32; p.continuation.stops.max_points = 300; p.continuation.initial_step = 0.05; p.continuation.max_step = 0.05; });
+    let params = with(Params::default(), |p| {
+        p.integrator.steps_per_period = 32;
+        p.continuation.stops.max_points = 300;
+        p.continuation.initial_step = 0.05;
+        p.continuation.max_step = 0.05;
+    });
     let mut sink = Collect { points: vec![] };
     let stop = Continuation::with_params(m.as_ref(), params).run(None, 0, &mut sink).unwrap();
     assert_eq!(stop, StopReason::MaxPoints);
@@ -212,7 +248,12 @@ fn clamped_clamped_backbone_slope_matches_the_galerkin_model() {
     let slope = 0.75 * k3 / k * h * h; // per (amplitude / thickness)²
 
     let m = cc_model(20, "lumped");
-    let params = with(Params::default(), |p| { p.integrator.steps_per_period = 128; p.continuation.stops.max_points = 40; p.continuation.initial_step = 0.05; p.continuation.max_step = 0.1; });
+    let params = with(Params::default(), |p| {
+        p.integrator.steps_per_period = 128;
+        p.continuation.stops.max_points = 40;
+        p.continuation.initial_step = 0.05;
+        p.continuation.max_step = 0.1;
+    });
     let mut sink = Collect { points: vec![] };
     let mut c = Continuation::with_params(m.as_ref(), params);
     let mut samples = Vec::new();
@@ -245,7 +286,12 @@ fn clamped_clamped_backbone_slope_matches_the_galerkin_model() {
 #[test]
 fn clamped_clamped_nnm1_crosses_the_5_to_1_tongue_with_nnm3() {
     let m = cc_model(10, "lumped");
-    let params = with(Params::default(), |p| { p.integrator.steps_per_period = 64; p.continuation.stops.max_points = 800; p.continuation.initial_step = 0.05; p.continuation.max_step = 0.1; });
+    let params = with(Params::default(), |p| {
+        p.integrator.steps_per_period = 64;
+        p.continuation.stops.max_points = 800;
+        p.continuation.initial_step = 0.05;
+        p.continuation.max_step = 0.1;
+    });
     let mut c = Continuation::with_params(m.as_ref(), params);
     let mut sink = Collect { points: vec![] };
     let mut cp = c.start(&mut sink).unwrap().unwrap().checkpoint;
@@ -280,7 +326,13 @@ fn clamped_clamped_nnm1_crosses_the_5_to_1_tongue_with_nnm3() {
 #[test]
 fn a_skipped_tongue_is_jumped_and_the_jump_resumes_exactly() {
     let m = cc_model(10, "lumped");
-    let params = with(Params::default(), |p| { p.integrator.steps_per_period = 64; p.continuation.stops.max_points = 800; p.continuation.initial_step = 0.05; p.continuation.max_step = 0.1; p.tongues.skip_from_harmonic = Some(5); });
+    let params = with(Params::default(), |p| {
+        p.integrator.steps_per_period = 64;
+        p.continuation.stops.max_points = 800;
+        p.continuation.initial_step = 0.05;
+        p.continuation.max_step = 0.1;
+        p.tongues.skip_from_harmonic = Some(5);
+    });
     let mut c = Continuation::with_params(m.as_ref(), params.clone());
     let mut sink = Collect { points: vec![] };
     let first = c.start(&mut sink).unwrap().unwrap();
@@ -333,7 +385,12 @@ fn frequency_at(points: &[BranchPoint], amp: f64) -> f64 {
 }
 
 fn branch(m: &dyn Model, steps: usize, points: usize, max_step: f64) -> Vec<BranchPoint> {
-    let params = with(Params::default(), |p| { p.integrator.steps_per_period = steps; p.continuation.stops.max_points = points; p.continuation.initial_step = 0.05; p.continuation.max_step = max_step; });
+    let params = with(Params::default(), |p| {
+        p.integrator.steps_per_period = steps;
+        p.continuation.stops.max_points = points;
+        p.continuation.initial_step = 0.05;
+        p.continuation.max_step = max_step;
+    });
     let mut sink = Collect { points: vec![] };
     Continuation::with_params(m, params).run(None, 0, &mut sink).unwrap();
     sink.points
@@ -380,7 +437,13 @@ fn von_karman_cantilever_softens_with_reduced_and_stiffens_with_full_integration
 #[test]
 fn first_step_on_a_flat_backbone_is_predicted_well() {
     let m = model_of(include_str!("../../jobs/cantilever-nnm1-se2.json"), 10, |_| {});
-    let params = with(Params::default(), |p| { p.integrator.steps_per_period = 1024; p.continuation.stops.max_points = 3; p.problem.start_amplitude_m = 1e-3; p.continuation.initial_step = 0.05; p.continuation.max_step = 1.0; });
+    let params = with(Params::default(), |p| {
+        p.integrator.steps_per_period = 1024;
+        p.continuation.stops.max_points = 3;
+        p.problem.start_amplitude_m = 1e-3;
+        p.continuation.initial_step = 0.05;
+        p.continuation.max_step = 1.0;
+    });
     let mut sink = Collect { points: vec![] };
     Continuation::with_params(m.as_ref(), params).run(None, 0, &mut sink).unwrap();
     let p = &sink.points;
@@ -402,7 +465,15 @@ fn first_step_on_a_flat_backbone_is_predicted_well() {
 fn half_period_shooting_finds_full_period_orbits() {
     use crate::integrate::{Columns, Silent};
     let m = cc_model(10, "lumped");
-    let params = |half_period| with(Params::default(), |p| { p.integrator.steps_per_period = 64; p.continuation.stops.max_points = 12; p.continuation.initial_step = 0.1; p.continuation.max_step = 0.3; p.integrator.half_period = half_period; });
+    let params = |half_period| {
+        with(Params::default(), |p| {
+            p.integrator.steps_per_period = 64;
+            p.continuation.stops.max_points = 12;
+            p.continuation.initial_step = 0.1;
+            p.continuation.max_step = 0.3;
+            p.integrator.half_period = half_period;
+        })
+    };
     let trace = |half| {
         let mut sink = Collect { points: vec![] };
         Continuation::with_params(m.as_ref(), params(half)).run(None, 0, &mut sink).unwrap();
@@ -439,7 +510,15 @@ fn half_period_shooting_finds_full_period_orbits() {
 /// A half-period branch resumed from a stored checkpoint is bit-identical too.
 #[test]
 fn half_period_resume_is_bit_identical() {
-    assert_resume_is_bit_identical(|points| with(small_params(points), |p| { p.integrator.half_period = true; }), 3, 6);
+    assert_resume_is_bit_identical(
+        |points| {
+            with(small_params(points), |p| {
+                p.integrator.half_period = true;
+            })
+        },
+        3,
+        6,
+    );
 }
 
 /// A tongue the time step cannot follow is jumped (`continuation.skip_unresolved_tongues`):
@@ -455,10 +534,14 @@ fn a_tongue_the_time_step_cannot_resolve_is_jumped() {
     let spec = JobSpec::from_json(include_str!("../../jobs/cantilever-nnm2-se2.json")).unwrap();
     let model = build::model(&spec).unwrap();
     let cp = crate::store::checkpoint::decode(include_bytes!("../../tests/data/cantilever-nnm2-se2-point-1030.lnc")).unwrap();
-    let params = with(build::params(&spec, 1), |p| { p.integrator.steps_per_period = 256; });
+    let params = with(build::params(&spec, 1), |p| {
+        p.integrator.steps_per_period = 256;
+    });
     assert!(params.tongues.skip_unresolved, "the job skips unresolved tongues");
     let next = |params: Params| Continuation::with_params(model.as_ref(), params).step_from(&cp, &mut Collect { points: vec![] }).unwrap().point();
-    let followed = next(with(params.clone(), |p| { p.tongues.skip_unresolved = false; }));
+    let followed = next(with(params.clone(), |p| {
+        p.tongues.skip_unresolved = false;
+    }));
     let jumped = next(params);
     eprintln!("followed: {:.4} Hz; jumped: {:.4} Hz, {:?}", followed.frequency_hz, jumped.frequency_hz, jumped.jump_label());
     assert!(followed.jump_label().is_none() && followed.frequency_hz > 47.7, "{:.4} Hz", followed.frequency_hz);
@@ -477,7 +560,12 @@ fn a_modes_floquet_multiplier_gives_its_frequency_ratio_at_low_amplitude() {
     let m = cc_model(10, "lumped");
     let modes = crate::modal::linear_modes(m.as_ref()).unwrap();
     let steps = 128;
-    let mut c = Continuation::with_params(m.as_ref(), with(Params::default(), |p| { p.integrator.steps_per_period = steps; }));
+    let mut c = Continuation::with_params(
+        m.as_ref(),
+        with(Params::default(), |p| {
+            p.integrator.steps_per_period = steps;
+        }),
+    );
     let p = c.start(&mut Collect { points: vec![] }).unwrap().unwrap();
     let mut shooter = Shooter::new(m.as_ref(), &IntegratorOptions { steps_per_period: steps, ..Default::default() });
     for md in &modes[1..8] {
@@ -519,7 +607,12 @@ fn branch_switching_at_a_floquet_crossing_enters_the_41_1_tongue() {
         let e = super::harmonics::harmonic_energies(&rec.samples, &modes);
         e[10][41] / e.iter().flatten().sum::<f64>()
     };
-    let mut c = Continuation::with_params(m, with(params, |p| { p.tongues.skip_unresolved = false; }));
+    let mut c = Continuation::with_params(
+        m,
+        with(params, |p| {
+            p.tongues.skip_unresolved = false;
+        }),
+    );
     let mut sink = Collect { points: vec![] };
     let p = c.switch_branch(&cp, 11, 1e-5, cp.seq + 1, &mut sink).unwrap().expect("the corrector converges");
     let (s_cp, s_p) = (share(&cp), share(&p.checkpoint));
@@ -566,7 +659,11 @@ fn shooting_jacobian_error(m: &dyn Model, q_base: &[f64], qbar: &[f64], period: 
         let eps = if j == n { 1e-7 } else { 1e-6 };
         let mut psi = |k: f64| {
             let (mut qb, mut t) = (qbar.to_vec(), period);
-            if j < n { qb[j] += k * eps } else { t += k * eps }
+            if j < n {
+                qb[j] += k * eps
+            } else {
+                t += k * eps
+            }
             shooter.evaluate(q_base, &qb, t, None, &mut crate::integrate::Silent).unwrap().psi
         };
         let p: Vec<Vec<f64>> = [1.0, -1.0, 2.0, -2.0].iter().map(|&k| psi(k)).collect();

@@ -147,7 +147,17 @@ impl Continuation<'_> {
                         let grows = modal(&p.checkpoint.tangent) * growth > 0.0;
                         let out = p.checkpoint.tongue_share < entered.checkpoint.tongue_share;
                         let fold = p.is_fold();
-                        tracing::debug!(seq = p.seq, predictor, fraction, frequency_hz = p.frequency_hz, share = p.checkpoint.tongue_share, fold, beyond, grows, "tongue jump");
+                        tracing::debug!(
+                            seq = p.seq,
+                            predictor,
+                            fraction,
+                            frequency_hz = p.frequency_hz,
+                            share = p.checkpoint.tongue_share,
+                            fold,
+                            beyond,
+                            grows,
+                            "tongue jump"
+                        );
                         if !fold && beyond && grows && out {
                             p.special.push(tongue);
                             p.checkpoint.step = self.next_step(cp.step, p.iterations);

@@ -394,7 +394,14 @@ impl Store {
             .bind(job)
             .execute(&mut *tx)
             .await?;
-        Self::event(&mut tx, job, "point", Some(p.seq as i64), &serde_json::json!({ "seq": p.seq, "frequency_hz": p.frequency_hz, "energy_j": p.energy_j, "probe_amplitude": p.probes.first().map(|v| v[0]) })).await?;
+        Self::event(
+            &mut tx,
+            job,
+            "point",
+            Some(p.seq as i64),
+            &serde_json::json!({ "seq": p.seq, "frequency_hz": p.frequency_hz, "energy_j": p.energy_j, "probe_amplitude": p.probes.first().map(|v| v[0]) }),
+        )
+        .await?;
         tx.commit().await?;
         self.committed(job);
         Ok(())
@@ -448,13 +455,7 @@ impl Store {
             "SELECT rowid AS cursor, * FROM jobs WHERE rowid > ? AND (? IS NULL OR state = ?) ORDER BY rowid LIMIT ?"
         };
         let from = if newest_first && cursor <= 0 { i64::MAX } else { cursor };
-        let rows = sqlx::query(sql)
-            .bind(from)
-            .bind(state)
-            .bind(state)
-            .bind(limit)
-            .fetch_all(&self.pool)
-            .await?;
+        let rows = sqlx::query(sql).bind(from).bind(state).bind(state).bind(limit).fetch_all(&self.pool).await?;
         rows.iter().map(|r| Ok((r.try_get("cursor")?, job_from_row(r)?))).collect()
     }
 
@@ -536,7 +537,12 @@ impl Store {
 
     /// Events of a job after `after_id`.
     pub async fn events(&self, job: &str, after_id: i64, limit: i64) -> Result<Vec<(i64, String, String)>, StoreError> {
-        let rows = sqlx::query("SELECT id, kind, data FROM events WHERE job_id = ? AND id > ? ORDER BY id LIMIT ?").bind(job).bind(after_id).bind(limit).fetch_all(&self.pool).await?;
+        let rows = sqlx::query("SELECT id, kind, data FROM events WHERE job_id = ? AND id > ? ORDER BY id LIMIT ?")
+            .bind(job)
+            .bind(after_id)
+            .bind(limit)
+            .fetch_all(&self.pool)
+            .await?;
         rows.iter().map(|r| Ok((r.try_get("id")?, r.try_get("kind")?, r.try_get("data")?))).collect()
     }
 
@@ -619,7 +625,12 @@ impl Store {
 
     /// Points with `seq > after_seq`, at most `limit`.
     pub async fn points(&self, job: &str, after_seq: i64, limit: i64) -> Result<Vec<PointRow>, StoreError> {
-        let rows = sqlx::query("SELECT * FROM points WHERE job_id = ? AND seq > ? ORDER BY seq LIMIT ?").bind(job).bind(after_seq).bind(limit).fetch_all(&self.pool).await?;
+        let rows = sqlx::query("SELECT * FROM points WHERE job_id = ? AND seq > ? ORDER BY seq LIMIT ?")
+            .bind(job)
+            .bind(after_seq)
+            .bind(limit)
+            .fetch_all(&self.pool)
+            .await?;
         rows.iter().map(point_from_row).collect()
     }
 
@@ -682,7 +693,8 @@ mod tests {
     }
 
     fn point(seq: u64) -> BranchPoint {
-        let checkpoint = Checkpoint { seq, q_base: vec![0.0, 1.0], period_s: 0.02, tangent: vec![0.6, 0.8], step: 0.1, period_scale_s: 0.02, tongue_share: 0.0 };
+        let checkpoint =
+            Checkpoint { seq, q_base: vec![0.0, 1.0], period_s: 0.02, tangent: vec![0.6, 0.8], step: 0.1, period_scale_s: 0.02, tongue_share: 0.0 };
         BranchPoint {
             seq,
             period_s: 0.02,

@@ -202,7 +202,8 @@ fn in_plane_modes_are_the_se2_modes() {
         // ... so the spectra agree, up to the resolution of the SE(2) modes (a direct solve,
         // about n eps λ_max of the planar spectrum)
         let m2 = crate::modal::linear_modes(&b2).unwrap();
-        let m3: Vec<f64> = b3.linear_modes().unwrap().iter().filter(|m| matches!(m.kind, ModeKind3::Axial | ModeKind3::BendingAbout3)).map(|m| m.frequency_hz).collect();
+        let m3: Vec<f64> =
+            b3.linear_modes().unwrap().iter().filter(|m| matches!(m.kind, ModeKind3::Axial | ModeKind3::BendingAbout3)).map(|m| m.frequency_hz).collect();
         let err = m2.iter().zip(&m3).take(20).map(|(a, b)| (a.frequency_hz - b).abs() / a.frequency_hz).fold(0.0, f64::max);
         eprintln!("{mass:?}: in-plane K_0 {k_err:.1e}, M {m_err:.1e}; first 20 in-plane modes, SE(3) vs SE(2): max relative difference {err:.1e}");
         assert!(k_err < 1e-14 && m_err < 1e-14, "{mass:?}");
@@ -281,7 +282,10 @@ fn end_moment_rolls_the_cantilever_into_a_circle() {
         let towards = if axis == 2 { h0.r.column(1).into_owned() } else { -h0.r.column(2) };
         let centre = h0.x + towards / (2.0 * PI);
         let off_circle = b.node_positions(&q).iter().map(|x| ((x - centre).norm() - 1.0 / (2.0 * PI)).abs()).fold(0.0, f64::max);
-        eprintln!("moment about axis {}: tip closure {closure:.1e} m, tip frame {frame:.1e}, nodes off the circle {off_circle:.1e} m; at most {most} Newton iterations per step", axis + 1);
+        eprintln!(
+            "moment about axis {}: tip closure {closure:.1e} m, tip frame {frame:.1e}, nodes off the circle {off_circle:.1e} m; at most {most} Newton iterations per step",
+            axis + 1
+        );
         assert!(closure < 1e-8 && frame < 1e-8 && off_circle < 1e-8);
     }
 }
@@ -294,7 +298,11 @@ fn end_torque_twists_the_tip_once_round() {
     let (tip, tip0) = (node(&q, b.nodes() - 1), node(b.reference(), b.nodes() - 1));
     let mid = node(&q, 15);
     let half_turn = mid.r.column(1).dot(&node(b.reference(), 15).r.column(1));
-    eprintln!("torque: tip position {:.1e} m, tip frame {:.1e}; mid-span axis 2 turned to cos = {half_turn:.6}; at most {most} Newton iterations per step", (tip.x - tip0.x).norm(), (tip.r - tip0.r).norm());
+    eprintln!(
+        "torque: tip position {:.1e} m, tip frame {:.1e}; mid-span axis 2 turned to cos = {half_turn:.6}; at most {most} Newton iterations per step",
+        (tip.x - tip0.x).norm(),
+        (tip.r - tip0.r).norm()
+    );
     assert!((tip.x - tip0.x).norm() < 1e-8 && (tip.r - tip0.r).norm() < 1e-8);
     assert!((half_turn + 1.0).abs() < 1e-8, "mid-span is half a turn round");
 }

@@ -2,11 +2,11 @@
 //! perturbation `H exp(δ)`, frame invariance, the work of the gyroscopic forces, and the planar
 //! restriction against the SE(2) element.
 
-use crate::lie::LieGroup;
 use super::*;
 use crate::beam::mass::{ConsistentInertia, SectionInertia, gyroscopic_density as gyroscopic_density_se2};
+use crate::beam::se_element::{self as se2_element, SeElement, SectionStiffness};
 use crate::beam::section::{Material, Section};
-use crate::beam::se_element::{self as se2_element, SectionStiffness, SeElement};
+use crate::lie::LieGroup;
 use crate::lie::se2::{self, Se2};
 use nalgebra::Vector3;
 
