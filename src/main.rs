@@ -301,13 +301,16 @@ fn statics(path: &str, as_json: bool) -> Result<(), Failure> {
 
 /// The state `lienm simulate` starts from at rest, its strain energy by part (SE(2) beams) and,
 /// for a static release, its load ratio.
+type Released = (Vec<f64>, Option<lienm::release::EnergyParts>, Option<f64>);
+
+/// The state a free vibration starts from ([`Released`]).
 fn released(
     spec: &JobSpec,
     model: &dyn lienm::model::Model,
     mode: &lienm::modal::Mode,
     release: lienm::release::Release,
     amplitude: f64,
-) -> Result<(Vec<f64>, Option<lienm::release::EnergyParts>, Option<f64>), Failure> {
+) -> Result<Released, Failure> {
     use lienm::release::{EnergyParts, Release, static_release};
     let se2 = spec.model.kind == lienm::job::spec::ModelKind::Se2;
     match release {
@@ -494,15 +497,15 @@ fn resume(job: &str, db: &str, max_points: Option<usize>, max_energy_j: Option<f
     let rt = runtime()?;
     let store = existing_store(&rt, db)?;
     let row = rt.block_on(store.job(job)).map_err(|e| Failure::input(e.to_string()))?;
-    if let Some(mp) = max_points {
-        if !(1..=lienm::job::spec::caps::MAX_POINTS).contains(&mp) {
-            return Err(Failure::input(format!("--max-points: must be between 1 and {}", lienm::job::spec::caps::MAX_POINTS)));
-        }
+    if let Some(mp) = max_points
+        && !(1..=lienm::job::spec::caps::MAX_POINTS).contains(&mp)
+    {
+        return Err(Failure::input(format!("--max-points: must be between 1 and {}", lienm::job::spec::caps::MAX_POINTS)));
     }
-    if let Some(e) = max_energy_j {
-        if !(e.is_finite() && e > 0.0) {
-            return Err(Failure::input("--max-energy-j: must be a finite number > 0"));
-        }
+    if let Some(e) = max_energy_j
+        && !(e.is_finite() && e > 0.0)
+    {
+        return Err(Failure::input("--max-energy-j: must be a finite number > 0"));
     }
     rt.block_on(store.raise_limits(job, max_points.map(|v| v as i64), max_energy_j)).map_err(|e| Failure::run(e.to_string()))?;
     // a job that ended (or whose process died) becomes claimable again

@@ -61,8 +61,8 @@ impl NodalBlocks {
                 let mut comps = [0; 6];
                 let mut k = 0;
                 let mut start = usize::MAX;
-                for c in 0..N {
-                    if let Some(i) = d[c] {
+                for (c, dof) in d.iter().enumerate() {
+                    if let Some(i) = *dof {
                         start = start.min(i);
                         comps[k] = c;
                         k += 1;

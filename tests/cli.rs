@@ -186,7 +186,7 @@ fn plot_kinds_render_from_a_stored_branch() {
     assert!(own.exists());
 }
 
-/// A job that starts by branch switching (`nnm.switch`, README "Tracing a narrow tongue") takes
+/// A job that starts by branch switching (`nnm.switch`, docs/tongues.md) takes
 /// its first orbit from a point of another stored job, stores it as its own point 0 and
 /// continues; a source job that is not stored, or has another model, fails the job with the
 /// field named, and a bad amplitude is refused before anything is stored.

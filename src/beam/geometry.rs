@@ -115,8 +115,8 @@ impl DofMap {
     pub fn owners(&self) -> Vec<(usize, usize)> {
         let mut o = vec![(0, 0); self.n];
         for (k, d) in self.node_dofs.iter().enumerate() {
-            for c in 0..3 {
-                if let Some(i) = d[c] {
+            for (c, dof) in d.iter().enumerate() {
+                if let Some(i) = *dof {
                     o[i] = (k, c);
                 }
             }

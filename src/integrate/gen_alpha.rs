@@ -26,8 +26,9 @@
 //! A step the simplified iteration cannot solve is solved again by a damped Newton iteration
 //! (`Stepper::solve_damped`). Measured on the cantilever's NNM2 at 12 thicknesses, where the
 //! orbit carries unresolved shear motion (rotation increments of 0.4 rad per step alternating
-//! from node to node), the first correction from `h v_n` was 0.4 and the simplified iteration
-//! diverged half-way through the orbit; the branch stopped at `min_step` on that alone.
+//! from node to node), the first correction from `h v_n` is 0.4 and the simplified iteration
+//! diverges half-way through the orbit: without the fallback the branch stops there at
+//! `min_step`.
 
 use crate::linalg::{BandLu, BandMatrix};
 use crate::model::{Model, NodalBlocks, NodalOp};
@@ -357,8 +358,8 @@ impl<'m> Stepper<'m> {
     /// The simplified Newton iteration is tried first; if it fails (diverges, stalls, or meets
     /// a singular matrix) the step is solved again from the same predictor by the damped
     /// Newton iteration of [`Stepper::solve_damped`]. Where the first converges the second is
-    /// never run, so every step it solves keeps its bits; the fallback only changes steps that
-    /// used to fail.
+    /// never run, so every step it solves keeps the simplified iteration's bits; the fallback
+    /// only solves steps the simplified iteration cannot.
     ///
     /// On success the stepper holds, for the sensitivity recursion, the converged increment x
     /// and the previous pseudo-acceleration a_n (in `a_prev`); with `converged_tangents` also

@@ -96,8 +96,8 @@ fn to_lanes(src: &[f64], n: usize, first: usize, m: usize) -> Vec<Lanes> {
     for l in 0..LANES {
         let j = first + l;
         if j < m {
-            for i in 0..n {
-                out[i][l] = src[j * n + i];
+            for (i, row) in out.iter_mut().enumerate() {
+                row[l] = src[j * n + i];
             }
         }
     }

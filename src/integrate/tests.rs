@@ -64,7 +64,7 @@ fn sensitivities_match_central_differences_with_numerical_dissipation() {
 #[test]
 fn sensitivities_match_central_differences_in_the_linear_regime() {
     let b = beam(2, Support::Clamped, Support::Free);
-    check_sensitivities(&b, &b.reference().to_vec(), 1e-6, 1e-4, 0.02, 10);
+    check_sensitivities(&b, b.reference(), 1e-6, 1e-4, 0.02, 10);
 }
 
 fn check_sensitivities(b: &dyn Model, qbase: &[f64], qamp: f64, vamp: f64, period: f64, steps: usize) {

@@ -342,14 +342,13 @@ impl BandLu {
                 if u == 0.0 {
                     continue;
                 }
-                let bi = &b[i];
-                for c in 0..LANES {
-                    acc[c] -= u * bi[c];
+                for (a, x) in acc.iter_mut().zip(&b[i]) {
+                    *a -= u * x;
                 }
             }
             let inv = 1.0 / col[kv];
-            for c in 0..LANES {
-                acc[c] *= inv;
+            for a in acc.iter_mut() {
+                *a *= inv;
             }
             b[j] = acc;
         }

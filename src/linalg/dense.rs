@@ -103,42 +103,6 @@ pub fn eigenvalues(a: &[f64], n: usize) -> Result<Vec<(f64, f64)>, DenseError> {
     Ok(ev.into_iter().map(|z| (z.re, z.im)).collect())
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn generalized_eigen_of_two_masses() {
-        // K = [[2,-1],[-1,2]], M = diag(1, 2): det(K - λM) = 2λ² - 6λ + 3 = 0
-        let k = [2.0, -1.0, -1.0, 2.0];
-        let m = [1.0, 0.0, 0.0, 2.0];
-        let (vals, vecs) = generalized_symmetric_eigen(&k, &m, 2).unwrap();
-        let disc = (36.0f64 - 24.0).sqrt();
-        assert!((vals[0] - (6.0 - disc) / 4.0).abs() < 1e-14);
-        assert!((vals[1] - (6.0 + disc) / 4.0).abs() < 1e-14);
-        // M-orthonormal
-        let p0 = [vecs[0], vecs[1]];
-        assert!((p0[0] * p0[0] + 2.0 * p0[1] * p0[1] - 1.0).abs() < 1e-14);
-    }
-
-    #[test]
-    fn least_squares_handles_rank_deficiency() {
-        // two identical columns: min-norm solution splits equally
-        let a = [1.0, 1.0, 1.0, 1.0]; // 2x2, columns (1,1) and (1,1)
-        let x = lstsq_min_norm(&a, 2, 2, &[2.0, 2.0], 1e-12).unwrap();
-        assert!((x[0] - 1.0).abs() < 1e-14 && (x[1] - 1.0).abs() < 1e-14);
-    }
-
-    #[test]
-    fn eigenvalues_of_a_rotation_lie_on_the_unit_circle() {
-        let (s, c) = 0.3f64.sin_cos();
-        let ev = eigenvalues(&[c, s, -s, c], 2).unwrap();
-        for (re, im) in ev {
-            assert!(((re * re + im * im).sqrt() - 1.0).abs() < 1e-14);
-        }
-    }
-}
-
 /// Eigenvalues of the `2n x 2n` matrix `phi` after the similarity `D phi D^{-1}`,
 /// `D = blkdiag(L_aᵀ, L_bᵀ)` with `a = L_a L_aᵀ`, `b = L_b L_bᵀ` (both `n x n`, SPD; `a` is
 /// symmetrised). See `floquet.rs` for why.
@@ -174,4 +138,40 @@ pub fn gemm_square(n: usize) -> f64 {
     let mut c = Mat::<f64>::zeros(n, n);
     faer::linalg::matmul::matmul(c.as_mut(), faer::Accum::Replace, a.as_ref(), b.as_ref(), 1.0, Par::Seq);
     c[(n / 2, n / 3)]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn generalized_eigen_of_two_masses() {
+        // K = [[2,-1],[-1,2]], M = diag(1, 2): det(K - λM) = 2λ² - 6λ + 3 = 0
+        let k = [2.0, -1.0, -1.0, 2.0];
+        let m = [1.0, 0.0, 0.0, 2.0];
+        let (vals, vecs) = generalized_symmetric_eigen(&k, &m, 2).unwrap();
+        let disc = (36.0f64 - 24.0).sqrt();
+        assert!((vals[0] - (6.0 - disc) / 4.0).abs() < 1e-14);
+        assert!((vals[1] - (6.0 + disc) / 4.0).abs() < 1e-14);
+        // M-orthonormal
+        let p0 = [vecs[0], vecs[1]];
+        assert!((p0[0] * p0[0] + 2.0 * p0[1] * p0[1] - 1.0).abs() < 1e-14);
+    }
+
+    #[test]
+    fn least_squares_handles_rank_deficiency() {
+        // two identical columns: min-norm solution splits equally
+        let a = [1.0, 1.0, 1.0, 1.0]; // 2x2, columns (1,1) and (1,1)
+        let x = lstsq_min_norm(&a, 2, 2, &[2.0, 2.0], 1e-12).unwrap();
+        assert!((x[0] - 1.0).abs() < 1e-14 && (x[1] - 1.0).abs() < 1e-14);
+    }
+
+    #[test]
+    fn eigenvalues_of_a_rotation_lie_on_the_unit_circle() {
+        let (s, c) = 0.3f64.sin_cos();
+        let ev = eigenvalues(&[c, s, -s, c], 2).unwrap();
+        for (re, im) in ev {
+            assert!(((re * re + im * im).sqrt() - 1.0).abs() < 1e-14);
+        }
+    }
 }
