@@ -210,7 +210,7 @@ fn released(spec: &JobSpec, elements: usize, steps: usize) -> Result<Released, S
 fn converged_step<'m>(m: &'m dyn Model, q: &[f64], h: f64) -> Result<crate::integrate::Stepper<'m>, String> {
     let mut st = crate::integrate::Stepper::new(m, 1.0);
     let mut s = st.initial_state(q, &vec![0.0; m.ndof()]).map_err(|e| e.to_string())?;
-    st.converged_tangents = true;
+    st.keep_linearisation = true;
     st.step(&mut s, h).map_err(|e| e.to_string())?;
     Ok(st)
 }

@@ -133,7 +133,7 @@ pub struct Stepper<'m> {
     lu_h: f64,
     /// set by the driver when sensitivities follow each step: `S_t`, `K_t`, `C_t`, `T(x)` and
     /// `Ad_{exp(-x)}` must then be left at the converged state
-    pub(crate) converged_tangents: bool,
+    pub(crate) keep_linearisation: bool,
     pub newton_iterations: usize,
     /// steps solved by the damped fallback ([`Stepper::solve_damped`]) since the stepper was made
     pub damped_steps: usize,
@@ -168,7 +168,7 @@ impl<'m> Stepper<'m> {
             a_prev: vec![0.0; n],
             has_gyroscopic: true,
             lu_h: f64::NAN,
-            converged_tangents: false,
+            keep_linearisation: false,
             newton_iterations: 0,
             damped_steps: 0,
             threads: 1,
@@ -362,7 +362,7 @@ impl<'m> Stepper<'m> {
     /// only solves steps the simplified iteration cannot.
     ///
     /// On success the stepper holds, for the sensitivity recursion, the converged increment x
-    /// and the previous pseudo-acceleration a_n (in `a_prev`); with `converged_tangents` also
+    /// and the previous pseudo-acceleration a_n (in `a_prev`); with `keep_linearisation` also
     /// `K_t`, `C_t` at the converged state, the LU factors of `S_t` formed there,
     /// `Ad_{exp(-x)}` and `T(x)`.
     pub fn step(&mut self, s: &mut State, h: f64) -> Result<(), StepError> {
@@ -379,7 +379,7 @@ impl<'m> Stepper<'m> {
             it += self.solve_damped(s, h, bp, gp)?;
         }
         model.retract(&s.q, &self.x, &mut self.q_next);
-        if self.converged_tangents {
+        if self.keep_linearisation {
             // K_t, C_t and the factored S_t at the converged state, for the sensitivities
             self.factor_iteration_matrix(h, bp, gp)?;
             if !model.is_vector_space() {

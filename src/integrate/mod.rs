@@ -104,7 +104,7 @@ pub fn integrate(
     let fail = |step, source| IntegrateError::Step { step, steps, source };
     let mut s = st.initial_state(q0, v0).map_err(|e| fail(0, e))?;
     let damped_before = st.damped_steps;
-    st.converged_tangents = sens.is_some();
+    st.keep_linearisation = sens.is_some();
     let mut sensitivity = match sens {
         Some((cols, qbar)) => Some(Sensitivity::start(st, &s, qbar, cols).map_err(|e| fail(0, e))?),
         None => None,
