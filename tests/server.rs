@@ -834,3 +834,55 @@ async fn spec_listing_exports_and_delete() {
     store.pool.close().await;
     integrity_ok(&db).await;
 }
+
+/// The local assets an HTML page names in `src="/..."` and `href="/..."`.
+fn assets_named(html: &str) -> Vec<String> {
+    let mut out = Vec::new();
+    for attr in ["src=\"/", "href=\"/"] {
+        let mut rest = html;
+        while let Some(i) = rest.find(attr) {
+            rest = &rest[i + attr.len() - 1..];
+            let end = rest.find('"').unwrap();
+            out.push(rest[..end].to_string());
+            rest = &rest[end..];
+        }
+    }
+    out
+}
+
+/// The page at `/` and the assets it names are served with their content types and need no
+/// token even when the API does; its script uses the API routes it shows.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_page_and_its_assets_are_served_without_a_token() {
+    let db = temp_db("page");
+    let c = reqwest::Client::new();
+    let s = InProcess::start(&db, 1, 3, Some("s3cret")).await;
+    assert_eq!(c.get(s.url("/v1/jobs")).send().await.unwrap().status().as_u16(), 401);
+    let r = c.get(s.url("/")).send().await.unwrap();
+    assert_eq!(r.status().as_u16(), 200);
+    let ct = |r: &reqwest::Response| r.headers().get("content-type").map(|v| v.to_str().unwrap().to_string()).unwrap_or_default();
+    assert!(ct(&r).starts_with("text/html"), "{}", ct(&r));
+    assert!(r.headers().get("content-security-policy").is_some_and(|v| v.to_str().unwrap().starts_with("default-src 'self'")));
+    let html = r.text().await.unwrap();
+    let assets = assets_named(&html);
+    assert!(assets.iter().any(|a| a.ends_with(".js")) && assets.iter().any(|a| a.ends_with(".css")), "{assets:?}");
+    let mut script = String::new();
+    for a in &assets {
+        let r = c.get(s.url(a)).send().await.unwrap();
+        assert_eq!(r.status().as_u16(), 200, "{a}");
+        let want = if a.ends_with(".js") { "text/javascript" } else { "text/css" };
+        assert!(ct(&r).starts_with(want), "{a}: {}", ct(&r));
+        if a.ends_with(".js") {
+            script.push_str(&r.text().await.unwrap());
+        }
+    }
+    let routes = ["/v1/jobs?limit=", "\"/v1/jobs/\" + id", "/events", "/points?format=ndjson", "/plots/", "/points?format=", "/spec"];
+    for route in routes.into_iter().chain(["Last-Event-ID", "Authorization"]) {
+        assert!(script.contains(route), "the script does not use {route}");
+    }
+    for kind in lienm::plot::KINDS {
+        assert!(html.contains(&format!("data-plot=\"{kind}\"")), "no link to the {kind} plot");
+    }
+    assert_eq!(c.get(s.url("/nothing.js")).send().await.unwrap().status().as_u16(), 404);
+    s.shutdown().await;
+}

@@ -5,11 +5,12 @@
 //! router, [`problem`] the `application/problem+json` errors, [`query`] query strings,
 //! [`admission`] the checks a spec passes before it is queued, [`progress`] what a job's
 //! progress means, [`events`] the server-sent event streams, [`workers`] the threads that run
-//! jobs. [`serve`] ties them together; the binary binds the socket and turns signals into its
-//! `shutdown` future.
+//! jobs, [`page`] the page at `/` for watching a branch grow. [`serve`] ties them together;
+//! the binary binds the socket and turns signals into its `shutdown` future.
 
 pub mod admission;
 pub mod events;
+pub mod page;
 pub mod problem;
 pub mod progress;
 pub mod query;

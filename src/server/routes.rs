@@ -504,6 +504,7 @@ pub fn router(state: Shared) -> Router {
         .route("/v1/jobs/{id}/points/{seq}", get(point))
         .route("/v1/jobs/{id}/events", get(events))
         .route("/v1/jobs/{id}/plots/{file}", get(plot))
+        .merge(super::page::routes())
         .fallback(not_found)
         .layer(axum::middleware::map_response(as_problem))
         .with_state(state)
