@@ -780,6 +780,8 @@ async fn progress_names_the_latest_point_each_limit_the_rate_and_the_expected_st
     let body = tokio::time::timeout(Duration::from_secs(10), &mut events).await.unwrap().unwrap();
     let last_point = body.split("\n\n").filter(|e| e.contains("event: point")).last().unwrap();
     assert!(last_point.contains("\"progress\"") && last_point.contains("\"probe_amplitude\""), "{last_point}");
+    // stability too, so that a live plot can draw stable and unstable points apart
+    assert!(body.split("\n\n").filter(|e| e.contains("event: point")).all(|e| e.contains("\"stable\":")), "{body}");
     s.shutdown().await;
 }
 

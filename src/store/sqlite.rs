@@ -371,7 +371,7 @@ impl Store {
             .bind(job)
             .execute(&mut *tx)
             .await?;
-        Self::event(&mut tx, job, "point", Some(p.seq as i64), &serde_json::json!({ "seq": p.seq, "frequency_hz": p.frequency_hz, "energy_j": p.energy_j, "probe_amplitude": p.probes.first().map(|v| v[0]) })).await?;
+        Self::event(&mut tx, job, "point", Some(p.seq as i64), &serde_json::json!({ "seq": p.seq, "frequency_hz": p.frequency_hz, "energy_j": p.energy_j, "probe_amplitude": p.probes.first().map(|v| v[0]), "stable": p.stable })).await?;
         tx.commit().await?;
         self.committed(job);
         Ok(())

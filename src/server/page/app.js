@@ -318,8 +318,10 @@ function onEvent(id, ev) {
 }
 
 function onPoint(d) {
+  // events stored by an older server carry no stability: keep what the export said
   const known = view.points.get(d.seq);
-  view.points.set(d.seq, { seq: d.seq, f: d.frequency_hz, e: d.energy_j, stable: known ? known.stable : undefined });
+  const stable = typeof d.stable === "boolean" ? d.stable : known && known.stable;
+  view.points.set(d.seq, { seq: d.seq, f: d.frequency_hz, e: d.energy_j, stable });
   if (d.progress) showProgress(d.progress);
   notice("");
   queueDraw();
