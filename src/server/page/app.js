@@ -116,6 +116,8 @@ async function select(id) {
   if (location.hash !== "#job=" + id) history.replaceState(null, "", "#job=" + id);
   for (const tr of $("jobs").tBodies[0].rows) tr.className = tr.dataset.id === id ? "selected" : "";
   $("job").hidden = false;
+  $("job-name").textContent = id;
+  showState("", null, null);
   setLinks(id);
   draw();
   try {
@@ -250,6 +252,7 @@ async function follow(id) {
     } else if (!r.ok) {
       throw new Error("events: " + r.status);
     } else {
+      notice("");
       again = await readEvents(r.body.getReader(), (ev) => onEvent(id, ev));
     }
   } catch (e) {
