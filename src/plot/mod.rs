@@ -49,7 +49,10 @@ pub fn frequency_energy(title: &str, branches: &[Branch], divided: &[Divided]) -
                 f.label(p.energy_j, p.frequency_hz, label);
             }
         }
-        f.legend(&format!("{} (filled: stable)", b.name), c, i % 2 == 1);
+        f.legend(b.name, c, i % 2 == 1);
+    }
+    if !branches.is_empty() {
+        f.legend("markers filled: stable, open: unstable", "none", false);
     }
     f.finish()
 }
