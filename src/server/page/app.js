@@ -146,7 +146,7 @@ function showJob(job) {
   $("job-name").textContent = job.name || job.id;
   $("job-id").textContent = job.id;
   showState(job.state, job.stop_reason, job.error);
-  showProgress(job.progress || {});
+  showProgress(job.progress || {}, TERMINAL.has(job.state));
 }
 
 function showState(state, stopReason, error) {
@@ -156,17 +156,18 @@ function showState(state, stopReason, error) {
   $("job-stop").textContent = error ? "error: " + error : stopReason ? "stopped: " + stopReason : "";
 }
 
-function showProgress(p) {
+// `ended`: the job stopped, so the pace and the expected stop no longer apply.
+function showProgress(p, ended) {
   const l = p.latest || {};
-  const stop = p.expected_stop;
+  const stop = ended ? null : p.expected_stop;
   const facts = [
     ["points", p.max_points ? p.points + " of " + p.max_points : p.points],
     ["latest point", l.seq ?? "none yet"],
     ["frequency", num(l.frequency_hz, 4, " Hz")],
     ["energy", exp(l.energy_j, " J")],
     ["probe amplitude", num(l.probe_amplitude, 3, " thicknesses")],
-    ["points per minute", num(p.points_per_minute, 2)],
-    ["expected stop", stop ? stop.limit + " in ~" + stop.points_to_go + " points" + (stop.eta_s != null ? " (" + duration(stop.eta_s) + ")" : "") : "no estimate yet"],
+    ["points per minute", ended ? "–" : num(p.points_per_minute, 2)],
+    ["expected stop", ended ? "ended" : stop ? stop.limit + " in ~" + stop.points_to_go + " points" + (stop.eta_s != null ? " (" + duration(stop.eta_s) + ")" : "") : "no estimate yet"],
   ];
   $("latest").replaceChildren(...facts.flatMap(([k, v]) => [el("dt", k), el("dd", v ?? "")]));
   $("limits").tBodies[0].replaceChildren(...(p.limits || []).map(limitRow));
