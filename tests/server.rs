@@ -89,7 +89,6 @@ impl Server {
         self.child.kill().unwrap(); // SIGKILL
         self.child.wait().unwrap();
     }
-
 }
 
 impl Drop for Server {
@@ -125,7 +124,13 @@ async fn checkpoints(db: &str, job: &str) -> Vec<Vec<u8>> {
 /// The uninterrupted branch of `spec`, by `lienm run`.
 async fn reference(spec: &Value, tag: &str) -> Vec<Vec<u8>> {
     let db = temp_db(tag);
-    let mut child = Command::new(env!("CARGO_BIN_EXE_lienm")).args(["run", "-", "--db", &db, "--json"]).stdin(Stdio::piped()).stdout(Stdio::piped()).stderr(Stdio::null()).spawn().unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_lienm"))
+        .args(["run", "-", "--db", &db, "--json"])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
     std::io::Write::write_all(&mut child.stdin.take().unwrap(), spec.to_string().as_bytes()).unwrap();
     let out = child.wait_with_output().unwrap();
     assert!(out.status.success());
@@ -397,7 +402,18 @@ async fn bad_input_matrix() {
     assert_eq!(r.status().as_u16(), 422);
     // the generated OpenAPI document lists every route
     let doc: Value = c.get(s.url("/v1/openapi.json")).send().await.unwrap().json().await.unwrap();
-    for path in ["/v1/jobs", "/v1/jobs/{id}", "/v1/jobs/{id}/cancel", "/v1/jobs/{id}/resume", "/v1/jobs/{id}/points", "/v1/jobs/{id}/points/{seq}", "/v1/jobs/{id}/events", "/v1/jobs/{id}/plots/{kind}.svg", "/v1/jobs/{id}/spec", "/v1/healthz"] {
+    for path in [
+        "/v1/jobs",
+        "/v1/jobs/{id}",
+        "/v1/jobs/{id}/cancel",
+        "/v1/jobs/{id}/resume",
+        "/v1/jobs/{id}/points",
+        "/v1/jobs/{id}/points/{seq}",
+        "/v1/jobs/{id}/events",
+        "/v1/jobs/{id}/plots/{kind}.svg",
+        "/v1/jobs/{id}/spec",
+        "/v1/healthz",
+    ] {
         assert!(doc["paths"].get(path).is_some(), "openapi.json lacks {path}");
     }
 }
@@ -459,14 +475,24 @@ async fn bearer_token_and_server_sent_events_with_last_event_id() {
     assert_eq!(r.status().as_u16(), 201);
     let id = r.json::<Value>().await.unwrap()["id"].as_str().unwrap().to_string();
     // the stream ends once the job has ended and every event was sent
-    let body = c.get(s.url(&format!("/v1/jobs/{id}/events"))).bearer_auth("s3cret").timeout(Duration::from_secs(60)).send().await.unwrap().text().await.unwrap();
+    let body =
+        c.get(s.url(&format!("/v1/jobs/{id}/events"))).bearer_auth("s3cret").timeout(Duration::from_secs(60)).send().await.unwrap().text().await.unwrap();
     let ids: Vec<i64> = body.lines().filter_map(|l| l.strip_prefix("id: ")).map(|v| v.parse().unwrap()).collect();
     let points = body.lines().filter(|l| *l == "event: point").count();
     assert_eq!(points, 3, "{body}");
     assert!(body.contains("\"state\":\"succeeded\""), "{body}");
     assert!(ids.windows(2).all(|w| w[0] < w[1]));
     // resume the stream after the second event: exactly the later ones come back
-    let later = c.get(s.url(&format!("/v1/jobs/{id}/events"))).bearer_auth("s3cret").header("Last-Event-ID", ids[1].to_string()).send().await.unwrap().text().await.unwrap();
+    let later = c
+        .get(s.url(&format!("/v1/jobs/{id}/events")))
+        .bearer_auth("s3cret")
+        .header("Last-Event-ID", ids[1].to_string())
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
     let later_ids: Vec<i64> = later.lines().filter_map(|l| l.strip_prefix("id: ")).map(|v| v.parse().unwrap()).collect();
     assert_eq!(later_ids, ids[2..].to_vec());
 }
@@ -537,7 +563,11 @@ async fn shutdown_with_open_event_streams_is_prompt_and_streams_get_a_final_even
     assert!(took < Duration::from_secs(2), "shutdown took {took:?}");
     for h in streams {
         let body = tokio::time::timeout(Duration::from_secs(2), h).await.expect("stream still open").unwrap();
-        assert!(body.trim_end().ends_with("\"reason\":\"the server is shutting down; reconnect with Last-Event-ID\"}"), "{}", &body[body.len().saturating_sub(300)..]);
+        assert!(
+            body.trim_end().ends_with("\"reason\":\"the server is shutting down; reconnect with Last-Event-ID\"}"),
+            "{}",
+            &body[body.len().saturating_sub(300)..]
+        );
         assert!(body.contains("event: shutdown"));
         assert!(body.contains("\"state\":\"interrupted\""), "{}", &body[body.len().saturating_sub(300)..]);
     }
@@ -678,7 +708,11 @@ async fn idempotency_keys_are_utf8_and_tied_to_the_spec() {
     let s = InProcess::start(&db, 1, 3, None).await;
     let spec = tiny_spec(1);
     let post = |body: String, key: &'static [u8]| {
-        c.post(s.url("/v1/jobs")).header("content-type", "application/json").header("Idempotency-Key", reqwest::header::HeaderValue::from_bytes(key).unwrap()).body(body).send()
+        c.post(s.url("/v1/jobs"))
+            .header("content-type", "application/json")
+            .header("Idempotency-Key", reqwest::header::HeaderValue::from_bytes(key).unwrap())
+            .body(body)
+            .send()
     };
     let key = "schlüssel-λ-1".as_bytes();
     let r = post(spec.to_string(), key).await.unwrap();
@@ -719,7 +753,14 @@ async fn specs_that_cannot_run_are_refused_at_the_door() {
         (with(&|v| v["nnm"]["switch"] = json!({ "job": "nosuchjob", "seq": 0, "mode": 2 })), "nnm.switch.job"),
         (with(&|v| v["nnm"]["switch"] = json!({ "job": a, "seq": 99, "mode": 2 })), "nnm.switch.seq"),
         (with(&|v| v["nnm"]["switch"] = json!({ "job": a, "seq": 1, "mode": 150 })), "nnm.switch.mode"),
-        ({ let mut v = other_beam.clone(); v["nnm"]["switch"] = json!({ "job": a, "seq": 1, "mode": 2 }); v }, "nnm.switch.job"),
+        (
+            {
+                let mut v = other_beam.clone();
+                v["nnm"]["switch"] = json!({ "job": a, "seq": 1, "mode": 2 });
+                v
+            },
+            "nnm.switch.job",
+        ),
         (with(&|v| v["beam"]["length_m"] = json!(1e-320)), "beam.length_m"),
         (with(&|v| v["beam"]["section"]["thickness_m"] = json!(1e-310)), "beam.section.thickness_m"),
         (rollup, "loads"),
@@ -780,6 +821,8 @@ async fn progress_names_the_latest_point_each_limit_the_rate_and_the_expected_st
     let body = tokio::time::timeout(Duration::from_secs(10), &mut events).await.unwrap().unwrap();
     let last_point = body.split("\n\n").filter(|e| e.contains("event: point")).last().unwrap();
     assert!(last_point.contains("\"progress\"") && last_point.contains("\"probe_amplitude\""), "{last_point}");
+    // stability too, so that a live plot can draw stable and unstable points apart
+    assert!(body.split("\n\n").filter(|e| e.contains("event: point")).all(|e| e.contains("\"stable\":")), "{body}");
     s.shutdown().await;
 }
 
@@ -833,4 +876,56 @@ async fn spec_listing_exports_and_delete() {
     assert_eq!(left.0, 0);
     store.pool.close().await;
     integrity_ok(&db).await;
+}
+
+/// The local assets an HTML page names in `src="/..."` and `href="/..."`.
+fn assets_named(html: &str) -> Vec<String> {
+    let mut out = Vec::new();
+    for attr in ["src=\"/", "href=\"/"] {
+        let mut rest = html;
+        while let Some(i) = rest.find(attr) {
+            rest = &rest[i + attr.len() - 1..];
+            let end = rest.find('"').unwrap();
+            out.push(rest[..end].to_string());
+            rest = &rest[end..];
+        }
+    }
+    out
+}
+
+/// The page at `/` and the assets it names are served with their content types and need no
+/// token even when the API does; its script uses the API routes it shows.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_page_and_its_assets_are_served_without_a_token() {
+    let db = temp_db("page");
+    let c = reqwest::Client::new();
+    let s = InProcess::start(&db, 1, 3, Some("s3cret")).await;
+    assert_eq!(c.get(s.url("/v1/jobs")).send().await.unwrap().status().as_u16(), 401);
+    let r = c.get(s.url("/")).send().await.unwrap();
+    assert_eq!(r.status().as_u16(), 200);
+    let ct = |r: &reqwest::Response| r.headers().get("content-type").map(|v| v.to_str().unwrap().to_string()).unwrap_or_default();
+    assert!(ct(&r).starts_with("text/html"), "{}", ct(&r));
+    assert!(r.headers().get("content-security-policy").is_some_and(|v| v.to_str().unwrap().starts_with("default-src 'self'")));
+    let html = r.text().await.unwrap();
+    let assets = assets_named(&html);
+    assert!(assets.iter().any(|a| a.ends_with(".js")) && assets.iter().any(|a| a.ends_with(".css")), "{assets:?}");
+    let mut script = String::new();
+    for a in &assets {
+        let r = c.get(s.url(a)).send().await.unwrap();
+        assert_eq!(r.status().as_u16(), 200, "{a}");
+        let want = if a.ends_with(".js") { "text/javascript" } else { "text/css" };
+        assert!(ct(&r).starts_with(want), "{a}: {}", ct(&r));
+        if a.ends_with(".js") {
+            script.push_str(&r.text().await.unwrap());
+        }
+    }
+    let routes = ["/v1/jobs?limit=", "\"/v1/jobs/\" + id", "/events", "/points?format=ndjson", "/plots/", "/points?format=", "/spec"];
+    for route in routes.into_iter().chain(["Last-Event-ID", "Authorization"]) {
+        assert!(script.contains(route), "the script does not use {route}");
+    }
+    for kind in lienm::plot::KINDS {
+        assert!(html.contains(&format!("data-plot=\"{kind}\"")), "no link to the {kind} plot");
+    }
+    assert_eq!(c.get(s.url("/nothing.js")).send().await.unwrap().status().as_u16(), 404);
+    s.shutdown().await;
 }

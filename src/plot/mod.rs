@@ -49,7 +49,10 @@ pub fn frequency_energy(title: &str, branches: &[Branch], divided: &[Divided]) -
                 f.label(p.energy_j, p.frequency_hz, label);
             }
         }
-        f.legend(&format!("{} (filled: stable)", b.name), c, i % 2 == 1);
+        f.legend(b.name, c, i % 2 == 1);
+    }
+    if !branches.is_empty() {
+        f.legend("markers filled: stable, open: unstable", "none", false);
     }
     f.finish()
 }
@@ -269,7 +272,11 @@ mod tests {
     #[test]
     fn frequency_energy_plot_is_well_formed_and_contains_its_data() {
         let pts: Vec<PointRow> = (0..20).map(|i| row(i, 1e-4 * 2f64.powi(i as i32), 53.0 + i as f64 * 0.4, i == 10)).collect();
-        let s = frequency_energy("cc NNM1", &[Branch { name: "SE(2)", points: &pts }, Branch { name: "von Karman", points: &pts[..10] }], &[Divided { name: "NNM13", points: &pts, harmonic: 17 }]);
+        let s = frequency_energy(
+            "cc NNM1",
+            &[Branch { name: "SE(2)", points: &pts }, Branch { name: "von Karman", points: &pts[..10] }],
+            &[Divided { name: "NNM13", points: &pts, harmonic: 17 }],
+        );
         assert!(s.contains("NNM13 / 17"));
         assert!(s.starts_with("<?xml") && s.trim_end().ends_with("</svg>"));
         assert_eq!(s.matches("<svg").count(), s.matches("</svg>").count());

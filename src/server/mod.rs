@@ -5,11 +5,12 @@
 //! router, [`problem`] the `application/problem+json` errors, [`query`] query strings,
 //! [`admission`] the checks a spec passes before it is queued, [`progress`] what a job's
 //! progress means, [`events`] the server-sent event streams, [`workers`] the threads that run
-//! jobs. [`serve`] ties them together; the binary binds the socket and turns signals into its
-//! `shutdown` future.
+//! jobs, [`page`] the page at `/` for watching a branch grow. [`serve`] ties them together;
+//! the binary binds the socket and turns signals into its `shutdown` future.
 
 pub mod admission;
 pub mod events;
+pub mod page;
 pub mod problem;
 pub mod progress;
 pub mod query;
@@ -71,10 +72,7 @@ pub fn check_exposure(addrs: &[SocketAddr], token: Option<&str>, insecure: bool)
     if exposed.is_empty() || token.is_some() || insecure {
         return Ok(());
     }
-    Err(format!(
-        "--bind {}: listening beyond loopback needs a bearer token (LIENM_TOKEN or --token); pass --insecure to serve without one",
-        exposed.join(", ")
-    ))
+    Err(format!("--bind {}: listening beyond loopback needs a bearer token (LIENM_TOKEN or --token); pass --insecure to serve without one", exposed.join(", ")))
 }
 
 #[cfg(test)]
