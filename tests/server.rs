@@ -289,10 +289,10 @@ async fn concurrent_submissions_with_and_without_idempotency_keys() {
         assert!(*code == 201 || *code == 200, "{code}");
         let id = id.clone().unwrap();
         distinct.insert(id.clone());
-        if let Some(k) = key {
-            if let Some(prev) = ids.insert(k.clone(), id.clone()) {
-                assert_eq!(prev, id, "key {k} gave two jobs");
-            }
+        if let Some(k) = key
+            && let Some(prev) = ids.insert(k.clone(), id.clone())
+        {
+            assert_eq!(prev, id, "key {k} gave two jobs");
         }
     }
     // 40 distinct-key + 10 shared keys + 40 keyless

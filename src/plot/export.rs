@@ -66,7 +66,7 @@ mod tests {
         assert_eq!(row[12].parse::<f64>().unwrap().to_bits(), (1.0f64 / 3.0).to_bits());
         assert_eq!(row[10], "");
         assert_eq!(row[6], "5:1 with NNM3");
-        let back: serde_json::Value = serde_json::from_str(ndjson(&[p.clone()]).lines().next().unwrap()).unwrap();
+        let back: serde_json::Value = serde_json::from_str(ndjson(std::slice::from_ref(&p)).lines().next().unwrap()).unwrap();
         assert_eq!(back["energy_j"].as_f64().unwrap().to_bits(), p.energy_j.to_bits());
         assert_eq!(back["probes"][0]["axial"].as_f64().unwrap().to_bits(), (1.0f64 / 3.0).to_bits());
     }
