@@ -416,6 +416,24 @@ async fn bad_input_matrix() {
     ] {
         assert!(doc["paths"].get(path).is_some(), "openapi.json lacks {path}");
     }
+    // with the schemas of what goes in and comes out, and every error as a problem
+    let schemas = &doc["components"]["schemas"];
+    for name in ["JobSpec", "BeamSpec", "ContinuationSpec", "JobBody", "Progress", "PointRow", "ResumeBody", "ProblemBody", "JobsPage", "PointsPage"] {
+        assert!(schemas.get(name).is_some(), "openapi.json lacks the schema {name}");
+    }
+    assert!(schemas["JobSpec"]["required"].as_array().unwrap().iter().any(|f| f == "beam"), "{}", schemas["JobSpec"]);
+    let submit = &doc["paths"]["/v1/jobs"]["post"];
+    assert!(submit["requestBody"]["content"]["application/json"]["schema"].to_string().contains("JobSpec"), "{submit}");
+    assert!(submit["responses"]["201"]["content"]["application/json"]["schema"].to_string().contains("JobBody"), "{submit}");
+    for code in ["200", "201", "400", "401", "409", "413", "415", "422"] {
+        assert!(submit["responses"].get(code).is_some(), "POST /v1/jobs lacks status {code}");
+    }
+    for (path, method) in [("/v1/jobs/{id}", "get"), ("/v1/jobs/{id}/points", "get"), ("/v1/jobs/{id}/resume", "post"), ("/v1/jobs/{id}/events", "get")] {
+        let r = &doc["paths"][path][method]["responses"];
+        for code in ["401", "404"] {
+            assert!(r[code]["content"]["application/problem+json"]["schema"].to_string().contains("ProblemBody"), "{method} {path} {code}: {r}");
+        }
+    }
 }
 
 /// Storage full (max_page_count): the job fails with a storage error and its points are

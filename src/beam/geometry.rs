@@ -6,7 +6,7 @@ use crate::lie::se2::Se2;
 use serde::{Deserialize, Serialize};
 
 /// Boundary condition of a beam end.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum Support {
     /// position and rotation fixed: the node has no dof

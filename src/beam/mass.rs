@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 
 use super::se_element::{Mat6, SeElement, Vec6, strain_operator};
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum MassKind {
     #[default]

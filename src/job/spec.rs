@@ -31,7 +31,7 @@ impl SpecError {
     }
 }
 
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct JobSpec {
     #[serde(default)]
@@ -59,7 +59,7 @@ fn default_load_steps() -> usize {
     20
 }
 
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct BeamSpec {
     pub length_m: f64,
@@ -71,7 +71,7 @@ pub struct BeamSpec {
     pub supports: SupportsSpec,
 }
 
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct SectionSpec {
     pub area_m2: f64,
@@ -99,7 +99,7 @@ fn default_shear_factor() -> f64 {
     5.0 / 6.0
 }
 
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct MaterialSpec {
     pub youngs_modulus_pa: f64,
@@ -112,14 +112,14 @@ fn default_poisson() -> f64 {
     0.3
 }
 
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct SupportsSpec {
     pub start: Support,
     pub end: Support,
 }
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum ModelKind {
     /// planar geometrically exact beam on SE(2), 3 dofs per node
@@ -131,7 +131,7 @@ pub enum ModelKind {
     VonKarman,
 }
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum MembraneQuadrature {
     #[default]
@@ -140,7 +140,7 @@ pub enum MembraneQuadrature {
 }
 
 /// Model options that change the physics; defaults documented in docs/spec.md.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ModelSpec {
     #[serde(default)]
@@ -163,7 +163,7 @@ impl Default for ModelSpec {
     }
 }
 
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct NnmSpec {
     /// linear mode the branch starts from (1-based)
@@ -180,7 +180,7 @@ pub struct NnmSpec {
 /// Branch switching from point `seq` of job `job` (same beam, model and integration) onto the
 /// tongue of linear mode `mode`: its first orbit has that mode's modal coordinate
 /// `amplitude_m` above the stored orbit's ([`crate::nnm::Continuation::switch_branch`]).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct SwitchSpec {
     pub job: String,
@@ -205,7 +205,7 @@ impl Default for NnmSpec {
 }
 
 /// Integration fields; a missing one takes the engine's default ([`IntegratorOptions`]).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct IntegrationSpec {
     pub steps_per_period: usize,
@@ -227,7 +227,7 @@ impl Default for IntegrationSpec {
 
 /// Continuation fields; a missing one takes the engine's default ([`ContinuationParams`],
 /// [`Stops`], [`TonguePolicy`]).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct ContinuationSpec {
     pub max_points: usize,
@@ -285,14 +285,14 @@ impl Default for ContinuationSpec {
     }
 }
 
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ProbeSpec {
     /// station along the beam as a fraction of its length, in [0, 1]
     pub x_over_length: f64,
 }
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum LoadPoint {
     /// the end node (node N)
@@ -300,7 +300,7 @@ pub enum LoadPoint {
 }
 
 /// A dead end load: global force and moment, applied in `load_steps` equal increments.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct LoadSpec {
     pub at: LoadPoint,

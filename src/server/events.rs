@@ -6,6 +6,7 @@
 
 use super::problem::Problem;
 use super::routes::authorised;
+use super::schema::ProblemBody;
 use super::state::AppState;
 use crate::store::Store;
 use axum::body::Body;
@@ -28,7 +29,7 @@ const SHUTDOWN_EVENT: &str = "event: shutdown\ndata: {\"reason\":\"the server is
 type Tx = mpsc::Sender<Result<String, std::io::Error>>;
 
 #[utoipa::path(get, path = "/v1/jobs/{id}/events", tag = "jobs", params(("id" = String, Path)),
-    responses((status = 200, description = "text/event-stream: state changes and points; honours Last-Event-ID; a final `shutdown` event when the server stops")))]
+    responses((status = 200, description = "text/event-stream: state changes and points; honours Last-Event-ID; a final `shutdown` event when the server stops"), (status = 401, description = "a token is configured and the request has no matching Authorization: Bearer header", body = ProblemBody, content_type = "application/problem+json"), (status = 404, description = "no such job", body = ProblemBody, content_type = "application/problem+json"), (status = 422, description = "Last-Event-ID is not an event id", body = ProblemBody, content_type = "application/problem+json")))]
 pub async fn events(State(st): State<Arc<AppState>>, headers: HeaderMap, Path(id): Path<String>) -> Result<Response, Problem> {
     authorised(&st, &headers)?;
     let after = match headers.get("last-event-id") {

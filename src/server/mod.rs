@@ -15,6 +15,7 @@ pub mod problem;
 pub mod progress;
 pub mod query;
 pub mod routes;
+pub mod schema;
 pub mod state;
 pub mod workers;
 

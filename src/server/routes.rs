@@ -5,6 +5,7 @@ use super::admission;
 use super::events::events;
 use super::problem::{Problem, body_problem, spec_problem};
 use super::query::Params;
+use super::schema::{JobBody, JobsPage, PointsPage, ProblemBody, Progress};
 use super::state::AppState;
 use crate::job::JobSpec;
 use crate::nnm::StopReason;
@@ -15,6 +16,8 @@ use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
 use axum::{Json, Router};
 use serde::Deserialize;
+
+use crate::store::PointRow;
 use serde_json::{Value, json};
 use sha2::{Digest, Sha256};
 use std::sync::Arc;
@@ -90,10 +93,8 @@ fn idempotency_key(headers: &HeaderMap) -> Result<Option<String>, Problem> {
 }
 
 #[utoipa::path(post, path = "/v1/jobs", tag = "jobs",
-    request_body(content = String, content_type = "application/json", description = "job spec (interface.md); optional header Idempotency-Key"),
-    responses((status = 201, description = "job queued"), (status = 200, description = "same Idempotency-Key and spec: the existing job"),
-        (status = 400, description = "malformed JSON"), (status = 409, description = "Idempotency-Key reused with another spec"),
-        (status = 413, description = "body over 256 KiB"), (status = 415, description = "not application/json"), (status = 422, description = "invalid field, named in `field`")))]
+    request_body(content = JobSpec, content_type = "application/json", description = "the job spec (docs/spec.md); optional header Idempotency-Key"),
+    responses((status = 201, description = "job queued", body = JobBody), (status = 200, description = "same Idempotency-Key and spec: the existing job", body = JobBody), (status = 400, description = "malformed JSON, or bytes after the document", body = ProblemBody, content_type = "application/problem+json"), (status = 401, description = "a token is configured and the request has no matching Authorization: Bearer header", body = ProblemBody, content_type = "application/problem+json"), (status = 409, description = "Idempotency-Key reused with another spec", body = ProblemBody, content_type = "application/problem+json"), (status = 413, description = "body over 256 KiB", body = ProblemBody, content_type = "application/problem+json"), (status = 415, description = "not application/json", body = ProblemBody, content_type = "application/problem+json"), (status = 422, description = "invalid field, named in `field`; or a spec that cannot run (mode, switch source, loads)", body = ProblemBody, content_type = "application/problem+json")))]
 async fn submit(State(st): State<Shared>, req: Request) -> Res {
     authorised(&st, req.headers())?;
     let (headers, body) = read_body(req).await?;
@@ -157,7 +158,7 @@ fn limit(p: &Params, default: i64) -> Result<i64, Problem> {
 #[utoipa::path(get, path = "/v1/jobs", tag = "jobs",
     params(("state" = Option<String>, Query, description = "filter by state"), ("order" = Option<String>, Query, description = "newest (default) or oldest first"),
         ("cursor" = Option<i64>, Query, description = "next_cursor of the previous page"), ("limit" = Option<i64>, Query, description = "1..=1000, default 100")),
-    responses((status = 200, description = "{jobs, next_cursor}"), (status = 422, description = "bad query, the parameter named in `field`")))]
+    responses((status = 200, description = "a page of jobs", body = JobsPage), (status = 401, description = "a token is configured and the request has no matching Authorization: Bearer header", body = ProblemBody, content_type = "application/problem+json"), (status = 422, description = "bad query, the parameter named in `field`", body = ProblemBody, content_type = "application/problem+json")))]
 async fn list(State(st): State<Shared>, headers: HeaderMap, RawQuery(q): RawQuery) -> Res {
     authorised(&st, &headers)?;
     let p = Params::parse(q.as_deref(), &["state", "order", "cursor", "limit"])?;
@@ -175,7 +176,7 @@ async fn list(State(st): State<Shared>, headers: HeaderMap, RawQuery(q): RawQuer
 }
 
 #[utoipa::path(get, path = "/v1/jobs/{id}", tag = "jobs", params(("id" = String, Path)),
-    responses((status = 200, description = "state, stop reason or error, and progress: points, max_points, latest {seq, frequency_hz, energy_j, probe_amplitude}, limits [{limit, value, now, fraction}], points_per_minute, expected_stop {limit, points_to_go, eta_s}"), (status = 404, description = "no such job")))]
+    responses((status = 200, description = "the job, with its `progress`: points, max_points, latest {seq, frequency_hz, energy_j, probe_amplitude}, limits [{limit, value, now, fraction}], points_per_minute, expected_stop {limit, points_to_go, eta_s}", body = JobBody), (status = 401, description = "a token is configured and the request has no matching Authorization: Bearer header", body = ProblemBody, content_type = "application/problem+json"), (status = 404, description = "no such job", body = ProblemBody, content_type = "application/problem+json")))]
 async fn status(State(st): State<Shared>, headers: HeaderMap, Path(id): Path<String>) -> Res {
     authorised(&st, &headers)?;
     let job = st.store.job(&id).await?;
@@ -183,7 +184,7 @@ async fn status(State(st): State<Shared>, headers: HeaderMap, Path(id): Path<Str
 }
 
 #[utoipa::path(get, path = "/v1/jobs/{id}/spec", tag = "jobs", params(("id" = String, Path)),
-    responses((status = 200, description = "the job's spec as stored: parsed, with every default filled in"), (status = 404, description = "no such job")))]
+    responses((status = 200, description = "the job's spec as stored: parsed, with every default filled in", body = JobSpec), (status = 401, description = "a token is configured and the request has no matching Authorization: Bearer header", body = ProblemBody, content_type = "application/problem+json"), (status = 404, description = "no such job", body = ProblemBody, content_type = "application/problem+json")))]
 async fn spec(State(st): State<Shared>, headers: HeaderMap, Path(id): Path<String>) -> Res {
     authorised(&st, &headers)?;
     let job = st.store.job(&id).await?;
@@ -193,7 +194,7 @@ async fn spec(State(st): State<Shared>, headers: HeaderMap, Path(id): Path<Strin
 }
 
 #[utoipa::path(delete, path = "/v1/jobs/{id}", tag = "jobs", params(("id" = String, Path)),
-    responses((status = 204, description = "the job, its points and its events are gone"), (status = 404, description = "no such job"), (status = 409, description = "the job has not ended: cancel it first")))]
+    responses((status = 204, description = "the job, its points and its events are gone"), (status = 401, description = "a token is configured and the request has no matching Authorization: Bearer header", body = ProblemBody, content_type = "application/problem+json"), (status = 404, description = "no such job", body = ProblemBody, content_type = "application/problem+json"), (status = 409, description = "the job has not ended: cancel it first", body = ProblemBody, content_type = "application/problem+json")))]
 async fn delete(State(st): State<Shared>, headers: HeaderMap, Path(id): Path<String>) -> Res {
     authorised(&st, &headers)?;
     let job = st.store.job(&id).await?;
@@ -204,7 +205,7 @@ async fn delete(State(st): State<Shared>, headers: HeaderMap, Path(id): Path<Str
 }
 
 #[utoipa::path(post, path = "/v1/jobs/{id}/cancel", tag = "jobs", params(("id" = String, Path)),
-    responses((status = 202, description = "cancelled, or cancelling at the next time step; idempotent"), (status = 409, description = "job already ended")))]
+    responses((status = 202, description = "cancelled, or cancelling at the next time step; idempotent", body = JobBody), (status = 401, description = "a token is configured and the request has no matching Authorization: Bearer header", body = ProblemBody, content_type = "application/problem+json"), (status = 404, description = "no such job", body = ProblemBody, content_type = "application/problem+json"), (status = 409, description = "job already ended", body = ProblemBody, content_type = "application/problem+json")))]
 async fn cancel(State(st): State<Shared>, headers: HeaderMap, Path(id): Path<String>) -> Res {
     authorised(&st, &headers)?;
     let job = st.store.job(&id).await?;
@@ -230,7 +231,7 @@ async fn cancel(State(st): State<Shared>, headers: HeaderMap, Path(id): Path<Str
     Ok((StatusCode::ACCEPTED, Json(job_view(&st, &job).await?)).into_response())
 }
 
-#[derive(Deserialize, Default)]
+#[derive(Deserialize, Default, utoipa::ToSchema)]
 #[serde(deny_unknown_fields)]
 struct ResumeBody {
     max_points: Option<i64>,
@@ -248,8 +249,8 @@ fn resume_body(bytes: &[u8]) -> Result<ResumeBody, Problem> {
 }
 
 #[utoipa::path(post, path = "/v1/jobs/{id}/resume", tag = "jobs", params(("id" = String, Path)),
-    request_body(content = String, content_type = "application/json", description = "optional {max_points, max_energy_j}: limits may only grow"),
-    responses((status = 202, description = "queued to continue from the last checkpoint"), (status = 409, description = "job is active"), (status = 422, description = "a limit would shrink")))]
+    request_body(content = ResumeBody, content_type = "application/json", description = "optional; limits may only grow"),
+    responses((status = 202, description = "queued to continue from the last checkpoint", body = JobBody), (status = 400, description = "malformed JSON", body = ProblemBody, content_type = "application/problem+json"), (status = 401, description = "a token is configured and the request has no matching Authorization: Bearer header", body = ProblemBody, content_type = "application/problem+json"), (status = 404, description = "no such job", body = ProblemBody, content_type = "application/problem+json"), (status = 409, description = "job is active", body = ProblemBody, content_type = "application/problem+json"), (status = 415, description = "not application/json", body = ProblemBody, content_type = "application/problem+json"), (status = 422, description = "a limit would shrink, or an unknown field", body = ProblemBody, content_type = "application/problem+json")))]
 async fn resume(State(st): State<Shared>, Path(id): Path<String>, req: Request) -> Res {
     authorised(&st, req.headers())?;
     let (_, bytes) = read_body(req).await?;
@@ -358,7 +359,7 @@ fn export(st: &AppState, id: String, after_seq: i64, format: Format) -> Response
 #[utoipa::path(get, path = "/v1/jobs/{id}/points", tag = "points",
     params(("id" = String, Path), ("after_seq" = Option<i64>, Query), ("limit" = Option<i64>, Query, description = "1..=1000; without it a CSV or NDJSON export is the whole branch"),
         ("format" = Option<String>, Query, description = "json, csv or ndjson (else the Accept header decides)")),
-    responses((status = 200, description = "JSON {points, next_after_seq}; text/csv or application/x-ndjson, streamed")))]
+    responses((status = 200, description = "JSON page; with format=csv or ndjson (or the Accept header) the whole branch as text/csv or application/x-ndjson, streamed", body = PointsPage), (status = 401, description = "a token is configured and the request has no matching Authorization: Bearer header", body = ProblemBody, content_type = "application/problem+json"), (status = 404, description = "no such job", body = ProblemBody, content_type = "application/problem+json"), (status = 422, description = "bad query, the parameter named in `field`", body = ProblemBody, content_type = "application/problem+json")))]
 async fn points(State(st): State<Shared>, headers: HeaderMap, Path(id): Path<String>, RawQuery(q): RawQuery) -> Res {
     authorised(&st, &headers)?;
     let p = Params::parse(q.as_deref(), &["after_seq", "limit", "format"])?;
@@ -391,7 +392,7 @@ fn path_seq(seq: &str) -> Result<i64, Problem> {
 /// `GET /v1/jobs/{id}/plots/{kind}.svg`
 #[utoipa::path(get, path = "/v1/jobs/{id}/plots/{kind}.svg", tag = "plots",
     params(("id" = String, Path), ("kind" = String, Path, description = "fep, amplitude, history, phase, spectrum or shape"), ("seq" = Option<i64>, Query, description = "point of the orbit plots")),
-    responses((status = 200, description = "image/svg+xml"), (status = 422, description = "unknown kind or point, named in `field`")))]
+    responses((status = 200, description = "image/svg+xml"), (status = 401, description = "a token is configured and the request has no matching Authorization: Bearer header", body = ProblemBody, content_type = "application/problem+json"), (status = 404, description = "no such job", body = ProblemBody, content_type = "application/problem+json"), (status = 422, description = "unknown kind or point, named in `field`", body = ProblemBody, content_type = "application/problem+json")))]
 async fn plot(State(st): State<Shared>, headers: HeaderMap, Path((id, file)): Path<(String, String)>, RawQuery(q): RawQuery) -> Res {
     authorised(&st, &headers)?;
     let p = Params::parse(q.as_deref(), &["seq"])?;
@@ -418,7 +419,7 @@ async fn plot(State(st): State<Shared>, headers: HeaderMap, Path((id, file)): Pa
 
 #[utoipa::path(get, path = "/v1/jobs/{id}/points/{seq}", tag = "points",
     params(("id" = String, Path), ("seq" = i64, Path), ("history" = Option<bool>, Query, description = "recompute the orbit's time history")),
-    responses((status = 200, description = "the point, its Floquet multipliers, optionally its history"), (status = 404, description = "no such point"), (status = 422, description = "seq is not a point number")))]
+    responses((status = 200, description = "the point's fields, its Floquet multipliers [[re, im], ...] and, with history=true, the orbit's time history", body = PointRow), (status = 401, description = "a token is configured and the request has no matching Authorization: Bearer header", body = ProblemBody, content_type = "application/problem+json"), (status = 404, description = "no such job or point", body = ProblemBody, content_type = "application/problem+json"), (status = 422, description = "seq is not a point number, or a bad query", body = ProblemBody, content_type = "application/problem+json")))]
 async fn point(State(st): State<Shared>, headers: HeaderMap, Path((id, seq)): Path<(String, String)>, RawQuery(q): RawQuery) -> Res {
     authorised(&st, &headers)?;
     let p = Params::parse(q.as_deref(), &["history"])?;
@@ -449,7 +450,11 @@ async fn healthz() -> Response {
 /// The OpenAPI document, generated from the route annotations.
 #[derive(utoipa::OpenApi)]
 #[openapi(
-    info(title = "lienm", description = "Nonlinear normal modes of flexible beams: a batch job service. Errors are application/problem+json."),
+    info(
+        title = "lienm",
+        description = "Nonlinear normal modes of flexible beams: a batch job service. Every error is application/problem+json (ProblemBody); a route asked with another method answers 405 with Allow."
+    ),
+    components(schemas(JobSpec, JobBody, Progress, PointRow, ResumeBody, ProblemBody, JobsPage, PointsPage)),
     paths(submit, list, status, spec, delete, cancel, resume, points, point, plot, super::events::events, healthz, openapi)
 )]
 pub struct ApiDoc;

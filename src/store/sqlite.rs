@@ -92,7 +92,7 @@ pub struct JobRow {
 }
 
 /// A stored point, as `lienm points` and the API show it.
-#[derive(Clone, Debug, Serialize, PartialEq)]
+#[derive(Clone, Debug, Serialize, PartialEq, utoipa::ToSchema)]
 pub struct PointRow {
     pub seq: i64,
     pub frequency_hz: f64,
@@ -111,7 +111,7 @@ pub struct PointRow {
     pub step: f64,
 }
 
-#[derive(Clone, Debug, Serialize, PartialEq, serde::Deserialize)]
+#[derive(Clone, Debug, Serialize, PartialEq, serde::Deserialize, utoipa::ToSchema)]
 pub struct ProbeValue {
     pub transverse: f64,
     pub axial: f64,

@@ -1,0 +1,104 @@
+//! Shapes of the API's bodies for the OpenAPI document (`/v1/openapi.json`). The handlers build
+//! these bodies from the store's rows; the structs here only describe them.
+
+use crate::store::{JobState, PointRow};
+use utoipa::ToSchema;
+
+/// An RFC 9457 problem, the body of every error (`application/problem+json`).
+#[derive(ToSchema)]
+#[allow(dead_code)]
+pub struct ProblemBody {
+    /// always `about:blank`
+    r#type: String,
+    title: String,
+    status: u16,
+    detail: String,
+    /// the offending spec field (JSON path), query or path parameter, or header
+    field: Option<String>,
+}
+
+/// A job as the API shows it.
+#[derive(ToSchema)]
+#[allow(dead_code)]
+pub struct JobBody {
+    id: String,
+    name: String,
+    state: JobState,
+    /// RFC 3339, UTC
+    created_at: String,
+    updated_at: String,
+    /// why a finished job stopped (`max_points`, `max_energy`, `fold`, ...)
+    stop_reason: Option<String>,
+    /// why a failed job failed
+    error: Option<String>,
+    /// runs started, crashes included
+    attempts: i64,
+    progress: Progress,
+}
+
+/// How far a job has gone. A list (`GET /v1/jobs`) gives `points` and `max_points`; one job
+/// (`GET /v1/jobs/{id}`) adds the rest once it has points.
+#[derive(ToSchema)]
+#[allow(dead_code)]
+pub struct Progress {
+    points: i64,
+    max_points: Option<i64>,
+    latest: Option<Latest>,
+    /// every limit of the spec, how near the branch is to it
+    limits: Option<Vec<Limit>>,
+    /// over the last points stored
+    points_per_minute: Option<f64>,
+    /// the limit the branch is expected to reach first
+    expected_stop: Option<ExpectedStop>,
+}
+
+/// The newest stored point.
+#[derive(ToSchema)]
+#[allow(dead_code)]
+pub struct Latest {
+    seq: i64,
+    frequency_hz: f64,
+    energy_j: f64,
+    /// the first probe's transverse amplitude, m
+    probe_amplitude: Option<f64>,
+}
+
+/// One stop of the spec and the branch's distance to it.
+#[derive(ToSchema)]
+#[allow(dead_code)]
+pub struct Limit {
+    /// `max_points`, `max_energy_j`, `max_probe_amplitude`, `max_frequency_hz` or `min_frequency_hz`
+    limit: String,
+    value: f64,
+    now: f64,
+    /// `now / value` (`value / now` for `min_frequency_hz`): 1 at the limit
+    fraction: f64,
+}
+
+/// The limit expected first, and when.
+#[derive(ToSchema)]
+#[allow(dead_code)]
+pub struct ExpectedStop {
+    limit: String,
+    points_to_go: f64,
+    /// at the current pace; null before a pace is known
+    eta_s: Option<f64>,
+}
+
+/// A page of jobs, newest first unless `order=oldest`.
+#[derive(ToSchema)]
+#[allow(dead_code)]
+pub struct JobsPage {
+    jobs: Vec<JobBody>,
+    /// pass as `cursor` for the next page; null on the last
+    next_cursor: Option<i64>,
+}
+
+/// A page of branch points.
+#[derive(ToSchema)]
+#[allow(dead_code)]
+pub struct PointsPage {
+    points: Vec<PointRow>,
+    /// pass as `after_seq` for the next page; null on the last
+    next_after_seq: Option<i64>,
+}
