@@ -5,7 +5,7 @@
 use clap::{Parser, Subcommand};
 use lienm::job::{JobSpec, build};
 use lienm::nnm::SpecialKind;
-use lienm::store::{JobState, Store};
+use lienm::store::{JobState, Location, Store};
 use serde_json::json;
 use std::io::Read;
 use std::process::ExitCode;
@@ -60,12 +60,12 @@ enum Command {
         json: bool,
     },
     /// Runs one continuation job locally (the same code path as a service worker); every
-    /// converged point is stored in the SQLite file --db before the next is computed
+    /// converged point is stored in the database --db before the next is computed
     #[command(after_help = "Example: lienm run jobs/cc-nnm1-se2.json --db lienm.db")]
     Run {
         /// job spec file (JSON, docs/spec.md), or - for stdin
         spec: String,
-        /// SQLite database file
+        /// database: a SQLite file (a path or sqlite://PATH) or postgres://USER@HOST/DB
         #[arg(long, default_value = "lienm.db")]
         db: String,
         /// print one JSON document instead of the human summary
@@ -77,7 +77,7 @@ enum Command {
     Resume {
         /// job id (as `lienm run` printed it, or from `lienm jobs`)
         job: String,
-        /// SQLite database file
+        /// database: a SQLite file (a path or sqlite://PATH) or postgres://USER@HOST/DB
         #[arg(long, default_value = "lienm.db")]
         db: String,
         /// raise continuation.max_points to this
@@ -93,7 +93,7 @@ enum Command {
     /// The jobs of a database, newest first (e.g. `lienm jobs --state failed`)
     #[command(after_help = "Example: lienm jobs --db lienm.db --state failed")]
     Jobs {
-        /// SQLite database file
+        /// database: a SQLite file (a path or sqlite://PATH) or postgres://USER@HOST/DB
         #[arg(long, default_value = "lienm.db")]
         db: String,
         /// only jobs in this state (queued, running, cancelling, cancelled, interrupted,
@@ -109,7 +109,7 @@ enum Command {
     Points {
         /// job id (as `lienm run` printed it, or from `lienm jobs`)
         job: String,
-        /// SQLite database file
+        /// database: a SQLite file (a path or sqlite://PATH) or postgres://USER@HOST/DB
         #[arg(long, default_value = "lienm.db")]
         db: String,
         /// print one JSON document instead of the human summary
@@ -129,7 +129,7 @@ enum Command {
         /// every how many stored points (1: all; each costs one full period with sensitivities)
         #[arg(long, default_value_t = 1)]
         every: usize,
-        /// SQLite database file
+        /// database: a SQLite file (a path or sqlite://PATH) or postgres://USER@HOST/DB
         #[arg(long, default_value = "lienm.db")]
         db: String,
         /// print one JSON document instead of the human summary
@@ -151,23 +151,24 @@ enum Command {
         /// SVG file to write
         #[arg(long)]
         out: String,
-        /// SQLite database file
+        /// database: a SQLite file (a path or sqlite://PATH) or postgres://USER@HOST/DB
         #[arg(long, default_value = "lienm.db")]
         db: String,
         /// fep only: another job's branch with its frequency divided by K, as JOB:K (repeatable)
         #[arg(long)]
         divided: Vec<String>,
     },
-    /// The HTTP service: queue, workers, SQLite checkpoints (docs/service.md)
+    /// The HTTP service: queue, workers, checkpoints in SQLite or PostgreSQL (docs/service.md)
     #[command(after_help = "Example: LIENM_TOKEN=s3cret lienm serve --bind 0.0.0.0:8080 --workers 2")]
     Serve {
-        /// SQLite database file
-        #[arg(long, default_value = "lienm.db")]
+        /// database: a SQLite file (a path or sqlite://PATH) or postgres://USER@HOST/DB
+        #[arg(long, env = "LIENM_DB", default_value = "lienm.db")]
         db: String,
         /// address to listen on; beyond loopback it needs a token or --insecure
         #[arg(long, default_value = "127.0.0.1:8080")]
         bind: String,
-        /// worker threads (each runs one job)
+        /// worker threads (each runs one job); 0 serves the API only, with `lienm worker`
+        /// processes running the jobs
         #[arg(long, default_value_t = 1)]
         workers: usize,
         /// require `Authorization: Bearer TOKEN`
@@ -185,6 +186,27 @@ enum Command {
         /// submit, cancel and resume jobs)
         #[arg(long)]
         insecure: bool,
+        /// seconds a claimed job stays its worker's without a heartbeat (beats come every
+        /// sixth of it); after that another worker may take it over
+        #[arg(long, default_value_t = 60)]
+        lease_s: u64,
+    },
+    /// Runs queued jobs without serving HTTP, until SIGTERM or Ctrl-C: start any number, on
+    /// any hosts, against one PostgreSQL database (docs/service.md "Many hosts")
+    #[command(after_help = "Example: lienm worker --db postgres://lienm@db.example/lienm --concurrency 2")]
+    Worker {
+        /// database: a SQLite file (a path or sqlite://PATH) or postgres://USER@HOST/DB
+        #[arg(long, env = "LIENM_DB", default_value = "lienm.db")]
+        db: String,
+        /// jobs run at once, one thread each
+        #[arg(long, default_value_t = 1)]
+        concurrency: usize,
+        /// how many times a job may be started before a crash fails it (as for serve)
+        #[arg(long, default_value_t = 3)]
+        max_attempts: i64,
+        /// seconds a claimed job stays this worker's without a heartbeat (as for serve)
+        #[arg(long, default_value_t = 60)]
+        lease_s: u64,
     },
     /// Speed against error (release build): cost per period and per shooting Newton iteration
     /// against elements and steps, and frequency error at a fixed amplitude against wall time,
@@ -391,17 +413,37 @@ fn runtime() -> Result<tokio::runtime::Runtime, Failure> {
     tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build().map_err(|e| Failure::run(format!("tokio runtime: {e}")))
 }
 
+/// What `--db` names, checked before anything connects: a bad URL is bad input.
+fn location(db: &str) -> Result<Location, Failure> {
+    Location::parse(db).map_err(|e| Failure::input(e.to_string()))
+}
+
+/// `db` as error messages show it (without a password).
+fn shown(db: &str) -> String {
+    lienm::store::postgres::redact(db)
+}
+
+fn store_failure(db: &str, e: lienm::store::StoreError) -> Failure {
+    match e {
+        lienm::store::StoreError::Url(m) => Failure::input(m),
+        e => Failure::run(format!("{}: {e}", shown(db))),
+    }
+}
+
 fn open_store(rt: &tokio::runtime::Runtime, db: &str) -> Result<Store, Failure> {
-    rt.block_on(Store::open(db)).map_err(|e| Failure::run(format!("{db}: {e}")))
+    location(db)?;
+    rt.block_on(Store::open(db)).map_err(|e| store_failure(db, e))
 }
 
 /// The store of the commands that read or continue stored jobs: a missing file is a mistake
 /// (a wrong --db), not a reason to create an empty database.
 fn existing_store(rt: &tokio::runtime::Runtime, db: &str) -> Result<Store, Failure> {
-    if !std::path::Path::new(db).exists() {
+    if let Some(file) = location(db)?.file()
+        && !std::path::Path::new(file).exists()
+    {
         return Err(Failure::input(format!("--db {db}: no such database")));
     }
-    rt.block_on(Store::open_existing(db)).map_err(|e| Failure::run(format!("{db}: {e}")))
+    rt.block_on(Store::open_existing(db)).map_err(|e| store_failure(db, e))
 }
 
 /// The job's progress as the service reports it, in one line under the point's.
@@ -458,8 +500,9 @@ fn drive(rt: &tokio::runtime::Runtime, store: &Store, db: &str, job: &str, fence
         println!("job {job}: {} points, {} ({})", row.points, row.state, row.stop_reason.as_deref().or(row.error.as_deref()).unwrap_or(""));
     }
     if row.points > 0 {
-        // next to the database, so that runs in one folder keep their figures together
-        let dir = std::path::Path::new(db).parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(std::path::Path::new("."));
+        // next to a SQLite file, so that runs in one folder keep their figures together
+        let file = Location::parse(db).ok().and_then(|l| l.file().map(std::path::PathBuf::from));
+        let dir = file.as_deref().and_then(std::path::Path::parent).filter(|p| !p.as_os_str().is_empty()).unwrap_or(std::path::Path::new("."));
         let out = dir.join(format!("lienm-{job}-fep.svg")).to_string_lossy().into_owned();
         match rt.block_on(lienm::plot::render(store, &[job.to_string()], "fep", None)) {
             Ok(svg) => match std::fs::write(&out, svg) {
@@ -489,7 +532,7 @@ fn run(path: &str, db: &str, as_json: bool) -> Result<(), Failure> {
     let spec_json = serde_json::to_string(&spec).expect("specs serialise");
     rt.block_on(store.create_job(&id, &spec.name, &spec_json, JobState::Queued, None)).map_err(|e| Failure::run(e.to_string()))?;
     let fence = rt.block_on(store.claim(&id, "cli", 60_000)).map_err(|e| Failure::run(e.to_string()))?.expect("a new job is claimable");
-    eprintln!("job {id} ({}) in {db}", spec.name);
+    eprintln!("job {id} ({}) in {}", spec.name, shown(db));
     drive(&rt, &store, db, &id, fence, as_json)
 }
 
@@ -620,12 +663,23 @@ fn plot(jobs: &[String], kind: &str, seq: Option<i64>, out: &str, db: &str, divi
     Ok(())
 }
 
+/// `--lease-s` in ms: between 1 s and a day.
+fn lease_ms(lease_s: u64) -> Result<i64, Failure> {
+    if !(1..=86_400).contains(&lease_s) {
+        return Err(Failure::input("--lease-s: must be between 1 and 86400"));
+    }
+    Ok(lease_s as i64 * 1000)
+}
+
 fn serve(cfg: lienm::server::Config) -> Result<(), Failure> {
-    if !(1..=64).contains(&cfg.workers) {
-        return Err(Failure::input("--workers: must be between 1 and 64"));
+    if cfg.workers > 64 {
+        return Err(Failure::input("--workers: must be between 0 and 64"));
     }
     if cfg.max_attempts < 1 {
         return Err(Failure::input("--max-attempts: must be at least 1"));
+    }
+    if matches!(location(&cfg.db)?, Location::Postgres(_)) && cfg.max_db_pages.is_some() {
+        return Err(Failure::input("--max-db-pages caps a SQLite file; set quotas in PostgreSQL itself"));
     }
     let addrs: Vec<std::net::SocketAddr> =
         std::net::ToSocketAddrs::to_socket_addrs(&cfg.bind).map_err(|e| Failure::input(format!("--bind {}: {e}", cfg.bind)))?.collect();
@@ -640,6 +694,26 @@ fn serve(cfg: lienm::server::Config) -> Result<(), Failure> {
         println!("lienm: listening on http://{addr}");
         tracing::info!(%addr, workers = cfg.workers, "serving");
         lienm::server::serve(listener, state, cfg.workers, stop).await.map_err(Failure::run)
+    })
+}
+
+fn worker(cfg: lienm::server::Config) -> Result<(), Failure> {
+    if !(1..=64).contains(&cfg.workers) {
+        return Err(Failure::input("--concurrency: must be between 1 and 64"));
+    }
+    if cfg.max_attempts < 1 {
+        return Err(Failure::input("--max-attempts: must be at least 1"));
+    }
+    location(&cfg.db)?;
+    let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().map_err(|e| Failure::run(e.to_string()))?;
+    rt.block_on(async {
+        let stop = shutdown_signal();
+        let state = lienm::server::AppState::open(&cfg).await.map_err(Failure::run)?;
+        // the line scripts wait for
+        println!("lienm: worker running {} jobs at a time on {}", cfg.workers, shown(&cfg.db));
+        tracing::info!(workers = cfg.workers, "working");
+        lienm::server::work(state, cfg.workers, stop).await;
+        Ok(())
     })
 }
 
@@ -731,9 +805,21 @@ fn main() -> ExitCode {
         Command::Bench { quick, out, branches, no_studies } => {
             bench(lienm::bench::Options { quick, studies: !no_studies, branches: branches.unwrap_or(0) }, &out)
         }
-        Command::Serve { db, bind, workers, token, max_attempts, max_db_pages, insecure } => {
-            serve(lienm::server::Config { db, bind, workers, token, max_attempts, max_db_pages, insecure })
+        Command::Serve { db, bind, workers, token, max_attempts, max_db_pages, insecure, lease_s } => {
+            lease_ms(lease_s).and_then(|lease_ms| serve(lienm::server::Config { db, bind, workers, token, max_attempts, max_db_pages, insecure, lease_ms }))
         }
+        Command::Worker { db, concurrency, max_attempts, lease_s } => lease_ms(lease_s).and_then(|lease_ms| {
+            worker(lienm::server::Config {
+                db,
+                bind: String::new(),
+                workers: concurrency,
+                token: None,
+                max_attempts,
+                max_db_pages: None,
+                insecure: false,
+                lease_ms,
+            })
+        }),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

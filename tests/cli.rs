@@ -340,7 +340,7 @@ fn serve_beyond_loopback_needs_a_token_and_logs_plain_text() {
 /// Every subcommand's help describes each of its arguments and ends with an example.
 #[test]
 fn every_subcommand_help_describes_its_arguments_with_an_example() {
-    for cmd in ["modes", "simulate", "run", "resume", "jobs", "points", "crossings", "plot", "serve", "bench", "static"] {
+    for cmd in ["modes", "simulate", "run", "resume", "jobs", "points", "crossings", "plot", "serve", "worker", "bench", "static"] {
         let (code, out, err) = lienm(&[cmd, "--help"], None);
         assert_eq!(code, 0, "{cmd}: {err}");
         assert!(out.contains("Example: "), "{cmd} has no example:\n{out}");
@@ -349,4 +349,28 @@ fn every_subcommand_help_describes_its_arguments_with_an_example() {
             assert!(words > 0, "{cmd}: undocumented argument {line:?}");
         }
     }
+}
+
+/// A `--db` that names no database this build opens is bad input, said plainly (a password in
+/// it is not echoed); an unreachable server is a run failure naming the cause.
+#[test]
+fn a_bad_db_url_is_refused_with_a_clear_error() {
+    for (args, want) in [
+        (vec!["jobs", "--db", "mysql://u:pw@h/d"], "unsupported scheme mysql://"),
+        (vec!["worker", "--db", "redis://h"], "unsupported scheme redis://"),
+        (vec!["serve", "--db", "sqlite://"], "no file named"),
+        (vec!["worker", "--db", "x.db", "--concurrency", "0"], "--concurrency"),
+        (vec!["serve", "--db", "x.db", "--lease-s", "0"], "--lease-s"),
+    ] {
+        let (code, _, err) = lienm(&args, None);
+        assert_eq!(code, 2, "{args:?}: {err}");
+        assert!(err.contains(want) && !err.contains("pw@"), "{args:?}: {err}");
+        assert!(!err.contains("panicked"), "{err}");
+    }
+    let (code, _, err) = lienm(&["jobs", "--db", "postgres://u:pw@127.0.0.1:1/d"], None);
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("Connection refused") && err.contains("u:***@") && !err.contains(":pw@"), "{err}");
+    let (code, _, err) = lienm(&["serve", "--db", "postgres://u@127.0.0.1:1/d", "--max-db-pages", "10"], None);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("--max-db-pages"), "{err}");
 }

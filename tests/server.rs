@@ -4,7 +4,7 @@
 //! steps per period) so that a branch of dozens of points takes about a second; the engine is
 //! the real one.
 
-use lienm::store::Store;
+use lienm::store::sqlite::SqliteStore as Store;
 use serde_json::{Value, json};
 use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};
@@ -49,6 +49,7 @@ impl InProcess {
             max_attempts,
             max_db_pages: None,
             insecure: false,
+            lease_ms: lienm::server::state::DEFAULT_LEASE_MS,
         };
         let state = lienm::server::AppState::open(&cfg).await.unwrap();
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();

@@ -100,10 +100,13 @@ async fn wait(job: &str, feed: &mut broadcast::Receiver<crate::store::Committed>
                 }
             }
             _ = tx.closed() => return Wake::Gone,
+            // the keep-alive also reads the database: a notice lost on the way (another host's
+            // commit while the listener reconnected) delays an event by this much at most
             _ = tokio::time::sleep(KEEP_ALIVE) => {
                 if tx.send(Ok(": keep-alive\n\n".into())).await.is_err() {
                     return Wake::Gone;
                 }
+                return Wake::News;
             }
         }
     }

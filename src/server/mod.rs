@@ -1,5 +1,6 @@
-//! The batch job service (`lienm serve`): a small axum app over the SQLite store, plus OS-thread
-//! workers. The HTTP layer only validates, enqueues and reads; the engine runs on workers.
+//! The batch job service (`lienm serve`, `lienm worker`): a small axum app over the store
+//! (SQLite or PostgreSQL), plus OS-thread workers. The HTTP layer only validates, enqueues and
+//! reads; the engine runs on workers, in this process or in `lienm worker` processes elsewhere.
 //!
 //! Layout: [`state`] is what handlers and workers share, [`routes`] the handlers and the
 //! router, [`problem`] the `application/problem+json` errors, [`query`] query strings,
@@ -61,6 +62,19 @@ pub async fn serve(listener: TcpListener, state: Arc<AppState>, workers: usize, 
     let _ = done.wait_for(|d| *d).await;
     let _ = joiner.await;
     served.map_err(|e| e.to_string())
+}
+
+/// Runs `workers` job threads without serving HTTP (`lienm worker`) until `shutdown`
+/// completes; the workers then stop at their next time step (their jobs become
+/// `interrupted`, spending no attempt, for any worker to resume), and this returns once each
+/// has recorded its job.
+pub async fn work(state: Arc<AppState>, workers: usize, shutdown: impl Future<Output = ()> + Send + 'static) {
+    let threads = workers::spawn(workers, tokio::runtime::Handle::current(), state.clone());
+    let joiner = tokio::task::spawn_blocking(move || threads.into_iter().for_each(|t| drop(t.join())));
+    shutdown.await;
+    tracing::info!("shutting down: workers stop at the next time step");
+    state.stop_workers();
+    let _ = joiner.await;
 }
 
 /// Refuses to listen beyond loopback without a bearer token, unless `insecure` says so: any

@@ -18,7 +18,13 @@ pub struct Config {
     pub max_db_pages: Option<u64>,
     /// listen beyond loopback without a token
     pub insecure: bool,
+    /// how long a claim holds a job without a heartbeat; workers beat every sixth of it, and
+    /// another host takes the job over once it ran out
+    pub lease_ms: i64,
 }
+
+/// The lease when none is configured: a minute, renewed every 10 s.
+pub const DEFAULT_LEASE_MS: i64 = 60_000;
 
 /// Shared by the HTTP handlers and the workers, behind one `Arc`. The `std` mutexes are right
 /// here: nothing awaits while one is held.
@@ -26,6 +32,8 @@ pub struct AppState {
     pub store: Store,
     pub token: Option<String>,
     pub max_attempts: i64,
+    /// the lease of every claim (ms)
+    pub lease_ms: i64,
     /// threads for each job's sensitivity columns (`job::runner::sensitivity_threads`)
     pub sensitivity_threads: usize,
     /// set once, when the server begins to shut down; workers stop claiming
@@ -39,23 +47,40 @@ pub struct AppState {
 }
 
 impl AppState {
-    /// Opens the store and requeues the jobs a dead process left running.
+    /// Opens the store and requeues the jobs a dead process left running (on PostgreSQL, the
+    /// jobs whose lease ran out, now and then on: other hosts' live jobs stay theirs).
     pub async fn open(cfg: &Config) -> Result<Arc<AppState>, String> {
-        let store = Store::open_with_limit(&cfg.db, cfg.max_db_pages).await.map_err(|e| format!("{}: {e}", cfg.db))?;
+        let where_ = crate::store::Location::parse(&cfg.db).map(|l| match l {
+            crate::store::Location::Postgres(u) => crate::store::postgres::redact(&u),
+            crate::store::Location::Sqlite(p) => p,
+        });
+        let store = Store::open_with_limit(&cfg.db, cfg.max_db_pages).await.map_err(|e| format!("{}: {e}", where_.unwrap_or_else(|_| "--db".into())))?;
         let recovered = store.recover(cfg.max_attempts).await.map_err(|e| e.to_string())?;
         if recovered > 0 {
             tracing::warn!(recovered, "jobs left running by a previous process are requeued");
         }
-        Ok(Arc::new(AppState {
+        let state = Arc::new(AppState {
             store,
             token: cfg.token.clone(),
             max_attempts: cfg.max_attempts,
+            lease_ms: cfg.lease_ms,
             sensitivity_threads: crate::job::runner::sensitivity_threads(std::thread::available_parallelism().map_or(1, |n| n.get()), cfg.workers),
             shutdown: AtomicBool::new(false),
             cancel_flags: Mutex::new(HashMap::new()),
             wake: (Mutex::new(0), Condvar::new()),
             closing: watch::Sender::new(false),
-        }))
+        });
+        if let Some(queue) = state.store.subscribe_queue() {
+            tokio::spawn(wake_on_notice(Arc::downgrade(&state), queue));
+            tokio::spawn(reaper(Arc::downgrade(&state)));
+        }
+        Ok(state)
+    }
+
+    /// How long an idle worker sleeps before it looks at the queue anyway: on PostgreSQL the
+    /// notifications wake it, and polling is only the safety net for one that was missed.
+    pub fn poll(&self) -> Duration {
+        if self.store.is_postgres() { Duration::from_secs(2) } else { Duration::from_millis(250) }
     }
 
     pub fn notify_work(&self) {
@@ -91,5 +116,32 @@ impl AppState {
 
     pub fn closing(&self) -> watch::Receiver<bool> {
         self.closing.subscribe()
+    }
+}
+
+/// Wakes this process's idle workers when another process queued a job.
+async fn wake_on_notice(state: std::sync::Weak<AppState>, mut queue: tokio::sync::broadcast::Receiver<()>) {
+    use tokio::sync::broadcast::error::RecvError;
+    loop {
+        let r = queue.recv().await;
+        let Some(st) = state.upgrade() else { return };
+        match r {
+            Ok(()) | Err(RecvError::Lagged(_)) => st.notify_work(),
+            Err(RecvError::Closed) => return,
+        }
+    }
+}
+
+/// Takes back the jobs whose lease ran out (a worker killed or cut off), every half lease.
+async fn reaper(state: std::sync::Weak<AppState>) {
+    loop {
+        let Some(every) = state.upgrade().map(|s| Duration::from_millis((s.lease_ms / 2).max(100) as u64)) else { return };
+        tokio::time::sleep(every).await;
+        let Some(st) = state.upgrade() else { return };
+        match st.store.reap(st.max_attempts).await {
+            Ok(0) => {}
+            Ok(n) => tracing::warn!(jobs = n, "took back jobs whose lease ran out"),
+            Err(e) => tracing::warn!(error = %e, "reaper"),
+        }
     }
 }

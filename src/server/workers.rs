@@ -19,33 +19,25 @@ pub fn spawn(n: usize, rt: Handle, state: Arc<AppState>) -> Vec<std::thread::Joi
         .collect()
 }
 
+/// Who holds a claim: host, process and worker, for the operator reading `lease_owner`.
+fn owner(index: usize) -> String {
+    let host = std::env::var("HOSTNAME").ok().filter(|h| !h.is_empty()).or_else(|| std::fs::read_to_string("/proc/sys/kernel/hostname").ok());
+    format!("{}/{}/worker-{index}", host.as_deref().map_or("host", str::trim), std::process::id())
+}
+
 /// Loops until shutdown: claim the oldest claimable job, run it, repeat; sleep on the
 /// wake-up signal when there is nothing to do.
 pub fn worker_loop(index: usize, rt: Handle, state: Arc<AppState>) {
-    let owner = format!("worker-{index}-{}", std::process::id());
+    let owner = owner(index);
     while !state.shutdown.load(Ordering::Relaxed) {
-        let next = rt.block_on(state.store.next_claimable(state.max_attempts));
-        let id = match next {
-            Ok(Some(id)) => id,
-            Ok(None) => {
-                state.wait_for_work(Duration::from_millis(250));
-                continue;
-            }
+        match rt.block_on(state.store.claim_next(&owner, state.max_attempts, state.lease_ms)) {
+            Ok(Some((id, fence))) => run_one(&rt, &state, &id, fence),
+            Ok(None) => state.wait_for_work(state.poll()),
             Err(e) => {
-                tracing::error!(error = %e, "worker cannot read the queue");
+                tracing::error!(error = %e, "worker cannot claim from the queue");
                 std::thread::sleep(Duration::from_millis(500));
-                continue;
             }
-        };
-        let fence = match rt.block_on(state.store.claim(&id, &owner, 60_000)) {
-            Ok(Some(f)) => f,
-            Ok(None) => continue, // another worker won the compare-and-set
-            Err(e) => {
-                tracing::error!(job = %id, error = %e, "claim failed");
-                continue;
-            }
-        };
-        run_one(&rt, &state, &id, fence);
+        }
     }
 }
 
@@ -62,21 +54,31 @@ fn run_one(rt: &Handle, state: &AppState, id: &str, fence: i64) {
         flag.store(true, Ordering::Relaxed);
     }
     tracing::info!("started");
-    // heartbeat: renew the lease every 10 s while the job runs (a point of a large model can
-    // take longer than the lease); it stops with the job, and a stale fence renews nothing
+    // heartbeat: renews the lease every sixth of it while the job runs (a point of a large
+    // model can take longer than the lease) and carries a cancel asked on any host; a lost
+    // lease stops the run too (its next write would be fenced anyway)
     let done = Arc::new(AtomicBool::new(false));
     let beat = {
-        let (done, store, rt, id) = (done.clone(), state.store.clone(), rt.clone(), id.to_string());
+        let (done, store, rt, id, flag, lease) = (done.clone(), state.store.clone(), rt.clone(), id.to_string(), flag.clone(), state.lease_ms);
+        let every = Duration::from_millis((lease / 6).max(50) as u64);
         std::thread::spawn(move || {
-            while !done.load(Ordering::Relaxed) {
-                for _ in 0..100 {
+            loop {
+                let t0 = std::time::Instant::now();
+                while t0.elapsed() < every {
                     if done.load(Ordering::Relaxed) {
                         return;
                     }
-                    std::thread::sleep(Duration::from_millis(100));
+                    std::thread::sleep(Duration::from_millis(20).min(every));
                 }
-                if let Err(e) = rt.block_on(store.renew_lease(&id, fence, 60_000)) {
-                    tracing::warn!(error = %e, "lease renewal failed");
+                match rt.block_on(store.heartbeat(&id, fence, lease)) {
+                    Ok(b) if b.cancelling || !b.held => {
+                        if !b.held {
+                            tracing::warn!("lease lost: another worker holds the job");
+                        }
+                        flag.store(true, Ordering::Relaxed);
+                    }
+                    Ok(_) => {}
+                    Err(e) => tracing::warn!(error = %e, "heartbeat failed"),
                 }
             }
         })

@@ -1,4 +1,6 @@
-//! The SQLite store (sqlx, runtime queries; schema in `migrations/`).
+//! The SQLite store (sqlx, runtime queries; schema in `migrations/sqlite/`): the embedded
+//! default, for one machine (leases on this host's clock; start-up recovery takes back every
+//! job left running, so one process at a time runs workers on a file).
 //!
 //! Durability rules (crate-notes.md, held under 45 kill -9 runs): WAL, `synchronous=FULL`,
 //! `busy_timeout`, and every write transaction opened with `BEGIN IMMEDIATE` (a deferred
@@ -8,163 +10,18 @@
 //! was taken over cannot write.
 
 use super::checkpoint;
+use super::rows::{BUDGET_SPENT, FEED_CAPACITY, non_finite};
+pub use super::rows::{Beat, Committed, JobRow, PointRow, ProbeValue, StoreError, new_job_id, now_rfc3339, rfc3339_ms, unix_ms};
 use super::state::JobState;
 use crate::nnm::{BranchPoint, Checkpoint, StopReason};
-use serde::Serialize;
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
 use sqlx::{Row, SqlitePool};
 use std::str::FromStr;
 use std::time::Duration;
 use tokio::sync::broadcast;
 
-#[derive(Debug, thiserror::Error)]
-pub enum StoreError {
-    #[error("database: {0}")]
-    Db(#[from] sqlx::Error),
-    #[error("migration: {0}")]
-    Migrate(#[from] sqlx::migrate::MigrateError),
-    #[error("no job {0}")]
-    NoSuchJob(String),
-    #[error("job {job} is no longer ours (fence {fence} is stale or the job left state running)")]
-    Fenced { job: String, fence: i64 },
-    #[error("point {seq} out of order: job {job} has {stored} points")]
-    OutOfOrder { job: String, seq: u64, stored: i64 },
-    #[error("corrupt stored data: {0}")]
-    Corrupt(String),
-    #[error("job {job}: a {from} job cannot become {to}")]
-    Transition { job: String, from: JobState, to: JobState },
-    /// a point holding NaN or an infinity: stored, it would poison every resume from it
-    #[error("point {seq} of job {job} is not finite in {field}: refused")]
-    NonFinite { job: String, seq: u64, field: &'static str },
-}
-
-/// The first field of `p` (checkpoint included) that holds NaN or an infinity.
-fn non_finite(p: &BranchPoint) -> Option<&'static str> {
-    let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
-    let cp = &p.checkpoint;
-    [
-        ("period_s", finite(&[p.period_s, p.frequency_hz, p.energy_j, p.residual, p.step])),
-        ("probes", p.probes.iter().all(|v| finite(v))),
-        ("multipliers", p.multipliers.iter().all(|v| finite(v))),
-        ("checkpoint.q_base", finite(&cp.q_base)),
-        ("checkpoint.tangent", finite(&cp.tangent)),
-        ("checkpoint", finite(&[cp.period_s, cp.step, cp.period_scale_s, cp.tongue_share])),
-    ]
-    .into_iter()
-    .find(|(_, ok)| !ok)
-    .map(|(field, _)| field)
-}
-
-impl StoreError {
-    /// Disk full or database over `max_page_count`: room may be made and the job resumed.
-    pub fn is_storage_full(&self) -> bool {
-        match self {
-            StoreError::Db(sqlx::Error::Database(e)) => {
-                let m = e.message().to_ascii_lowercase();
-                m.contains("full") || e.code().is_some_and(|c| c == "13")
-            }
-            _ => false,
-        }
-    }
-}
-
-/// Why a job that crashed too often failed.
-const BUDGET_SPENT: &str = "interrupted by crashes too often (attempt budget spent); resume it to try again";
-
-/// A job as stored.
-#[derive(Clone, Debug, Serialize)]
-pub struct JobRow {
-    pub id: String,
-    pub name: String,
-    pub state: JobState,
-    pub created_at: String,
-    pub updated_at: String,
-    pub points: i64,
-    pub stop_reason: Option<String>,
-    pub error: Option<String>,
-    pub attempts: i64,
-    #[serde(skip)]
-    pub spec: String,
-    #[serde(skip)]
-    pub fence: i64,
-    pub max_points: Option<i64>,
-    pub max_energy_j: Option<f64>,
-}
-
-/// A stored point, as `lienm points` and the API show it.
-#[derive(Clone, Debug, Serialize, PartialEq, utoipa::ToSchema)]
-pub struct PointRow {
-    pub seq: i64,
-    pub frequency_hz: f64,
-    pub period_s: f64,
-    pub energy_j: f64,
-    pub probes: Vec<ProbeValue>,
-    pub stable: bool,
-    pub fold: bool,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub interaction: Option<String>,
-    /// the tongue the step jumped over to reach this point
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub skipped: Option<String>,
-    pub iterations: i64,
-    pub residual: f64,
-    pub step: f64,
-}
-
-#[derive(Clone, Debug, Serialize, PartialEq, serde::Deserialize, utoipa::ToSchema)]
-pub struct ProbeValue {
-    pub transverse: f64,
-    pub axial: f64,
-}
-
-/// RFC 3339 UTC timestamp with milliseconds (no date crate needed for this one format).
-pub fn now_rfc3339() -> String {
-    let d = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap_or_default();
-    let secs = d.as_secs() as i64;
-    let (days, rem) = (secs.div_euclid(86400), secs.rem_euclid(86400));
-    // civil-from-days (Howard Hinnant's algorithm)
-    let z = days + 719468;
-    let era = z.div_euclid(146097);
-    let doe = z - era * 146097;
-    let yoe = (doe - doe / 1460 + doe / 36524 - doe / 146096) / 365;
-    let y = yoe + era * 400;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let day = doy - (153 * mp + 2) / 5 + 1;
-    let month = if mp < 10 { mp + 3 } else { mp - 9 };
-    let year = if month <= 2 { y + 1 } else { y };
-    format!("{year:04}-{month:02}-{day:02}T{:02}:{:02}:{:02}.{:03}Z", rem / 3600, rem % 3600 / 60, rem % 60, d.subsec_millis())
-}
-
-/// A notice that a job has new events in the database (sent after the commit).
 #[derive(Clone, Debug)]
-pub struct Committed {
-    pub job: String,
-}
-
-/// Notices kept for a slow subscriber; one that falls further behind reads the database anyway.
-const FEED_CAPACITY: usize = 1024;
-
-/// Unix milliseconds of a timestamp written by [`now_rfc3339`] (None for any other text).
-pub fn rfc3339_ms(s: &str) -> Option<i64> {
-    let n = |r: std::ops::Range<usize>| s.get(r)?.parse::<i64>().ok();
-    if s.len() != 24 || !s.ends_with('Z') {
-        return None;
-    }
-    let (y, m, d) = (n(0..4)?, n(5..7)?, n(8..10)?);
-    let (hh, mm, ss, ms) = (n(11..13)?, n(14..16)?, n(17..19)?, n(20..23)?);
-    // days-from-civil (Howard Hinnant's algorithm), the inverse of now_rfc3339's
-    let y = if m <= 2 { y - 1 } else { y };
-    let era = y.div_euclid(400);
-    let yoe = y - era * 400;
-    let doy = (153 * (if m > 2 { m - 3 } else { m + 9 }) + 2) / 5 + d - 1;
-    let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
-    let days = era * 146097 + doe - 719468;
-    Some(((days * 86400 + hh * 3600 + mm * 60 + ss) * 1000) + ms)
-}
-
-#[derive(Clone, Debug)]
-pub struct Store {
+pub struct SqliteStore {
     pub pool: SqlitePool,
     /// told after every commit that wrote an event, so that event streams need not poll
     feed: broadcast::Sender<Committed>,
@@ -188,24 +45,24 @@ fn job_from_row(r: &sqlx::sqlite::SqliteRow) -> Result<JobRow, sqlx::Error> {
     })
 }
 
-impl Store {
+impl SqliteStore {
     /// Opens (creating if needed) the database file and applies the migrations.
-    pub async fn open(path: &str) -> Result<Store, StoreError> {
+    pub async fn open(path: &str) -> Result<SqliteStore, StoreError> {
         Self::open_with_limit(path, None).await
     }
 
     /// As [`Store::open`], with an optional cap on the database size in pages (a quota; also how
     /// a full disk is simulated in tests).
-    pub async fn open_with_limit(path: &str, max_pages: Option<u64>) -> Result<Store, StoreError> {
+    pub async fn open_with_limit(path: &str, max_pages: Option<u64>) -> Result<SqliteStore, StoreError> {
         Self::connect(path, max_pages, true).await
     }
 
     /// Opens a database that must exist already (the commands that only read or continue).
-    pub async fn open_existing(path: &str) -> Result<Store, StoreError> {
+    pub async fn open_existing(path: &str) -> Result<SqliteStore, StoreError> {
         Self::connect(path, None, false).await
     }
 
-    async fn connect(path: &str, max_pages: Option<u64>, create: bool) -> Result<Store, StoreError> {
+    async fn connect(path: &str, max_pages: Option<u64>, create: bool) -> Result<SqliteStore, StoreError> {
         let mut opts = SqliteConnectOptions::from_str(&format!("sqlite://{path}"))?
             .create_if_missing(create)
             .journal_mode(SqliteJournalMode::Wal)
@@ -216,8 +73,8 @@ impl Store {
             opts = opts.pragma("max_page_count", p.to_string());
         }
         let pool = SqlitePoolOptions::new().max_connections(4).connect_with(opts).await?;
-        sqlx::migrate!("./migrations").run(&pool).await?;
-        Ok(Store { pool, feed: broadcast::Sender::new(FEED_CAPACITY) })
+        sqlx::migrate!("./migrations/sqlite").run(&pool).await?;
+        Ok(SqliteStore { pool, feed: broadcast::Sender::new(FEED_CAPACITY) })
     }
 
     /// Notices of committed events, from now on.
@@ -333,11 +190,12 @@ impl Store {
             return Ok(None);
         }
         sqlx::query(
-            "UPDATE jobs SET state = ?, fence = fence + 1, attempts = attempts + 1, lease_owner = ?, lease_until_ms = ?, updated_at = ?, stop_reason = NULL, error = NULL WHERE id = ?",
+            "UPDATE jobs SET state = ?, fence = fence + 1, attempts = attempts + 1, lease_owner = ?, lease_until_ms = ?, lease_ms = ?, updated_at = ?, stop_reason = NULL, error = NULL WHERE id = ?",
         )
         .bind(JobState::Running)
         .bind(owner)
         .bind(unix_ms() + lease_ms)
+        .bind(lease_ms)
         .bind(now_rfc3339())
         .bind(id)
         .execute(&mut *tx)
@@ -346,6 +204,35 @@ impl Store {
         tx.commit().await?;
         self.committed(id);
         Ok(Some(fence + 1))
+    }
+
+    /// Claims the oldest claimable job (queued, or interrupted within `max_attempts`) in one
+    /// transaction: its id and new fence, or None when there is none.
+    pub async fn claim_next(&self, owner: &str, max_attempts: i64, lease_ms: i64) -> Result<Option<(String, i64)>, StoreError> {
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let row = sqlx::query("SELECT id, fence FROM jobs WHERE state = ? OR (state = ? AND attempts < ?) ORDER BY rowid LIMIT 1")
+            .bind(JobState::Queued)
+            .bind(JobState::Interrupted)
+            .bind(max_attempts)
+            .fetch_optional(&mut *tx)
+            .await?;
+        let Some(row) = row else { return Ok(None) };
+        let (id, fence): (String, i64) = (row.try_get("id")?, row.try_get("fence")?);
+        sqlx::query(
+            "UPDATE jobs SET state = ?, fence = fence + 1, attempts = attempts + 1, lease_owner = ?, lease_until_ms = ?, lease_ms = ?, updated_at = ?, stop_reason = NULL, error = NULL WHERE id = ?",
+        )
+        .bind(JobState::Running)
+        .bind(owner)
+        .bind(unix_ms() + lease_ms)
+        .bind(lease_ms)
+        .bind(now_rfc3339())
+        .bind(&id)
+        .execute(&mut *tx)
+        .await?;
+        Self::event(&mut tx, &id, "state", None, &serde_json::json!({ "state": JobState::Running })).await?;
+        tx.commit().await?;
+        self.committed(&id);
+        Ok(Some((id, fence + 1)))
     }
 
     /// Stores a point with its checkpoint, the job's progress and an event, in one
@@ -361,6 +248,10 @@ impl Store {
         let (stored, current, state): (i64, i64, JobState) = (row.try_get("points")?, row.try_get("fence")?, row.try_get("state")?);
         if current != fence || !state.is_active() {
             return Err(StoreError::Fenced { job: job.to_string(), fence });
+        }
+        if stored == p.seq as i64 + 1 && self.stored_is(job, p, &mut tx).await? {
+            // the same point again (a retry after an unanswered commit): done already
+            return Ok(());
         }
         if stored != p.seq as i64 {
             return Err(StoreError::OutOfOrder { job: job.to_string(), seq: p.seq, stored });
@@ -388,9 +279,9 @@ impl Store {
         .bind(checkpoint::encode(&p.checkpoint))
         .execute(&mut *tx)
         .await?;
-        sqlx::query("UPDATE jobs SET points = points + 1, updated_at = ?, lease_until_ms = ? WHERE id = ?")
+        sqlx::query("UPDATE jobs SET points = points + 1, updated_at = ?, lease_until_ms = ? + lease_ms WHERE id = ?")
             .bind(now_rfc3339())
-            .bind(unix_ms() + 60_000)
+            .bind(unix_ms())
             .bind(job)
             .execute(&mut *tx)
             .await?;
@@ -398,6 +289,18 @@ impl Store {
         tx.commit().await?;
         self.committed(job);
         Ok(())
+    }
+
+    /// Whether point `p.seq` of `job` is stored with exactly `p`'s checkpoint and multipliers.
+    async fn stored_is(&self, job: &str, p: &BranchPoint, tx: &mut sqlx::Transaction<'_, sqlx::Sqlite>) -> Result<bool, StoreError> {
+        let row = sqlx::query("SELECT multipliers, checkpoint FROM points WHERE job_id = ? AND seq = ?")
+            .bind(job)
+            .bind(p.seq as i64)
+            .fetch_optional(&mut **tx)
+            .await?;
+        let Some(row) = row else { return Ok(false) };
+        let (mu, cp): (Vec<u8>, Vec<u8>) = (row.try_get("multipliers")?, row.try_get("checkpoint")?);
+        Ok(super::rows::same_point(p, &mu, &cp))
     }
 
     /// Ends a job the worker holds (fence checked): `running|cancelling -> state`.
@@ -551,19 +454,56 @@ impl Store {
         Ok(Some((point_from_row(&r)?, mu.chunks_exact(2).map(|c| [c[0], c[1]]).collect(), cp)))
     }
 
-    /// Extends the lease of a job held with `fence` (no-op for a stale fence).
-    pub async fn renew_lease(&self, job: &str, fence: i64, lease_ms: i64) -> Result<bool, StoreError> {
+    /// The worker's heartbeat: extends the lease of a job held with `fence` and reads whether
+    /// a cancel was asked (a stale fence renews nothing and reads as not held).
+    pub async fn heartbeat(&self, job: &str, fence: i64, lease_ms: i64) -> Result<Beat, StoreError> {
         let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
-        let r = sqlx::query("UPDATE jobs SET lease_until_ms = ? WHERE id = ? AND fence = ? AND state IN (?, ?)")
+        let row = sqlx::query("UPDATE jobs SET lease_until_ms = ?, lease_ms = ? WHERE id = ? AND fence = ? AND state IN (?, ?) RETURNING state")
             .bind(unix_ms() + lease_ms)
+            .bind(lease_ms)
             .bind(job)
             .bind(fence)
             .bind(JobState::Running)
             .bind(JobState::Cancelling)
-            .execute(&mut *tx)
+            .fetch_optional(&mut *tx)
             .await?;
         tx.commit().await?;
-        Ok(r.rows_affected() == 1)
+        Ok(match row {
+            Some(r) => Beat { held: true, cancelling: r.try_get::<JobState, _>("state")? == JobState::Cancelling },
+            None => Beat { held: false, cancelling: false },
+        })
+    }
+
+    /// The reaper: jobs whose lease ran out become interrupted (or failed, past the attempt
+    /// budget; cancelled, when a cancel was asked). Live leases are left alone. Returns how
+    /// many jobs it took back.
+    pub async fn reap(&self, max_attempts: i64) -> Result<u64, StoreError> {
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let rows = sqlx::query("SELECT id, state, attempts FROM jobs WHERE state IN (?, ?) AND lease_until_ms < ?")
+            .bind(JobState::Running)
+            .bind(JobState::Cancelling)
+            .bind(unix_ms())
+            .fetch_all(&mut *tx)
+            .await?;
+        let now = now_rfc3339();
+        let mut changed = Vec::new();
+        for r in &rows {
+            let (id, state, attempts): (String, JobState, i64) = (r.try_get("id")?, r.try_get("state")?, r.try_get("attempts")?);
+            let (to, stop, error) = super::rows::reaped(state, attempts, max_attempts);
+            sqlx::query("UPDATE jobs SET state = ?, stop_reason = COALESCE(?, stop_reason), error = COALESCE(?, error), lease_owner = NULL, lease_until_ms = NULL, updated_at = ? WHERE id = ?")
+                .bind(to)
+                .bind(stop)
+                .bind(error)
+                .bind(&now)
+                .bind(&id)
+                .execute(&mut *tx)
+                .await?;
+            Self::event(&mut tx, &id, "state", None, &serde_json::json!({ "state": to, "stop_reason": stop, "error": error })).await?;
+            changed.push(id);
+        }
+        tx.commit().await?;
+        changed.iter().for_each(|id| self.committed(id));
+        Ok(changed.len() as u64)
     }
 
     /// Removes an ended job with its points and events; false when the job has not ended.
@@ -652,38 +592,9 @@ fn point_from_row(r: &sqlx::sqlite::SqliteRow) -> Result<PointRow, StoreError> {
     })
 }
 
-pub fn unix_ms() -> i64 {
-    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_millis() as i64).unwrap_or(0)
-}
-
-/// A job id: 16 hex digits from the clock, the process id and a counter (unique per store in
-/// practice; the primary key rejects the impossible collision).
-pub fn new_job_id() -> String {
-    use std::sync::atomic::{AtomicU64, Ordering};
-    static COUNTER: AtomicU64 = AtomicU64::new(0);
-    let t = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos() as u64).unwrap_or(0);
-    let c = COUNTER.fetch_add(1, Ordering::Relaxed);
-    let mut x = t ^ (u64::from(std::process::id()) << 32) ^ c.wrapping_mul(0x9E37_79B9_7F4A_7C15);
-    // splitmix64 finaliser: spread the bits
-    x = (x ^ (x >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    x = (x ^ (x >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    x ^= x >> 31;
-    format!("{x:016x}")
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn timestamps_read_back_to_the_millisecond() {
-        assert_eq!(rfc3339_ms("1970-01-01T00:00:00.000Z"), Some(0));
-        assert_eq!(rfc3339_ms("2000-03-01T12:34:56.789Z"), Some(951_914_096_789));
-        let now = unix_ms();
-        let back = rfc3339_ms(&now_rfc3339()).unwrap();
-        assert!((back - now).abs() < 1000, "{back} vs {now}");
-        assert_eq!(rfc3339_ms("yesterday"), None);
-    }
 
     fn point(seq: u64) -> BranchPoint {
         let checkpoint =
@@ -710,7 +621,7 @@ mod tests {
     async fn no_nan_or_infinity_is_ever_checkpointed() {
         let path = std::env::temp_dir().join(format!("lienm-nonfinite-{}.db", std::process::id()));
         let _ = std::fs::remove_file(&path);
-        let store = Store::open(path.to_str().unwrap()).await.unwrap();
+        let store = SqliteStore::open(path.to_str().unwrap()).await.unwrap();
         store.create_job("j", "j", "{}", JobState::Queued, None).await.unwrap();
         let fence = store.claim("j", "test", 60_000).await.unwrap().unwrap();
         let poisons: [fn(&mut BranchPoint); 4] = [
