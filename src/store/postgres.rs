@@ -134,7 +134,11 @@ impl PgStore {
     /// Connects to `url`, applies the migrations and starts listening for other processes'
     /// commits.
     pub async fn open(url: &str) -> Result<PgStore, StoreError> {
-        let opts = PgConnectOptions::from_str(url).map_err(|e| StoreError::Url(format!("{}: {e}", redact(url))))?;
+        // a worker stalled inside a transaction (paused VM, SIGSTOP) would hold its job's row
+        // lock, and the reaper skips locked rows: the server ends such a session instead
+        let opts = PgConnectOptions::from_str(url)
+            .map_err(|e| StoreError::Url(format!("{}: {e}", redact(url))))?
+            .options([("idle_in_transaction_session_timeout", "5s")]);
         // one connection first: its error says why (refused, unknown host, password) where
         // the pool's would only say that it timed out
         sqlx::Connection::close(<sqlx::PgConnection as sqlx::Connection>::connect_with(&opts).await?).await?;
