@@ -3,13 +3,16 @@
 //! leases; the worker holding a job is killed with SIGKILL, then the next holder is stopped
 //! with SIGSTOP past its lease and continued. Another worker takes the job over each time, the
 //! stale one's next commit is fenced, and the branch is bit for bit the uninterrupted one.
-//! Also measures how fast fenced points commit.
+//! A restart of the database server mid-job fails no job. Also measures how fast fenced
+//! points commit. The tests take turns: one restarts the server the others use.
 
 use lienm::store::{JobState, Store};
 use serde_json::{Value, json};
 use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
+
+static TURN: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
 
 /// A new database on the test server, or None (with a notice) when there is no server.
 async fn postgres(tag: &str) -> Option<String> {
@@ -61,8 +64,12 @@ struct Worker(Child);
 
 impl Worker {
     fn start(db: &str, log: &std::path::Path) -> Worker {
+        Self::with_lease(db, log, "2")
+    }
+
+    fn with_lease(db: &str, log: &std::path::Path, lease_s: &str) -> Worker {
         let mut child = Command::new(env!("CARGO_BIN_EXE_lienm"))
-            .args(["worker", "--db", db, "--lease-s", "2", "--max-attempts", "10"])
+            .args(["worker", "--db", db, "--lease-s", lease_s, "--max-attempts", "10"])
             .env("RUST_LOG", "lienm=info")
             .stdout(Stdio::piped())
             .stderr(std::fs::File::create(log).unwrap())
@@ -110,6 +117,7 @@ async fn held_after(pool: &sqlx::PgPool, id: &str, fence: i64, points: i64, time
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn kill_nine_and_sigstop_of_workers_then_the_branch_is_bit_identical() {
+    let _turn = TURN.lock().await;
     let Some(db) = postgres("faults").await else { return };
     let dir = temp_dir("faults");
     let spec = tiny_spec(250);
@@ -170,6 +178,7 @@ async fn kill_nine_and_sigstop_of_workers_then_the_branch_is_bit_identical() {
 /// real size (90 + 90 numbers, about 1.5 KB, and 12 multiplier pairs).
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn fenced_point_commits_per_second() {
+    let _turn = TURN.lock().await;
     let Some(db) = postgres("rate").await else { return };
     let store = Store::open(&db).await.unwrap();
     let point = |seq: u64| lienm::nnm::BranchPoint {
@@ -218,4 +227,51 @@ async fn fenced_point_commits_per_second() {
         rates.push(rate);
     }
     assert!(rates.iter().all(|r| *r > 20.0), "{rates:?}");
+}
+
+/// `pg_ctl restart -m immediate` (the command `LIENM_TEST_PG_RESTART` holds; `.ci/run` sets it)
+/// while a worker runs a job: the worker's writes and heartbeats retry through the restart,
+/// the job succeeds, and its branch is the uninterrupted one.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_database_restart_mid_job_fails_no_job() {
+    let _turn = TURN.lock().await;
+    let Some(db) = postgres("restart").await else { return };
+    let Ok(restart) = std::env::var("LIENM_TEST_PG_RESTART") else {
+        eprintln!("skipped: LIENM_TEST_PG_RESTART is not set (.ci/run sets it to a pg_ctl restart)");
+        return;
+    };
+    let dir = temp_dir("restart");
+    let spec = tiny_spec(400);
+    let want = reference(&spec, &dir).await;
+    let _worker = Worker::with_lease(&db, &dir.join("worker.log"), "10");
+    let id = lienm::store::sqlite::new_job_id();
+    let canonical = serde_json::to_string(&lienm::job::JobSpec::from_json(&spec.to_string()).unwrap()).unwrap();
+    {
+        let store = Store::open(&db).await.unwrap();
+        store.create_job(&id, "restart", &canonical, JobState::Queued, None).await.unwrap();
+        let Store::Postgres(pg) = &store else { unreachable!("a postgres URL") };
+        held_after(&pg.pool, &id, 0, 20, Duration::from_secs(30)).await;
+    }
+    let t0 = Instant::now();
+    let ok = Command::new("sh").args(["-c", &restart]).stdin(Stdio::null()).stdout(Stdio::null()).stderr(Stdio::null()).status().unwrap();
+    assert!(ok.success(), "{restart}");
+    eprintln!("database restarted in {:?}", t0.elapsed());
+    let store = Store::open(&db).await.unwrap();
+    let t0 = Instant::now();
+    let row = loop {
+        let row = store.job(&id).await.unwrap();
+        if row.state.is_terminal() {
+            break row;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(120), "job still {} with {} points", row.state, row.points);
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    };
+    let log = std::fs::read_to_string(dir.join("worker.log")).unwrap();
+    assert_eq!(row.state, JobState::Succeeded, "{row:?}\n{log}");
+    let got = store.checkpoints(&id).await.unwrap();
+    assert_eq!(got.len(), want.len());
+    for (i, (g, w)) in got.iter().zip(&want).enumerate() {
+        assert!(g == w, "checkpoint {i} differs from the uninterrupted run");
+    }
+    assert!(log.contains("retrying"), "the worker never saw the restart:\n{log}");
 }
