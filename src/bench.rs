@@ -230,14 +230,17 @@ pub fn cost(spec: &JobSpec, elements: usize, steps: usize, reps: usize) -> Resul
             let o = integrate(&mut shooter.stepper, &q0, &v0, period, steps, None, &mut Silent).expect("plain period");
             newton = o.newton_iterations;
         });
-    let newton_ms = 1e3 * best_of(reps, || drop(shooter.evaluate(&q0, &zero, period, Some(Columns::CORRECTOR), &mut Silent).expect("corrector evaluation")));
+    let newton_ms =
+        1e3 * best_of(reps, || drop(shooter.evaluate(&q0, &[], &zero, period, Some(Columns::CORRECTOR), &mut Silent).expect("corrector evaluation")));
     shooter.stepper.threads = 2;
-    let newton_2t_ms = 1e3 * best_of(reps, || drop(shooter.evaluate(&q0, &zero, period, Some(Columns::CORRECTOR), &mut Silent).expect("corrector evaluation")));
+    let newton_2t_ms =
+        1e3 * best_of(reps, || drop(shooter.evaluate(&q0, &[], &zero, period, Some(Columns::CORRECTOR), &mut Silent).expect("corrector evaluation")));
     shooter.stepper.threads = 1;
-    let full_ms = 1e3 * best_of(reps.div_ceil(2), || drop(shooter.evaluate(&q0, &zero, period, Some(Columns::ALL), &mut Silent).expect("full evaluation")));
+    let full_ms =
+        1e3 * best_of(reps.div_ceil(2), || drop(shooter.evaluate(&q0, &[], &zero, period, Some(Columns::ALL), &mut Silent).expect("full evaluation")));
     shooter.options.half_period = true;
-    let half_newton_ms =
-        1e3 * best_of(reps, || drop(shooter.evaluate(&q0, &zero, period, Some(Columns::CORRECTOR), &mut Silent).expect("half-period corrector evaluation")));
+    let half_newton_ms = 1e3
+        * best_of(reps, || drop(shooter.evaluate(&q0, &[], &zero, period, Some(Columns::CORRECTOR), &mut Silent).expect("half-period corrector evaluation")));
     Ok(Cost {
         elements,
         ndof: n,

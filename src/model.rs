@@ -269,6 +269,27 @@ pub trait Model: Send + Sync {
         false
     }
 
+    /// Generators of the model's continuous symmetries at the state `(q, v)`: each a 2n vector
+    /// `[δq; δv]` (right-trivialised increment, velocity change) along which a symmetry moves
+    /// the state. Periodic orbits then come in continuous families and shooting needs a
+    /// condition against each ([`crate::nnm::PhaseCondition::Poincare`]). None by default.
+    fn symmetry_generators(&self, _q: &[f64], _v: &[f64]) -> Vec<Vec<f64>> {
+        Vec::new()
+    }
+
+    /// The model's state turned by `angle` about its symmetry axis (the symmetry of the first
+    /// of [`Self::symmetry_generators`]): `q_out = S q`; false, with `q_out` untouched, for a
+    /// model without one.
+    fn turn(&self, _angle: f64, _q: &[f64], _q_out: &mut [f64]) -> bool {
+        false
+    }
+
+    /// The turn's action on a tangent vector over the free dofs: `S(q ∘ exp(x)) = S(q) ∘
+    /// exp(out)`, and the body velocities turn alike. The identity for a model without one.
+    fn turn_tangent(&self, _angle: f64, x: &[f64], out: &mut [f64]) {
+        out.copy_from_slice(x);
+    }
+
     /// Configuration reached from the reference by a small displacement `amplitude * φ` of a
     /// mode shape φ (free dofs, local components), by an additive retraction on positions and
     /// angles: applying `exp(aφ)` nodewise would create spurious O(a²) axial strains

@@ -782,6 +782,18 @@ async fn specs_that_cannot_run_are_refused_at_the_door() {
         (with(&|v| v["beam"]["length_m"] = json!(1e-320)), "beam.length_m"),
         (with(&|v| v["beam"]["section"]["thickness_m"] = json!(1e-310)), "beam.section.thickness_m"),
         (rollup, "loads"),
+        // a whirl on a beam without an axial symmetry, a partner that is not a mode, a partner
+        // without the phase condition a moving start needs
+        (with(&|v| v["integration"] = json!({ "steps_per_period": 64, "phase_condition": "poincare", "whirl": true })), "integration.whirl"),
+        (with(&|v| v["integration"] = json!({ "steps_per_period": 66, "phase_condition": "poincare", "whirl": true })), "integration.whirl"),
+        (
+            with(&|v| {
+                v["integration"] = json!({ "phase_condition": "poincare" });
+                v["nnm"]["partner_mode"] = 150.into();
+            }),
+            "nnm.partner_mode",
+        ),
+        (with(&|v| v["nnm"]["partner_mode"] = 2.into()), "nnm.partner_mode"),
     ];
     for (spec, field) in cases {
         let (code, v) = submit(&c, &s, &spec, None).await;

@@ -6,6 +6,7 @@ pub mod geometry;
 pub mod mass;
 pub mod se3_beam;
 pub mod se3_element;
+pub mod se3_symmetry;
 pub mod se_beam;
 pub mod se_element;
 pub mod section;

@@ -456,6 +456,21 @@ impl Model for Se3Beam {
     fn displaced(&self, phi: &[f64], amplitude: f64) -> Vec<f64> {
         Se3Beam::displaced(self, phi, amplitude)
     }
+
+    /// The turn about the axis of a straight beam with a square (or any doubly symmetric
+    /// equal-stiffness) section ([`super::se3_symmetry`]).
+    fn symmetry_generators(&self, q: &[f64], v: &[f64]) -> Vec<Vec<f64>> {
+        let g = self.axial_generator(q, v);
+        if g.is_empty() { Vec::new() } else { vec![g] }
+    }
+
+    fn turn(&self, angle: f64, q: &[f64], q_out: &mut [f64]) -> bool {
+        self.axial_turn(angle, q, q_out)
+    }
+
+    fn turn_tangent(&self, angle: f64, x: &[f64], out: &mut [f64]) {
+        self.axial_turn_tangent(angle, x, out)
+    }
 }
 
 #[cfg(test)]

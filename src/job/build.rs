@@ -1,12 +1,12 @@
 //! From a validated spec to a model: the one place that knows how spec fields map to physics.
 
-use super::spec::{JobSpec, MembraneQuadrature, ModelKind, SpecError};
+use super::spec::{JobSpec, MembraneQuadrature, ModelKind, PhaseConditionSpec, SpecError};
 use crate::beam::se3_beam::{Se3Beam, Se3BeamParams, straight_frames};
 use crate::beam::section::{Material, Section, rectangle_torsion_constant};
 use crate::beam::vk::{VkBeam, VkParams};
 use crate::beam::{BeamParams, Geometry, SeBeam, SectionInertia, SectionStiffness};
 use crate::model::Model;
-use crate::nnm::{Continuation, ContinuationParams, IntegratorOptions, NnmProblem, ParamError, Params, Shooter, Stops, TonguePolicy};
+use crate::nnm::{Continuation, ContinuationParams, IntegratorOptions, NnmProblem, ParamError, Params, PhaseCondition, Shooter, Stops, TonguePolicy};
 use nalgebra::Vector3;
 
 /// The reference line of a spec: straight, or a circular arch of the given rise.
@@ -89,9 +89,19 @@ pub fn params(spec: &JobSpec, threads: usize) -> Params {
     let c = &spec.continuation;
     let h = spec.beam.section.thickness_m;
     let probes: Vec<f64> = if spec.probes.is_empty() { vec![0.5] } else { spec.probes.iter().map(|p| p.x_over_length).collect() };
-    let problem = NnmProblem { mode: spec.nnm.mode, start_amplitude_m: spec.nnm.start_amplitude_m.unwrap_or(0.01 * h), length_scale_m: h, probes };
+    let problem = NnmProblem {
+        mode: spec.nnm.mode,
+        start_amplitude_m: spec.nnm.start_amplitude_m.unwrap_or(0.01 * h),
+        length_scale_m: h,
+        probes,
+        partner_mode: spec.nnm.partner_mode,
+    };
     let i = &spec.integration;
-    let integrator = IntegratorOptions { steps_per_period: i.steps_per_period, rho_inf: i.rho_inf, half_period: i.half_period, threads };
+    let phase = match i.phase_condition {
+        PhaseConditionSpec::Rest => PhaseCondition::Rest,
+        PhaseConditionSpec::Poincare => PhaseCondition::Poincare,
+    };
+    let integrator = IntegratorOptions { steps_per_period: i.steps_per_period, rho_inf: i.rho_inf, half_period: i.half_period, threads, phase, whirl: i.whirl };
     let stops = Stops {
         max_points: c.max_points,
         max_energy_j: c.max_energy_j,
@@ -128,6 +138,11 @@ pub fn validate(p: &Params) -> Result<(), SpecError> {
         "share" => "continuation.tongue_share".into(),
         "skip_from_harmonic" => "continuation.skip_tongues_from_harmonic".into(),
         f => format!("continuation.{f}"),
+    }))?;
+    // what the sets require of one another
+    p.validate().map_err(at(|f| match f {
+        "half_period" | "whirl" => format!("integration.{f}"),
+        f => format!("nnm.{f}"),
     }))
 }
 

@@ -72,10 +72,11 @@ pub fn mode_ratios(
 /// the mode's discrete linear frequency ratio as the guess of K.
 pub fn mode_multiplier_at(shooter: &mut Shooter, md: &Mode, cp: &Checkpoint) -> Result<floquet::ModeMultiplier, String> {
     let m = shooter.model;
-    if cp.q_base.len() != m.config_len() {
+    if cp.q_base.len() != m.config_len() || cp.v_base.len() != if shooter.moving_start() { m.ndof() } else { 0 } {
         return Err("checkpoint does not fit the spec's model".into());
     }
-    let ev = shooter.evaluate(&cp.q_base, &vec![0.0; m.ndof()], cp.period_s, Some(Columns::ALL), &mut Silent).map_err(|e| e.to_string())?;
+    let ev =
+        shooter.evaluate(&cp.q_base, &cp.v_base, &vec![0.0; shooter.unknowns()], cp.period_s, Some(Columns::ALL), &mut Silent).map_err(|e| e.to_string())?;
     let phi = shooter.monodromy(&ev).ok_or("no monodromy")?;
     let mu = floquet::multipliers(m, &phi).map_err(|e| e.to_string())?;
     let f = 1.0 / cp.period_s;

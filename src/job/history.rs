@@ -55,14 +55,15 @@ pub fn orbit_history(spec: &JobSpec, cp: &Checkpoint) -> Result<History, String>
     Ok(rec.out)
 }
 
-/// Integrates the checkpoint's orbit (one period from its `q(0)` at rest, the spec's steps
-/// and ρ∞) on `m`, showing every state to `observer`.
+/// Integrates the checkpoint's orbit (one period from its `q(0)`, at rest or with its stored
+/// start velocity, the spec's steps and ρ∞) on `m`, showing every state to `observer`.
 pub fn replay(m: &dyn crate::model::Model, spec: &JobSpec, cp: &Checkpoint, observer: &mut dyn Observer) -> Result<(), String> {
-    if cp.q_base.len() != m.config_len() {
+    if cp.q_base.len() != m.config_len() || !(cp.v_base.is_empty() || cp.v_base.len() == m.ndof()) {
         return Err("checkpoint does not fit the spec's model".into());
     }
     let options = build::params(spec, 1).integrator;
     let mut st = Stepper::new(m, options.rho_inf);
-    integrate::integrate(&mut st, &cp.q_base, &vec![0.0; m.ndof()], cp.period_s, options.steps_per_period, None, observer).map_err(|e| e.to_string())?;
+    let v0 = if cp.v_base.is_empty() { vec![0.0; m.ndof()] } else { cp.v_base.clone() };
+    integrate::integrate(&mut st, &cp.q_base, &v0, cp.period_s, options.steps_per_period, None, observer).map_err(|e| e.to_string())?;
     Ok(())
 }

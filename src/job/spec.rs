@@ -175,6 +175,10 @@ pub struct NnmSpec {
     /// start instead by branch switching from a point of another stored job (docs/tongues.md): `mode` replaces the linear start
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub switch: Option<SwitchSpec>,
+    /// a second linear mode a quarter period behind `mode`: the start of a whirling orbit from a
+    /// degenerate pair (needs `integration.phase_condition = "poincare"`; docs/method.md)
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub partner_mode: Option<usize>,
 }
 
 /// Branch switching from point `seq` of job `job` (same beam, model and integration) onto the
@@ -200,7 +204,7 @@ fn one() -> usize {
 
 impl Default for NnmSpec {
     fn default() -> Self {
-        NnmSpec { mode: 1, start_amplitude_m: None, switch: None }
+        NnmSpec { mode: 1, start_amplitude_m: None, switch: None, partner_mode: None }
     }
 }
 
@@ -216,12 +220,42 @@ pub struct IntegrationSpec {
     /// and an even `steps_per_period`
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub half_period: bool,
+    /// the instant the shooting starts from: `rest` (v(0) = 0, the paper's) or `poincare`
+    /// (v(0) free, for orbits never at rest; twice the unknowns; docs/method.md)
+    #[serde(skip_serializing_if = "PhaseConditionSpec::is_rest")]
+    pub phase_condition: PhaseConditionSpec,
+    /// the orbit is a whirl about the beam's axis (a square or round section on SE(3)): shot
+    /// over a quarter period to its start turned a quarter turn (docs/method.md); needs
+    /// `phase_condition = "poincare"` and `steps_per_period` divisible by 4
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub whirl: bool,
+}
+
+/// `integration.phase_condition` ([`crate::nnm::PhaseCondition`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum PhaseConditionSpec {
+    #[default]
+    Rest,
+    Poincare,
+}
+
+impl PhaseConditionSpec {
+    fn is_rest(&self) -> bool {
+        *self == PhaseConditionSpec::Rest
+    }
 }
 
 impl Default for IntegrationSpec {
     fn default() -> Self {
         let o = IntegratorOptions::default();
-        IntegrationSpec { steps_per_period: o.steps_per_period, rho_inf: o.rho_inf, half_period: o.half_period }
+        IntegrationSpec {
+            steps_per_period: o.steps_per_period,
+            rho_inf: o.rho_inf,
+            half_period: o.half_period,
+            phase_condition: PhaseConditionSpec::Rest,
+            whirl: o.whirl,
+        }
     }
 }
 

@@ -131,6 +131,19 @@ pub fn balanced_eigenvalues(phi: &[f64], n: usize, a: &[f64], b: &[f64]) -> Resu
     Ok(ev.into_iter().map(|z| (z.re, z.im)).collect())
 }
 
+/// `A B` of two `n x n` column-major matrices.
+pub fn matmul_square(a: &[f64], b: &[f64], n: usize) -> Vec<f64> {
+    let mut c = Mat::<f64>::zeros(n, n);
+    faer::linalg::matmul::matmul(c.as_mut(), faer::Accum::Replace, view(a, n, n), view(b, n, n), 1.0, Par::Seq);
+    let mut out = vec![0.0; n * n];
+    for j in 0..n {
+        for i in 0..n {
+            out[j * n + i] = c[(i, j)];
+        }
+    }
+    out
+}
+
 /// One dense `n x n` product `C = A B` on one thread (for `lienm bench`'s attainable rate).
 pub fn gemm_square(n: usize) -> f64 {
     let a = Mat::<f64>::from_fn(n, n, |i, j| ((i * 7 + j * 3) % 11) as f64 - 5.0);

@@ -13,8 +13,13 @@ pub struct Checkpoint {
     pub seq: u64,
     /// converged `q_j(0)`: the base of the next chart
     pub q_base: Vec<f64>,
+    /// converged `v_j(0)` of a moving start ([`super::PhaseCondition::Poincare`]); empty for
+    /// orbits shot from rest
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub v_base: Vec<f64>,
     pub period_s: f64,
-    /// unit branch tangent `[u_q; λ]` in scaled unknowns (n + 1): the predictor's direction
+    /// unit branch tangent `[u_x; λ]` in scaled unknowns (unknowns + 1: `u_x` is `u_q`, or
+    /// `[u_q; u_v]` for a moving start): the predictor's direction
     pub tangent: Vec<f64>,
     /// step size for the next step (scaled units)
     pub step: f64,
@@ -74,7 +79,7 @@ pub struct BranchPoint {
     pub seq: u64,
     pub period_s: f64,
     pub frequency_hz: f64,
-    /// total energy = strain energy at t = 0 (v(0) = 0)
+    /// total energy: strain and kinetic energy at t = 0 (only strain from rest)
     pub energy_j: f64,
     /// per probe: max over the orbit of |transverse|, |axial| displacement / length scale
     pub probes: Vec<[f64; 2]>,

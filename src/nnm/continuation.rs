@@ -54,11 +54,14 @@ pub(super) enum Attempt {
     Cancelled,
 }
 
-/// `[u; 0] / |u|`: a corrector border that fixes the unknowns' component along `u` and leaves
-/// the period free.
-pub(super) fn unit_border(u: &[f64]) -> Vec<f64> {
+/// `[u; 0] / |u|`, padded with zeros to `unknowns`: a corrector border that fixes the
+/// unknowns' component along `u` and leaves the rest (a moving start's velocity, the period)
+/// free.
+pub(super) fn unit_border(u: &[f64], unknowns: usize) -> Vec<f64> {
     let s = norm(u);
-    u.iter().map(|v| v / s).chain([0.0]).collect()
+    let mut b: Vec<f64> = u.iter().map(|v| v / s).collect();
+    b.resize(unknowns + 1, 0.0);
+    b
 }
 
 /// The continuation of one branch: the shooting problem on its model, what the branch is
@@ -118,7 +121,7 @@ impl<'m> Continuation<'m> {
         if !(period > 0.0) {
             return Ok(Attempt::Failed);
         }
-        let chart = Chart { q_base: &cp.q_base, previous_tangent: &cp.tangent, t_ref: cp.period_scale_s, orient_by_energy: false };
+        let chart = Chart { q_base: &cp.q_base, v_base: &cp.v_base, previous_tangent: &cp.tangent, t_ref: cp.period_scale_s, orient_by_energy: false };
         match self.correct(&chart, qbar, period, border, cp.seq + 1, sink) {
             Corrected::Converged(c) => {
                 let Some(mut p) = self.finish_point(cp.seq + 1, *c, &chart, step, sink)? else {
@@ -141,31 +144,74 @@ impl<'m> Continuation<'m> {
     }
 
     /// The first point: linear mode `mode` at the start amplitude, corrected orthogonally to
-    /// the mode so that Newton cannot fall onto the trivial orbit (formulation.md §5.2).
-    /// `Ok(None)` when cancelled.
+    /// the mode so that Newton cannot fall onto the trivial orbit (formulation.md §5.2). With a
+    /// partner mode ([`NnmProblem::partner_mode`]) the start is moving: the partner's shape at
+    /// the same amplitude as velocity, a quarter period behind. `Ok(None)` when cancelled.
     pub fn start(&mut self, sink: &mut dyn Sink) -> Result<Option<BranchPoint>, EngineError> {
         let model = self.model;
         let n = model.ndof();
+        let k = self.shooter.unknowns();
         let count = self.modes()?.len();
         let mode = self.modes.get(self.problem.mode - 1).ok_or(EngineError::NoSuchMode(self.problem.mode, count))?.clone();
         let scale = crate::simulate::transverse_scale(model, &mode.shape, self.problem.start_amplitude_m);
         let q_start = model.displaced(&mode.shape, scale);
-        let mut qbar = vec![0.0; n];
-        model.difference(model.reference(), &q_start, &mut qbar);
         let t_lin = 2.0 * std::f64::consts::PI / mode.omega;
         // the trapezoidal rule's linear period: T_h = T (π/N)/atan(π/N)
-        let x = std::f64::consts::PI / self.shooter.options.steps_per_period as f64;
-        let period = t_lin * x / x.atan();
+        let xs = std::f64::consts::PI / self.shooter.options.steps_per_period as f64;
+        let period = t_lin * xs / xs.atan();
+        if self.shooter.moving_start() {
+            return self.start_moving(mode, q_start, period, t_lin, sink);
+        }
+        let mut qbar = vec![0.0; n];
+        model.difference(model.reference(), &q_start, &mut qbar);
         // the first tangent is bordered by the mode, not by [0..0 1]: a nearly flat backbone
         // (the cantilever's dT/ds ~ 1e-6 at 0.1 thickness) has a tangent almost orthogonal to
         // the period axis, and fixing its period component to 1 makes the bordered system
         // singular to round-off
-        let border = unit_border(&mode.shape);
+        let border = unit_border(&mode.shape, k);
         let reference = model.reference().to_vec();
-        let chart = Chart { q_base: &reference, previous_tangent: &border, t_ref: t_lin, orient_by_energy: true };
-        match self.correct(&chart, qbar, period, &border, 0, sink) {
+        let chart = Chart { q_base: &reference, v_base: &[], previous_tangent: &border, t_ref: t_lin, orient_by_energy: true };
+        let corrected = self.correct(&chart, qbar, period, &border, 0, sink);
+        self.started(corrected, &chart, sink)
+    }
+
+    /// The first point of a moving start: the chart's base is the start state itself,
+    /// `q = displaced(φ, a)`, `v = ω a' φ_partner` (`a'` giving the partner the same transverse
+    /// amplitude), and the correction keeps its component along that state.
+    fn start_moving(&mut self, mode: modal::Mode, q_start: Vec<f64>, period: f64, t_lin: f64, sink: &mut dyn Sink) -> Result<Option<BranchPoint>, EngineError> {
+        let model = self.model;
+        let n = model.ndof();
+        let k = self.shooter.unknowns();
+        if self.shooter.options.whirl && model.symmetry_generators(model.reference(), &vec![0.0; n]).is_empty() {
+            return Err(EngineError::Start("a whirl needs a model with an axial symmetry (a straight SE(3) beam whose section bends alike both ways)".into()));
+        }
+        let v_start: Vec<f64> = match self.problem.partner_mode {
+            Some(p) => {
+                let count = self.modes.len();
+                let partner = self.modes.get(p - 1).ok_or(EngineError::NoSuchMode(p, count))?;
+                let s = crate::simulate::transverse_scale(model, &partner.shape, self.problem.start_amplitude_m);
+                partner.shape.iter().map(|x| mode.omega * s * x).collect()
+            }
+            None => vec![0.0; n],
+        };
+        // the start state's direction from the reference, in scaled unknowns
+        let mut dir = vec![0.0; k];
+        model.difference(model.reference(), &q_start, &mut dir[..n]);
+        let l = self.problem.length_scale_m;
+        for (d, v) in dir[n..].iter_mut().zip(&v_start) {
+            *d = v * t_lin / l;
+        }
+        let border = unit_border(&dir, k);
+        let chart = Chart { q_base: &q_start, v_base: &v_start, previous_tangent: &border, t_ref: t_lin, orient_by_energy: true };
+        let corrected = self.correct(&chart, vec![0.0; k], period, &border, 0, sink);
+        self.started(corrected, &chart, sink)
+    }
+
+    /// The first point from its corrector run.
+    fn started(&mut self, corrected: Corrected, chart: &Chart<'_>, sink: &mut dyn Sink) -> Result<Option<BranchPoint>, EngineError> {
+        match corrected {
             Corrected::Converged(c) => {
-                let Some(mut p) = self.finish_point(0, *c, &chart, 0.0, sink)? else {
+                let Some(mut p) = self.finish_point(0, *c, chart, 0.0, sink)? else {
                     return Ok(None);
                 };
                 p.checkpoint.step = self.params.initial_step;
@@ -186,17 +232,20 @@ impl<'m> Continuation<'m> {
     /// jump is tried until the branch is out).
     pub fn step_from(&mut self, cp: &Checkpoint, sink: &mut dyn Sink) -> Result<Step, EngineError> {
         let n = self.model.ndof();
-        if cp.q_base.len() != self.model.config_len() || cp.tangent.len() != n + 1 {
+        let k = self.shooter.unknowns();
+        let velocities = if self.shooter.moving_start() { n } else { 0 };
+        if cp.q_base.len() != self.model.config_len() || cp.tangent.len() != k + 1 || cp.v_base.len() != velocities {
             return Err(EngineError::BadCheckpoint(format!(
-                "{} coordinates and {} tangent components for a model of {} and {}",
+                "{} coordinates, {} velocities and {} tangent components for a shooting problem of {}, {} and {}",
                 cp.q_base.len(),
+                cp.v_base.len(),
                 cp.tangent.len(),
                 self.model.config_len(),
-                n + 1
+                velocities,
+                k + 1
             )));
         }
         self.modes()?;
-        let l = self.problem.length_scale_m;
         let t_ref = cp.period_scale_s;
         let mut z = cp.step;
         self.best_residual = f64::INFINITY;
@@ -204,9 +253,9 @@ impl<'m> Continuation<'m> {
             if sink.cancelled() {
                 return Ok(Step::Stop(StopReason::Cancelled));
             }
-            let qbar: Vec<f64> = cp.tangent[..n].iter().map(|u| z * l * u).collect();
-            let period = cp.period_s + z * t_ref * cp.tangent[n];
-            match self.attempt(cp, qbar, period, &cp.tangent, z, sink)? {
+            let x: Vec<f64> = cp.tangent[..k].iter().enumerate().map(|(j, u)| z * self.unknown_scale(j, t_ref) * u).collect();
+            let period = cp.period_s + z * t_ref * cp.tangent[k];
+            match self.attempt(cp, x, period, &cp.tangent, z, sink)? {
                 Attempt::Point(p) => return self.after_attempt(cp, *p, z, sink),
                 Attempt::Cancelled => return Ok(Step::Stop(StopReason::Cancelled)),
                 Attempt::Failed => {

@@ -25,6 +25,8 @@ const FULL_BELOW: f64 = 3e-4;
 /// orients the new one) and the period scale of the unknowns.
 pub(super) struct Chart<'a> {
     pub q_base: &'a [f64],
+    /// the start velocity at the base (empty from rest)
+    pub v_base: &'a [f64],
     pub previous_tangent: &'a [f64],
     pub t_ref: f64,
     /// orient the new tangent towards growing deformation instead of by the previous one
@@ -36,6 +38,7 @@ pub(super) struct Chart<'a> {
 /// `finished` is its full evaluation when the converging iterate was integrated as one.
 pub(super) struct Converged {
     q_base: Vec<f64>,
+    v_base: Vec<f64>,
     period: f64,
     iterations: usize,
     residual: f64,
@@ -46,6 +49,13 @@ pub(super) enum Corrected {
     Converged(Box<Converged>),
     Failed,
     Cancelled,
+}
+
+/// The base of the chart the corrector works in: `q(0) = q ∘ exp(q̄)`, `v(0) = v + v̄` (`v`
+/// empty from rest).
+struct Base {
+    q: Vec<f64>,
+    v: Vec<f64>,
 }
 
 /// A converged orbit's full evaluation: all sensitivity columns at q̄ = 0 on its own base,
@@ -89,92 +99,153 @@ impl Evaluated {
 }
 
 impl Continuation<'_> {
-    /// Scaled least-squares solve of the bordered system `[W J D; border] Δy = [W rhs; b]`
-    /// (W: rows of ψ_v times T_ref, all over ℓ; D = diag(ℓ.., T_ref)). Returns Δy. The
-    /// residual has 2n rows `[ψ_q; ψ_v]`, or n rows `ψ_v` for half-period shooting.
-    fn bordered(&self, jac: &[f64], border: &[f64], rhs: &[f64], rhs_border: f64, t_ref: f64) -> Vec<f64> {
+    /// The scale of unknown `j` in the bordered system: `ℓ` for `q̄`, `ℓ / T_ref` for `v̄`,
+    /// `T_ref` for the period (the last).
+    pub(super) fn unknown_scale(&self, j: usize, t_ref: f64) -> f64 {
+        let (n, k) = (self.model.ndof(), self.shooter.unknowns());
+        let l = self.problem.length_scale_m;
+        if j < n {
+            l
+        } else if j < k {
+            l / t_ref
+        } else {
+            t_ref
+        }
+    }
+
+    /// `x` padded with zeros to the unknowns of the start state (a displacement `q̄` as
+    /// `[q̄; 0]` for a moving start).
+    pub(super) fn padded(&self, x: &[f64]) -> Vec<f64> {
+        let mut out = x.to_vec();
+        out.resize(self.shooter.unknowns(), 0.0);
+        out
+    }
+
+    /// The phase rows ([`super::shooting::Shooter::phase_rows`]) at a base, as unit rows over
+    /// the scaled unknowns (the period's entry 0).
+    fn scaled_phase_rows(&mut self, q_base: &[f64], v_base: &[f64], t_ref: f64) -> Result<Vec<Vec<f64>>, IntegrateError> {
+        let rows = self.shooter.phase_rows(q_base, v_base)?;
+        Ok(rows
+            .into_iter()
+            .filter_map(|r| {
+                let mut row: Vec<f64> = r.iter().enumerate().map(|(j, p)| p * self.unknown_scale(j, t_ref)).collect();
+                let s = norm(&row);
+                (s > 0.0 && s.is_finite()).then(|| {
+                    row.iter_mut().for_each(|v| *v /= s);
+                    row.push(0.0);
+                    row
+                })
+            })
+            .collect())
+    }
+
+    /// Scaled least-squares solve of the bordered system `[W J D; P; border] Δy = [W rhs;
+    /// rhs_phase; b]` (W: rows of ψ_v times T_ref, all over ℓ; D = diag of
+    /// [`Self::unknown_scale`]; P the scaled phase rows). Returns Δy. The residual has 2n rows
+    /// `[ψ_q; ψ_v]`, or n rows `ψ_v` for half-period shooting.
+    #[allow(clippy::too_many_arguments)]
+    fn bordered(&self, jac: &[f64], phase: &[Vec<f64>], rhs_phase: &[f64], border: &[f64], rhs: &[f64], rhs_border: f64, t_ref: f64) -> Vec<f64> {
         let n = self.model.ndof();
         let m = self.shooter.rows();
-        let (rows, cols) = (m + 1, n + 1);
+        let cols = self.shooter.unknowns() + 1;
+        let rows = m + phase.len() + 1;
         let l = self.problem.length_scale_m;
         // the first m - n rows are ψ_q (none for half periods), the rest ψ_v
         let weight = |i: usize| if i < m - n { 1.0 / l } else { t_ref / l };
         let mut a = vec![0.0; rows * cols];
         for j in 0..cols {
-            let dj = if j < n { l } else { t_ref };
+            let dj = self.unknown_scale(j, t_ref);
             for i in 0..m {
                 a[j * rows + i] = weight(i) * jac[j * m + i] * dj;
             }
-            a[j * rows + m] = border[j];
+            for (r, row) in phase.iter().enumerate() {
+                a[j * rows + m + r] = row[j];
+            }
+            a[j * rows + rows - 1] = border[j];
         }
         let mut b = vec![0.0; rows];
         for i in 0..m {
             b[i] = rhs[i] * weight(i);
         }
-        b[m] = rhs_border;
+        b[m..m + phase.len()].copy_from_slice(rhs_phase);
+        b[rows - 1] = rhs_border;
         lstsq_min_norm(&a, rows, cols, &b, 1e-13).unwrap_or_else(|_| vec![f64::NAN; cols])
     }
 
     /// Integrates one corrector iterate: re-based and in full when `full`, else with the
     /// corrector's columns only.
-    fn evaluate_iterate(&mut self, base: &mut Vec<f64>, qbar: &mut [f64], period: f64, full: bool, sink: &dyn Sink) -> Result<Evaluated, IntegrateError> {
+    fn evaluate_iterate(&mut self, base: &mut Base, x: &mut [f64], period: f64, full: bool, sink: &dyn Sink) -> Result<Evaluated, IntegrateError> {
         if full {
-            self.rebase(base, qbar);
+            self.rebase(base, x);
             return self.evaluate_full(base, period, sink).map(Evaluated::Full);
         }
         let mut quiet = Silent;
         let mut obs = Cancellable { sink, inner: &mut quiet };
-        self.shooter.evaluate(base, qbar, period, Some(Columns::CORRECTOR), &mut obs).map(Evaluated::Corrector)
+        self.shooter.evaluate(&base.q, &base.v, x, period, Some(Columns::CORRECTOR), &mut obs).map(Evaluated::Corrector)
     }
 
-    /// Newton corrector on (q̄, T) from `(qbar, period)` in `chart`, corrections orthogonal to
-    /// `border` (scaled unknowns), [P] (34). An iterate expected to converge ([`FULL_BELOW`])
-    /// is first re-based (`q_base ← q_base ∘ exp(q̄)`, `q̄ ← 0`) and integrated in full.
-    pub(super) fn correct(&mut self, chart: &Chart<'_>, mut qbar: Vec<f64>, mut period: f64, border: &[f64], seq: u64, sink: &mut dyn Sink) -> Corrected {
-        let n = self.model.ndof();
-        let l = self.problem.length_scale_m;
-        let mut base = chart.q_base.to_vec();
+    /// Newton corrector on (X, T) from `(x, period)` in `chart` (`X` = q̄, or `[q̄; v̄]` for a
+    /// moving start), corrections orthogonal to `border` (scaled unknowns), [P] (34), and for
+    /// a moving start the whole increment on the phase rows of the chart's base. An iterate
+    /// expected to converge ([`FULL_BELOW`]) is first re-based (`q_base ← q_base ∘ exp(q̄)`,
+    /// `v_base ← v_base + v̄`, `X ← 0`) and integrated in full.
+    pub(super) fn correct(&mut self, chart: &Chart<'_>, mut x: Vec<f64>, mut period: f64, border: &[f64], seq: u64, sink: &mut dyn Sink) -> Corrected {
+        let k = self.shooter.unknowns();
+        let mut base = Base { q: chart.q_base.to_vec(), v: chart.v_base.to_vec() };
+        let phase = match self.scaled_phase_rows(chart.q_base, chart.v_base, chart.t_ref) {
+            Ok(rows) => rows,
+            Err(e) => {
+                tracing::debug!(seq, error = %e, "corrector: no phase condition at the base");
+                return Corrected::Failed;
+            }
+        };
+        // the increment from the chart's base so far, scaled: the phase rows hold it on the
+        // section (the predictor starts on it) across re-basing
+        let mut total: Vec<f64> = (0..k).map(|j| x[j] / self.unknown_scale(j, chart.t_ref)).collect();
         let mut previous = f64::INFINITY;
-        for k in 0..=self.params.max_iterations {
+        for it in 0..=self.params.max_iterations {
             let full = previous < FULL_BELOW;
-            let evaluated = match self.evaluate_iterate(&mut base, &mut qbar, period, full, &*sink) {
+            let evaluated = match self.evaluate_iterate(&mut base, &mut x, period, full, &*sink) {
                 Ok(e) => e,
                 Err(IntegrateError::Cancelled) => return Corrected::Cancelled,
                 Err(e) => {
-                    tracing::debug!(seq, iteration = k, error = %e, "corrector: integration failed");
+                    tracing::debug!(seq, iteration = it, error = %e, "corrector: integration failed");
                     return Corrected::Failed;
                 }
             };
             let ev = evaluated.evaluation();
             let res = self.shooter.relative_residual(ev, period);
-            sink.progress(seq, k, res);
-            tracing::trace!(seq, iteration = k, residual = res, period, "corrector");
+            sink.progress(seq, it, res);
+            tracing::trace!(seq, iteration = it, residual = res, period, "corrector");
             self.best_residual = self.best_residual.min(res);
             if !res.is_finite() {
                 return Corrected::Failed;
             }
             if res < self.params.tolerance {
                 if !full {
-                    self.rebase(&mut base, &mut qbar);
+                    self.rebase(&mut base, &mut x);
                 }
                 let finished = match evaluated {
                     Evaluated::Full(f) => Some(f),
                     Evaluated::Corrector(_) => None,
                 };
-                return Corrected::Converged(Box::new(Converged { q_base: base, period, iterations: k, residual: res, finished }));
+                let Base { q: q_base, v: v_base } = base;
+                return Corrected::Converged(Box::new(Converged { q_base, v_base, period, iterations: it, residual: res, finished }));
             }
-            if k == self.params.max_iterations {
+            if it == self.params.max_iterations {
                 return Corrected::Failed;
             }
             let minus_psi: Vec<f64> = ev.psi.iter().map(|v| -v).collect();
-            let dy = self.bordered(ev.jacobian.as_ref().expect("corrector columns"), border, &minus_psi, 0.0, chart.t_ref);
+            let off: Vec<f64> = phase.iter().map(|r| -r[..k].iter().zip(&total).map(|(a, b)| a * b).sum::<f64>()).collect();
+            let dy = self.bordered(ev.jacobian.as_ref().expect("corrector columns"), &phase, &off, border, &minus_psi, 0.0, chart.t_ref);
             if dy.iter().any(|v| !v.is_finite()) {
                 return Corrected::Failed;
             }
-            for i in 0..n {
-                qbar[i] += l * dy[i];
+            for j in 0..k {
+                x[j] += self.unknown_scale(j, chart.t_ref) * dy[j];
+                total[j] += dy[j];
             }
-            period += chart.t_ref * dy[n];
+            period += chart.t_ref * dy[k];
             if !(period > 0.0) {
                 return Corrected::Failed;
             }
@@ -183,26 +254,35 @@ impl Continuation<'_> {
         Corrected::Failed
     }
 
-    /// `base ← base ∘ exp(q̄)`, `q̄ ← 0` ([P] (42)).
-    fn rebase(&self, base: &mut Vec<f64>, qbar: &mut [f64]) {
-        let mut rebased = vec![0.0; base.len()];
-        self.model.retract(base, qbar, &mut rebased);
-        *base = rebased;
-        qbar.fill(0.0);
+    /// `q_base ← q_base ∘ exp(q̄)` ([P] (42)), `v_base ← v_base + v̄` for a moving start; `X ← 0`.
+    fn rebase(&self, base: &mut Base, x: &mut [f64]) {
+        let n = self.model.ndof();
+        let mut rebased = vec![0.0; base.q.len()];
+        self.model.retract(&base.q, &x[..n], &mut rebased);
+        base.q = rebased;
+        for (v, dv) in base.v.iter_mut().zip(&x[n..]) {
+            *v += dv;
+        }
+        x.fill(0.0);
     }
 
-    /// One period from `q_base` at rest with all sensitivity columns at q̄ = 0, recording the
-    /// probe maxima and the modal coordinates. The modes must be loaded.
-    fn evaluate_full(&mut self, q_base: &[f64], period: f64, sink: &dyn Sink) -> Result<Finished, IntegrateError> {
-        let zero = vec![0.0; self.model.ndof()];
+    /// One period from the base (at rest, or with its start velocity) with all sensitivity
+    /// columns at X = 0, recording the probe maxima and the modal coordinates. The modes must
+    /// be loaded.
+    fn evaluate_full(&mut self, base: &Base, period: f64, sink: &dyn Sink) -> Result<Finished, IntegrateError> {
+        let zero = vec![0.0; self.shooter.unknowns()];
         let mut probes = ProbeRecorder::new(self.model, self.problem.probes.clone());
         let mut modal = ModalRecorder::new(self.model, &self.modes);
         let ev = {
             let mut both = Both(&mut probes, &mut modal);
             let mut obs = Cancellable { sink, inner: &mut both };
-            self.shooter.evaluate(q_base, &zero, period, Some(Columns::ALL), &mut obs)?
+            self.shooter.evaluate(&base.q, &base.v, &zero, period, Some(Columns::ALL), &mut obs)?
         };
         let mut samples = modal.samples;
+        if self.shooter.options.whirl {
+            // a quarter period's samples: the harmonic analysis of tongues needs the period
+            samples.clear();
+        }
         if self.shooter.options.half_period {
             // the second half retraces the first backwards: q(T - t) = q(t)
             let half = samples.len() - 1;
@@ -214,10 +294,10 @@ impl Continuation<'_> {
         Ok(Finished { ev, probes: probes.max, modal: samples })
     }
 
-    /// Unit branch tangent at a re-based point from its full Jacobian, oriented by the
-    /// previous tangent ([P] (32)).
-    fn branch_tangent(&self, jac: &[f64], previous: &[f64], t_ref: f64) -> Vec<f64> {
-        let mut p = self.bordered(jac, previous, &vec![0.0; self.shooter.rows()], 1.0, t_ref);
+    /// Unit branch tangent at a re-based point from its full Jacobian (and its phase rows for
+    /// a moving start), oriented by the previous tangent ([P] (32)).
+    fn branch_tangent(&self, jac: &[f64], phase: &[Vec<f64>], previous: &[f64], t_ref: f64) -> Vec<f64> {
+        let mut p = self.bordered(jac, phase, &vec![0.0; phase.len()], previous, &vec![0.0; self.shooter.rows()], 1.0, t_ref);
         let s = norm(&p);
         for v in p.iter_mut() {
             *v /= s;
@@ -253,17 +333,21 @@ impl Continuation<'_> {
         sink: &mut dyn Sink,
     ) -> Result<Option<BranchPoint>, EngineError> {
         self.modes()?;
-        let Converged { q_base, period, iterations, residual, finished } = c;
+        let Converged { q_base, v_base, period, iterations, residual, finished } = c;
+        let base = Base { q: q_base, v: v_base };
         let Finished { ev, probes, modal } = match finished {
             Some(f) => f,
-            None => match self.evaluate_full(&q_base, period, &*sink) {
+            None => match self.evaluate_full(&base, period, &*sink) {
                 Ok(f) => f,
                 Err(IntegrateError::Cancelled) => return Ok(None),
                 Err(e) => return Err(EngineError::Start(format!("re-evaluation of a converged orbit failed: {e}"))),
             },
         };
+        let Base { q: q_base, v: v_base } = base;
         let jac = ev.jacobian.as_ref().expect("all columns");
-        let mut tangent = self.branch_tangent(jac, chart.previous_tangent, chart.t_ref);
+        let phase =
+            self.scaled_phase_rows(&q_base, &v_base, chart.t_ref).map_err(|e| EngineError::Start(format!("phase condition at a converged orbit: {e}")))?;
+        let mut tangent = self.branch_tangent(jac, &phase, chart.previous_tangent, chart.t_ref);
         if chart.orient_by_energy {
             self.orient_by_energy(&q_base, &mut tangent);
         }
@@ -275,7 +359,7 @@ impl Continuation<'_> {
             seq,
             period_s: period,
             frequency_hz: 1.0 / period,
-            energy_j: self.model.strain_energy(&q_base),
+            energy_j: self.model.strain_energy(&q_base) + if v_base.is_empty() { 0.0 } else { self.model.kinetic_energy(&v_base) },
             probes: probes.iter().map(|(t, a)| [t / l, a / l]).collect(),
             multipliers: mu.iter().map(|(re, im)| [*re, *im]).collect(),
             stable,
@@ -284,7 +368,7 @@ impl Continuation<'_> {
             residual: full_period_residual.unwrap_or(residual),
             step,
             special: Vec::new(),
-            checkpoint: Checkpoint { seq, q_base, period_s: period, tangent, step: 0.0, period_scale_s: chart.t_ref, tongue_share: 0.0 },
+            checkpoint: Checkpoint { seq, q_base, v_base, period_s: period, tangent, step: 0.0, period_scale_s: chart.t_ref, tongue_share: 0.0 },
         };
         self.last_modal = modal;
         Ok(Some(point))

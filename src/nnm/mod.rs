@@ -24,8 +24,10 @@ pub mod tongues;
 
 pub use branch::{BranchPoint, Checkpoint, SpecialKind, SpecialPoint, Step, StopReason};
 pub use continuation::{Continuation, EngineError, Sink};
-pub use params::{ContinuationParams, IntegratorOptions, NnmProblem, ParamError, Params, Stops, TONGUE_SHARE, TonguePolicy};
+pub use params::{ContinuationParams, IntegratorOptions, NnmProblem, ParamError, Params, PhaseCondition, Stops, TONGUE_SHARE, TonguePolicy};
 pub use shooting::Shooter;
 
+#[cfg(test)]
+mod moving_start_tests;
 #[cfg(test)]
 mod tests;

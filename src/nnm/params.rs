@@ -40,17 +40,27 @@ pub struct NnmProblem {
     pub length_scale_m: f64,
     /// probe stations x/L
     pub probes: Vec<f64>,
+    /// a second linear mode started a quarter period behind the first (`mode + i partner`): the
+    /// start of a whirling orbit, never at rest, from a degenerate pair (needs
+    /// [`PhaseCondition::Poincare`])
+    pub partner_mode: Option<usize>,
 }
 
 impl Default for NnmProblem {
     fn default() -> Self {
-        NnmProblem { mode: 1, start_amplitude_m: 1e-4, length_scale_m: 0.01, probes: vec![0.5] }
+        NnmProblem { mode: 1, start_amplitude_m: 1e-4, length_scale_m: 0.01, probes: vec![0.5], partner_mode: None }
     }
 }
 
 impl NnmProblem {
     pub fn validate(&self) -> Result<(), ParamError> {
         within("mode", self.mode, 1, MAX_MODE)?;
+        if let Some(k) = self.partner_mode {
+            within("partner_mode", k, 1, MAX_MODE)?;
+            if k == self.mode {
+                return Err(ParamError::new("partner_mode", "must differ from mode"));
+            }
+        }
         positive("start_amplitude_m", self.start_amplitude_m)?;
         positive("length_scale_m", self.length_scale_m)?;
         if let Some((i, x)) = self.probes.iter().enumerate().find(|(_, x)| !(x.is_finite() && (0.0..=1.0).contains(*x))) {
@@ -58,6 +68,21 @@ impl NnmProblem {
         }
         Ok(())
     }
+}
+
+/// Which instant of the orbit the shooting starts from: the condition that removes the free
+/// time shift of a periodic orbit (docs/method.md, "Phase conditions").
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum PhaseCondition {
+    /// at rest, `v(0) = 0` ([P] (31)), imposed by leaving out the velocity unknowns: n + 1
+    /// unknowns, and half-period shooting is possible. Every NNM with an instant of rest.
+    #[default]
+    Rest,
+    /// `v(0)` free, the start's increment orthogonal to the flow at the previous orbit's
+    /// start (a Poincaré section through it): 2n + 1 unknowns, for orbits never at rest
+    /// (whirling). A model with a continuous symmetry also gets the increment orthogonal to
+    /// its generators ([`crate::model::Model::symmetry_generators`]).
+    Poincare,
 }
 
 /// How one orbit is integrated and shot ([P] §3.1, formulation.md §4-5).
@@ -71,11 +96,17 @@ pub struct IntegratorOptions {
     pub half_period: bool,
     /// threads for the sensitivity columns (1 or 2): the same bits either way
     pub threads: usize,
+    pub phase: PhaseCondition,
+    /// the orbit is a whirl, a relative equilibrium of a model with an axial symmetry: after a
+    /// quarter period it is its start turned a quarter turn about the axis, so it is shot over
+    /// T/4 to that image ([`crate::nnm::Shooter`], docs/method.md). Needs the Poincaré phase
+    /// condition and steps per period divisible by 4.
+    pub whirl: bool,
 }
 
 impl Default for IntegratorOptions {
     fn default() -> Self {
-        IntegratorOptions { steps_per_period: 256, rho_inf: 1.0, half_period: false, threads: 1 }
+        IntegratorOptions { steps_per_period: 256, rho_inf: 1.0, half_period: false, threads: 1, phase: PhaseCondition::Rest, whirl: false }
     }
 }
 
@@ -88,6 +119,12 @@ impl IntegratorOptions {
         }
         if self.half_period && (r != 1.0 || !self.steps_per_period.is_multiple_of(2)) {
             return Err(ParamError::new("half_period", "needs rho_inf = 1 (a time-reversible step) and an even steps_per_period"));
+        }
+        if self.half_period && self.phase != PhaseCondition::Rest {
+            return Err(ParamError::new("half_period", "needs the rest phase condition (a brake orbit is at rest at 0 and T/2)"));
+        }
+        if self.whirl && (self.phase != PhaseCondition::Poincare || !self.steps_per_period.is_multiple_of(4)) {
+            return Err(ParamError::new("whirl", "needs the poincare phase condition (a whirl is never at rest) and steps_per_period divisible by 4"));
         }
         within("threads", self.threads, 1, 2)
     }
@@ -234,6 +271,21 @@ pub struct Params {
     pub tongues: TonguePolicy,
 }
 
+impl Params {
+    /// Each set's `validate`, and what they require of one another.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        self.problem.validate()?;
+        self.integrator.validate()?;
+        self.continuation.validate()?;
+        self.continuation.stops.validate()?;
+        self.tongues.validate()?;
+        if self.problem.partner_mode.is_some() && self.integrator.phase != PhaseCondition::Poincare {
+            return Err(ParamError::new("partner_mode", "a start that is never at rest needs the poincare phase condition"));
+        }
+        Ok(())
+    }
+}
+
 fn positive(field: &'static str, v: f64) -> Result<(), ParamError> {
     if v.is_finite() && v > 0.0 { Ok(()) } else { Err(ParamError::new(field, format!("must be a finite number > 0, got {v}"))) }
 }
@@ -258,6 +310,14 @@ mod tests {
         assert_eq!(field(NnmProblem { probes: vec![1.5], ..Default::default() }.validate().unwrap_err()), "probes");
         assert_eq!(field(IntegratorOptions { rho_inf: 0.9, half_period: true, ..Default::default() }.validate().unwrap_err()), "half_period");
         assert_eq!(field(IntegratorOptions { threads: 3, ..Default::default() }.validate().unwrap_err()), "threads");
+        let free = IntegratorOptions { half_period: true, phase: PhaseCondition::Poincare, ..Default::default() };
+        assert_eq!(field(free.validate().unwrap_err()), "half_period");
+        assert_eq!(field(IntegratorOptions { whirl: true, ..Default::default() }.validate().unwrap_err()), "whirl");
+        let odd = IntegratorOptions { whirl: true, phase: PhaseCondition::Poincare, steps_per_period: 66, ..Default::default() };
+        assert_eq!(field(odd.validate().unwrap_err()), "whirl");
+        assert_eq!(field(NnmProblem { partner_mode: Some(1), ..Default::default() }.validate().unwrap_err()), "partner_mode");
+        let whirl = Params { problem: NnmProblem { partner_mode: Some(2), ..Default::default() }, ..Default::default() };
+        assert_eq!(field(whirl.validate().unwrap_err()), "partner_mode");
         assert_eq!(field(ContinuationParams { initial_step: 1.0, ..Default::default() }.validate().unwrap_err()), "initial_step");
         assert_eq!(field(ContinuationParams { tolerance: f64::NAN, ..Default::default() }.validate().unwrap_err()), "tolerance");
         let band = Stops { min_frequency_hz: Some(60.0), max_frequency_hz: Some(50.0), ..Default::default() };

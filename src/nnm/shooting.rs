@@ -7,6 +7,18 @@
 //! `ψ = [log(q(0)^{-1} q(T)); v(T) - v(0)]`, with the exact Jacobian
 //! `∂ψ/∂(q̄, T) = [T^{-1}(e) Q_N - T^{-1}(-e) Q_0; V_N]`, `e = log(q(0)^{-1} q(T))`.
 //!
+//! With [`PhaseCondition::Poincare`] the start velocity is an unknown too: `X = [q̄; v̄]`,
+//! `v(0) = v_base + v̄`, and `∂ψ/∂v̄ = [T^{-1}(e) Q_N^v; V_N^v - I]` from the velocity columns; the
+//! time shift is then fixed by a row of the corrector ([`Shooter::phase_rows`]).
+//!
+//! A whirl (`IntegratorOptions::whirl`) is a relative equilibrium of a model with an axial
+//! symmetry `S_θ` ([`Model::turn`]): `x(t) = S_{2πt/T} x(0)`. It is shot over a quarter period
+//! to its start's quarter-turned image, `ψ = [log((S q(0))^{-1} q(T/4)); v(T/4) - Ad_r v(0)]`,
+//! whose Jacobian has `Ad_r Q_0`, `Ad_r V_0` where the plain one has `Q_0`, `V_0`. This also
+//! singles the circular whirl out of the family of elliptic orbits its degenerate linear
+//! modes span (all periodic in the linear limit, which makes the full-period system nearly
+//! singular there). The monodromy is `(A Φ_{T/4})^4`, `A = Ad_r^{-1}` on every block.
+//!
 //! Half-period shooting (`IntegratorOptions::half_period`, docs/method.md): the ρ∞ = 1 step is time-reversible
 //! (`integrate::tests::the_trapezoidal_step_is_time_reversible`), so an orbit at rest at t = 0
 //! is periodic exactly when it is at rest again at T/2 (a brake orbit: the second half retraces
@@ -14,7 +26,7 @@
 //! N/2 steps, and the monodromy follows from the half-period one by reversibility,
 //! `Φ_T = R Φ_{T/2}^{-1} R Φ_{T/2}`, `R = diag(I, -I)`.
 
-use super::params::IntegratorOptions;
+use super::params::{IntegratorOptions, PhaseCondition};
 use crate::integrate::{self, Columns, IntegrateError, Observer, Orbit, Sensitivity, Stepper};
 use crate::model::{Model, NodalOp};
 
@@ -23,9 +35,11 @@ use crate::model::{Model, NodalOp};
 pub struct Evaluation {
     /// `q(0)` (configuration)
     pub q0: Vec<f64>,
-    /// residual `[e; v(T)]`, 2n, or `v(T/2)`, n, for half-period shooting
+    /// `v(0)` (zero at rest)
+    pub v0: Vec<f64>,
+    /// residual `[e; v(T) - v(0)]`, 2n, or `v(T/2)`, n, for half-period shooting
     pub psi: Vec<f64>,
-    /// `∂ψ/∂(q̄, T)`, column-major `psi.len() x (n+1)` (when asked)
+    /// `∂ψ/∂(X, T)`, column-major `psi.len() x (unknowns + 1)` (when asked)
     pub jacobian: Option<Vec<f64>>,
     pub orbit: Orbit,
 }
@@ -51,45 +65,117 @@ impl<'m> Shooter<'m> {
         if self.options.half_period { self.model.ndof() } else { 2 * self.model.ndof() }
     }
 
-    /// Integrates one period from `q_base ∘ exp(q̄)` at rest. `columns`: `None` for the residual
-    /// only, `Some(CORRECTOR)` for the Jacobian, `Some(ALL)` for the Jacobian and the monodromy.
+    /// True when the start velocity is an unknown ([`PhaseCondition::Poincare`]).
+    pub fn moving_start(&self) -> bool {
+        self.options.phase == PhaseCondition::Poincare
+    }
+
+    /// Unknowns of the start state: n (`q̄`), or 2n (`[q̄; v̄]`) for a moving start; the
+    /// period is one more.
+    pub fn unknowns(&self) -> usize {
+        if self.moving_start() { 2 * self.model.ndof() } else { self.model.ndof() }
+    }
+
+    /// Integrates one period from `q_base ∘ exp(q̄)` with `v(0) = v_base + v̄` (`x = [q̄; v̄]`
+    /// for a moving start; else `x = q̄`, at rest, and `v_base` is ignored). `columns`: `None`
+    /// for the residual only, `Some(CORRECTOR)` for the Jacobian, `Some(ALL)` for the Jacobian
+    /// and the monodromy (a moving start needs the velocity columns for its Jacobian: it
+    /// always gets all of them).
     pub fn evaluate(
         &mut self,
         q_base: &[f64],
-        qbar: &[f64],
+        v_base: &[f64],
+        x: &[f64],
         period: f64,
         columns: Option<Columns>,
         observer: &mut dyn Observer,
     ) -> Result<Evaluation, IntegrateError> {
         let model = self.model;
         let n = model.ndof();
+        let qbar = &x[..n];
         let mut q0 = vec![0.0; model.config_len()];
         model.retract(q_base, qbar, &mut q0);
-        let v0 = vec![0.0; n];
+        let moving = self.moving_start();
+        let v0: Vec<f64> = if moving { v_base.iter().zip(&x[n..]).map(|(a, b)| a + b).collect() } else { vec![0.0; n] };
+        let columns = if moving { columns.map(|_| Columns::ALL) } else { columns };
         let steps = self.options.steps_per_period;
         if self.options.half_period {
             // N/2 steps of h = T/N
             let orbit = integrate::integrate(&mut self.stepper, &q0, &v0, 0.5 * period, steps / 2, columns.map(|c| (c, qbar)), observer)?;
             let psi = orbit.end.v.clone();
             let jacobian = orbit.sensitivity.as_ref().map(|s| half_period_jacobian(s, n));
-            return Ok(Evaluation { q0, psi, jacobian, orbit });
+            return Ok(Evaluation { q0, v0, psi, jacobian, orbit });
         }
-        let orbit = integrate::integrate(&mut self.stepper, &q0, &v0, period, steps, columns.map(|c| (c, qbar)), observer)?;
+        // the orbit's end is compared with its start, or with the start's quarter-turned image
+        let angle = self.whirl_angle(&q0, &v0);
+        let (target_q, target_v, duration, steps) = match angle {
+            Some(angle) => {
+                let mut tq = q0.clone();
+                model.turn(angle, &q0, &mut tq);
+                let mut tv = vec![0.0; n];
+                model.turn_tangent(angle, &v0, &mut tv);
+                (tq, tv, 0.25 * period, steps / 4)
+            }
+            None => (q0.clone(), v0.clone(), period, steps),
+        };
+        let orbit = integrate::integrate(&mut self.stepper, &q0, &v0, duration, steps, columns.map(|c| (c, qbar)), observer)?;
         let mut psi = vec![0.0; 2 * n];
-        model.difference(&q0, &orbit.end.q, &mut psi[..n]);
-        psi[n..].copy_from_slice(&orbit.end.v);
-        let jacobian = orbit.sensitivity.as_ref().map(|s| self.full_period_jacobian(s, &psi[..n], qbar));
-        Ok(Evaluation { q0, psi, jacobian, orbit })
+        model.difference(&target_q, &orbit.end.q, &mut psi[..n]);
+        for i in 0..n {
+            psi[n + i] = orbit.end.v[i] - target_v[i];
+        }
+        let jacobian = orbit.sensitivity.as_ref().map(|s| self.full_period_jacobian(s, &psi[..n], qbar, angle));
+        Ok(Evaluation { q0, v0, psi, jacobian, orbit })
     }
 
-    /// `∂ψ/∂(q̄, T) = [T^{-1}(e) Q_N - T^{-1}(-e) T(q̄); V_N]` (module doc), 2n x (n + 1)
-    /// column-major, from the sensitivities `s` of a full period and its `e = ψ_q`. On a
-    /// vector space (von Karman) the T operators are the identity.
-    fn full_period_jacobian(&self, s: &Sensitivity, e: &[f64], qbar: &[f64]) -> Vec<f64> {
+    /// The turn a whirl's quarter period ends at, from its start `(q, v)`: a quarter turn in
+    /// the sense the start moves in (the sign of its momentum along the symmetry generator,
+    /// `Gᵀ M v`); `None` when not shooting a whirl.
+    pub fn whirl_angle(&self, q: &[f64], v: &[f64]) -> Option<f64> {
+        if !self.options.whirl {
+            return None;
+        }
+        let n = self.model.ndof();
+        let g = self.model.symmetry_generators(q, v).into_iter().next()?;
+        let mut mv = vec![0.0; n];
+        self.model.mass().mul_vec_add(1.0, v, &mut mv);
+        let sense: f64 = g[..n].iter().zip(&mv).map(|(a, b)| a * b).sum();
+        Some(std::f64::consts::FRAC_PI_2.copysign(sense))
+    }
+
+    /// The corrector's rows besides the residual for a moving start at `(q_base, v_base)`, each
+    /// a direction in the unknowns `[q̄; v̄]` the correction must be orthogonal to: the flow
+    /// `[v; v̇]` there (a Poincaré section, which fixes the time shift) and the model's
+    /// symmetry generators ([`Model::symmetry_generators`], which fix the orbit within its
+    /// family). Empty at rest, where `v(0) = 0` fixes the time shift.
+    pub fn phase_rows(&mut self, q_base: &[f64], v_base: &[f64]) -> Result<Vec<Vec<f64>>, IntegrateError> {
+        if !self.moving_start() {
+            return Ok(Vec::new());
+        }
+        let mut rows = Vec::new();
+        // a whirl's flow is along its symmetry generator: one row fixes both
+        if !self.options.whirl {
+            let s = self.stepper.initial_state(q_base, v_base).map_err(|source| IntegrateError::Step { step: 0, steps: 0, source })?;
+            rows.push(s.v.iter().chain(&s.vdot).copied().collect::<Vec<f64>>());
+        }
+        rows.extend(self.model.symmetry_generators(q_base, v_base));
+        Ok(rows)
+    }
+
+    /// `∂ψ/∂(X, T)` (module doc): `[T^{-1}(e) Q_N - T^{-1}(-e) T(q̄); V_N]` for `q̄`, and for a
+    /// moving start `[T^{-1}(e) Q_N^v; V_N^v - I]` for `v̄`; 2n x (unknowns + 1) column-major,
+    /// from the sensitivities `s` of a full period (of a whirl's quarter, whose start terms
+    /// are turned by `Ad_r`) and its `e = ψ_q`. On a vector space (von Karman) the T operators
+    /// are the identity.
+    fn full_period_jacobian(&self, s: &Sensitivity, e: &[f64], qbar: &[f64], turn: Option<f64>) -> Vec<f64> {
         let model = self.model;
         let n = model.ndof();
-        let (inc, _, per) = s.columns.offsets(n);
+        let (inc, vel, per) = s.columns.offsets(n);
         let (inc, per) = (inc.expect("shooting needs the increment columns"), per.expect("shooting needs the period column"));
+        let vel = if self.moving_start() { Some(vel.expect("a moving start needs the velocity columns")) } else { None };
+        let k = self.unknowns();
+        // ∂/∂T of a quarter period's end is a quarter of ∂/∂(duration)
+        let per_factor = if turn.is_some() { 0.25 } else { 1.0 };
         let flat = model.is_vector_space();
         let (mut ti_e, mut ti_me, mut t_qbar) = (model.nodal_layout(), model.nodal_layout(), model.nodal_layout());
         if !flat {
@@ -98,34 +184,62 @@ impl<'m> Shooter<'m> {
             model.nodal(&me, NodalOp::RjacInv, &mut ti_me);
             model.nodal(qbar, NodalOp::Rjac, &mut t_qbar);
         }
-        let mut jac = vec![0.0; 2 * n * (n + 1)];
+        let mut jac = vec![0.0; 2 * n * (k + 1)];
         let mut unit = vec![0.0; n];
         let mut q0col = vec![0.0; n];
+        let mut turned = vec![0.0; n];
         let mut tmp = vec![0.0; n];
-        for j in 0..=n {
-            let src = if j < n { inc + j } else { per };
+        for j in 0..=k {
+            let src = match vel {
+                _ if j < n => inc + j,
+                Some(vel) if j < k => vel + j - n,
+                _ => per,
+            };
+            let f = if j == k { per_factor } else { 1.0 };
             let qn = &s.q[src * n..(src + 1) * n];
             let vn = &s.v[src * n..(src + 1) * n];
             let col = &mut jac[j * 2 * n..(j + 1) * 2 * n];
-            if flat {
-                col[..n].copy_from_slice(qn);
-                if j < n {
-                    col[j] -= 1.0;
+            if j < k {
+                // the start's derivative, turned for a whirl: Q_0 e_j = T(q̄) e_j for q̄, V_0 e_j = e_j for v̄
+                unit.fill(0.0);
+                unit[j % n] = 1.0;
+                if j < n && !flat {
+                    t_qbar.apply(&unit, &mut q0col);
+                } else {
+                    q0col.copy_from_slice(&unit);
                 }
+                match turn {
+                    Some(a) => model.turn_tangent(a, &q0col, &mut turned),
+                    None => turned.copy_from_slice(&q0col),
+                }
+            }
+            if flat {
+                col[..n].iter_mut().zip(qn).for_each(|(c, x)| *c = f * x);
             } else {
                 ti_e.apply(qn, &mut col[..n]);
-                if j < n {
-                    // Q_0 e_j = T(q̄) e_j
-                    unit.fill(0.0);
-                    unit[j] = 1.0;
-                    t_qbar.apply(&unit, &mut q0col);
-                    ti_me.apply(&q0col, &mut tmp);
+                if f != 1.0 {
+                    col[..n].iter_mut().for_each(|c| *c *= f);
+                }
+            }
+            col[n..].iter_mut().zip(vn).for_each(|(c, x)| *c = f * x);
+            if j < n {
+                // ψ_q = log((S q(0))^{-1} q(end)): minus the start's increment, T^{-1}(-e) S Q_0
+                if flat {
+                    for i in 0..n {
+                        col[i] -= turned[i];
+                    }
+                } else {
+                    ti_me.apply(&turned, &mut tmp);
                     for i in 0..n {
                         col[i] -= tmp[i];
                     }
                 }
+            } else if j < k {
+                // ψ_v = v(end) - Ad_r v(0)
+                for i in 0..n {
+                    col[n + i] -= turned[i];
+                }
             }
-            col[n..].copy_from_slice(vn);
         }
         jac
     }
@@ -181,7 +295,22 @@ impl<'m> Shooter<'m> {
     /// so `ψ_T = [z_q; -z_v]` (`None` for full-period shooting, whose residual is the
     /// relative one). Both come from one factorisation of `Φ_{T/2}`. `None` without all columns.
     pub fn monodromy_and_residual(&self, ev: &Evaluation, period: f64) -> Option<(Vec<f64>, Option<f64>)> {
-        let phi = self.flow_derivative(ev)?;
+        let mut phi = self.flow_derivative(ev)?;
+        if let Some(angle) = self.whirl_angle(&ev.q0, &ev.v0) {
+            // the quarter period's reduced map S^{-1} Φ_{T/4}: every block of its derivative
+            // turned back by Ad_r^{-1}; four of them make the period (S^4 = I)
+            let n = self.model.ndof();
+            let nn = 2 * n;
+            let mut back = vec![0.0; n];
+            for col in phi.chunks_exact_mut(nn) {
+                for half in col.chunks_exact_mut(n) {
+                    self.model.turn_tangent(-angle, half, &mut back);
+                    half.copy_from_slice(&back);
+                }
+            }
+            let twice = crate::linalg::dense::matmul_square(&phi, &phi, nn);
+            return Some((crate::linalg::dense::matmul_square(&twice, &twice, nn), None));
+        }
         if !self.options.half_period {
             return Some((phi, None));
         }

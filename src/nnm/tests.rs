@@ -487,7 +487,7 @@ fn half_period_shooting_finds_full_period_orbits() {
     let zero = vec![0.0; m.ndof()];
     for b in &half {
         let cp = &b.checkpoint;
-        let ev = shooter.evaluate(&cp.q_base, &zero, cp.period_s, Some(Columns::ALL), &mut Silent).unwrap();
+        let ev = shooter.evaluate(&cp.q_base, &[], &zero, cp.period_s, Some(Columns::ALL), &mut Silent).unwrap();
         let res = shooter.relative_residual(&ev, cp.period_s);
         assert!(b.residual < 1e-8, "seq {}: reported {:e}", b.seq, b.residual);
         // Below 0.1 thickness the step Newton's tolerance (1e-12 of the increment) leaves the
@@ -651,7 +651,7 @@ fn shooting_jacobian_error(m: &dyn Model, q_base: &[f64], qbar: &[f64], period: 
     let options = IntegratorOptions { steps_per_period: steps, ..IntegratorOptions::default() };
     let mut shooter = Shooter::new(m, &options);
     shooter.stepper.control.rel_tol = 5e-14;
-    let ev = shooter.evaluate(q_base, qbar, period, Some(crate::integrate::Columns::CORRECTOR), &mut crate::integrate::Silent).unwrap();
+    let ev = shooter.evaluate(q_base, &[], qbar, period, Some(crate::integrate::Columns::CORRECTOR), &mut crate::integrate::Silent).unwrap();
     let jac = ev.jacobian.unwrap();
     let rows = 2 * n;
     let mut worst = 0.0f64;
@@ -664,7 +664,7 @@ fn shooting_jacobian_error(m: &dyn Model, q_base: &[f64], qbar: &[f64], period: 
             } else {
                 t += k * eps
             }
-            shooter.evaluate(q_base, &qb, t, None, &mut crate::integrate::Silent).unwrap().psi
+            shooter.evaluate(q_base, &[], &qb, t, None, &mut crate::integrate::Silent).unwrap().psi
         };
         let p: Vec<Vec<f64>> = [1.0, -1.0, 2.0, -2.0].iter().map(|&k| psi(k)).collect();
         let col = &jac[j * rows..(j + 1) * rows];
@@ -778,7 +778,7 @@ fn se3_against_se2_cost() {
         (0..3)
             .map(|_| {
                 let t = std::time::Instant::now();
-                shooter.evaluate(m.reference(), &qbar, period, columns, &mut crate::integrate::Silent).unwrap();
+                shooter.evaluate(m.reference(), &[], &qbar, period, columns, &mut crate::integrate::Silent).unwrap();
                 t.elapsed().as_secs_f64()
             })
             .fold(f64::INFINITY, f64::min)

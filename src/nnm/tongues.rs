@@ -55,8 +55,8 @@ impl Continuation<'_> {
     /// least [`TonguePolicy::share`] (a fold under it is a turning point of the backbone itself,
     /// not a tongue). Also records the share of what the run skips ([`Checkpoint::tongue_share`]).
     pub(super) fn classify(&self, p: &mut BranchPoint, from: &Checkpoint) {
-        let n = self.model.ndof();
-        let fold = (p.checkpoint.tangent[n] > 0.0) != (from.tangent[n] > 0.0);
+        let k = self.shooter.unknowns();
+        let fold = (p.checkpoint.tangent[k] > 0.0) != (from.tangent[k] > 0.0);
         let energies = self.last_energies();
         if fold {
             let steps = self.shooter.options.steps_per_period;
@@ -114,10 +114,10 @@ impl Continuation<'_> {
     /// fold, lies beyond `entered` in frequency, holds less of the skipped harmonics than
     /// `entered` (inside, the share only grows) and its tangent still grows the main mode.
     pub(super) fn jump(&mut self, cp: &Checkpoint, entered: &BranchPoint, tongue: SpecialPoint, sink: &mut dyn Sink) -> Result<Jump, EngineError> {
-        let n = self.model.ndof();
+        let (n, k) = (self.model.ndof(), self.shooter.unknowns());
         let (l, t_ref) = (self.problem.length_scale_m, cp.period_scale_s);
         // the direction the branch travels in frequency (dT < 0: rising) and in the main mode
-        let rising = cp.tangent[n] < 0.0;
+        let rising = cp.tangent[k] < 0.0;
         let mphi = self.mass_times_mode(self.problem.mode);
         // φ_mainᵀ M x: the main mode's coordinate of a displacement, or its growth along a tangent
         let modal = |x: &[f64]| -> f64 { mphi.iter().zip(&x[..n]).map(|(a, b)| a * b).sum() };
@@ -126,15 +126,15 @@ impl Continuation<'_> {
         self.model.difference(self.model.reference(), &cp.q_base, &mut d);
         let a_cp = modal(&d);
         // dT/da along the tangent (a = l φᵀM u_q per unit of s)
-        let dt_da = if growth.abs() > 1e-12 { t_ref * cp.tangent[n] / (l * growth) } else { 0.0 };
-        let border = unit_border(&mphi);
+        let dt_da = if growth.abs() > 1e-12 { t_ref * cp.tangent[k] / (l * growth) } else { 0.0 };
+        let border = unit_border(&mphi, k);
         for (predictor, along) in self.jump_predictors(cp, growth) {
             for fraction in AMPLITUDE_JUMPS {
                 if sink.cancelled() {
                     return Ok(Jump::Cancelled);
                 }
                 let da = fraction * a_cp;
-                let qbar: Vec<f64> = along.iter().map(|p| da * p).collect();
+                let qbar: Vec<f64> = self.padded(&along.iter().map(|p| da * p).collect::<Vec<f64>>());
                 let period = cp.period_s + da * dt_da;
                 if !(period > 0.0) {
                     break;
@@ -203,13 +203,14 @@ impl Continuation<'_> {
     /// or is cancelled.
     pub fn switch_branch(&mut self, cp: &Checkpoint, mode: usize, amplitude_m: f64, seq: u64, sink: &mut dyn Sink) -> Result<Option<BranchPoint>, EngineError> {
         let n = self.model.ndof();
+        let k = self.shooter.unknowns();
         let count = self.modes()?.len();
         if !(1..=count).contains(&mode) {
             return Err(EngineError::NoSuchMode(mode, count));
         }
         let shape = self.modes[mode - 1].shape.clone();
-        let border = unit_border(&self.mass_times_mode(mode));
-        let qbar: Vec<f64> = shape.iter().map(|p| amplitude_m * p).collect();
+        let border = unit_border(&self.mass_times_mode(mode), k);
+        let qbar: Vec<f64> = self.padded(&shape.iter().map(|p| amplitude_m * p).collect::<Vec<f64>>());
         let z = norm(&qbar) / self.problem.length_scale_m;
         match self.attempt(cp, qbar, cp.period_s, &border, z, sink)? {
             Attempt::Point(mut p) => {

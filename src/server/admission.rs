@@ -82,6 +82,16 @@ fn modes(spec: &JobSpec) -> Result<(), Problem> {
     if let Some(w) = &spec.nnm.switch {
         check("nnm.switch.mode", w.mode)?;
     }
+    if let Some(p) = spec.nnm.partner_mode {
+        check("nnm.partner_mode", p)?;
+    }
+    if spec.integration.whirl && model.symmetry_generators(model.reference(), &vec![0.0; n]).is_empty() {
+        return Err(Problem::invalid(
+            TITLE,
+            "integration.whirl",
+            "integration.whirl: a whirl needs a beam symmetric about its axis (model.kind = \"se3\", straight, a section with equal bending stiffness both ways)",
+        ));
+    }
     Ok(())
 }
 

@@ -4,6 +4,8 @@
 use crate::nnm::Checkpoint;
 
 const MAGIC: &[u8; 4] = b"LNC2";
+/// checkpoints of a moving start: `v_base` follows the tangent (`nv u32` after `nt`)
+const MAGIC_MOVING: &[u8; 4] = b"LNC3";
 /// checkpoints written before `tongue_share` existed (read as `tongue_share = 0`)
 const MAGIC_V1: &[u8; 4] = b"LNC1";
 
@@ -19,36 +21,61 @@ pub fn bytes_to_f64s(b: &[u8]) -> Result<Vec<f64>, String> {
 }
 
 /// `MAGIC, seq u64, nq u32, nt u32, period, step, period_scale, tongue_share, q_base[nq],
-/// tangent[nt]` (`LNC1`, still read, has no `tongue_share`).
+/// tangent[nt]` (`LNC1`, still read, has no `tongue_share`); a checkpoint with a start
+/// velocity is `LNC3, seq, nq, nt, nv u32, the four scalars, q_base, tangent, v_base[nv]`.
 pub fn encode(cp: &Checkpoint) -> Vec<u8> {
-    let mut out = Vec::with_capacity(4 + 16 + 8 * (4 + cp.q_base.len() + cp.tangent.len()));
-    out.extend_from_slice(MAGIC);
+    let moving = !cp.v_base.is_empty();
+    let mut out = Vec::with_capacity(4 + 20 + 8 * (4 + cp.q_base.len() + cp.tangent.len() + cp.v_base.len()));
+    out.extend_from_slice(if moving { MAGIC_MOVING } else { MAGIC });
     out.extend_from_slice(&cp.seq.to_le_bytes());
     out.extend_from_slice(&(cp.q_base.len() as u32).to_le_bytes());
     out.extend_from_slice(&(cp.tangent.len() as u32).to_le_bytes());
+    if moving {
+        out.extend_from_slice(&(cp.v_base.len() as u32).to_le_bytes());
+    }
     for x in [cp.period_s, cp.step, cp.period_scale_s, cp.tongue_share] {
         out.extend_from_slice(&x.to_le_bytes());
     }
     out.extend(f64s_to_bytes(&cp.q_base));
     out.extend(f64s_to_bytes(&cp.tangent));
+    out.extend(f64s_to_bytes(&cp.v_base));
     out
 }
 
 pub fn decode(b: &[u8]) -> Result<Checkpoint, String> {
-    if b.len() < 20 || (&b[..4] != MAGIC && &b[..4] != MAGIC_V1) {
+    if b.len() < 20 || ![MAGIC, MAGIC_V1, MAGIC_MOVING].contains(&&b[..4].try_into().expect("4 bytes")) {
         return Err("not a lienm checkpoint".into());
     }
-    let scalars = if &b[..4] == MAGIC { 4 } else { 3 };
+    let moving = &b[..4] == MAGIC_MOVING;
+    let scalars = if &b[..4] == MAGIC_V1 { 3 } else { 4 };
+    let word = |at: usize| u32::from_le_bytes(b[at..at + 4].try_into().expect("4 bytes")) as usize;
     let seq = u64::from_le_bytes(b[4..12].try_into().expect("8 bytes"));
-    let nq = u32::from_le_bytes(b[12..16].try_into().expect("4 bytes")) as usize;
-    let nt = u32::from_le_bytes(b[16..20].try_into().expect("4 bytes")) as usize;
-    let f = bytes_to_f64s(&b[20..])?;
-    if f.len() != scalars + nq + nt {
-        return Err(format!("checkpoint holds {} numbers, header says {}", f.len(), scalars + nq + nt));
+    let (nq, nt) = (word(12), word(16));
+    let (nv, header) = if moving {
+        if b.len() < 24 {
+            return Err("not a lienm checkpoint".into());
+        }
+        (word(20), 24)
+    } else {
+        (0, 20)
+    };
+    let f = bytes_to_f64s(&b[header..])?;
+    if f.len() != scalars + nq + nt + nv {
+        return Err(format!("checkpoint holds {} numbers, header says {}", f.len(), scalars + nq + nt + nv));
     }
     let tongue_share = if scalars == 4 { f[3] } else { 0.0 };
-    let (q_base, tangent) = f[scalars..].split_at(nq);
-    Ok(Checkpoint { seq, period_s: f[0], step: f[1], period_scale_s: f[2], tongue_share, q_base: q_base.to_vec(), tangent: tangent.to_vec() })
+    let (q_base, rest) = f[scalars..].split_at(nq);
+    let (tangent, v_base) = rest.split_at(nt);
+    Ok(Checkpoint {
+        seq,
+        period_s: f[0],
+        step: f[1],
+        period_scale_s: f[2],
+        tongue_share,
+        q_base: q_base.to_vec(),
+        v_base: v_base.to_vec(),
+        tangent: tangent.to_vec(),
+    })
 }
 
 #[cfg(test)]
@@ -62,6 +89,7 @@ mod tests {
         let cp = Checkpoint {
             seq: 41,
             q_base: vec![0.1, -0.0, f64::MIN_POSITIVE, 1.0 / 3.0, 6.283185307179586, f64::MAX],
+            v_base: Vec::new(),
             period_s: 0.018779887817608785,
             tangent: vec![5e-324, -1e-300, 0.7071067811865476],
             step: 0.123456789012345678,
@@ -80,5 +108,14 @@ mod tests {
         v1.drain(44..52);
         assert_eq!(decode(&v1).unwrap(), Checkpoint { tongue_share: 0.0, ..cp.clone() });
         assert!(decode(b"nope").is_err());
+        // a moving start's velocity round-trips too, and its truncation is refused
+        let moving = Checkpoint { v_base: vec![-0.0, 1e-310, 2.5, -7.0 / 3.0], ..cp.clone() };
+        let bytes = encode(&moving);
+        assert_eq!(&bytes[..4], MAGIC_MOVING);
+        let back = decode(&bytes).unwrap();
+        assert_eq!(back.v_base.iter().map(|x| x.to_bits()).collect::<Vec<_>>(), moving.v_base.iter().map(|x| x.to_bits()).collect::<Vec<_>>());
+        assert_eq!(back, moving);
+        assert!(decode(&bytes[..bytes.len() - 8]).is_err());
+        assert!(decode(&bytes[..22]).is_err());
     }
 }

@@ -47,6 +47,7 @@ fn non_finite(p: &BranchPoint) -> Option<&'static str> {
         ("probes", p.probes.iter().all(|v| finite(v))),
         ("multipliers", p.multipliers.iter().all(|v| finite(v))),
         ("checkpoint.q_base", finite(&cp.q_base)),
+        ("checkpoint.v_base", finite(&cp.v_base)),
         ("checkpoint.tangent", finite(&cp.tangent)),
         ("checkpoint", finite(&[cp.period_s, cp.step, cp.period_scale_s, cp.tongue_share])),
     ]
@@ -686,8 +687,16 @@ mod tests {
     }
 
     fn point(seq: u64) -> BranchPoint {
-        let checkpoint =
-            Checkpoint { seq, q_base: vec![0.0, 1.0], period_s: 0.02, tangent: vec![0.6, 0.8], step: 0.1, period_scale_s: 0.02, tongue_share: 0.0 };
+        let checkpoint = Checkpoint {
+            seq,
+            q_base: vec![0.0, 1.0],
+            v_base: Vec::new(),
+            period_s: 0.02,
+            tangent: vec![0.6, 0.8],
+            step: 0.1,
+            period_scale_s: 0.02,
+            tongue_share: 0.0,
+        };
         BranchPoint {
             seq,
             period_s: 0.02,
