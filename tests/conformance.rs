@@ -81,8 +81,16 @@ both!(cancel_reaches_a_job_running_on_another_worker_within_one_heartbeat);
 both!(resume_on_another_worker_is_bit_exact);
 
 fn point(seq: u64, x: f64) -> BranchPoint {
-    let checkpoint =
-        Checkpoint { seq, q_base: vec![x, 1.0, -0.0], period_s: 0.02, tangent: vec![0.6, 0.8], step: 0.1, period_scale_s: 0.02, tongue_share: 0.0 };
+    let checkpoint = Checkpoint {
+        seq,
+        q_base: vec![x, 1.0, -0.0],
+        v_base: Vec::new(),
+        period_s: 0.02,
+        tangent: vec![0.6, 0.8],
+        step: 0.1,
+        period_scale_s: 0.02,
+        tongue_share: 0.0,
+    };
     BranchPoint {
         seq,
         period_s: 0.02,

@@ -196,6 +196,7 @@ async fn fenced_point_commits_per_second() {
         checkpoint: lienm::nnm::Checkpoint {
             seq,
             q_base: vec![seq as f64; 90],
+            v_base: Vec::new(),
             period_s: 0.02,
             tangent: vec![0.1; 90],
             step: 0.1,

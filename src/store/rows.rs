@@ -37,6 +37,7 @@ pub(crate) fn non_finite(p: &BranchPoint) -> Option<&'static str> {
         ("probes", p.probes.iter().all(|v| finite(v))),
         ("multipliers", p.multipliers.iter().all(|v| finite(v))),
         ("checkpoint.q_base", finite(&cp.q_base)),
+        ("checkpoint.v_base", finite(&cp.v_base)),
         ("checkpoint.tangent", finite(&cp.tangent)),
         ("checkpoint", finite(&[cp.period_s, cp.step, cp.period_scale_s, cp.tongue_share])),
     ]

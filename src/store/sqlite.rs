@@ -597,8 +597,16 @@ mod tests {
     use super::*;
 
     fn point(seq: u64) -> BranchPoint {
-        let checkpoint =
-            Checkpoint { seq, q_base: vec![0.0, 1.0], period_s: 0.02, tangent: vec![0.6, 0.8], step: 0.1, period_scale_s: 0.02, tongue_share: 0.0 };
+        let checkpoint = Checkpoint {
+            seq,
+            q_base: vec![0.0, 1.0],
+            v_base: Vec::new(),
+            period_s: 0.02,
+            tangent: vec![0.6, 0.8],
+            step: 0.1,
+            period_scale_s: 0.02,
+            tongue_share: 0.0,
+        };
         BranchPoint {
             seq,
             period_s: 0.02,
