@@ -199,7 +199,7 @@ impl<'m> Continuation<'m> {
         model.difference(model.reference(), &q_start, &mut dir[..n]);
         let l = self.problem.length_scale_m;
         for (d, v) in dir[n..].iter_mut().zip(&v_start) {
-            *d = v * t_lin / l;
+            *d = v * t_lin / (std::f64::consts::TAU * l);
         }
         let border = unit_border(&dir, k);
         let chart = Chart { q_base: &q_start, v_base: &v_start, previous_tangent: &border, t_ref: t_lin, orient_by_energy: true };

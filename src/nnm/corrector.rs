@@ -99,15 +99,16 @@ impl Evaluated {
 }
 
 impl Continuation<'_> {
-    /// The scale of unknown `j` in the bordered system: `ℓ` for `q̄`, `ℓ / T_ref` for `v̄`,
-    /// `T_ref` for the period (the last).
+    /// The scale of unknown `j` in the bordered system: `ℓ` for `q̄`, `2π ℓ / T_ref` for `v̄`
+    /// (so that a harmonic motion's displacement and velocity weigh alike in a step), `T_ref`
+    /// for the period (the last).
     pub(super) fn unknown_scale(&self, j: usize, t_ref: f64) -> f64 {
         let (n, k) = (self.model.ndof(), self.shooter.unknowns());
         let l = self.problem.length_scale_m;
         if j < n {
             l
         } else if j < k {
-            l / t_ref
+            std::f64::consts::TAU * l / t_ref
         } else {
             t_ref
         }

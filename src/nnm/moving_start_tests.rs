@@ -176,7 +176,8 @@ fn the_poincare_condition_finds_the_rest_backbone() {
 /// degenerate first bending modes a quarter period apart, the tip goes round a circle (radius
 /// constant along the orbit), the energy of a small whirl is twice that of the planar orbit of
 /// the same amplitude (kinetic and strain energy each that of a planar orbit at its extreme),
-/// and the branch is traced to a tip radius of 2 thicknesses, the orbit staying circular.
+/// and the branch is traced to a tip radius of 2 thicknesses, the orbit staying circular
+/// (measured: 13 points to 2.17 thicknesses, the radius constant to 8e-11).
 #[test]
 fn a_square_cantilever_whirls() {
     let m = square_cantilever(8);
@@ -196,7 +197,7 @@ fn a_square_cantilever_whirls() {
     // the tip's distance from the axis along the last orbit
     let spec_steps = 64;
     let mut st = crate::integrate::Stepper::new(m.as_ref(), 1.0);
-    let mut radii = Radii { m: m.as_ref(), r: vec![] };
+    let mut radii = Radii { m: m.as_ref(), r: vec![], station: 1.0 };
     crate::integrate::integrate(&mut st, &top.checkpoint.q_base, &top.checkpoint.v_base, top.period_s, spec_steps, None, &mut radii).unwrap();
     eprintln!("multipliers at the top: {:?}", top.multipliers.iter().map(|m| m[0].hypot(m[1])).fold(0.0f64, f64::max));
     let (lo, hi) = radii.r.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), r| (lo.min(*r), hi.max(*r)));
@@ -207,14 +208,81 @@ fn a_square_cantilever_whirls() {
     }
 }
 
+/// The distance from the axis of the reference-line point at `station` along an orbit.
 struct Radii<'a> {
     m: &'a dyn Model,
     r: Vec<f64>,
+    station: f64,
 }
 
 impl crate::integrate::Observer for Radii<'_> {
     fn observe(&mut self, _step: usize, _t: f64, s: &crate::integrate::State) {
-        let [_, a, b] = self.m.displacement_local_at(&s.q, 1.0);
+        let [_, a, b] = self.m.displacement_local_at(&s.q, self.station);
         self.r.push(a.hypot(b));
     }
+}
+
+/// The clamped-clamped beam with a square 10 mm section on SE(3).
+fn square_clamped_clamped(elements: usize) -> Box<dyn Model> {
+    let mut spec = JobSpec::from_json(include_str!("../../jobs/cc-nnm1-se2.json")).unwrap();
+    spec.beam.elements = elements;
+    spec.model.kind = crate::job::spec::ModelKind::Se3;
+    (spec.beam.section.width_m, spec.beam.section.height_m) = (Some(0.01), Some(0.01));
+    spec.validate().unwrap();
+    build::model(&spec).unwrap()
+}
+
+/// Least-squares slope of `f/f₀ - 1` against `a²` over the points below `a_max`.
+fn shift_slope(points: &[BranchPoint], a_max: f64) -> f64 {
+    let f0 = points[0].frequency_hz;
+    let (mut sxy, mut sxx) = (0.0, 0.0);
+    for p in points.iter().filter(|p| p.probes[0][0] < a_max) {
+        let x = p.probes[0][0].powi(2);
+        sxy += x * (p.frequency_hz / f0 - 1.0);
+        sxx += x * x;
+    }
+    sxy / sxx
+}
+
+/// A clamped-clamped beam whirls too, traced to 2 thicknesses at mid-span (10 elements, 64
+/// steps), its mid-span on a circle. Its hardening comes from the stretching of the axis, an
+/// energy `∝ (∫ v'² + w'²)²` that sees the two bending planes as one radius: a one-mode model
+/// (a Duffing oscillator isotropic in the plane of the section) puts the first-order frequency
+/// shift of the circular orbit at 1/2 κ r², against 3/8 κ A² for the planar orbit, a ratio of
+/// 4/3 at equal amplitude. Measured on the shifts below 0.15 thickness: 1.3271 (43 points to
+/// 2.01 thicknesses at 105.37 Hz, the radius constant along the orbit to 4e-10).
+#[test]
+fn a_clamped_clamped_whirl_hardens_four_thirds_as_fast_as_the_planar_nnm() {
+    let m = square_clamped_clamped(10);
+    let mut whirl_params = Params { integrator: whirling(64), ..Params::default() };
+    whirl_params.problem.partner_mode = Some(2);
+    whirl_params.continuation.stops.max_probe_amplitude = Some(2.0);
+    whirl_params.continuation.max_step = 1.0;
+    let mut planar_params = Params { integrator: IntegratorOptions { steps_per_period: 64, ..IntegratorOptions::default() }, ..Params::default() };
+    planar_params.continuation.stops.max_probe_amplitude = Some(0.2);
+    planar_params.continuation.max_step = 0.1;
+    let run = |p: Params| {
+        let mut sink = Collect { points: vec![] };
+        Continuation::with_params(m.as_ref(), p).run(None, 0, &mut sink).unwrap();
+        sink.points
+    };
+    let whirl = run(whirl_params);
+    let planar = run(planar_params);
+    let top = whirl.last().unwrap();
+    assert!(top.probes[0][0] > 2.0, "the whirl stopped at {} thicknesses", top.probes[0][0]);
+    let (sw, sp) = (shift_slope(&whirl, 0.15), shift_slope(&planar, 0.15));
+    eprintln!(
+        "{} whirl points to {:.3} thicknesses, {:.4} Hz; shift slopes whirl {sw:e}, planar {sp:e}, ratio {:.5}",
+        whirl.len(),
+        top.probes[0][0],
+        top.frequency_hz,
+        sw / sp
+    );
+    assert!((sw / sp - 4.0 / 3.0).abs() < 0.02, "ratio of the shifts {}", sw / sp);
+    let mut st = crate::integrate::Stepper::new(m.as_ref(), 1.0);
+    let mut radii = Radii { m: m.as_ref(), r: vec![], station: 0.5 };
+    crate::integrate::integrate(&mut st, &top.checkpoint.q_base, &top.checkpoint.v_base, top.period_s, 64, None, &mut radii).unwrap();
+    let (lo, hi) = radii.r.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), r| (lo.min(*r), hi.max(*r)));
+    eprintln!("mid-span radius along the last orbit: {lo:.9e} to {hi:.9e} m ({:e} relative)", 1.0 - lo / hi);
+    assert!(lo > (1.0 - 1e-6) * hi, "not circular: {lo} to {hi}");
 }
