@@ -27,6 +27,17 @@ pub fn unit_circle_deviation(mu: &[(f64, f64)]) -> f64 {
     mu.iter().map(|(re, im)| (re.hypot(*im) - 1.0).abs()).fold(0.0, f64::max)
 }
 
+/// Whether the multipliers `mu` say the orbit is stable, `|μ| ≤ 1 + tolerance`, leaving out the
+/// `trivial` ones nearest to +1. A conservative orbit has two at +1 (time shift and energy),
+/// and each continuous symmetry two more (its generator and conserved momentum); they form
+/// Jordan blocks, whose eigenvalues round-off splits by about its square root (measured on a
+/// whirl: 1 ± 5e-4), so a test that counts them reads noise as instability.
+pub fn stable(mu: &[(f64, f64)], trivial: usize, tolerance: f64) -> bool {
+    let mut by_distance: Vec<(f64, f64)> = mu.to_vec();
+    by_distance.sort_by(|a, b| (a.0 - 1.0).hypot(a.1).total_cmp(&(b.0 - 1.0).hypot(b.1)));
+    by_distance.iter().skip(trivial).all(|(re, im)| re.hypot(*im) <= 1.0 + tolerance)
+}
+
 /// The Floquet multiplier that belongs to a linear mode on an orbit, and what it says.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ModeMultiplier {
@@ -73,4 +84,18 @@ pub fn mode_multiplier(phi: &[f64], mu: &[(f64, f64)], shape: &[f64], mass: &Ban
     let multiplier = mu.iter().copied().min_by(|x, y| gap(x).total_cmp(&gap(y))).unwrap_or(block_eig);
     let turn = multiplier.1.atan2(multiplier.0) / (2.0 * std::f64::consts::PI);
     ModeMultiplier { multiplier, block: block_eig, ratio: (expected_ratio - turn).round() + turn }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn the_trivial_multipliers_are_left_out_of_stability() {
+        let split = [(1.0005, 0.0), (0.9995, 0.0), (1.0, 1e-4), (1.0, -1e-4), (0.6, 0.8), (0.6, -0.8)];
+        assert!(!super::stable(&split, 0, 1e-5));
+        assert!(!super::stable(&split, 2, 1e-5));
+        assert!(super::stable(&split, 4, 1e-5));
+        // a genuinely unstable pair far from +1 is seen whatever is left out
+        let unstable = [(1.0005, 0.0), (0.9995, 0.0), (-1.2, 0.0), (-1.0 / 1.2, 0.0)];
+        assert!(!super::stable(&unstable, 2, 1e-5));
+    }
 }

@@ -354,7 +354,10 @@ impl Continuation<'_> {
         }
         let (phi, full_period_residual) = self.shooter.monodromy_and_residual(&ev, period).map_or((None, None), |(phi, r)| (Some(phi), r));
         let mu = phi.map(|phi| floquet::multipliers(self.model, &phi)).transpose().map_err(|e| EngineError::Modes(e.to_string()))?.unwrap_or_default();
-        let stable = mu.iter().all(|(re, im)| re.hypot(*im) <= 1.0 + self.params.stability_tolerance);
+        // a moving start's orbit leaves out its trivial multipliers, doubled by a symmetry
+        // (from rest every multiplier counts, as the paper's test does)
+        let trivial = if self.shooter.moving_start() { 2 + 2 * self.model.symmetry_generators(&q_base, &v_base).len() } else { 0 };
+        let stable = floquet::stable(&mu, trivial, self.params.stability_tolerance);
         let l = self.problem.length_scale_m;
         let point = BranchPoint {
             seq,

@@ -177,7 +177,7 @@ fn the_poincare_condition_finds_the_rest_backbone() {
 /// constant along the orbit), the energy of a small whirl is twice that of the planar orbit of
 /// the same amplitude (kinetic and strain energy each that of a planar orbit at its extreme),
 /// and the branch is traced to a tip radius of 2 thicknesses, the orbit staying circular
-/// (measured: 13 points to 2.17 thicknesses, the radius constant to 8e-11).
+/// (measured: 13 points to 2.17 thicknesses, the radius constant to 8e-11) and stable.
 #[test]
 fn a_square_cantilever_whirls() {
     let m = square_cantilever(8);
@@ -206,6 +206,9 @@ fn a_square_cantilever_whirls() {
     for p in &whirl {
         assert!(p.residual < 1e-8 && p.checkpoint.v_base.len() == m.ndof());
     }
+    // stable once the trivial multipliers (time and turn, energy and momentum) are left out
+    let unstable: Vec<u64> = whirl.iter().filter(|p| !p.stable).map(|p| p.seq).collect();
+    assert!(unstable.is_empty(), "unstable whirls at {unstable:?}");
 }
 
 /// The distance from the axis of the reference-line point at `station` along an orbit.
