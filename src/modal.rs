@@ -34,6 +34,22 @@ pub struct Mode {
     pub omega: f64,
 }
 
+/// Whether a spatial mode moves in or out of the plane of a planar reference line.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Plane {
+    InPlane,
+    OutOfPlane,
+}
+
+/// The plane label of a mode and its out-of-plane kinetic energy share
+/// ([`Model::out_of_plane_share`]): out of plane when that share exceeds one half. None for a
+/// planar model or a non-planar reference.
+pub fn plane_of(model: &dyn Model, mode: &Mode) -> Option<(Plane, f64)> {
+    let share = model.out_of_plane_share(&mode.shape)?;
+    Some((if share > 0.5 { Plane::OutOfPlane } else { Plane::InPlane }, share))
+}
+
 /// Kinetic energy shares (diagonal of M) of axial, in-plane and out-of-plane transverse
 /// motion and twist: a mode whose twist exceeds its translations is torsion; otherwise the
 /// axial share of the translational energy labels it with 10 % / 90 % thresholds, bending in

@@ -269,6 +269,13 @@ pub trait Model: Send + Sync {
         false
     }
 
+    /// Share of a mode's kinetic energy in motion out of the plane of the reference line, for
+    /// a spatial model whose reference line is planar; None for the planar models (all their
+    /// motion is in the plane) and for a non-planar reference.
+    fn out_of_plane_share(&self, _phi: &[f64]) -> Option<f64> {
+        None
+    }
+
     /// Configuration reached from the reference by a small displacement `amplitude * φ` of a
     /// mode shape φ (free dofs, local components), by an additive retraction on positions and
     /// angles: applying `exp(aφ)` nodewise would create spurious O(a²) axial strains

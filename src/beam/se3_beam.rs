@@ -2,6 +2,10 @@
 //! in the node's frame), fixed components removed, element forces, tangents and inertia
 //! scattered into banded free-dof matrices. Implements [`Model`] with 6x6 nodal blocks.
 //!
+//! A frame of straight members meeting at rigid joints is the same chain: the node at a joint
+//! keeps the frame of the member that ends there, and the first element of the next member
+//! sees it through a constant offset (se3-pitfalls.md §6), so every element stays straight.
+//!
 //! A configuration is a flat array of 12 numbers per node: the position, then the rotation
 //! matrix column by column. Increments are applied on the right (`H ∘ exp(h)`), so rotations
 //! never pass through a parametrisation and a node may turn any number of times.
@@ -9,6 +13,7 @@
 use super::geometry::Support;
 use super::mass::MassKind;
 use super::se3_element::{Mat12, Se3Element, Se3Inertia, Vec12, nodal_operator, relative};
+use crate::lie::se3::Mat6;
 use super::section::{Material, Section, SectionInertia3, SectionStiffness3};
 use crate::lie::LieGroup;
 use crate::lie::se3::{Se3, Vec6, so3_exp};
@@ -30,25 +35,21 @@ pub struct DofMap6 {
 }
 
 impl DofMap6 {
-    /// End supports in 3D: clamped fixes all six components, pinned the three translations.
-    pub fn chain(nodes: usize, start: Support, end: Support) -> Self {
+    /// End supports in 3D, as the fixed components of the end nodes (clamped fixes all six,
+    /// pinned the three translations).
+    pub fn chain(nodes: usize, start: Fixed6, end: Fixed6) -> Self {
         let mut node_dofs = Vec::with_capacity(nodes);
         let mut n = 0;
         for i in 0..nodes {
-            let support = if i == 0 {
-                Some(start)
+            let fixed = if i == 0 {
+                start.0
             } else if i == nodes - 1 {
-                Some(end)
+                end.0
             } else {
-                None
-            };
-            let first_free = match support {
-                Some(Support::Clamped) => 6,
-                Some(Support::Pinned) => 3,
-                Some(Support::Free) | None => 0,
+                [false; 6]
             };
             let mut d = [None; 6];
-            for slot in d.iter_mut().skip(first_free) {
+            for (slot, _) in d.iter_mut().zip(fixed).filter(|(_, f)| !f) {
                 *slot = Some(n);
                 n += 1;
             }
@@ -79,6 +80,87 @@ impl DofMap6 {
     }
 }
 
+/// Fixed components `[u1, u2, u3, ω1, ω2, ω3]` of a support node, in its reference frame.
+/// Removing a component keeps the node on `H0 exp(free part)` only if the free components
+/// span a Lie subalgebra of se(3) ([`Fixed6::is_subgroup`]); otherwise repeated increments
+/// would drift into the fixed directions.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Fixed6(pub [bool; 6]);
+
+impl From<Support> for Fixed6 {
+    fn from(s: Support) -> Self {
+        match s {
+            Support::Clamped => Fixed6([true; 6]),
+            Support::Pinned => Fixed6([true, true, true, false, false, false]),
+            Support::Free => Fixed6([false; 6]),
+        }
+    }
+}
+
+impl Fixed6 {
+    /// Whether the free components span a subalgebra (`[a, b]` of free twists stays free):
+    /// any translations alone; all rotations with all or no translations; one rotation about
+    /// axis c with translations invariant under it (along c, and both or neither of the other
+    /// two). Two free rotations without the third never close (`[ω_a, ω_b]` is the third).
+    pub fn is_subgroup(&self) -> bool {
+        let free: Vec<bool> = self.0.iter().map(|f| !f).collect();
+        let rot = free[3..].iter().filter(|f| **f).count();
+        let tr = free[..3].iter().filter(|f| **f).count();
+        match rot {
+            0 => true,
+            3 => tr == 0 || tr == 3,
+            1 => {
+                let c = (0..3).find(|c| free[3 + c]).unwrap_or(0);
+                free[(c + 1) % 3] == free[(c + 2) % 3]
+            }
+            _ => false,
+        }
+    }
+}
+
+/// One straight member of a frame: its direction, length, element count and the reference
+/// vector whose part normal to the member is the section's axis 2.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Member {
+    pub direction: Vector3<f64>,
+    pub length: f64,
+    pub elements: usize,
+    pub reference: Vector3<f64>,
+}
+
+/// Reference node frames and element offsets of a polyline frame from `origin`: node frames
+/// along each member as [`straight_frames`]; the joint node keeps the frame of the member that
+/// ends there, and the first element of the next member gets the offset
+/// `C = R_prevᵀ R_next` (a pure rotation, the joint's position is shared), so its end frames
+/// are parallel and it is straight (se3-pitfalls.md §6). None if a member's reference vector
+/// is parallel to it, or it has no elements.
+pub fn polyline_frames(origin: Vector3<f64>, members: &[Member]) -> Option<(Vec<Se3>, Vec<Option<Se3>>)> {
+    let mut nodes: Vec<Se3> = Vec::new();
+    let mut offsets = Vec::new();
+    let mut start = origin;
+    for m in members {
+        if m.elements == 0 {
+            return None;
+        }
+        let frames = straight_frames(start, m.direction, m.reference, m.length, m.elements)?;
+        match nodes.last() {
+            None => {
+                nodes.push(frames[0]);
+                offsets.push(None);
+            }
+            Some(joint) => {
+                let c = Se3 { r: joint.r.transpose() * frames[0].r, x: Vector3::zeros() };
+                let identity = (c.r - Matrix3::identity()).abs().max() == 0.0;
+                offsets.push((!identity).then_some(c));
+            }
+        }
+        nodes.extend_from_slice(&frames[1..]);
+        offsets.extend(std::iter::repeat_n(None, m.elements - 1));
+        start = frames[m.elements].x;
+    }
+    Some((nodes, offsets))
+}
+
 /// Reference frames of a straight beam from `origin` along `direction`: axis 1 is the
 /// direction, axis 2 the part of `reference` normal to it (the section's height direction),
 /// axis 3 completes the right-handed frame. None if `reference` is parallel to `direction`.
@@ -94,8 +176,11 @@ pub fn straight_frames(origin: Vector3<f64>, direction: Vector3<f64>, reference:
 pub struct Se3BeamParams {
     /// reference frames of the nodes, in chain order
     pub nodes: Vec<Se3>,
-    pub start: Support,
-    pub end: Support,
+    /// per element, the constant offset `C_A` of its start frame from its start node's,
+    /// `H_e = H_A C_A` (frames; empty or None: the node's own frame)
+    pub offsets: Vec<Option<Se3>>,
+    pub start: Fixed6,
+    pub end: Fixed6,
     pub section: Section,
     pub material: Material,
     pub mass: MassKind,
@@ -127,6 +212,8 @@ pub struct Se3Beam {
     pub elements: Vec<Se3Element>,
     pub stiffness: SectionStiffness3,
     pub section_inertia: SectionInertia3,
+    /// per element, the start offset `C_A` and `Ad_{C_A^{-1}}` (`δh_e = Ad_{C^{-1}} δh_A`)
+    offsets: Vec<Option<(Se3, Mat6)>>,
     inertia: Vec<Se3Inertia>,
     mass: BandMatrix,
     reference: Vec<f64>,
@@ -162,23 +249,59 @@ fn scatter_matrix(map: &[Option<usize>; 12], ke: &Mat12, k: &mut BandMatrix) {
     }
 }
 
+/// Element vector from the node components: `v_e,A = Ad_{C^{-1}} v_A` (offset start).
+fn to_element_vec(offset: Option<&(Se3, Mat6)>, v: &mut Vec12) {
+    if let Some((_, b)) = offset {
+        let va = *b * v.fixed_rows::<6>(0);
+        v.fixed_rows_mut::<6>(0).copy_from(&va);
+    }
+}
+
+/// Element forces to node components: `g_A = Ad_{C^{-1}}ᵀ g_e,A` (virtual work).
+fn to_node_vec(offset: Option<&(Se3, Mat6)>, g: &mut Vec12) {
+    if let Some((_, b)) = offset {
+        let ga = b.transpose() * g.fixed_rows::<6>(0);
+        g.fixed_rows_mut::<6>(0).copy_from(&ga);
+    }
+}
+
+/// Element matrix to node components: `Bᵀ K_e B` with `B = blkdiag(Ad_{C^{-1}}, I)`; C is
+/// constant, so the transformation adds no geometric term.
+fn to_node_matrix(offset: Option<&(Se3, Mat6)>, k: &mut Mat12) {
+    if let Some((_, b)) = offset {
+        let rows = b.transpose() * k.fixed_view::<6, 12>(0, 0);
+        k.fixed_view_mut::<6, 12>(0, 0).copy_from(&rows);
+        let cols = k.fixed_view::<12, 6>(0, 0) * *b;
+        k.fixed_view_mut::<12, 6>(0, 0).copy_from(&cols);
+    }
+}
+
 impl Se3Beam {
     pub fn new(p: Se3BeamParams) -> Self {
         let nn = p.nodes.len();
         let dofs = DofMap6::chain(nn, p.start, p.end);
-        let elements: Vec<Se3Element> = (0..nn - 1).map(|i| Se3Element::new(i, i + 1, &p.nodes[i], &p.nodes[i + 1])).collect();
+        let offsets: Vec<Option<(Se3, Mat6)>> =
+            (0..nn - 1).map(|i| p.offsets.get(i).copied().flatten().map(|c| (c, crate::lie::se3::adj(&c.inverse())))).collect();
+        let elements: Vec<Se3Element> = (0..nn - 1)
+            .map(|i| {
+                let ha = offsets[i].map_or(p.nodes[i], |(c, _)| p.nodes[i].compose(&c));
+                Se3Element::new(i, i + 1, &ha, &p.nodes[i + 1])
+            })
+            .collect();
         let section_inertia = p.section.inertia(&p.material);
         let inertia: Vec<Se3Inertia> = elements.iter().map(|e| Se3Inertia::new(p.mass, e, &section_inertia)).collect();
         let w = dofs.bandwidth();
         let mut mass = BandMatrix::zeros(dofs.n, w, w);
-        for (e, m) in elements.iter().zip(&inertia) {
-            scatter_matrix(&dofs.element(e.a, e.b), &m.mass, &mut mass);
+        for (i, (e, m)) in elements.iter().zip(&inertia).enumerate() {
+            let mut me = m.mass;
+            to_node_matrix(offsets[i].as_ref(), &mut me);
+            scatter_matrix(&dofs.element(e.a, e.b), &me, &mut mass);
         }
         let mut reference = vec![0.0; NODE_LEN * nn];
         for (k, h) in p.nodes.iter().enumerate() {
             set_node(&mut reference, k, h);
         }
-        Se3Beam { dofs, elements, stiffness: p.section.stiffness(&p.material), section_inertia, inertia, mass, reference }
+        Se3Beam { dofs, elements, stiffness: p.section.stiffness(&p.material), section_inertia, offsets, inertia, mass, reference }
     }
 
     pub fn ndof(&self) -> usize {
@@ -207,11 +330,30 @@ impl Se3Beam {
         Vec6::from_fn(|c, _| d[c].map_or(0.0, |i| x[i]))
     }
 
+    /// Element vector (node components) of element `i`, before any offset.
     fn element_vec(&self, x: &[f64], e: &Se3Element) -> Vec12 {
         let mut v = Vec12::zeros();
         v.fixed_rows_mut::<6>(0).copy_from(&self.node_vec(x, e.a));
         v.fixed_rows_mut::<6>(6).copy_from(&self.node_vec(x, e.b));
         v
+    }
+
+    /// End frames `(H_A C_A, H_B)` of element `i` in configuration q.
+    fn element_frames(&self, q: &[f64], i: usize) -> (Se3, Se3) {
+        let e = &self.elements[i];
+        let a = node(q, e.a);
+        (self.offsets[i].map_or(a, |(c, _)| a.compose(&c)), node(q, e.b))
+    }
+
+    /// Relative configuration `d = log((H_A C_A)^{-1} H_B)` of element `i`.
+    fn element_relative(&self, q: &[f64], i: usize) -> Vec6 {
+        let (a, b) = self.element_frames(q, i);
+        relative(&a, &b)
+    }
+
+    /// Whether some element starts through an offset (a frame with joints).
+    pub fn has_joints(&self) -> bool {
+        self.offsets.iter().any(Option::is_some)
     }
 
     /// `out = q ∘ exp(x)` nodewise.
@@ -249,12 +391,14 @@ impl Se3Beam {
             k.set_zero();
         }
         let mut ke = Mat12::zeros();
-        for e in &self.elements {
-            let d = relative(&node(q, e.a), &node(q, e.b));
+        for (i, e) in self.elements.iter().enumerate() {
+            let d = self.element_relative(q, i);
             let map = self.dofs.element(e.a, e.b);
-            let ge = e.forces(&self.stiffness, &d, kt.is_some().then_some(&mut ke));
+            let mut ge = e.forces(&self.stiffness, &d, kt.is_some().then_some(&mut ke));
+            to_node_vec(self.offsets[i].as_ref(), &mut ge);
             scatter_vector(&map, &ge, g);
             if let Some(k) = kt.as_deref_mut() {
+                to_node_matrix(self.offsets[i].as_ref(), &mut ke);
                 scatter_matrix(&map, &ke, k);
             }
         }
@@ -268,18 +412,23 @@ impl Se3Beam {
             c.set_zero();
         }
         let mut ce = Mat12::zeros();
-        for (e, m) in self.elements.iter().zip(&self.inertia) {
+        for (i, (e, m)) in self.elements.iter().zip(&self.inertia).enumerate() {
             let map = self.dofs.element(e.a, e.b);
-            let ge = m.gyroscopic(&self.element_vec(v, e), ct.is_some().then_some(&mut ce));
+            let offset = self.offsets[i].as_ref();
+            let mut ve = self.element_vec(v, e);
+            to_element_vec(offset, &mut ve);
+            let mut ge = m.gyroscopic(&ve, ct.is_some().then_some(&mut ce));
+            to_node_vec(offset, &mut ge);
             scatter_vector(&map, &ge, g);
             if let Some(c) = ct.as_deref_mut() {
+                to_node_matrix(offset, &mut ce);
                 scatter_matrix(&map, &ce, c);
             }
         }
     }
 
     pub fn strain_energy(&self, q: &[f64]) -> f64 {
-        self.elements.iter().map(|e| e.energy(&self.stiffness, &relative(&node(q, e.a), &node(q, e.b)))).sum()
+        self.elements.iter().enumerate().map(|(i, e)| e.energy(&self.stiffness, &self.element_relative(q, i))).sum()
     }
 
     /// `½ vᵀ M v`.
@@ -294,15 +443,69 @@ impl Se3Beam {
         (0..self.nodes()).map(|k| node(q, k).x).collect()
     }
 
-    /// Frame of the reference line at arc-length fraction `station` (uniform mesh), by the
-    /// element's own exponential interpolation ([P] (25)).
+    /// Normal of the plane holding the reference line: from the first two non-parallel
+    /// elements, or axis 3 of the first node's frame for a straight beam (so a beam along x
+    /// with axis 2 along y lies in the x-y plane); None if the reference line is not planar.
+    pub fn plane_normal(&self) -> Option<Vector3<f64>> {
+        let x = Se3Beam::node_positions(self, &self.reference);
+        let total: f64 = self.elements.iter().map(|e| e.l).sum();
+        let t0 = (x[1] - x[0]).normalize();
+        let n = x
+            .windows(2)
+            .find_map(|w| t0.cross(&(w[1] - w[0]).normalize()).try_normalize(1e-9))
+            .unwrap_or_else(|| node(&self.reference, 0).r.column(2).into_owned());
+        x.iter().all(|p| n.dot(&(p - x[0])).abs() <= 1e-9 * total).then_some(n)
+    }
+
+    /// Share of a mode's kinetic energy `½ φᵀ M φ` in motion out of the reference plane
+    /// (translation along its normal n, rotation about in-plane axes): φ is split nodewise
+    /// into `φ_out = [n nᵀ u; (I - n nᵀ) ω]` (local components of n) and the rest, and the
+    /// share is `φ_outᵀ M φ_out / φᵀ M φ`, exact when M does not couple the two (a planar
+    /// frame with axis 3 along n). None if the reference line is not planar.
+    pub fn out_of_plane_share(&self, phi: &[f64]) -> Option<f64> {
+        let n = self.plane_normal()?;
+        let mut out = vec![0.0; phi.len()];
+        for (k, d) in self.dofs.node_dofs.iter().enumerate() {
+            let nl = node(&self.reference, k).r.transpose() * n;
+            let v = self.node_vec(phi, k);
+            let u = nl * nl.dot(&v.fixed_rows::<3>(0));
+            let w = v.fixed_rows::<3>(3) - nl * nl.dot(&v.fixed_rows::<3>(3));
+            for (c, i) in d.iter().enumerate() {
+                if let Some(i) = i {
+                    out[*i] = if c < 3 { u[c] } else { w[c - 3] };
+                }
+            }
+        }
+        let quad = |x: &[f64]| {
+            let mut mx = vec![0.0; x.len()];
+            self.mass.mul_vec_add(1.0, x, &mut mx);
+            x.iter().zip(&mx).map(|(a, b)| a * b).sum::<f64>()
+        };
+        let all = quad(phi);
+        (all > 0.0).then(|| quad(&out) / all)
+    }
+
+    /// Frame of the reference line at arc-length fraction `station`, by the element's own
+    /// exponential interpolation ([P] (25)). A straight beam has a uniform mesh; a frame's
+    /// members may not, so there the station is located by the reference element lengths.
     pub fn frame_at(&self, q: &[f64], station: f64) -> Se3 {
         let ne = self.elements.len();
-        let s = station.clamp(0.0, 1.0) * ne as f64;
-        let i = (s.floor() as usize).min(ne - 1);
-        let e = &self.elements[i];
-        let (a, b) = (node(q, e.a), node(q, e.b));
-        a.rplus(&((s - i as f64) * relative(&a, &b)))
+        let (i, xi) = if self.has_joints() {
+            let total: f64 = self.elements.iter().map(|e| e.l).sum();
+            let mut s = station.clamp(0.0, 1.0) * total;
+            let mut i = 0;
+            while i + 1 < ne && s > self.elements[i].l {
+                s -= self.elements[i].l;
+                i += 1;
+            }
+            (i, (s / self.elements[i].l).clamp(0.0, 1.0))
+        } else {
+            let s = station.clamp(0.0, 1.0) * ne as f64;
+            let i = (s.floor() as usize).min(ne - 1);
+            (i, s - i as f64)
+        };
+        let (a, b) = self.element_frames(q, i);
+        a.rplus(&(xi * relative(&a, &b)))
     }
 
     /// Global displacement of the reference-line point at `station` from its reference position.
@@ -453,6 +656,10 @@ impl Model for Se3Beam {
         true
     }
 
+    fn out_of_plane_share(&self, phi: &[f64]) -> Option<f64> {
+        Se3Beam::out_of_plane_share(self, phi)
+    }
+
     fn displaced(&self, phi: &[f64], amplitude: f64) -> Vec<f64> {
         Se3Beam::displaced(self, phi, amplitude)
     }
@@ -460,3 +667,6 @@ impl Model for Se3Beam {
 
 #[cfg(test)]
 mod tests;
+
+#[cfg(test)]
+mod frame_tests;

@@ -69,7 +69,7 @@ pub fn se3_beam(spec: &JobSpec) -> Se3Beam {
     let material =
         Material { youngs_modulus_pa: b.material.youngs_modulus_pa, density_kg_m3: b.material.density_kg_m3, poisson_ratio: b.material.poisson_ratio };
     let nodes = straight_frames(Vector3::zeros(), Vector3::x(), Vector3::y(), b.length_m, b.elements).expect("x and y are not parallel");
-    Se3Beam::new(Se3BeamParams { nodes, start: b.supports.start, end: b.supports.end, section, material, mass: spec.model.mass })
+    Se3Beam::new(Se3BeamParams { nodes, offsets: Vec::new(), start: b.supports.start.into(), end: b.supports.end.into(), section, material, mass: spec.model.mass })
 }
 
 /// The model a job runs on.

@@ -22,7 +22,7 @@ fn rectangle() -> Section {
 
 fn beam(dir: Vector3<f64>, start: Support, end: Support, mass: MassKind, ne: usize) -> Se3Beam {
     let nodes = straight_frames(Vector3::new(0.2, -0.1, 0.3), dir, Vector3::new(0.0, 0.0, 1.0), 1.0, ne).unwrap();
-    Se3Beam::new(Se3BeamParams { nodes, start, end, section: rectangle(), material: steel(), mass })
+    Se3Beam::new(Se3BeamParams { nodes, offsets: Vec::new(), start: start.into(), end: end.into(), section: rectangle(), material: steel(), mass })
 }
 
 fn skew_dir() -> Vector3<f64> {
