@@ -252,19 +252,30 @@ fn modes(path: &str, count: usize, as_json: bool) -> Result<(), Failure> {
     let model = build::model(&spec).map_err(|e| Failure::input(e.to_string()))?;
     let modes = lienm::modal::linear_modes(model.as_ref()).map_err(|e| Failure::run(e.to_string()))?;
     let shown = &modes[..count.min(modes.len())];
+    let planes: Vec<Option<(lienm::modal::Plane, f64)>> = shown.iter().map(|m| lienm::modal::plane_of(model.as_ref(), m)).collect();
+    let label = |v: serde_json::Value| v.as_str().map(str::to_string).unwrap_or_default();
     if as_json {
-        print_json(&json!({ "modes": shown }));
+        let rows: Vec<serde_json::Value> = shown
+            .iter()
+            .zip(&planes)
+            .map(|(m, p)| {
+                let mut row = serde_json::to_value(m).unwrap_or(json!({}));
+                if let (Some((plane, share)), Some(obj)) = (p, row.as_object_mut()) {
+                    obj.insert("plane".into(), json!(plane));
+                    obj.insert("out_of_plane_share".into(), json!(share));
+                }
+                row
+            })
+            .collect();
+        print_json(&json!({ "modes": rows }));
     } else {
         println!("{} ({} free dofs)", spec.name, model.ndof());
-        println!("{:>5} {:>14} {:>8} {:>10}", "mode", "frequency_hz", "kind", "axial");
-        for m in shown {
-            println!(
-                "{:>5} {:>14.3} {:>8} {:>10.4}",
-                m.index,
-                m.frequency_hz,
-                serde_json::to_value(m.kind).ok().and_then(|v| v.as_str().map(str::to_string)).unwrap_or_default(),
-                m.axial_fraction
-            );
+        let spatial = planes.iter().any(Option::is_some);
+        let plane_head = if spatial { format!(" {:>12}", "plane") } else { String::new() };
+        println!("{:>5} {:>14} {:>8} {:>10}{plane_head}", "mode", "frequency_hz", "kind", "axial");
+        for (m, p) in shown.iter().zip(&planes) {
+            let plane = p.map(|(plane, _)| format!(" {:>12}", label(json!(plane)))).unwrap_or_default();
+            println!("{:>5} {:>14.3} {:>8} {:>10.4}{plane}", m.index, m.frequency_hz, label(json!(m.kind)), m.axial_fraction);
         }
     }
     Ok(())

@@ -33,6 +33,23 @@ fn modes_json_lists_labelled_modes() {
     assert_eq!(modes[0]["kind"], "bending");
 }
 
+/// The L-frame's modes alternate out of and in its plane (10.05, 11.13, 28.17, 30.34 Hz); a
+/// planar model prints no plane column.
+#[test]
+fn modes_of_the_l_frame_are_labelled_in_or_out_of_plane() {
+    let (code, out, err) = lienm(&["modes", "jobs/l-frame-nnm1-se3.json", "--count", "4", "--json"], None);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let planes: Vec<&str> = v["modes"].as_array().unwrap().iter().map(|m| m["plane"].as_str().unwrap()).collect();
+    assert_eq!(planes, ["out_of_plane", "in_plane", "out_of_plane", "in_plane"]);
+    assert!((v["modes"][0]["frequency_hz"].as_f64().unwrap() - 10.05).abs() < 0.01);
+    assert!(v["modes"][0]["out_of_plane_share"].as_f64().unwrap() > 0.999);
+    let (code, out, _) = lienm(&["modes", "jobs/l-frame-nnm1-se3.json", "--count", "2"], None);
+    assert!(code == 0 && out.contains("plane") && out.contains("out_of_plane") && out.contains("in_plane"), "{out}");
+    let (_, out, _) = lienm(&["modes", "jobs/cantilever-nnm1-se2.json", "--count", "2"], None);
+    assert!(!out.contains("plane"), "{out}");
+}
+
 #[test]
 fn static_roll_up_closes_the_circle() {
     let (code, out, err) = lienm(&["static", "jobs/static-rollup.json", "--json"], None);

@@ -13,9 +13,9 @@
 use super::geometry::Support;
 use super::mass::MassKind;
 use super::se3_element::{Mat12, Se3Element, Se3Inertia, Vec12, nodal_operator, relative};
-use crate::lie::se3::Mat6;
 use super::section::{Material, Section, SectionInertia3, SectionStiffness3};
 use crate::lie::LieGroup;
+use crate::lie::se3::Mat6;
 use crate::lie::se3::{Se3, Vec6, so3_exp};
 use crate::linalg::BandMatrix;
 use crate::linalg::dense::DenseError;

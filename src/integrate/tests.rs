@@ -162,7 +162,7 @@ fn helical_se3_cantilever(ne: usize) -> (crate::beam::se3_beam::Se3Beam, Vec<f64
     spec.beam.elements = ne;
     (spec.beam.section.width_m, spec.beam.section.height_m) = (Some(0.01), Some(0.01));
     spec.validate().unwrap();
-    let b = build::se3_beam(&spec);
+    let b = build::se3_beam(&spec).unwrap();
     let l = 1.0 / ne as f64;
     let step = Se3::exp(&Vec6::new(l, 0.0, 0.0, l, 0.8 * l, 1.2 * l));
     let mut q = b.reference().to_vec();

@@ -1,7 +1,8 @@
 //! From a validated spec to a model: the one place that knows how spec fields map to physics.
 
+use super::spec::MemberSpec;
 use super::spec::{JobSpec, MembraneQuadrature, ModelKind, SpecError};
-use crate::beam::se3_beam::{Se3Beam, Se3BeamParams, straight_frames};
+use crate::beam::se3_beam::{Member, Se3Beam, Se3BeamParams, polyline_frames, straight_frames};
 use crate::beam::section::{Material, Section, rectangle_torsion_constant};
 use crate::beam::vk::{VkBeam, VkParams};
 use crate::beam::{BeamParams, Geometry, SeBeam, SectionInertia, SectionStiffness};
@@ -24,8 +25,8 @@ pub fn se2_beam(spec: &JobSpec) -> SeBeam {
     let geometry = geometry(spec);
     SeBeam::new(BeamParams {
         geometry,
-        start: b.supports.start,
-        end: b.supports.end,
+        start: b.supports.start.kind(),
+        end: b.supports.end.kind(),
         stiffness: SectionStiffness { ea: e * a, gas: b.section.shear_factor * spec.shear_modulus_pa() * a, ei: e * i },
         inertia: SectionInertia { rho_a: rho * a, rho_i: if spec.model.rotary_inertia.unwrap_or(true) { rho * i } else { 0.0 } },
         mass: spec.model.mass,
@@ -41,8 +42,8 @@ pub fn vk_beam(spec: &JobSpec) -> VkBeam {
     let geometry = geometry(spec);
     VkBeam::new(VkParams {
         geometry,
-        start: b.supports.start,
-        end: b.supports.end,
+        start: b.supports.start.kind(),
+        end: b.supports.end.kind(),
         ea: e * a,
         ei: e * i,
         rho_a: rho * a,
@@ -54,10 +55,46 @@ pub fn vk_beam(spec: &JobSpec) -> VkBeam {
     })
 }
 
+/// The members of a frame as the SE(3) beam takes them, each with its reference vector: given,
+/// or by default `n × e1`, which puts the section's axis 3 along the frame's plane normal n,
+/// the normalised `d_0 × d_j` of the first member and the first one not parallel to it (z when
+/// all are parallel, x if they are along z); so a planar frame bends with `second_moment_m4`
+/// in its plane, as a straight beam along x does in x-y. Errors name a member whose reference
+/// is parallel to it, or that lies along n in a non-planar frame and has none.
+pub fn member_references(members: &[MemberSpec]) -> Result<Vec<Member>, SpecError> {
+    let dirs: Vec<Vector3<f64>> = members.iter().map(|m| Vector3::from(m.direction).normalize()).collect();
+    let n = dirs
+        .iter()
+        .find_map(|d| dirs[0].cross(d).try_normalize(1e-9))
+        .unwrap_or_else(|| if dirs[0].cross(&Vector3::z()).norm() > 1e-9 { Vector3::z() } else { Vector3::x() });
+    members
+        .iter()
+        .zip(&dirs)
+        .enumerate()
+        .map(|(i, (m, e1))| {
+            let field = format!("beam.members[{i}].reference_vector");
+            let reference = match m.reference_vector {
+                Some(r) => Vector3::from(r),
+                None => n.cross(e1),
+            };
+            if e1.cross(&reference).norm() <= 1e-9 * reference.norm() || reference.norm() == 0.0 {
+                let why = if m.reference_vector.is_some() {
+                    "must not be parallel to the member's direction"
+                } else {
+                    "required: the member lies along the frame's plane normal"
+                };
+                return Err(SpecError::new(&field, why));
+            }
+            Ok(Member { direction: *e1, length: m.length_m, elements: m.elements, reference })
+        })
+        .collect()
+}
+
 /// The SE(3) beam of a spec: straight along x, the section's axis 2 along y (so a planar scene
-/// stays in the x-y plane of its SE(2) twin), `K_c = diag(EA, k GA, k GA, GJ, EI_out, EI)`
-/// with `second_moment_m4` for bending in the plane (formulation.md §2.2).
-pub fn se3_beam(spec: &JobSpec) -> Se3Beam {
+/// stays in the x-y plane of its SE(2) twin), or the frame of `beam.members` from the origin;
+/// `K_c = diag(EA, k GA, k GA, GJ, EI_out, EI)` with `second_moment_m4` for bending in the
+/// plane of axes 1-2 (formulation.md §2.2).
+pub fn se3_beam(spec: &JobSpec) -> Result<Se3Beam, SpecError> {
     let b = &spec.beam;
     let c = &b.section;
     let (i_out, j) = match (c.width_m, c.height_m) {
@@ -68,8 +105,13 @@ pub fn se3_beam(spec: &JobSpec) -> Se3Beam {
     let section = Section::explicit(c.area_m2, i_out, c.second_moment_m4, j, c.shear_factor, c.shear_factor);
     let material =
         Material { youngs_modulus_pa: b.material.youngs_modulus_pa, density_kg_m3: b.material.density_kg_m3, poisson_ratio: b.material.poisson_ratio };
-    let nodes = straight_frames(Vector3::zeros(), Vector3::x(), Vector3::y(), b.length_m, b.elements).expect("x and y are not parallel");
-    Se3Beam::new(Se3BeamParams { nodes, offsets: Vec::new(), start: b.supports.start.into(), end: b.supports.end.into(), section, material, mass: spec.model.mass })
+    let bad = |field: &str| SpecError::new(field, "does not give a frame of straight members");
+    let (nodes, offsets) = if b.members.is_empty() {
+        (straight_frames(Vector3::zeros(), Vector3::x(), Vector3::y(), b.length_m, b.elements).ok_or_else(|| bad("beam.length_m"))?, Vec::new())
+    } else {
+        polyline_frames(Vector3::zeros(), &member_references(&b.members)?).ok_or_else(|| bad("beam.members"))?
+    };
+    Ok(Se3Beam::new(Se3BeamParams { nodes, offsets, start: b.supports.start.fixed(), end: b.supports.end.fixed(), section, material, mass: spec.model.mass }))
 }
 
 /// The model a job runs on.
@@ -77,7 +119,7 @@ pub fn model(spec: &JobSpec) -> Result<Box<dyn Model>, SpecError> {
     match spec.model.kind {
         ModelKind::Se2 => Ok(Box::new(se2_beam(spec))),
         ModelKind::VonKarman => Ok(Box::new(vk_beam(spec))),
-        ModelKind::Se3 => Ok(Box::new(se3_beam(spec))),
+        ModelKind::Se3 => Ok(Box::new(se3_beam(spec)?)),
     }
 }
 

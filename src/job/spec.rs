@@ -69,6 +69,25 @@ pub struct BeamSpec {
     pub section: SectionSpec,
     pub material: MaterialSpec,
     pub supports: SupportsSpec,
+    /// se3 only: a frame of straight members meeting at rigid joints, in chain order from the
+    /// start support at the origin; `length_m` and `elements` must be their sums
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub members: Vec<MemberSpec>,
+}
+
+/// One straight member of a frame (se3): it starts where the previous one ends.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct MemberSpec {
+    /// direction of the member (any length)
+    pub direction: [f64; 3],
+    pub length_m: f64,
+    pub elements: usize,
+    /// the section's axis 2 (along `height_m`, bending with `second_moment_m4` in the plane of
+    /// axes 1-2) is the part of this vector normal to the member; default: axis 3 along the
+    /// frame's plane normal (docs/interface.md)
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference_vector: Option<[f64; 3]>,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
@@ -115,8 +134,79 @@ fn default_poisson() -> f64 {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct SupportsSpec {
-    pub start: Support,
-    pub end: Support,
+    pub start: SupportSpec,
+    pub end: SupportSpec,
+}
+
+/// A support: a kind, or (se3) the list of the end node's fixed components.
+#[derive(Clone, Debug, PartialEq, Serialize, utoipa::ToSchema)]
+#[serde(untagged)]
+pub enum SupportSpec {
+    Kind(Support),
+    /// fixed components in the end node's reference frame; the free ones must span a subgroup
+    Fixed(Vec<Component>),
+}
+
+/// A nodal component of an SE(3) node in its reference frame: translations along and
+/// rotations about axis 1 (the member), 2 and 3 (the section's axes).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Component {
+    U1,
+    U2,
+    U3,
+    R1,
+    R2,
+    R3,
+}
+
+impl<'de> Deserialize<'de> for SupportSpec {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        #[derive(Deserialize)]
+        #[serde(untagged)]
+        enum Raw {
+            Kind(Support),
+            Fixed(Vec<Component>),
+        }
+        match Raw::deserialize(d) {
+            Ok(Raw::Kind(k)) => Ok(SupportSpec::Kind(k)),
+            Ok(Raw::Fixed(f)) => Ok(SupportSpec::Fixed(f)),
+            Err(_) => Err(serde::de::Error::custom(
+                "expected \"clamped\", \"pinned\", \"free\" or a list of fixed components among \"u1\", \"u2\", \"u3\", \"r1\", \"r2\", \"r3\"",
+            )),
+        }
+    }
+}
+
+impl From<Support> for SupportSpec {
+    fn from(s: Support) -> Self {
+        SupportSpec::Kind(s)
+    }
+}
+
+impl SupportSpec {
+    /// The kind of a planar support; a list of components (se3 only, refused elsewhere by
+    /// validation) reads as clamped.
+    pub fn kind(&self) -> Support {
+        match self {
+            SupportSpec::Kind(k) => *k,
+            SupportSpec::Fixed(_) => Support::Clamped,
+        }
+    }
+
+    /// Fixed components `[u1, u2, u3, r1, r2, r3]` of the SE(3) end node.
+    pub fn fixed(&self) -> crate::beam::se3_beam::Fixed6 {
+        match self {
+            SupportSpec::Kind(k) => (*k).into(),
+            SupportSpec::Fixed(list) => {
+                let mut f = [false; 6];
+                for c in list {
+                    f[*c as usize] = true;
+                }
+                crate::beam::se3_beam::Fixed6(f)
+            }
+        }
+    }
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize, utoipa::ToSchema)]
@@ -362,7 +452,7 @@ impl JobSpec {
         if !(nu.is_finite() && nu > -1.0 && nu < 0.5) {
             return Err(SpecError::new("beam.material.poisson_ratio", format!("must be in (-1, 0.5), got {nu}")));
         }
-        if b.supports.start == Support::Free && b.supports.end == Support::Free {
+        if b.supports.start.fixed().0 == [false; 6] && b.supports.end.fixed().0 == [false; 6] {
             return Err(SpecError::new("beam.supports", "a free-free beam has rigid-body modes; support at least one end"));
         }
         Ok(())
@@ -371,6 +461,14 @@ impl JobSpec {
     /// Model options that the chosen kind does not have are refused, not ignored.
     fn validate_model(&self) -> Result<(), SpecError> {
         if self.model.kind != ModelKind::Se3 {
+            if !self.beam.members.is_empty() {
+                return Err(SpecError::new("beam.members", "a frame of members applies to model.kind = \"se3\" only"));
+            }
+            for (field, s) in [("start", &self.beam.supports.start), ("end", &self.beam.supports.end)] {
+                if matches!(s, SupportSpec::Fixed(_)) {
+                    return Err(SpecError::new(&format!("beam.supports.{field}"), "a list of fixed components applies to model.kind = \"se3\" only"));
+                }
+            }
             let c = &self.beam.section;
             for (field, given) in [
                 ("width_m", c.width_m),
@@ -403,8 +501,18 @@ impl JobSpec {
                     return Err(SpecError::new("model.rotary_inertia", "false makes the SE(3) mass matrix singular (massless rotations)"));
                 }
                 if self.beam.rise_m > 0.0 {
-                    return Err(SpecError::new("beam.rise_m", "model.kind = \"se3\" runs straight beams only (rise_m = 0)"));
+                    return Err(SpecError::new("beam.rise_m", "model.kind = \"se3\" runs straight beams and frames only (rise_m = 0)"));
                 }
+                for (field, s) in [("start", &self.beam.supports.start), ("end", &self.beam.supports.end)] {
+                    if !s.fixed().is_subgroup() {
+                        return Err(SpecError::new(
+                            &format!("beam.supports.{field}"),
+                            "the free components must span a subgroup: translations alone, all rotations with all or no translations, \
+                             or one rotation with the translations along its axis and/or both normal to it",
+                        ));
+                    }
+                }
+                self.validate_members()?;
                 return self.validate_se3_section();
             }
             ModelKind::VonKarman => {
@@ -414,6 +522,41 @@ impl JobSpec {
             }
         }
         Ok(())
+    }
+
+    /// A frame's members: finite nonzero directions, positive lengths, element counts within
+    /// the cap, summing to `length_m` and `elements`; a reference vector not parallel to its
+    /// member (or a default that exists, [`super::build::member_references`]).
+    fn validate_members(&self) -> Result<(), SpecError> {
+        let b = &self.beam;
+        if b.members.is_empty() {
+            return Ok(());
+        }
+        for (i, m) in b.members.iter().enumerate() {
+            let f = |name: &str| format!("beam.members[{i}].{name}");
+            for (c, v) in m.direction.iter().enumerate() {
+                finite(&format!("{}[{c}]", f("direction")), *v)?;
+            }
+            if m.direction.iter().all(|v| *v == 0.0) {
+                return Err(SpecError::new(&f("direction"), "must not be the zero vector"));
+            }
+            positive(&f("length_m"), m.length_m)?;
+            within(&f("elements"), m.elements, 1, caps::MAX_ELEMENTS)?;
+            if let Some(r) = m.reference_vector {
+                for (c, v) in r.iter().enumerate() {
+                    finite(&format!("{}[{c}]", f("reference_vector")), *v)?;
+                }
+            }
+        }
+        let elements: usize = b.members.iter().map(|m| m.elements).sum();
+        if elements != b.elements {
+            return Err(SpecError::new("beam.elements", format!("{} differs from the members' elements summed, {elements}", b.elements)));
+        }
+        let length: f64 = b.members.iter().map(|m| m.length_m).sum();
+        if (length - b.length_m).abs() > 1e-9 * length {
+            return Err(SpecError::new("beam.length_m", format!("{} differs from the members' lengths summed, {length}", b.length_m)));
+        }
+        super::build::member_references(&b.members).map(|_| ())
     }
 
     fn validate_switch(&self) -> Result<(), SpecError> {
@@ -562,3 +705,6 @@ mod tests {
         assert!(JobSpec::from_json(&unresolved).unwrap().continuation.skip_unresolved_tongues);
     }
 }
+
+#[cfg(test)]
+mod frame_tests;

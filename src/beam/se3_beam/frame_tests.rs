@@ -58,7 +58,12 @@ fn joint_offsets_keep_elements_straight_and_the_reference_stress_free() {
         let mut g = vec![0.0; b.ndof()];
         b.internal(b.reference(), &mut g, None);
         let ea = b.stiffness.ea;
-        eprintln!("{} joints: worst |d0 - (l,0..)|/l = {worst:.1e}, |g|/EA = {:.1e}, W = {:.1e} J", b.offsets.iter().flatten().count(), norm(&g) / ea, b.strain_energy(b.reference()));
+        eprintln!(
+            "{} joints: worst |d0 - (l,0..)|/l = {worst:.1e}, |g|/EA = {:.1e}, W = {:.1e} J",
+            b.offsets.iter().flatten().count(),
+            norm(&g) / ea,
+            b.strain_energy(b.reference())
+        );
         assert!(b.has_joints());
         assert!(worst < 1e-14 && norm(&g) < 1e-12 * ea && b.strain_energy(b.reference()) < 1e-20);
     }
@@ -232,7 +237,11 @@ fn l_frame_determinant(b: &Se3Beam, out_of_plane: bool, omega: f64) -> (f64, DMa
     let (rod_d, ei) = if out_of_plane { (rod(k.gj, i.rho_i2 + i.rho_i3, 0.5, omega), k.ei2) } else { (rod(k.ea, i.rho_a, 0.5, omega), k.ei3) };
     let local = arm(rod_d, bending(ei, i.rho_a, 0.5, omega));
     // (global component, sign) of local [a, w, θ] per arm
-    let maps: [[(usize, f64); 3]; 2] = if out_of_plane { [[(1, 1.0), (0, 1.0), (2, -1.0)], [(2, 1.0), (0, 1.0), (1, 1.0)]] } else { [[(0, 1.0), (1, 1.0), (2, 1.0)], [(1, 1.0), (0, -1.0), (2, 1.0)]] };
+    let maps: [[(usize, f64); 3]; 2] = if out_of_plane {
+        [[(1, 1.0), (0, 1.0), (2, -1.0)], [(2, 1.0), (0, 1.0), (1, 1.0)]]
+    } else {
+        [[(0, 1.0), (1, 1.0), (2, 1.0)], [(1, 1.0), (0, -1.0), (2, 1.0)]]
+    };
     let mut g = DMatrix::<f64>::zeros(9, 9);
     for (e, map) in maps.iter().enumerate() {
         let idx = |l: usize| {
