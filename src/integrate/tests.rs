@@ -368,3 +368,74 @@ fn the_damped_fallback_solves_steps_the_simplified_iteration_cannot() {
     // measured 8.6e-14 (q) and 3.4e-15 (v), the step moving 7.7e-3
     assert!(q_err < 1e-11 && v_err < 1e-8, "returned to {q_err:e} (q) and {v_err:e} (v) of the start");
 }
+
+/// Spins a free-free stocky SE(3) beam (0.1 m x 20 mm x 60 mm steel, 4 elements) about body
+/// axis `axis` of its middle node at 10 rev/s, perturbed by 1e-3 of the rate about axis
+/// `(axis + 1) % 3`, for `duration` with step `h`. Returns the smallest cosine between that
+/// body axis and its initial direction, and the largest relative energy deviation.
+fn spun_body(axis: usize, h: f64, duration: f64) -> (f64, f64) {
+    use crate::beam::se3_beam::{Se3Beam, Se3BeamParams, node, straight_frames};
+    use crate::beam::section::{Material, Section};
+    use nalgebra::Vector3;
+    let nodes = straight_frames(Vector3::zeros(), Vector3::x(), Vector3::y(), 0.1, 4).unwrap();
+    let material = Material { youngs_modulus_pa: 2.1e11, density_kg_m3: 7850.0, poisson_ratio: 0.3 };
+    let b = Se3Beam::new(Se3BeamParams {
+        nodes,
+        offsets: Vec::new(),
+        start: Support::Free.into(),
+        end: Support::Free.into(),
+        section: Section::rectangle(0.06, 0.02),
+        material,
+        mass: MassKind::Lumped,
+    });
+    let rate = 2.0 * std::f64::consts::PI * 10.0;
+    let mut omega = Vector3::zeros();
+    omega[axis] = rate;
+    omega[(axis + 1) % 3] = 1e-3 * rate;
+    let centre = node(b.reference(), 2).x;
+    let mut v0 = vec![0.0; b.ndof()];
+    for k in 0..b.nodes() {
+        let h0 = node(b.reference(), k);
+        let (u, w) = (h0.r.transpose() * omega.cross(&(h0.x - centre)), h0.r.transpose() * omega);
+        for c in 0..3 {
+            v0[6 * k + c] = u[c];
+            v0[6 * k + 3 + c] = w[c];
+        }
+    }
+    let mut st = Stepper::new(&b, 1.0);
+    let mut s = st.initial_state(b.reference(), &v0).unwrap();
+    let e0 = energy(&b, &s);
+    let a0 = node(&s.q, 2).r.column(axis).into_owned();
+    let (mut min_cos, mut dev) = (1.0f64, 0.0f64);
+    for _ in 0..(duration / h).round() as usize {
+        st.step(&mut s, h).unwrap();
+        min_cos = min_cos.min(node(&s.q, 2).r.column(axis).dot(&a0));
+        dev = dev.max((energy(&b, &s) / e0 - 1.0).abs());
+    }
+    (min_cos, dev)
+}
+
+/// The tennis-racket (Dzhanibekov) instability on the SE(3) beam: a free body with three
+/// distinct principal inertias (about axes 1, 3, 2 of the 0.1 m x 20 mm x 60 mm block in the
+/// ratio 4 : 10.4 : 13.6 for the continuum) spun about its intermediate axis 3 turns it over
+/// (the axis reverses, cosine near -1, within 0.6 s: the perturbation grows as exp(0.6 ω t)),
+/// while spun about the smallest (1) or largest (2) axis it keeps it. The energy stays within
+/// the ρ∞ = 1 step's bound: bounded (no drift through the flip), below `(ωh)²/4` (measured
+/// 0.10 (ωh)² = 1.6e-5 at ωh = 0.0126) and second order, falling by 4 when h halves.
+#[test]
+fn a_body_spun_about_its_intermediate_axis_flips_and_the_others_do_not() {
+    let (h, duration) = (2e-4, 0.6);
+    let (flip, dev) = spun_body(2, h, duration);
+    let (_, dev_half) = spun_body(2, 0.5 * h, duration);
+    let (small, dev_small) = spun_body(0, h, duration);
+    let (large, dev_large) = spun_body(1, h, duration);
+    eprintln!(
+        "intermediate axis: min cos {flip:.4}, energy deviation {dev:.2e} (h/2: {dev_half:.2e}, ratio {:.2}); smallest axis min cos {small:.6} ({dev_small:.1e}); largest {large:.6} ({dev_large:.1e})",
+        dev / dev_half
+    );
+    assert!(flip < -0.9, "the intermediate axis should turn over: min cos {flip}");
+    assert!(small > 0.999 && large > 0.999, "stable axes: min cos {small}, {large}");
+    let bound = 0.25 * (2.0 * std::f64::consts::PI * 10.0 * h).powi(2);
+    assert!(dev < bound && dev_small < bound && dev_large < bound, "energy deviations {dev:e}, {dev_small:e}, {dev_large:e} against {bound:e}");
+    assert!((dev / dev_half - 4.0).abs() < 0.5, "second order: ratio {}", dev / dev_half);
+}

@@ -79,3 +79,49 @@ fn a_single_member_is_the_straight_beam_in_any_direction() {
     eprintln!("single member along (1, -2, 0.5) against x: first 12 frequencies within {worst:.1e}");
     assert!(worst < 1e-8);
 }
+
+struct Collect(Vec<crate::nnm::BranchPoint>);
+
+impl crate::nnm::Sink for Collect {
+    fn accept(&mut self, p: &crate::nnm::BranchPoint) -> Result<(), String> {
+        self.0.push(p.clone());
+        Ok(())
+    }
+}
+
+/// The shipped L-frame job's NNM1 branch starts and grows: its first three points converge,
+/// the first at the trapezoidal rule's linear frequency of mode 1 (10.05 Hz, out of plane) to
+/// 1e-5, with the tip amplitude rising; the orbits stay out of the plane (the tip's in-plane
+/// displacement at rest is second order, below 1 % of its out-of-plane one).
+#[test]
+fn the_l_frame_nnm1_branch_runs() {
+    let mut spec = JobSpec::from_json(L_FRAME).unwrap();
+    spec.continuation.max_points = 3;
+    let model = build::model(&spec).unwrap();
+    let modes = crate::modal::linear_modes(model.as_ref()).unwrap();
+    assert_eq!(crate::modal::plane_of(model.as_ref(), &modes[0]).unwrap().0, crate::modal::Plane::OutOfPlane);
+    let x = std::f64::consts::PI / spec.integration.steps_per_period as f64;
+    let f_h = modes[0].frequency_hz * x.atan() / x;
+    let mut sink = Collect(vec![]);
+    build::continuation(&spec, model.as_ref(), 1).run(None, 0, &mut sink).unwrap();
+    let p = &sink.0;
+    assert_eq!(p.len(), 3);
+    let tip = model.config_len() / crate::beam::se3_beam::NODE_LEN - 1;
+    for (k, pt) in p.iter().enumerate() {
+        let q = &pt.checkpoint.q_base;
+        let d = crate::beam::se3_beam::node(q, tip).x - crate::beam::se3_beam::node(model.reference(), tip).x;
+        eprintln!(
+            "point {k}: {:.6} Hz (linear {f_h:.6}), tip {:.4} thicknesses, tip at rest: out of plane {:.2e} m, in plane {:.2e} m, residual {:.1e}",
+            pt.frequency_hz,
+            pt.probes[0][0],
+            d.z.abs(),
+            d.xy().norm(),
+            pt.residual
+        );
+        assert!(d.xy().norm() < 1e-2 * d.z.abs());
+        if k > 0 {
+            assert!(pt.probes[0][0] > p[k - 1].probes[0][0]);
+        }
+    }
+    assert!((p[0].frequency_hz / f_h - 1.0).abs() < 1e-5, "{} vs {f_h}", p[0].frequency_hz);
+}
