@@ -316,7 +316,7 @@ fn l_frame_modes_are_labelled_and_match_the_continuum() {
             100.0 * ef,
         );
         // the label is clear-cut: a planar frame does not couple the two families
-        assert!(share < 1e-10 || share > 1.0 - 1e-10, "{share}");
+        assert!(!(1e-10..=1.0 - 1e-10).contains(&share), "{share}");
         assert_eq!(out, fine.out_of_plane_share(&f.shape).unwrap() > 0.5);
         assert!(ec.abs() < 5e-3 && ef.abs() < 1e-3, "{ec} {ef}");
     }

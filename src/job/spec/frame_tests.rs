@@ -36,8 +36,7 @@ fn frame_fields_are_validated_by_name() {
     // a member along the plane normal of a non-planar frame needs its own reference vector
     let spatial = L_FRAME
         .replace("\"elements\": 15 }\n    ]", "\"elements\": 5 },\n      { \"direction\": [0.0, 0.0, 1.0], \"length_m\": 0.5, \"elements\": 10 }\n    ]")
-        .replace("\"length_m\": 1.0", "\"length_m\": 1.5")
-        .replace("\"elements\": 30", "\"elements\": 30");
+        .replace("\"length_m\": 1.0", "\"length_m\": 1.5");
     assert_eq!(err(&spatial), "beam.members[2].reference_vector");
     let fixed = spatial.replace("\"elements\": 10 }", "\"elements\": 10, \"reference_vector\": [1.0, 0.0, 0.0] }");
     assert_eq!(err(&fixed), "accepted");
