@@ -324,3 +324,46 @@ fn l_frame_modes_are_labelled_and_match_the_continuum() {
     eprintln!("first four out of plane: {out:?}");
     assert!(out.iter().any(|o| *o) && out.iter().any(|o| !o), "both families among the first four");
 }
+
+/// Linear tip deflection of the clamped L-frame (arms a = b = 0.5 m) under a tip force, against
+/// Castigliano with bending, torsion, shear and stretch: out of the plane (force along z, the
+/// first arm twisted by `F a`) `F a³/3EI₂ + F b³/3EI₂ + F a²b/GJ + F(a+b)/kGA`; in the plane
+/// (force along x, normal to the second arm, the first arm bent by `F a` and stretched)
+/// `F a³/3EI₃ + F a²b/EI₃ + F b/EA + F a/kGA`. The constant-strain element's moment is
+/// piecewise constant, so the error falls as 1/N² (measured -3.4e-4 and -2.8e-4 at 15 elements
+/// per arm, 16 times less at 60).
+#[test]
+fn l_frame_tip_deflection_matches_castigliano() {
+    use crate::linalg::BandLu;
+    let deflection = |per_arm: usize, component: usize| {
+        let b = l_frame(per_arm, Support::Clamped, Support::Free);
+        let (n, w) = (b.ndof(), b.half_bandwidth());
+        let (mut g, mut k) = (vec![0.0; n], BandMatrix::zeros(n, w, w));
+        b.internal(b.reference(), &mut g, Some(&mut k));
+        let tip = b.nodes() - 1;
+        let global = Vector3::from_fn(|i, _| if i == component { 1.0 } else { 0.0 });
+        let local = node(b.reference(), tip).r.transpose() * global;
+        let mut f = vec![0.0; n];
+        for c in 0..3 {
+            f[b.dofs.node_dofs[tip][c].unwrap()] = local[c];
+        }
+        let mut lu = BandLu::new(n, w, w);
+        lu.factor(&k).unwrap();
+        lu.solve_in_place(&mut f);
+        let u = node(b.reference(), tip).r * b.node_vec(&f, tip).fixed_rows::<3>(0);
+        (u[component], b)
+    };
+    for (component, what) in [(2, "out of plane"), (0, "in plane")] {
+        let (coarse, b) = deflection(15, component);
+        let (fine, _) = deflection(60, component);
+        let (s, a, l1) = (b.stiffness, 0.5f64, 0.5f64);
+        let want = if component == 2 {
+            a.powi(3) / (3.0 * s.ei2) + l1.powi(3) / (3.0 * s.ei2) + a * a * l1 / s.gj + (a + l1) / s.ga3
+        } else {
+            a.powi(3) / (3.0 * s.ei3) + a * a * l1 / s.ei3 + l1 / s.ea + a / s.ga2
+        };
+        let (ec, ef) = (coarse / want - 1.0, fine / want - 1.0);
+        eprintln!("L-frame tip compliance {what}: {coarse:.6e} m/N (15/arm, {ec:+.2e}), {fine:.6e} (60/arm, {ef:+.2e}), Castigliano {want:.6e}");
+        assert!(ec.abs() < 5e-4 && ef.abs() < ec.abs() / 10.0, "{what}: {ec:e}, {ef:e}");
+    }
+}
