@@ -367,3 +367,16 @@ fn l_frame_tip_deflection_matches_castigliano() {
         assert!(ec.abs() < 5e-4 && ef.abs() < ec.abs() / 10.0, "{what}: {ec:e}, {ef:e}");
     }
 }
+
+/// The axial symmetry of a square beam is found only where it holds: not for a frame (its
+/// node frames differ) nor for a support whose fixed components tell axes 2 and 3 apart.
+#[test]
+fn axial_symmetry_needs_a_straight_beam_and_symmetric_supports() {
+    let square =
+        |start: Fixed6| frame(&[member(Vector3::x(), 1.0, 6, Vector3::y())], start, Support::Free.into(), Section::rectangle(0.01, 0.01), MassKind::Lumped);
+    assert!(square(Support::Clamped.into()).axial_symmetry().is_some());
+    assert!(square(Support::Pinned.into()).axial_symmetry().is_some());
+    // free u1, u2, r3: the planar support of the x-y plane
+    assert!(square(Fixed6([false, false, true, true, true, false])).axial_symmetry().is_none());
+    assert!(l_frame(5, Support::Clamped, Support::Free).axial_symmetry().is_none());
+}
