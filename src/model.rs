@@ -269,6 +269,13 @@ pub trait Model: Send + Sync {
         false
     }
 
+    /// Share of a mode's kinetic energy in motion out of the plane of the reference line, for
+    /// a spatial model whose reference line is planar; None for the planar models (all their
+    /// motion is in the plane) and for a non-planar reference.
+    fn out_of_plane_share(&self, _phi: &[f64]) -> Option<f64> {
+        None
+    }
+
     /// Generators of the model's continuous symmetries at the state `(q, v)`: each a 2n vector
     /// `[δq; δv]` (right-trivialised increment, velocity change) along which a symmetry moves
     /// the state. Periodic orbits then come in continuous families and shooting needs a

@@ -32,6 +32,11 @@ impl Se3Beam {
         if !(same(k.ei2, k.ei3) && same(k.ga2, k.ga3) && same(i.rho_i2, i.rho_i3)) {
             return None;
         }
+        // supports given as fixed components must turn into themselves: axes 2 and 3 alike
+        let ends = [&self.dofs.node_dofs[0], &self.dofs.node_dofs[self.nodes() - 1]];
+        if ends.iter().any(|d| d[1].is_some() != d[2].is_some() || d[4].is_some() != d[5].is_some()) {
+            return None;
+        }
         let h0 = node(self.reference(), 0);
         let d = h0.r.column(0).into_owned();
         let scale = (node(self.reference(), self.nodes() - 1).x - h0.x).norm().max(f64::MIN_POSITIVE);
@@ -113,7 +118,7 @@ mod tests {
         let section = Section::rectangle(width, height);
         // an axis off the origin and oblique, so that ĝ has a moment part
         let nodes = straight_frames(Vector3::new(0.1, -0.2, 0.3), Vector3::new(1.0, 2.0, -0.5), Vector3::new(0.0, 0.0, 1.0), 1.0, 6).unwrap();
-        Se3Beam::new(Se3BeamParams { nodes, start, end, section, material, mass: MassKind::default() })
+        Se3Beam::new(Se3BeamParams { nodes, offsets: Vec::new(), start: start.into(), end: end.into(), section, material, mass: MassKind::default() })
     }
 
     /// A deformed, moving state: every free dof perturbed.
