@@ -99,15 +99,16 @@ impl Evaluated {
 }
 
 impl Continuation<'_> {
-    /// The scale of unknown `j` in the bordered system: `ℓ` for `q̄`, `ℓ / T_ref` for `v̄`,
-    /// `T_ref` for the period (the last).
+    /// The scale of unknown `j` in the bordered system: `ℓ` for `q̄`, `2π ℓ / T_ref` for `v̄`
+    /// (so that a harmonic motion's displacement and velocity weigh alike in a step), `T_ref`
+    /// for the period (the last).
     pub(super) fn unknown_scale(&self, j: usize, t_ref: f64) -> f64 {
         let (n, k) = (self.model.ndof(), self.shooter.unknowns());
         let l = self.problem.length_scale_m;
         if j < n {
             l
         } else if j < k {
-            l / t_ref
+            std::f64::consts::TAU * l / t_ref
         } else {
             t_ref
         }
@@ -353,7 +354,10 @@ impl Continuation<'_> {
         }
         let (phi, full_period_residual) = self.shooter.monodromy_and_residual(&ev, period).map_or((None, None), |(phi, r)| (Some(phi), r));
         let mu = phi.map(|phi| floquet::multipliers(self.model, &phi)).transpose().map_err(|e| EngineError::Modes(e.to_string()))?.unwrap_or_default();
-        let stable = mu.iter().all(|(re, im)| re.hypot(*im) <= 1.0 + self.params.stability_tolerance);
+        // a moving start's orbit leaves out its trivial multipliers, doubled by a symmetry
+        // (from rest every multiplier counts, as the paper's test does)
+        let trivial = if self.shooter.moving_start() { 2 + 2 * self.model.symmetry_generators(&q_base, &v_base).len() } else { 0 };
+        let stable = floquet::stable(&mu, trivial, self.params.stability_tolerance);
         let l = self.problem.length_scale_m;
         let point = BranchPoint {
             seq,
