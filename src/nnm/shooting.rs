@@ -96,7 +96,8 @@ impl<'m> Shooter<'m> {
         let mut q0 = vec![0.0; model.config_len()];
         model.retract(q_base, qbar, &mut q0);
         let moving = self.moving_start();
-        let v0: Vec<f64> = if moving { v_base.iter().zip(&x[n..]).map(|(a, b)| a + b).collect() } else { vec![0.0; n] };
+        // an empty v_base is a start from rest
+        let v0: Vec<f64> = if moving { (0..n).map(|i| v_base.get(i).copied().unwrap_or(0.0) + x[n + i]).collect() } else { vec![0.0; n] };
         let columns = if moving { columns.map(|_| Columns::ALL) } else { columns };
         let steps = self.options.steps_per_period;
         if self.options.half_period {
