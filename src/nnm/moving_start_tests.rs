@@ -2,21 +2,11 @@
 //! finite differences, the rest backbone found again without assuming rest, and the whirling
 //! NNM of a square cantilever, an orbit never at rest.
 
+use super::tests::Collect;
 use super::*;
 use crate::integrate::{Columns, Silent};
 use crate::job::{JobSpec, build};
 use crate::model::Model;
-
-struct Collect {
-    points: Vec<BranchPoint>,
-}
-
-impl Sink for Collect {
-    fn accept(&mut self, p: &BranchPoint) -> Result<(), String> {
-        self.points.push(p.clone());
-        Ok(())
-    }
-}
 
 /// The paper's cantilever (1 m, 10 mm steel) with a square 10 mm x 10 mm section on SE(3).
 fn square_cantilever(elements: usize) -> Box<dyn Model> {
@@ -128,11 +118,7 @@ fn branch(m: &dyn Model, integrator: IntegratorOptions, partner: Option<usize>, 
 /// nearest it.
 fn frequency_at(points: &[BranchPoint], amp: f64) -> f64 {
     let k = (1..points.len() - 1).min_by(|a, b| (points[*a].probes[0][0] - amp).abs().total_cmp(&(points[*b].probes[0][0] - amp).abs())).unwrap();
-    let (x, f) = (|i: usize| points[i].probes[0][0], |i: usize| points[i].frequency_hz);
-    let (a, b, c) = (k - 1, k, k + 1);
-    f(a) * (amp - x(b)) * (amp - x(c)) / ((x(a) - x(b)) * (x(a) - x(c)))
-        + f(b) * (amp - x(a)) * (amp - x(c)) / ((x(b) - x(a)) * (x(b) - x(c)))
-        + f(c) * (amp - x(a)) * (amp - x(b)) / ((x(c) - x(a)) * (x(c) - x(b)))
+    super::tests::quadratic_frequency_at(points, k, amp)
 }
 
 /// Without assuming rest, shooting finds the same NNM: the clamped-clamped NNM1 backbone (10

@@ -20,8 +20,8 @@ impl Step {
 use crate::job::{JobSpec, build};
 use crate::model::Model;
 
-struct Collect {
-    points: Vec<BranchPoint>,
+pub(super) struct Collect {
+    pub(super) points: Vec<BranchPoint>,
 }
 
 impl Sink for Collect {
@@ -720,7 +720,7 @@ fn backbone(m: &dyn Model, steps: usize, amplitude: f64) -> Vec<BranchPoint> {
 }
 
 /// Frequency of `points` at amplitude `amp` by the quadratic through points k-1, k, k+1.
-fn quadratic_frequency_at(points: &[BranchPoint], k: usize, amp: f64) -> f64 {
+pub(super) fn quadratic_frequency_at(points: &[BranchPoint], k: usize, amp: f64) -> f64 {
     let (x, f) = (|i: usize| points[i].probes[0][0], |i: usize| points[i].frequency_hz);
     let (a, b, c) = (k - 1, k, k + 1);
     f(a) * (amp - x(b)) * (amp - x(c)) / ((x(a) - x(b)) * (x(a) - x(c)))
