@@ -55,6 +55,11 @@ enum Command {
         /// `mode`: at rest in the linear mode scaled to the amplitude (the default elsewhere)
         #[arg(long, value_enum)]
         release: Option<ReleaseArg>,
+        /// largest change of the total energy in one step, relative to the energy at the
+        /// release: a step that makes more is split into halves (up to 64 substeps); 0 splits
+        /// only steps the integrator cannot solve
+        #[arg(long, default_value_t = lienm::simulate::Run::STEP_ENERGY_TOL)]
+        step_energy_tol: f64,
         /// print one JSON document instead of the human summary
         #[arg(long)]
         json: bool,
@@ -368,7 +373,7 @@ enum ReleaseArg {
     Mode,
 }
 
-fn simulate(path: &str, amplitude: f64, periods: usize, release: Option<ReleaseArg>, as_json: bool) -> Result<(), Failure> {
+fn simulate(path: &str, amplitude: f64, periods: usize, release: Option<ReleaseArg>, step_energy_tol: f64, as_json: bool) -> Result<(), Failure> {
     use lienm::release::Release;
     let spec = read_spec(path)?;
     if !(amplitude.is_finite() && amplitude > 0.0) {
@@ -376,6 +381,9 @@ fn simulate(path: &str, amplitude: f64, periods: usize, release: Option<ReleaseA
     }
     if !(1..=10_000).contains(&periods) {
         return Err(Failure::input(format!("--periods: must be between 1 and 10000, got {periods}")));
+    }
+    if !(step_energy_tol.is_finite() && step_energy_tol >= 0.0) {
+        return Err(Failure::input(format!("--step-energy-tol: must be a finite number >= 0, got {step_energy_tol}")));
     }
     let se2 = spec.model.kind == lienm::job::spec::ModelKind::Se2;
     let release = match release {
@@ -392,7 +400,10 @@ fn simulate(path: &str, amplitude: f64, periods: usize, release: Option<ReleaseA
     let (q0, parts, load_ratio) = released(&spec, model.as_ref(), mode, release, amplitude)?;
     let stations: Vec<f64> = spec.probes.iter().map(|p| p.x_over_length).collect();
     let integrator = build::params(&spec, 1).integrator;
-    let run = lienm::simulate::Run { periods, steps_per_period: integrator.steps_per_period, rho_inf: integrator.rho_inf };
+    let run = lienm::simulate::Run {
+        step_energy_tol: (step_energy_tol > 0.0).then_some(step_energy_tol),
+        ..lienm::simulate::Run::new(periods, integrator.steps_per_period, integrator.rho_inf)
+    };
     let r = lienm::simulate::free_vibration_from(model.as_ref(), &q0, mode, &run, &stations).map_err(|e| Failure::run(e.to_string()))?;
     let seconds = started.elapsed().as_secs_f64();
     if as_json {
@@ -415,7 +426,18 @@ fn simulate(path: &str, amplitude: f64, periods: usize, release: Option<ReleaseA
     }
     println!("{:.2} Newton iterations per step, {seconds:.3} s", r.newton_iterations_per_step);
     if r.subdivided_steps > 0 {
-        println!("{} steps split into {} substeps (the integrator could not take them whole)", r.subdivided_steps, r.substeps);
+        println!(
+            "{} steps split into {} substeps; {} converged (sub)steps were rejected for changing the energy by more than {step_energy_tol:e} of it",
+            r.subdivided_steps, r.substeps, r.energy_rejected_steps
+        );
+    }
+    if r.unresolved_substeps > 0 {
+        println!(
+            "{} substeps of 1/{} step still broke that bound: the release excites waves this time step does not resolve \
+             (use more steps per period or a gentler release: --release static)",
+            r.unresolved_substeps,
+            1u32 << lienm::integrate::MAX_SUBDIVISION
+        );
     }
     Ok(())
 }
@@ -806,7 +828,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Modes { spec, count, json } => modes(&spec, count, json),
         Command::Static { spec, json } => statics(&spec, json),
-        Command::Simulate { spec, amplitude, periods, release, json } => simulate(&spec, amplitude, periods, release, json),
+        Command::Simulate { spec, amplitude, periods, release, step_energy_tol, json } => simulate(&spec, amplitude, periods, release, step_energy_tol, json),
         Command::Run { spec, db, json } => run(&spec, &db, json),
         Command::Resume { job, db, max_points, max_energy_j, json } => resume(&job, &db, max_points, max_energy_j, json),
         Command::Jobs { db, state, json } => jobs(&db, state.as_deref(), json),

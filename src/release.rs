@@ -173,7 +173,7 @@ mod acceptance {
         let beam = build::se2_beam(&spec);
         let modes = crate::modal::linear_modes(&beam).unwrap();
         let r = static_release(&beam, &modes[0], a * h).unwrap();
-        let run = crate::simulate::Run { periods: 6, steps_per_period: 512, rho_inf: 1.0 };
+        let run = crate::simulate::Run::new(6, 512, 1.0);
         let free = crate::simulate::free_vibration_from(&beam, &r.q, &modes[0], &run, &[1.0]).unwrap();
         let shift_free = free.discrete_linear_period_s / free.period_s - 1.0;
         let mut sink = Collect(Vec::new());

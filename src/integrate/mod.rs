@@ -50,8 +50,34 @@ pub const MAX_SUBDIVISION: u32 = 6;
 pub struct Substeps {
     /// steps actually taken (1: the step succeeded whole)
     pub taken: usize,
-    /// Newton iterations summed over them
+    /// Newton iterations summed over them (rejected steps included)
     pub newton_iterations: usize,
+    /// converged (sub)steps rejected by the energy guard and split
+    pub energy_rejected: usize,
+    /// deepest level of halving used (0: whole)
+    pub deepest: u32,
+    /// substeps at the last level kept although they change the energy by more than the guard
+    pub over_guard: usize,
+}
+
+/// When [`step_subdivided`] splits a step.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Subdivision {
+    /// a converged step of `h` that changes the total energy by more than this (J) is split
+    /// too; a substep of `h/2^k` is allowed `1/2^k` of it
+    pub energy_guard: Option<f64>,
+    /// levels of halving to take without trying the coarser steps first: a violent motion
+    /// that needed level k at one step needs about as much at the next, and every rejected
+    /// coarser attempt costs a converged Newton solve. [`Subdivision::follow`] sets it.
+    pub start_depth: u32,
+}
+
+impl Subdivision {
+    /// After a step that needed `taken.deepest` levels, start the next one level coarser, so
+    /// that the depth comes back up as the motion calms.
+    pub fn follow(&mut self, taken: &Substeps) {
+        self.start_depth = taken.deepest.saturating_sub(1);
+    }
 }
 
 /// Advances `s` by `h`; a step the time integrator cannot solve (its simplified and its damped
@@ -60,23 +86,54 @@ pub struct Substeps {
 /// (smallest) step's. For free motion (`lienm simulate`): continuation keeps its own rule, a
 /// failed integration halves the arclength step, and never subdivides (the sensitivities are
 /// those of N equal steps).
-pub fn step_subdivided(st: &mut Stepper, s: &mut State, h: f64) -> Result<Substeps, (usize, StepError)> {
-    subdivide(st, s, h, 0)
+///
+/// With an energy guard ([`Subdivision::energy_guard`]) a step that converges but changes the
+/// total energy by too much is split as well. The semi-discrete beam conserves energy, and the
+/// trapezoidal rule's error on a resolved motion is bounded and oscillates by `O((ωh)³) E` per
+/// step; a jump far above that is a stiff component (the axial and shear waves a violent
+/// release excites) stepped at `ωh ≫ 1`, where the nonlinear scheme can pump energy into it
+/// without bound. At the last level the step is kept whatever its energy change: the guard buys
+/// accuracy, it never stops a motion.
+pub fn step_subdivided(st: &mut Stepper, s: &mut State, h: f64, rule: &Subdivision) -> Result<Substeps, (usize, StepError)> {
+    let guard = rule.energy_guard.map(|de| (energy(st.model, s), de));
+    subdivide(st, s, h, 0, guard, rule.start_depth.min(MAX_SUBDIVISION))
 }
 
-fn subdivide(st: &mut Stepper, s: &mut State, h: f64, depth: u32) -> Result<Substeps, (usize, StepError)> {
-    match st.step(s, h) {
-        Ok(()) => Ok(Substeps { taken: 1, newton_iterations: st.newton_iterations }),
-        Err(e) if depth == MAX_SUBDIVISION => Err((1 << depth, e)),
-        Err(_) => {
-            // on a clone: if the second half fails, `s` must stay at the start of the step
-            let mut trial = s.clone();
-            let a = subdivide(st, &mut trial, 0.5 * h, depth + 1)?;
-            let b = subdivide(st, &mut trial, 0.5 * h, depth + 1)?;
-            *s = trial;
-            Ok(Substeps { taken: a.taken + b.taken, newton_iterations: a.newton_iterations + b.newton_iterations })
+/// `guard`: energy at the start of this (sub)step and the change it is allowed; levels above
+/// `start` are split without a try.
+fn subdivide(st: &mut Stepper, s: &mut State, h: f64, depth: u32, guard: Option<(f64, f64)>, start: u32) -> Result<Substeps, (usize, StepError)> {
+    let (mut rejected, mut energy_rejected) = (0, 0);
+    if depth >= start {
+        // a failed step leaves `s` as it was; a rejected converged one must be undone
+        let before = guard.is_some().then(|| s.clone());
+        match st.step(s, h) {
+            Ok(()) => {
+                let over = guard.is_some_and(|(e0, de)| (energy(st.model, s) - e0).abs() > de);
+                if !over || depth == MAX_SUBDIVISION {
+                    let over_guard = usize::from(over);
+                    return Ok(Substeps { taken: 1, newton_iterations: st.newton_iterations, energy_rejected: 0, deepest: depth, over_guard });
+                }
+                (rejected, energy_rejected) = (st.newton_iterations, 1);
+                *s = before.expect("a guard keeps the start");
+            }
+            Err(e) if depth == MAX_SUBDIVISION => return Err((1 << depth, e)),
+            Err(_) => {}
         }
     }
+    // on a copy: if the second half fails, `s` must be left at the start of the step
+    let mut trial = s.clone();
+    let half = guard.map(|(e0, de)| (e0, 0.5 * de));
+    let a = subdivide(st, &mut trial, 0.5 * h, depth + 1, half, start)?;
+    let mid = half.map(|(_, de)| (energy(st.model, &trial), de));
+    let b = subdivide(st, &mut trial, 0.5 * h, depth + 1, mid, start)?;
+    *s = trial;
+    Ok(Substeps {
+        taken: a.taken + b.taken,
+        newton_iterations: rejected + a.newton_iterations + b.newton_iterations,
+        energy_rejected: energy_rejected + a.energy_rejected + b.energy_rejected,
+        deepest: a.deepest.max(b.deepest),
+        over_guard: a.over_guard + b.over_guard,
+    })
 }
 
 /// End of an integration.
