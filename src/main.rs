@@ -58,7 +58,7 @@ enum Command {
         /// largest change of the total energy in one step, relative to the energy at the
         /// release: a step that makes more is split into halves (up to 64 substeps); 0 splits
         /// only steps the integrator cannot solve
-        #[arg(long, default_value_t = lienm::simulate::Run::STEP_ENERGY_TOL)]
+        #[arg(long, value_name = "TOL", default_value_t = lienm::simulate::Run::STEP_ENERGY_TOL)]
         step_energy_tol: f64,
         /// print one JSON document instead of the human summary
         #[arg(long)]
@@ -325,7 +325,7 @@ fn statics(path: &str, as_json: bool) -> Result<(), Failure> {
     }
     let sol = lienm::statics::solve_end_load(&beam, lienm::statics::EndLoad { force_n: f, moment_nm: m }, spec.load_steps)
         .map_err(|e| Failure::run(e.to_string()))?;
-    let nodes: Vec<_> = sol.q.chunks_exact(3).map(|c| json!({"x_m": c[0], "y_m": c[1], "rotation_rad": c[2]})).collect();
+    let nodes: Vec<_> = sol.frames(&beam).into_iter().map(|c| json!({"x_m": c[0], "y_m": c[1], "rotation_rad": c[2]})).collect();
     let tip = nodes.last().cloned().unwrap_or(json!(null));
     if as_json {
         print_json(&json!({ "tip": tip, "nodes": nodes, "newton_iterations": sol.iterations }));

@@ -205,6 +205,22 @@ pub trait Model: Send + Sync {
     /// Reference (undeformed, stress-free) configuration.
     fn reference(&self) -> &[f64];
 
+    /// The coordinate size at which the round-off of a configuration is judged (m): a Newton
+    /// correction below 16 ulp of `max(|q|∞, resolution)` is at the floor of what the forces can
+    /// tell apart. A model whose configurations hold absolute coordinates has the size of its
+    /// coordinates here; one that holds displacements from the reference (the SE(2) beam, the
+    /// von Karman beam) has its shortest element, the scale of the reference chords its forces
+    /// add the displacements to.
+    fn resolution(&self) -> f64 {
+        1.0
+    }
+
+    /// Converts in place a configuration whose translations are absolute (checkpoints written
+    /// before this model held them from the reference: [`crate::nnm::Translations::Absolute`])
+    /// to this model's layout. Models that never held absolute translations in another
+    /// layout leave it.
+    fn absolute_to_model(&self, _q: &mut [f64]) {}
+
     /// True when the configuration space is R^n (then T = Ad = I and [`Self::nodal`] is unused).
     fn is_vector_space(&self) -> bool;
 

@@ -187,8 +187,19 @@ pub fn free_vibration_from(model: &dyn Model, q0: &[f64], mode: &Mode, run: &Run
     let h = t_lin / steps_per_period as f64;
     let mut mphi = vec![0.0; n];
     model.mass().mul_t_vec_add(1.0, &mode.shape, &mut mphi);
-    let mut tracker =
-        Tracker { model, mphi, e0: 0.0, max_dev: 0.0, last_rate: 0.0, last_accel: 0.0, maxima: Vec::new(), maxima_energy: Vec::new(), last_e: [0.0; 3], h, dead_time: 0.5 * t_lin };
+    let mut tracker = Tracker {
+        model,
+        mphi,
+        e0: 0.0,
+        max_dev: 0.0,
+        last_rate: 0.0,
+        last_accel: 0.0,
+        maxima: Vec::new(),
+        maxima_energy: Vec::new(),
+        last_e: [0.0; 3],
+        h,
+        dead_time: 0.5 * t_lin,
+    };
     let mut st = Stepper::new(model, rho_inf);
     let mut probes = ProbeRecorder::new(model, stations.to_vec());
     // the integrator's driver runs a fixed number of steps; this harness stops at a phase

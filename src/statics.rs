@@ -20,10 +20,18 @@ pub struct EndLoad {
 
 #[derive(Clone, Debug)]
 pub struct StaticSolution {
-    /// configuration, 3 numbers `(x, y, θ)` per node, θ unwrapped
+    /// configuration of the beam ([`SeBeam`]: per node the translation from its reference
+    /// position and the unwrapped angle)
     pub q: Vec<f64>,
     /// Newton iterations of each load step
     pub iterations: Vec<usize>,
+}
+
+impl StaticSolution {
+    /// Per node, the frame `[x, y, θ]` in the plane (m, m, rad; θ unwrapped).
+    pub fn frames(&self, beam: &SeBeam) -> Vec<[f64; 3]> {
+        (0..beam.geometry.nodes.len()).map(|k| beam.node_frame(&self.q, k)).map(|h| [h.x, h.y, h.theta]).collect()
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -66,8 +74,9 @@ pub fn solve_cantilever_intrinsic(beam: &SeBeam, load: EndLoad, steps: usize) ->
     let q = sys.chain(&d);
     let mut out = vec![0.0; beam.config_len()];
     for (i, h) in q.iter().enumerate() {
-        out[3 * i] = h.x;
-        out[3 * i + 1] = h.y;
+        let x0 = beam.geometry.nodes[i].translation();
+        out[3 * i] = h.x - x0.x;
+        out[3 * i + 1] = h.y - x0.y;
         out[3 * i + 2] = h.theta;
     }
     Ok(StaticSolution { q: out, iterations })
@@ -359,13 +368,14 @@ mod tests {
             let b = cantilever(ne);
             let m = 2.0 * PI * b.stiffness.ei / 1.0;
             let sol = solve_end_load(&b, EndLoad { force_n: [0.0, 0.0], moment_nm: m }, 40).unwrap();
-            let t = &sol.q[3 * ne..3 * ne + 3];
+            let frames = sol.frames(&b);
+            let t = frames[ne];
             let gap = (t[0] * t[0] + t[1] * t[1]).sqrt();
             assert!(gap < 1e-8, "{ne} elements: tip {} {} (gap {gap:e})", t[0], t[1]);
             assert!((t[2] - 2.0 * PI).abs() < 1e-9, "tip rotation {}", t[2]);
             let r = 1.0 / (2.0 * PI);
             for k in 0..=ne {
-                let (x, y) = (sol.q[3 * k], sol.q[3 * k + 1]);
+                let [x, y, _] = frames[k];
                 assert!(((x * x + (y - r) * (y - r)).sqrt() - r).abs() < 1e-9);
             }
         }
@@ -378,14 +388,15 @@ mod tests {
     fn one_element_rolls_onto_the_exact_circle() {
         let b = cantilever(1);
         let sol = solve_end_load(&b, EndLoad { force_n: [0.0, 0.0], moment_nm: 2.0 * PI * b.stiffness.ei }, 40).unwrap();
-        let gap = sol.q[3].hypot(sol.q[4]);
+        let t = sol.frames(&b)[1];
+        let gap = t[0].hypot(t[1]);
         assert!(gap < 1e-8, "gap {gap:e}");
-        assert!((sol.q[5] - 2.0 * PI).abs() < 1e-9, "tip rotation {} ({:e} off)", sol.q[5], sol.q[5] - 2.0 * PI);
+        assert!((t[2] - 2.0 * PI).abs() < 1e-9, "tip rotation {} ({:e} off)", t[2], t[2] - 2.0 * PI);
         for f in [0.5, 0.9, 0.99] {
             let m = f * 2.0 * PI * b.stiffness.ei;
             let sol = solve_end_load_nodal(&b, EndLoad { force_n: [0.0, 0.0], moment_nm: m }, 40).unwrap();
             let want = crate::lie::se2::Se2::exp(&crate::lie::se2::Vec3::new(1.0, 0.0, 2.0 * PI * f));
-            let t = &sol.q[3..6];
+            let t = sol.frames(&b)[1];
             assert!((t[0] - want.x).abs() < 1e-9 && (t[1] - want.y).abs() < 1e-9, "f = {f}: {t:?} vs {want:?}");
         }
     }
@@ -423,7 +434,7 @@ mod tests {
         for (k, u, w, th) in ELASTICA {
             let p = k * b.stiffness.ei;
             let sol = solve_end_load(&b, EndLoad { force_n: [0.0, -p], moment_nm: 0.0 }, 10).unwrap();
-            let t = &sol.q[90..93];
+            let t = sol.frames(&b)[30];
             let (du, dw, dth) = (1.0 - t[0], -t[1], -t[2]);
             for (got, want, what) in [(du, u, "u/L"), (dw, w, "w/L"), (dth, th, "θ")] {
                 let rel = (got - want).abs() / want;

@@ -202,6 +202,7 @@ async fn fenced_point_commits_per_second() {
             step: 0.1,
             period_scale_s: 0.02,
             tongue_share: 0.0,
+            translations: Default::default(),
         },
     };
     let mut rates = Vec::new();

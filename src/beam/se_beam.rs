@@ -8,6 +8,7 @@ use crate::lie::LieGroup;
 use crate::lie::se2::{self, Mat3, Se2, Vec3};
 use crate::linalg::BandMatrix;
 use crate::model::{DofRole, Model, NodalBlocks, NodalOp};
+use nalgebra::Vector2;
 
 /// Physical description of a planar beam, already validated.
 #[derive(Clone, Debug)]
@@ -28,6 +29,15 @@ enum Inertia {
 }
 
 /// A geometrically exact planar beam on SE(2).
+///
+/// A configuration holds, per node, the translation *from the node's reference position* and
+/// the absolute angle: `[x - X, y - Y, θ]`. Group operations on one node (retraction,
+/// difference, adjoints) are blind to a fixed shift of the translation, so they act on these
+/// components as on the node's frame; an element's relative frame adds its reference chord
+/// `X_b - X_a` to the difference of its nodes' translations. No absolute coordinate (of order
+/// the beam's length) is ever formed in the dynamics: its round-off, `ε |X|`, would otherwise be
+/// the resolution of every motion, and an orbit of 1e-4 thickness could close only to about
+/// 1e-8 of its amplitude (docs/method.md, "Tiny amplitudes").
 #[derive(Clone, Debug)]
 pub struct SeBeam {
     pub geometry: Geometry,
@@ -37,7 +47,12 @@ pub struct SeBeam {
     pub section_inertia: SectionInertia,
     inertia: Inertia,
     mass: BandMatrix,
+    /// `[0, 0, Θ_k]` per node (module doc)
     reference: Vec<f64>,
+    /// per element, the reference chord `X_b - X_a`
+    chords: Vec<Vector2<f64>>,
+    /// per element, that chord in the first node's reference frame, `R(Θ_a)ᵀ (X_b - X_a)`
+    local_chords: Vec<Vector2<f64>>,
     kind: MassKind,
 }
 
@@ -85,9 +100,23 @@ impl SeBeam {
         };
         let mut reference = vec![0.0; 3 * nn];
         for (k, h) in p.geometry.nodes.iter().enumerate() {
-            set_node(&mut reference, k, h);
+            reference[3 * k + 2] = h.theta;
         }
-        SeBeam { geometry: p.geometry, dofs, elements, stiffness: p.stiffness, section_inertia: p.inertia, inertia, mass, reference, kind: p.mass }
+        let chords: Vec<Vector2<f64>> = elements.iter().map(|e| p.geometry.nodes[e.b].translation() - p.geometry.nodes[e.a].translation()).collect();
+        let local_chords = elements.iter().zip(&chords).map(|(e, c)| p.geometry.nodes[e.a].rotation().transpose() * c).collect();
+        SeBeam {
+            geometry: p.geometry,
+            dofs,
+            elements,
+            stiffness: p.stiffness,
+            section_inertia: p.inertia,
+            inertia,
+            mass,
+            reference,
+            chords,
+            local_chords,
+            kind: p.mass,
+        }
     }
 
     pub fn mass_kind(&self) -> MassKind {
@@ -107,21 +136,72 @@ impl SeBeam {
         Vec6::new(a[0], a[1], a[2], b[0], b[1], b[2])
     }
 
+    /// Relative configuration `log(H_a^{-1} H_b)` of element `i` (module doc: its nodes'
+    /// translation difference plus the reference chord, before anything absolute).
+    #[inline]
+    fn element_relative(&self, q: &[f64], i: usize) -> Vec3 {
+        let e = &self.elements[i];
+        let c = &self.chords[i];
+        let b = Se2::new(q[3 * e.b] + c.x, q[3 * e.b + 1] + c.y, q[3 * e.b + 2]);
+        relative(&node(q, e.a), &b)
+    }
+
+    /// Element `i`'s relative configuration `d` and its change from the reference, `d - d0`,
+    /// formed from the changes themselves so that a tiny motion's strain keeps its digits (in
+    /// `d - d0` directly the round-off of the chord, `ε l`, would be the smallest strain seen):
+    /// with `p = R(θ_a)ᵀ (Δu + c)` the chord in the first node's frame, `p0` its reference and
+    /// `d = [V⁻¹(φ) p; φ]`,
+    /// `p - p0 = R(θ_a)ᵀ Δu + (R(δ_a)ᵀ - I) p0` (`δ_a = θ_a - Θ_a`) and
+    /// `d - d0 = [V⁻¹(φ)(p - p0) + (V⁻¹(φ) - V⁻¹(φ0)) p0; φ - φ0]`.
+    #[inline]
+    fn element_change(&self, q: &[f64], i: usize) -> (Vec3, Vec3) {
+        let e = &self.elements[i];
+        let (a, b) = (3 * e.a, 3 * e.b);
+        let p0 = self.local_chords[i];
+        let du = Vector2::new(q[b] - q[a], q[b + 1] - q[a + 1]);
+        let delta_a = q[a + 2] - self.reference[a + 2];
+        let dphi = (q[b + 2] - self.reference[b + 2]) - delta_a;
+        let (phi, phi0) = (q[b + 2] - q[a + 2], e.d0[2]);
+        let (sd, h) = (delta_a.sin(), (0.5 * delta_a).sin());
+        // R(δ)ᵀ - I = [[cos δ - 1, sin δ], [-sin δ, cos δ - 1]], cos δ - 1 = -2 sin²(δ/2)
+        let cm1 = -2.0 * h * h;
+        let dp = se2::rot(q[a + 2]).transpose() * du + Vector2::new(cm1 * p0.x + sd * p0.y, -sd * p0.x + cm1 * p0.y);
+        let dalpha = crate::lie::series::alpha_change(phi0, phi);
+        let vi = se2::v_inv(phi);
+        let dt = vi * dp + Vector2::new(dalpha * p0.x + 0.5 * dphi * p0.y, -0.5 * dphi * p0.x + dalpha * p0.y);
+        let dd = Vec3::new(dt.x, dt.y, dphi);
+        (e.d0 + dd, dd)
+    }
+
+    /// Node k's frame in the plane (absolute: reference position plus translation).
+    pub fn node_frame(&self, q: &[f64], k: usize) -> Se2 {
+        let x0 = self.geometry.nodes[k].translation();
+        Se2::new(x0.x + q[3 * k], x0.y + q[3 * k + 1], q[3 * k + 2])
+    }
+
     /// Frame of the reference line at arc-length fraction `station` by the element's own
-    /// exponential interpolation ([P] (25)).
-    pub fn frame_at(&self, q: &[f64], station: f64) -> Se2 {
+    /// exponential interpolation ([P] (25)), its translation from the reference position of
+    /// the element's first node (so that two configurations' frames differ by the motion alone).
+    fn frame_from_first_node(&self, q: &[f64], station: f64) -> Se2 {
         let ne = self.elements.len();
         let s = station.clamp(0.0, 1.0) * ne as f64;
         let i = (s.floor() as usize).min(ne - 1);
         let xi = s - i as f64;
-        let e = &self.elements[i];
-        let (a, b) = (node(q, e.a), node(q, e.b));
-        a.rplus(&(xi * relative(&a, &b)))
+        node(q, self.elements[i].a).rplus(&(xi * self.element_relative(q, i)))
+    }
+
+    /// Frame of the reference line at arc-length fraction `station` (absolute).
+    pub fn frame_at(&self, q: &[f64], station: f64) -> Se2 {
+        let h = self.frame_from_first_node(q, station);
+        let ne = self.elements.len();
+        let i = ((station.clamp(0.0, 1.0) * ne as f64).floor() as usize).min(ne - 1);
+        let x0 = self.geometry.nodes[self.elements[i].a].translation();
+        Se2::new(x0.x + h.x, x0.y + h.y, h.theta)
     }
 
     /// Elementwise strains `(axial, shear, curvature change)`.
     pub fn strains(&self, q: &[f64]) -> Vec<Vec3> {
-        self.elements.iter().map(|e| e.strain(&relative(&node(q, e.a), &node(q, e.b)))).collect()
+        (0..self.elements.len()).map(|i| self.element_change(q, i).1 / self.elements[i].l).collect()
     }
 }
 
@@ -148,6 +228,17 @@ impl Model for SeBeam {
 
     fn reference(&self) -> &[f64] {
         &self.reference
+    }
+
+    fn resolution(&self) -> f64 {
+        self.elements.iter().fold(f64::INFINITY, |m, e| m.min(e.l))
+    }
+
+    fn absolute_to_model(&self, q: &mut [f64]) {
+        for (k, h) in self.geometry.nodes.iter().enumerate() {
+            q[3 * k] -= h.x;
+            q[3 * k + 1] -= h.y;
+        }
     }
 
     fn is_vector_space(&self) -> bool {
@@ -202,10 +293,10 @@ impl Model for SeBeam {
             k.set_zero();
         }
         let mut ke = Mat6::zeros();
-        for e in &self.elements {
-            let d = relative(&node(q, e.a), &node(q, e.b));
+        for (i, e) in self.elements.iter().enumerate() {
+            let (d, dd) = self.element_change(q, i);
             let map = self.dofs.element(e.a, e.b);
-            let ge = e.forces(&self.stiffness, &d, kt.is_some().then_some(&mut ke));
+            let ge = e.forces_with_change(&self.stiffness, &d, &dd, kt.is_some().then_some(&mut ke));
             scatter_vector(&map, &ge, g);
             if let Some(k) = kt.as_deref_mut() {
                 scatter_matrix(&map, &ke, k);
@@ -257,7 +348,7 @@ impl Model for SeBeam {
     }
 
     fn strain_energy(&self, q: &[f64]) -> f64 {
-        self.elements.iter().map(|e| e.energy(&self.stiffness, &relative(&node(q, e.a), &node(q, e.b)))).sum()
+        self.elements.iter().enumerate().map(|(i, e)| e.energy_of_change(&self.stiffness, &self.element_change(q, i).1)).sum()
     }
 
     fn dof_roles(&self) -> Vec<DofRole> {
@@ -273,13 +364,13 @@ impl Model for SeBeam {
     }
 
     fn displacement_at(&self, q: &[f64], station: f64) -> [f64; 2] {
-        let h = self.frame_at(q, station);
-        let h0 = self.frame_at(&self.reference, station);
+        let h = self.frame_from_first_node(q, station);
+        let h0 = self.frame_from_first_node(&self.reference, station);
         [h.x - h0.x, h.y - h0.y]
     }
 
     fn node_positions(&self, q: &[f64]) -> Vec<[f64; 2]> {
-        q.chunks_exact(3).map(|c| [c[0], c[1]]).collect()
+        (0..self.geometry.nodes.len()).map(|k| self.node_frame(q, k)).map(|h| [h.x, h.y]).collect()
     }
 
     fn displaced(&self, phi: &[f64], amplitude: f64) -> Vec<f64> {
@@ -407,7 +498,10 @@ mod tests {
         let rigid = Se2::new(2.0, -3.0, 2.2);
         let mut q2 = q.clone();
         for k in 0..q.len() / 3 {
-            set_node(&mut q2, k, &rigid.compose(&node(&q, k)));
+            // the moved frame, back in translations from the reference position
+            let moved = rigid.compose(&b.node_frame(&q, k));
+            let x0 = b.geometry.nodes[k].translation();
+            set_node(&mut q2, k, &Se2::new(moved.x - x0.x, moved.y - x0.y, moved.theta));
         }
         let (mut g1, mut g2) = (vec![0.0; b.ndof()], vec![0.0; b.ndof()]);
         b.internal(&q, &mut g1, None);

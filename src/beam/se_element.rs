@@ -68,14 +68,25 @@ impl SeElement {
 
     /// Strain energy `W = (l/2) εᵀ K_c ε`.
     pub fn energy(&self, k: &SectionStiffness, d: &Vec3) -> f64 {
-        let e = self.strain(d);
+        self.energy_of_change(k, &(d - self.d0))
+    }
+
+    /// [`Self::energy`] from `d - d0` (which a caller may form more accurately than `d`).
+    pub fn energy_of_change(&self, k: &SectionStiffness, dd: &Vec3) -> f64 {
+        let e = dd / self.l;
         0.5 * self.l * e.dot(&k.apply(&e))
     }
 
     /// Internal forces `g = Pᵀ σ` (6, local frames) and, optionally, the stiffness matrix
     /// `K = Pᵀ (K_c/l) P + [G(-d,σ); G(d,σ)] P`.
     pub fn forces(&self, k: &SectionStiffness, d: &Vec3, k_t: Option<&mut Mat6>) -> Vec6 {
-        let sigma = k.apply(&self.strain(d));
+        self.forces_with_change(k, d, &(d - self.d0), k_t)
+    }
+
+    /// [`Self::forces`] with the strain taken from `dd = d - d0` (formed by the caller without
+    /// the cancellation of `d - d0`: a tiny motion's strain is far below the round-off of `d`).
+    pub fn forces_with_change(&self, k: &SectionStiffness, d: &Vec3, dd: &Vec3, k_t: Option<&mut Mat6>) -> Vec6 {
+        let sigma = k.apply(&(dd / self.l));
         let p = strain_operator(d);
         let g = p.transpose() * sigma;
         if let Some(kt) = k_t {

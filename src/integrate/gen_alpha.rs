@@ -247,16 +247,17 @@ impl<'m> Stepper<'m> {
         Ok(self.r.iter().fold(0.0f64, |m, e| m.max(e.abs())))
     }
 
-    /// Round-off floor of an increment on configuration `q`: 16 ulp of its largest coordinate.
-    fn floor(q: &[f64]) -> f64 {
-        16.0 * f64::EPSILON * q.iter().fold(1.0f64, |m, v| m.max(v.abs()))
+    /// Round-off floor of an increment on configuration `q`: 16 ulp of its largest coordinate
+    /// or of the model's [`Model::resolution`].
+    fn floor(&self, q: &[f64]) -> f64 {
+        16.0 * f64::EPSILON * q.iter().fold(self.model.resolution(), |m, v| m.max(v.abs()))
     }
 
     /// The simplified Newton iteration from the predictor (module doc); `it` counts its
     /// iterations, also when it fails.
     fn solve_simplified(&mut self, s: &State, h: f64, bp: f64, gp: f64, it: &mut usize) -> Result<(), StepError> {
         let n = self.n;
-        let floor = Self::floor(&s.q);
+        let floor = self.floor(&s.q);
         let mut prev = f64::INFINITY;
         // S_t must be refactored before the next iteration (first step, new h, slow contraction)
         let mut refactor = self.lu_h != h;
@@ -301,7 +302,7 @@ impl<'m> Stepper<'m> {
     /// evaluations).
     fn solve_damped(&mut self, s: &State, h: f64, bp: f64, gp: f64) -> Result<usize, StepError> {
         let n = self.n;
-        let floor = Self::floor(&s.q);
+        let floor = self.floor(&s.q);
         // the predictor, and v_{n+1}, v̇_{n+1} affine in x from it (a rare path: these copies
         // are its only allocations)
         let (x0, v0, vd0) = (self.x.clone(), self.v_new.clone(), self.vd_new.clone());

@@ -72,6 +72,8 @@ pub fn mode_ratios(
 /// the mode's discrete linear frequency ratio as the guess of K.
 pub fn mode_multiplier_at(shooter: &mut Shooter, md: &Mode, cp: &Checkpoint) -> Result<floquet::ModeMultiplier, String> {
     let m = shooter.model;
+    let adopted = cp.adopted(m);
+    let cp = adopted.as_ref();
     if cp.q_base.len() != m.config_len() || cp.v_base.len() != if shooter.moving_start() { m.ndof() } else { 0 } {
         return Err("checkpoint does not fit the spec's model".into());
     }

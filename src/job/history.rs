@@ -58,6 +58,8 @@ pub fn orbit_history(spec: &JobSpec, cp: &Checkpoint) -> Result<History, String>
 /// Integrates the checkpoint's orbit (one period from its `q(0)`, at rest or with its stored
 /// start velocity, the spec's steps and ρ∞) on `m`, showing every state to `observer`.
 pub fn replay(m: &dyn crate::model::Model, spec: &JobSpec, cp: &Checkpoint, observer: &mut dyn Observer) -> Result<(), String> {
+    let adopted = cp.adopted(m);
+    let cp = adopted.as_ref();
     if cp.q_base.len() != m.config_len() || !(cp.v_base.is_empty() || cp.v_base.len() == m.ndof()) {
         return Err("checkpoint does not fit the spec's model".into());
     }

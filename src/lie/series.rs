@@ -51,6 +51,24 @@ pub fn sinc3(p: f64) -> f64 {
     }
 }
 
+/// `α(φ) - α(φ0)` without the cancellation of the difference: by the series when both are
+/// small (`φ^{2k} - φ0^{2k}` factored through `φ² - φ0² = (φ - φ0)(φ + φ0)`), else by
+/// `cot x - cot y = sin(y - x) / (sin x sin y)`.
+pub fn alpha_change(p0: f64, p: f64) -> f64 {
+    let dp = p - p0;
+    if p.abs() < 1e-2 && p0.abs() < 1e-2 {
+        let d2 = dp * (p + p0);
+        let (a2, b2) = (p * p, p0 * p0);
+        -d2 / 12.0 - d2 * (a2 + b2) / 720.0 - d2 * (a2 * a2 + a2 * b2 + b2 * b2) / 30240.0
+    } else if p.abs() > 1e-6 && p0.abs() > 1e-6 {
+        let (h, h0) = (0.5 * p, 0.5 * p0);
+        // α = h cot h: α(φ) - α(φ0) = (h - h0) cot h + h0 (cot h - cot h0)
+        (h - h0) * h.cos() / h.sin() + h0 * (h0 - h).sin() / (h.sin() * h0.sin())
+    } else {
+        alpha(p) - alpha(p0)
+    }
+}
+
 /// α(φ) = (φ/2) cot(φ/2) (even; singular at φ = ±2π).
 pub fn alpha(p: f64) -> f64 {
     if p.abs() < 1e-2 {

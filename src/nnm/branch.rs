@@ -29,6 +29,48 @@ pub struct Checkpoint {
     /// ([`super::tongues::Tongues::skippable`]), 0 when under the policy's threshold or when the
     /// run skips none: a jump is tried only when a step crosses from 0 to above
     pub tongue_share: f64,
+    /// how `q_base` holds translations: what this build writes, or the absolute ones of a
+    /// checkpoint written before ([`Checkpoint::adopted`])
+    #[serde(default, skip_serializing_if = "Translations::is_current")]
+    pub translations: Translations,
+}
+
+/// How a checkpoint's configuration holds the nodes' translations.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Translations {
+    /// as the model holds them ([`crate::model::Model::reference`]: the SE(2) beam's from each
+    /// node's reference position)
+    #[default]
+    AsModel,
+    /// absolute: SE(2) checkpoints written before the SE(2) beam held translations from the
+    /// reference (store encodings `LNC1` to `LNC3`)
+    Absolute,
+}
+
+impl Translations {
+    fn is_current(&self) -> bool {
+        *self == Translations::AsModel
+    }
+}
+
+impl Checkpoint {
+    /// This checkpoint with its configuration in the layout `model` holds today
+    /// ([`crate::model::Model::absolute_to_model`]); borrowed when it already is. A branch
+    /// resumed from an older checkpoint goes on from the same orbit, not the same bits.
+    pub fn adopted(&self, model: &dyn crate::model::Model) -> std::borrow::Cow<'_, Checkpoint> {
+        match self.translations {
+            Translations::AsModel => std::borrow::Cow::Borrowed(self),
+            Translations::Absolute => {
+                let mut cp = self.clone();
+                if cp.q_base.len() == model.config_len() {
+                    model.absolute_to_model(&mut cp.q_base);
+                }
+                cp.translations = Translations::AsModel;
+                std::borrow::Cow::Owned(cp)
+            }
+        }
+    }
 }
 
 /// What makes a point special.
@@ -134,6 +176,9 @@ pub enum StopReason {
     /// tolerance: the residual's round-off floor (deep in a tongue, or back at rest) lies at
     /// the tolerance, which a looser `tolerance` would pass
     ResidualFloor,
+    /// the branch came back to rest: a step passed within a tenth of the start orbit's
+    /// distance from the reference ([`super::Continuation::rest_radius`])
+    BackToRest,
     Cancelled,
 }
 
@@ -147,6 +192,7 @@ impl StopReason {
             StopReason::MaxProbeAmplitude => "max_probe_amplitude",
             StopReason::MinStep => "min_step",
             StopReason::ResidualFloor => "residual_floor",
+            StopReason::BackToRest => "back_to_rest",
             StopReason::Cancelled => "cancelled",
         }
     }

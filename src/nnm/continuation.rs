@@ -88,6 +88,34 @@ impl<'m> Continuation<'m> {
         Continuation { model, problem, params, tongues, shooter, modes: Vec::new(), last_modal: Vec::new(), best_residual: f64::INFINITY }
     }
 
+    /// How close to rest the branch may come before it stops ([`StopReason::BackToRest`]): a
+    /// tenth of the start orbit's distance from the reference, `|s φ|` (`s` scaling linear
+    /// mode φ to `start_amplitude_m`), in the unknowns `log(q_ref⁻¹ q(0))`. A branch that
+    /// turns back to rest (the arch's NNM1 past its 4:1 tongue) would otherwise go on, or
+    /// through rest to the mirrored orbits, until the corrector meets the residual's round-off.
+    pub fn rest_radius(&mut self) -> Result<f64, EngineError> {
+        let index = self.problem.mode;
+        let count = self.modes()?.len();
+        let mode = self.modes.get(index - 1).ok_or(EngineError::NoSuchMode(index, count))?;
+        let s = crate::simulate::transverse_scale(self.model, &mode.shape, self.problem.start_amplitude_m);
+        Ok(0.1 * s.abs() * norm(&mode.shape))
+    }
+
+    /// True when the step from the orbit starting at `from` to the one at `to` came within
+    /// `radius` of rest: the segment between their starts' distances from the reference passes
+    /// that close to zero (a step may cross rest between two points).
+    fn came_to_rest(&self, from: &[f64], to: &[f64], radius: f64) -> bool {
+        let n = self.model.ndof();
+        let (mut a, mut b) = (vec![0.0; n], vec![0.0; n]);
+        self.model.difference(self.model.reference(), from, &mut a);
+        self.model.difference(self.model.reference(), to, &mut b);
+        let ab: Vec<f64> = b.iter().zip(&a).map(|(x, y)| x - y).collect();
+        let len2: f64 = ab.iter().map(|x| x * x).sum();
+        let t = if len2 > 0.0 { (-a.iter().zip(&ab).map(|(x, y)| x * y).sum::<f64>() / len2).clamp(0.0, 1.0) } else { 0.0 };
+        let closest: Vec<f64> = a.iter().zip(&ab).map(|(x, y)| x + t * y).collect();
+        norm(&closest) < radius
+    }
+
     /// The continuation of `params` on `model`.
     pub fn with_params(model: &'m dyn Model, params: Params) -> Self {
         let Params { problem, integrator, continuation, tongues } = params;
@@ -231,6 +259,8 @@ impl<'m> Continuation<'m> {
     /// branch follows the tongue (its points then keep a share above the threshold, so no second
     /// jump is tried until the branch is out).
     pub fn step_from(&mut self, cp: &Checkpoint, sink: &mut dyn Sink) -> Result<Step, EngineError> {
+        let adopted = cp.adopted(self.model);
+        let cp = adopted.as_ref();
         let n = self.model.ndof();
         let k = self.shooter.unknowns();
         let velocities = if self.shooter.moving_start() { n } else { 0 };
@@ -290,8 +320,9 @@ impl<'m> Continuation<'m> {
     /// computed.
     pub fn run(&mut self, resume: Option<Checkpoint>, points_so_far: usize, sink: &mut dyn Sink) -> Result<StopReason, EngineError> {
         let mut count = points_so_far;
+        let rest = self.rest_radius()?;
         let mut cp = match resume {
-            Some(cp) => cp,
+            Some(cp) => cp.adopted(self.model).into_owned(),
             None => {
                 let Some(p) = self.start(sink)? else { return Ok(StopReason::Cancelled) };
                 sink.accept(&p).map_err(EngineError::Sink)?;
@@ -311,6 +342,11 @@ impl<'m> Continuation<'m> {
             }
             match self.step_from(&cp, sink)? {
                 Step::Point(p) => {
+                    // a step through rest lands on the mirrored orbits (the same family half a
+                    // period on): the branch ends before it, and that point is not stored
+                    if self.came_to_rest(&cp.q_base, &p.checkpoint.q_base, rest) {
+                        return Ok(StopReason::BackToRest);
+                    }
                     sink.accept(&p).map_err(EngineError::Sink)?;
                     count += 1;
                     if let Some(stop) = self.stop_after(&p, count) {

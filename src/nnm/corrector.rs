@@ -372,7 +372,17 @@ impl Continuation<'_> {
             residual: full_period_residual.unwrap_or(residual),
             step,
             special: Vec::new(),
-            checkpoint: Checkpoint { seq, q_base, v_base, period_s: period, tangent, step: 0.0, period_scale_s: chart.t_ref, tongue_share: 0.0 },
+            checkpoint: Checkpoint {
+                seq,
+                q_base,
+                v_base,
+                period_s: period,
+                tangent,
+                step: 0.0,
+                period_scale_s: chart.t_ref,
+                tongue_share: 0.0,
+                translations: Default::default(),
+            },
         };
         self.last_modal = modal;
         Ok(Some(point))

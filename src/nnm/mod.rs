@@ -22,7 +22,7 @@ pub mod params;
 pub mod shooting;
 pub mod tongues;
 
-pub use branch::{BranchPoint, Checkpoint, SpecialKind, SpecialPoint, Step, StopReason};
+pub use branch::{BranchPoint, Checkpoint, SpecialKind, SpecialPoint, Step, StopReason, Translations};
 pub use continuation::{Continuation, EngineError, Sink};
 pub use params::{ContinuationParams, IntegratorOptions, NnmProblem, ParamError, Params, PhaseCondition, Stops, TONGUE_SHARE, TonguePolicy};
 pub use shooting::Shooter;

@@ -137,6 +137,54 @@ fn assert_resume_is_bit_identical(params: impl Fn(usize) -> Params, split: usize
     }
 }
 
+/// An orbit of 1e-4 thickness (1 µm on the 10 mm clamped-clamped beam) closes to a relative
+/// residual of 1e-10 under both kinds of shooting: translations held from the reference and
+/// strains formed from the changes leave the residual a floor of about 1e-11 at any amplitude
+/// (docs/method.md, "Tiny amplitudes"; with absolute coordinates it was ∝ 1/a, 1.4e-9 at
+/// 0.01 thickness).
+#[test]
+fn an_orbit_of_a_ten_thousandth_of_the_thickness_closes_to_1e_10() {
+    let m = cc_model(10, "lumped");
+    for half_period in [true, false] {
+        let params = with(Params::default(), |p| {
+            p.problem.start_amplitude_m = 1e-6;
+            p.integrator.steps_per_period = 128;
+            p.integrator.half_period = half_period;
+            p.continuation.tolerance = 1e-10;
+        });
+        let mut c = Continuation::with_params(m.as_ref(), params);
+        let p = c.start(&mut Collect { points: vec![] }).unwrap().unwrap();
+        assert!(p.residual < 1e-10, "half period {half_period}: residual {:e}", p.residual);
+        assert!(p.probes[0][0] > 0.0 && p.stable);
+    }
+}
+
+/// A branch turned back to rest stops there, by name: from the 6th point of the
+/// clamped-clamped NNM1 with its tangent reversed the steps (0.1 to 0.4 thicknesses) shrink the
+/// orbit until one comes within a tenth of the start orbit's distance from rest or crosses it
+/// (here the fourth step, onto the mirrored orbits, which is not stored), and the run ends with
+/// `back_to_rest` instead of failing at the residual's round-off.
+#[test]
+fn a_branch_that_returns_to_rest_stops_as_back_to_rest() {
+    let m = cc_model(6, "lumped");
+    let mut sink = Collect { points: vec![] };
+    let mut c = Continuation::with_params(m.as_ref(), small_params(6));
+    assert_eq!(c.run(None, 0, &mut sink).unwrap(), StopReason::MaxPoints);
+    let last = sink.points.last().unwrap();
+    let (e_top, e_start) = (last.energy_j, sink.points[0].energy_j);
+    let mut back = last.checkpoint.clone();
+    back.tangent.iter_mut().for_each(|t| *t = -*t);
+    let mut going_down = Continuation::with_params(m.as_ref(), small_params(40));
+    let mut down = Collect { points: vec![] };
+    assert_eq!(going_down.run(Some(back), 6, &mut down).unwrap(), StopReason::BackToRest);
+    // it came down from above the start: every point it stored is a real orbit on the way
+    let energies: Vec<f64> = down.points.iter().map(|p| p.energy_j).collect();
+    assert!(!energies.is_empty() && energies.len() < 34, "{} points on the way down", energies.len());
+    assert!(energies.windows(2).all(|w| w[1] < w[0]) && energies[0] < e_top, "{energies:?}");
+    assert!(down.points.iter().all(|p| p.residual < 1e-8));
+    assert!(e_start < e_top);
+}
+
 /// A corrector that fails halves the step; at the minimum step the branch stops with a
 /// reason; a predictor so far off that the time integrator's Newton fails inside the orbit is
 /// rejected like a corrector failure. Nothing panics.

@@ -202,6 +202,8 @@ impl Continuation<'_> {
     /// new branch) and marked [`SpecialKind::BranchSwitch`]; `Ok(None)` when the corrector fails
     /// or is cancelled.
     pub fn switch_branch(&mut self, cp: &Checkpoint, mode: usize, amplitude_m: f64, seq: u64, sink: &mut dyn Sink) -> Result<Option<BranchPoint>, EngineError> {
+        let adopted = cp.adopted(self.model);
+        let cp = adopted.as_ref();
         let n = self.model.ndof();
         let k = self.shooter.unknowns();
         let count = self.modes()?.len();

@@ -3,10 +3,16 @@
 
 use crate::nnm::Checkpoint;
 
-const MAGIC: &[u8; 4] = b"LNC2";
+use crate::nnm::Translations;
+
+const MAGIC: &[u8; 4] = b"LNC4";
 /// checkpoints of a moving start: `v_base` follows the tangent (`nv u32` after `nt`)
-const MAGIC_MOVING: &[u8; 4] = b"LNC3";
-/// checkpoints written before `tongue_share` existed (read as `tongue_share = 0`)
+const MAGIC_MOVING: &[u8; 4] = b"LNC5";
+/// `LNC4` and `LNC5` before SE(2) configurations held translations from the reference
+/// (read as [`Translations::Absolute`])
+const MAGIC_ABSOLUTE: &[u8; 4] = b"LNC2";
+const MAGIC_MOVING_ABSOLUTE: &[u8; 4] = b"LNC3";
+/// checkpoints written before `tongue_share` existed (read as `tongue_share = 0`; absolute)
 const MAGIC_V1: &[u8; 4] = b"LNC1";
 
 pub fn f64s_to_bytes(v: &[f64]) -> Vec<u8> {
@@ -20,13 +26,20 @@ pub fn bytes_to_f64s(b: &[u8]) -> Result<Vec<f64>, String> {
     Ok(b.chunks_exact(8).map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes"))).collect())
 }
 
-/// `MAGIC, seq u64, nq u32, nt u32, period, step, period_scale, tongue_share, q_base[nq],
-/// tangent[nt]` (`LNC1`, still read, has no `tongue_share`); a checkpoint with a start
-/// velocity is `LNC3, seq, nq, nt, nv u32, the four scalars, q_base, tangent, v_base[nv]`.
+/// `LNC4, seq u64, nq u32, nt u32, period, step, period_scale, tongue_share, q_base[nq],
+/// tangent[nt]`; a checkpoint with a start velocity is `LNC5, seq, nq, nt, nv u32, the four
+/// scalars, q_base, tangent, v_base[nv]`. `LNC2` and `LNC3` are the same layouts with absolute
+/// translations in `q_base` ([`Translations`]), `LNC1` (still read) is `LNC2` without
+/// `tongue_share`.
 pub fn encode(cp: &Checkpoint) -> Vec<u8> {
     let moving = !cp.v_base.is_empty();
     let mut out = Vec::with_capacity(4 + 20 + 8 * (4 + cp.q_base.len() + cp.tangent.len() + cp.v_base.len()));
-    out.extend_from_slice(if moving { MAGIC_MOVING } else { MAGIC });
+    out.extend_from_slice(match (moving, cp.translations) {
+        (false, Translations::AsModel) => MAGIC,
+        (true, Translations::AsModel) => MAGIC_MOVING,
+        (false, Translations::Absolute) => MAGIC_ABSOLUTE,
+        (true, Translations::Absolute) => MAGIC_MOVING_ABSOLUTE,
+    });
     out.extend_from_slice(&cp.seq.to_le_bytes());
     out.extend_from_slice(&(cp.q_base.len() as u32).to_le_bytes());
     out.extend_from_slice(&(cp.tangent.len() as u32).to_le_bytes());
@@ -43,10 +56,11 @@ pub fn encode(cp: &Checkpoint) -> Vec<u8> {
 }
 
 pub fn decode(b: &[u8]) -> Result<Checkpoint, String> {
-    if b.len() < 20 || ![MAGIC, MAGIC_V1, MAGIC_MOVING].contains(&&b[..4].try_into().expect("4 bytes")) {
+    if b.len() < 20 || ![MAGIC, MAGIC_MOVING, MAGIC_ABSOLUTE, MAGIC_MOVING_ABSOLUTE, MAGIC_V1].contains(&&b[..4].try_into().expect("4 bytes")) {
         return Err("not a lienm checkpoint".into());
     }
-    let moving = &b[..4] == MAGIC_MOVING;
+    let moving = &b[..4] == MAGIC_MOVING || &b[..4] == MAGIC_MOVING_ABSOLUTE;
+    let translations = if &b[..4] == MAGIC || &b[..4] == MAGIC_MOVING { Translations::AsModel } else { Translations::Absolute };
     let scalars = if &b[..4] == MAGIC_V1 { 3 } else { 4 };
     let word = |at: usize| u32::from_le_bytes(b[at..at + 4].try_into().expect("4 bytes")) as usize;
     let seq = u64::from_le_bytes(b[4..12].try_into().expect("8 bytes"));
@@ -75,6 +89,7 @@ pub fn decode(b: &[u8]) -> Result<Checkpoint, String> {
         q_base: q_base.to_vec(),
         v_base: v_base.to_vec(),
         tangent: tangent.to_vec(),
+        translations,
     })
 }
 
@@ -95,6 +110,7 @@ mod tests {
             step: 0.123456789012345678,
             period_scale_s: std::f64::consts::PI,
             tongue_share: 0.012345678901234567,
+            translations: Default::default(),
         };
         let back = decode(&encode(&cp)).unwrap();
         assert_eq!(back, cp);
@@ -106,7 +122,7 @@ mod tests {
         let mut v1 = encode(&cp);
         v1[..4].copy_from_slice(MAGIC_V1);
         v1.drain(44..52);
-        assert_eq!(decode(&v1).unwrap(), Checkpoint { tongue_share: 0.0, ..cp.clone() });
+        assert_eq!(decode(&v1).unwrap(), Checkpoint { tongue_share: 0.0, translations: Translations::Absolute, ..cp.clone() });
         assert!(decode(b"nope").is_err());
         // a moving start's velocity round-trips too, and its truncation is refused
         let moving = Checkpoint { v_base: vec![-0.0, 1e-310, 2.5, -7.0 / 3.0], ..cp.clone() };
@@ -117,5 +133,12 @@ mod tests {
         assert_eq!(back, moving);
         assert!(decode(&bytes[..bytes.len() - 8]).is_err());
         assert!(decode(&bytes[..22]).is_err());
+        // the layouts with absolute translations keep their tags both ways
+        for c in [cp.clone(), moving] {
+            let old = Checkpoint { translations: Translations::Absolute, ..c };
+            let bytes = encode(&old);
+            assert_eq!(&bytes[..4], if old.v_base.is_empty() { MAGIC_ABSOLUTE } else { MAGIC_MOVING_ABSOLUTE });
+            assert_eq!(decode(&bytes).unwrap(), old);
+        }
     }
 }

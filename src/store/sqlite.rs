@@ -606,6 +606,7 @@ mod tests {
             step: 0.1,
             period_scale_s: 0.02,
             tongue_share: 0.0,
+            translations: Default::default(),
         };
         BranchPoint {
             seq,
