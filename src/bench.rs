@@ -22,6 +22,8 @@ pub struct Options {
     pub studies: bool,
     /// whole branches of the twelve paper runs (`jobs/`), this many at a time (0: none)
     pub branches: usize,
+    /// of the studies, only the cost of a period and of a Newton iteration
+    pub cost_only: bool,
 }
 
 /// The paper's twelve runs, as bundled in `jobs/`.
@@ -407,12 +409,16 @@ pub fn run(opts: Options, progress: &mut dyn FnMut(&str)) -> Result<String, Stri
             cc_vk: spec_of(include_str!("../jobs/cc-nnm1-vk.json")),
             cant: spec_of(include_str!("../jobs/cantilever-nnm1-se2.json")),
             cant_vk: spec_of(include_str!("../jobs/cantilever-nnm1-vk.json")),
+            cc_se3: se3_twin(&spec_of(include_str!("../jobs/cc-nnm1-se2.json"))),
             reps: if opts.quick { 2 } else { 5 },
             quick: opts.quick,
         };
         let rate = gemm_gflops();
         progress(&format!("dense GEMM on one core: {rate:.1} GFLOP/s"));
         cost_section(&mut md, &scenes, rate, progress)?;
+        if opts.cost_only {
+            return Ok(md);
+        }
         lu_section(&mut md, &scenes, progress)?;
         exudyn_section(&mut md, &scenes, progress)?;
         work_precision_section(&mut md, &scenes, progress);
@@ -423,12 +429,27 @@ pub fn run(opts: Options, progress: &mut dyn FnMut(&str)) -> Result<String, Stri
     Ok(md)
 }
 
+/// The planar scene `spec` on SE(3) with the same in-plane physics: its 10 mm square section's
+/// torsion constant, and twice the in-plane second moment out of the plane, so that mode 1
+/// (the released shape) is the in-plane one and not a mix of a degenerate pair.
+fn se3_twin(spec: &JobSpec) -> JobSpec {
+    let mut s = spec.clone();
+    s.model.kind = crate::job::spec::ModelKind::Se3;
+    let c = &mut s.beam.section;
+    let side = c.area_m2.sqrt();
+    c.second_moment_out_m4 = Some(2.0 * c.second_moment_m4);
+    c.torsion_constant_m4 = Some(crate::beam::section::rectangle_torsion_constant(side, side));
+    s
+}
+
 /// The specs the studies measure, and how hard they measure.
 struct Scenes {
     cc: JobSpec,
     cc_vk: JobSpec,
     cant: JobSpec,
     cant_vk: JobSpec,
+    /// the clamped-clamped beam on SE(3) ([`se3_twin`])
+    cc_se3: JobSpec,
     /// best of this many runs
     reps: usize,
     quick: bool,
@@ -443,11 +464,12 @@ impl Scenes {
 /// Cost of a period and of a Newton iteration against the mesh and the step count.
 fn cost_section(md: &mut String, sc: &Scenes, rate: f64, progress: &mut dyn FnMut(&str)) -> Result<(), String> {
     let (reps, meshes) = (sc.reps, sc.meshes());
-    let (cc, cc_vk) = (&sc.cc, &sc.cc_vk);
+    let (cc, cc_vk, cc_se3) = (&sc.cc, &sc.cc_vk, &sc.cc_se3);
     let _ = writeln!(md, "## Cost of one period and of one shooting Newton iteration\n");
     let _ = writeln!(
         md,
-        "Clamped-clamped beam (`jobs/cc-nnm1-se2.json`), released at rest from mode 1 at one thickness; \
+        "Clamped-clamped beam (`jobs/cc-nnm1-se2.json`; on SE(3) the same beam with a section twice as stiff \
+         out of the plane, so that mode 1 is the in-plane one), released at rest from mode 1 at one thickness; \
          best of {reps} runs, one thread. *Newton iteration* = one period with the n + 1 corrector \
          sensitivity columns and the assembled shooting Jacobian; *full* = the 2n + 1 columns a \
          converged point needs (tangent, monodromy); *2 threads* splits the sensitivity chunks over \
@@ -463,7 +485,7 @@ fn cost_section(md: &mut String, sc: &Scenes, rate: f64, progress: &mut dyn FnMu
     );
     let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|---|");
     let mut rows = Vec::new();
-    for (name, spec) in [("SE(2)", cc), ("von Karman", cc_vk)] {
+    for (name, spec) in [("SE(2)", cc), ("von Karman", cc_vk), ("SE(3)", cc_se3)] {
         for &ne in meshes {
             let c = cost(spec, ne, 256, if ne >= 120 { 2 } else { reps })?;
             progress(&format!("{name} {ne} elements 256 steps: plain {:.2} ms, Newton {:.2} ms", c.plain_ms, c.newton_ms));

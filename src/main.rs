@@ -136,16 +136,17 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// SVG figures of stored branches: fep, amplitude, history, phase, spectrum, shape
+    /// SVG figures of stored branches: fep, amplitude, history, phase, spectrum, shape, section
     #[command(after_help = "Example: lienm plot JOB --kind history --seq 120 --out orbit.svg")]
     Plot {
         /// job ids, overlaid on one figure
         #[arg(required = true)]
         jobs: Vec<String>,
-        /// fep (frequency-energy), amplitude, history, phase, spectrum or shape
+        /// fep (frequency-energy), amplitude, history, phase, spectrum, shape (SE(3): two
+        /// projections) or section (SE(3): the probe's path in the cross-section plane)
         #[arg(long, default_value = "fep")]
         kind: String,
-        /// point of the orbit plots (history, phase, spectrum, shape); default: the last point
+        /// point of the orbit plots (history, phase, spectrum, shape, section); default: the last point
         #[arg(long)]
         seq: Option<i64>,
         /// SVG file to write
@@ -223,6 +224,10 @@ enum Command {
         /// leave out the cost, LU, Exudyn and work-precision studies (with --branches)
         #[arg(long)]
         no_studies: bool,
+        /// of the studies, run only the cost of a period and of a Newton iteration (SE(2),
+        /// von Karman and SE(3) rows)
+        #[arg(long)]
+        cost_only: bool,
         /// Markdown output file
         #[arg(long, default_value = "BENCHMARKS.md")]
         out: String,
@@ -265,12 +270,23 @@ fn read_spec(path: &str) -> Result<JobSpec, Failure> {
     JobSpec::from_json(&text).map_err(|e| Failure::input(format!("{path}: invalid spec: {e}")))
 }
 
+/// The spec as it runs for `purpose` (`model.kind = "auto"` resolved) and the choice.
+fn chosen(spec: &JobSpec, purpose: build::Purpose) -> Result<(JobSpec, build::Choice), Failure> {
+    build::resolve(spec, purpose).map_err(|e| Failure::input(e.to_string()))
+}
+
+/// `se2 (reason)`.
+fn shown_choice(c: &build::Choice) -> String {
+    format!("{} ({})", lienm::job::auto::kind_name(c.kind), c.reason)
+}
+
 fn print_json(v: &serde_json::Value) {
     println!("{}", serde_json::to_string_pretty(v).expect("JSON values always serialise"));
 }
 
 fn modes(path: &str, count: usize, as_json: bool) -> Result<(), Failure> {
     let spec = read_spec(path)?;
+    let (spec, choice) = chosen(&spec, build::Purpose::Modes)?;
     let model = build::model(&spec).map_err(|e| Failure::input(e.to_string()))?;
     let modes = lienm::modal::linear_modes(model.as_ref()).map_err(|e| Failure::run(e.to_string()))?;
     let shown = &modes[..count.min(modes.len())];
@@ -289,9 +305,10 @@ fn modes(path: &str, count: usize, as_json: bool) -> Result<(), Failure> {
                 row
             })
             .collect();
-        print_json(&json!({ "modes": rows }));
+        print_json(&json!({ "modes": rows, "model": choice }));
     } else {
         println!("{} ({} free dofs)", spec.name, model.ndof());
+        println!("model: {}", shown_choice(&choice));
         let spatial = planes.iter().any(Option::is_some);
         let plane_head = if spatial { format!(" {:>12}", "plane") } else { String::new() };
         println!("{:>5} {:>14} {:>8} {:>10}{plane_head}", "mode", "frequency_hz", "kind", "axial");
@@ -305,29 +322,73 @@ fn modes(path: &str, count: usize, as_json: bool) -> Result<(), Failure> {
 
 fn statics(path: &str, as_json: bool) -> Result<(), Failure> {
     let spec = read_spec(path)?;
-    if spec.model.kind != lienm::job::spec::ModelKind::Se2 {
-        return Err(Failure::input("model.kind: `lienm static` runs the se2 model"));
-    }
     if spec.loads.is_empty() {
         return Err(Failure::input("loads: `lienm static` needs at least one end load"));
     }
-    let beam = build::se2_beam(&spec);
+    let (spec, choice) = chosen(&spec, build::Purpose::Static)?;
+    match choice.kind {
+        lienm::job::spec::ModelKind::Se2 => statics_se2(&spec, &choice, as_json),
+        lienm::job::spec::ModelKind::Se3 => statics_se3(&spec, &choice, as_json),
+        _ => Err(Failure::input("model.kind: `lienm static` runs the se2 and se3 models")),
+    }
+}
+
+fn statics_se2(spec: &JobSpec, choice: &build::Choice, as_json: bool) -> Result<(), Failure> {
+    let beam = build::se2_beam(spec);
     let (mut f, mut m) = ([0.0; 2], 0.0);
     for l in &spec.loads {
-        f[0] += l.force_n[0];
-        f[1] += l.force_n[1];
-        m += l.moment_nm;
+        let (lf, lm) = (l.force3(), l.moment3());
+        f[0] += lf[0];
+        f[1] += lf[1];
+        m += lm[2];
     }
     let sol = lienm::statics::solve_end_load(&beam, lienm::statics::EndLoad { force_n: f, moment_nm: m }, spec.load_steps)
         .map_err(|e| Failure::run(e.to_string()))?;
     let nodes: Vec<_> = sol.q.chunks_exact(3).map(|c| json!({"x_m": c[0], "y_m": c[1], "rotation_rad": c[2]})).collect();
     let tip = nodes.last().cloned().unwrap_or(json!(null));
     if as_json {
-        print_json(&json!({ "tip": tip, "nodes": nodes, "newton_iterations": sol.iterations }));
+        print_json(&json!({ "tip": tip, "nodes": nodes, "newton_iterations": sol.iterations, "model": choice }));
     } else {
         println!("{}", spec.name);
+        println!("model: {}", shown_choice(choice));
         println!("tip: x = {:.9} m, y = {:.9} m, rotation = {:.9} rad", tip["x_m"], tip["y_m"], tip["rotation_rad"]);
         println!("load steps: {}, Newton iterations: {:?}", sol.iterations.len(), sol.iterations);
+    }
+    Ok(())
+}
+
+fn statics_se3(spec: &JobSpec, choice: &build::Choice, as_json: bool) -> Result<(), Failure> {
+    use lienm::statics::se3;
+    let beam = build::se3_beam(spec).map_err(|e| Failure::input(e.to_string()))?;
+    let sol = se3::solve(&beam, &build::se3_end_loads(spec, &beam), spec.load_steps).map_err(|e| Failure::run(e.to_string()))?;
+    let nodes: Vec<_> = (0..beam.nodes())
+        .map(|k| {
+            let (x, w, r) = se3::pose(&beam, &sol.q, k);
+            json!({"x_m": x[0], "y_m": x[1], "z_m": x[2], "rotation_vector_rad": w, "rotation_matrix": r})
+        })
+        .collect();
+    let tip = nodes.last().cloned().unwrap_or(json!(null));
+    let iterations: Vec<usize> = sol.steps.iter().map(|s| s.newton_iterations).collect();
+    if as_json {
+        print_json(&json!({
+            "tip": tip, "nodes": nodes, "newton_iterations": iterations, "steps": sol.steps,
+            "eigenvalue_normalisation": sol.normalisation, "stability_loss": sol.crossing, "model": choice,
+        }));
+        return Ok(());
+    }
+    println!("{}", spec.name);
+    println!("model: {}", shown_choice(choice));
+    println!("tip: x = {:.9} m, y = {:.9} m, z = {:.9} m, rotation vector = {} rad", tip["x_m"], tip["y_m"], tip["z_m"], tip["rotation_vector_rad"]);
+    println!("{:>5} {:>12} {:>10} {:>18}", "step", "load_factor", "newton", "lowest_eigenvalue");
+    for (i, s) in sol.steps.iter().enumerate() {
+        println!("{:>5} {:>12.6} {:>10} {:>18.6e}", i + 1, s.load_factor, s.newton_iterations, s.lowest_eigenvalue);
+    }
+    match &sol.crossing {
+        Some(c) => println!(
+            "stability lost: the lowest eigenvalue changes sign at load factor {:.9} (between steps {} and {}): the path beyond is unstable",
+            c.load_factor, c.after_step, c.before_step
+        ),
+        None => println!("the lowest eigenvalue stays positive: stable at every step"),
     }
     Ok(())
 }
@@ -377,7 +438,8 @@ fn simulate(path: &str, amplitude: f64, periods: usize, release: Option<ReleaseA
     if !(1..=10_000).contains(&periods) {
         return Err(Failure::input(format!("--periods: must be between 1 and 10000, got {periods}")));
     }
-    let se2 = spec.model.kind == lienm::job::spec::ModelKind::Se2;
+    let (spec, choice) = chosen(&spec, build::Purpose::Orbit)?;
+    let se2 = choice.kind == lienm::job::spec::ModelKind::Se2;
     let release = match release {
         Some(ReleaseArg::Static) if !se2 => return Err(Failure::input("--release static: needs model.kind = \"se2\" (use --release mode)")),
         Some(ReleaseArg::Static) => Release::Static,
@@ -401,9 +463,11 @@ fn simulate(path: &str, amplitude: f64, periods: usize, release: Option<ReleaseA
         v["initial_strain_energy"] = json!(parts);
         v["load_ratio"] = json!(load_ratio);
         v["wall_time_s"] = json!(seconds);
+        v["model"] = json!(choice);
         print_json(&v);
         return Ok(());
     }
+    println!("model: {}", shown_choice(&choice));
     println!("{}: mode {} released {release:?} at {amplitude} m, {periods} periods x {} steps", spec.name, mode.index, r.steps_per_period);
     if let Some(p) = parts {
         println!("initial strain energy: axial {:.4e} J, shear {:.4e} J, bending {:.4e} J", p.axial_j, p.shear_j, p.bending_j);
@@ -467,6 +531,11 @@ fn progress_line(rt: &tokio::runtime::Runtime, store: &Store, job: &str) {
 
 /// Drives a claimed job to its end on this thread and records the outcome.
 fn drive(rt: &tokio::runtime::Runtime, store: &Store, db: &str, job: &str, fence: i64, as_json: bool) -> Result<(), Failure> {
+    // the model the runner will choose (`model.kind = "auto"`), said before the first point
+    let stored = rt.block_on(store.job(job)).map_err(|e| Failure::run(e.to_string()))?;
+    let spec = JobSpec::from_json(&stored.spec).map_err(|e| Failure::run(format!("stored spec: {e}")))?;
+    let (_, choice) = build::resolve(&spec, build::Purpose::Orbit).map_err(|e| Failure::run(format!("stored spec: {e}")))?;
+    eprintln!("model: {}", shown_choice(&choice));
     let cancel = Arc::new(AtomicBool::new(false));
     let flag = cancel.clone();
     rt.spawn(async move {
@@ -506,7 +575,7 @@ fn drive(rt: &tokio::runtime::Runtime, store: &Store, db: &str, job: &str, fence
     }
     let row = rt.block_on(store.job(job)).map_err(|e| Failure::run(e.to_string()))?;
     if as_json {
-        print_json(&json!({ "job_id": job, "points": row.points, "stop_reason": row.stop_reason, "state": row.state, "error": row.error }));
+        print_json(&json!({ "job_id": job, "points": row.points, "stop_reason": row.stop_reason, "state": row.state, "error": row.error, "model": choice }));
     } else {
         println!("job {job}: {} points, {} ({})", row.points, row.state, row.stop_reason.as_deref().or(row.error.as_deref()).unwrap_or(""));
     }
@@ -777,6 +846,9 @@ fn bench(opts: lienm::bench::Options, out: &str) -> Result<(), Failure> {
     if !opts.studies {
         command.push_str(" --no-studies");
     }
+    if opts.cost_only {
+        command.push_str(" --cost-only");
+    }
     let text = format!(
         "# lienm benchmarks ({})\n\nGenerated by `{command}` in {:.0} s on {cpu}, {cores} cores (one used per measurement), lienm {}. \
          Timings are wall-clock best-of-N on a possibly shared machine; docs/speed.md explains the numbers.\n\n{body}",
@@ -813,8 +885,8 @@ fn main() -> ExitCode {
         Command::Points { job, db, json } => points(&job, &db, json),
         Command::Crossings { job, mode, every, db, json } => crossings(&job, mode, every, &db, json),
         Command::Plot { jobs, kind, seq, out, db, divided } => plot(&jobs, &kind, seq, &out, &db, &divided),
-        Command::Bench { quick, out, branches, no_studies } => {
-            bench(lienm::bench::Options { quick, studies: !no_studies, branches: branches.unwrap_or(0) }, &out)
+        Command::Bench { quick, out, branches, no_studies, cost_only } => {
+            bench(lienm::bench::Options { quick, studies: !no_studies, branches: branches.unwrap_or(0), cost_only }, &out)
         }
         Command::Serve { db, bind, workers, token, max_attempts, max_db_pages, insecure, lease_s } => {
             lease_ms(lease_s).and_then(|lease_ms| serve(lienm::server::Config { db, bind, workers, token, max_attempts, max_db_pages, insecure, lease_ms }))

@@ -261,6 +261,16 @@ pub trait Model: Send + Sync {
     /// Global positions of the nodes (for shapes), projected on the x-y plane for SE(3).
     fn node_positions(&self, q: &[f64]) -> Vec<[f64; 2]>;
 
+    /// Global positions of the nodes in 3D (z = 0 for the planar models).
+    fn node_positions3(&self, q: &[f64]) -> Vec<[f64; 3]> {
+        self.node_positions(q).iter().map(|p| [p[0], p[1], 0.0]).collect()
+    }
+
+    /// Whether the model moves in 3D (its shapes have a z and its probes an out-of-plane part).
+    fn is_spatial(&self) -> bool {
+        false
+    }
+
     /// True when the linear modes must come from the inverted problem
     /// ([`crate::modal::inverted_eigen`]): the direct dense solve resolves eigenvalues only
     /// to about `n ε` of the largest, too coarse for the low modes of a spectrum as wide as

@@ -12,6 +12,8 @@ use crate::linalg::{BandLu, BandMatrix};
 use crate::model::Model;
 use nalgebra::Vector2;
 
+pub mod se3;
+
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct EndLoad {
     pub force_n: [f64; 2],
@@ -34,6 +36,8 @@ pub enum StaticError {
     Singular { step: usize, source: crate::linalg::SingularMatrix },
     #[error("the loaded end node is fully clamped: an end load does no work there")]
     LoadOnFixedNode,
+    #[error("eigenvalues of the tangent stiffness: {0}")]
+    Eigen(String),
 }
 
 /// Static equilibrium under an end load: a cantilever (clamped start, free end) is solved in

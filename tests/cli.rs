@@ -60,6 +60,25 @@ fn static_roll_up_closes_the_circle() {
     assert_eq!(v["nodes"].as_array().unwrap().len(), 31);
 }
 
+/// `lienm static` on SE(3): the tip in 3D and where the lowest tangent eigenvalue changes
+/// sign (Prandtl's lateral-torsional buckling load, 34.40 N, of the 50 N tip load).
+#[test]
+fn static_se3_reports_the_tip_in_3d_and_the_loss_of_stability() {
+    let (code, out, err) = lienm(&["static", "jobs/static-lateral-torsional-se3.json", "--json"], None);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let tip = &v["tip"];
+    // PL³/(3EI) = 3.81 mm down in the stiff plane, nothing out of it
+    assert!((tip["y_m"].as_f64().unwrap() + 3.81e-3).abs() < 2e-5, "{tip}");
+    assert_eq!(tip["z_m"].as_f64().unwrap(), 0.0);
+    assert_eq!(tip["rotation_vector_rad"].as_array().unwrap().len(), 3);
+    assert_eq!(v["steps"].as_array().unwrap().len(), 20);
+    assert_eq!(v["eigenvalue_normalisation"], "reference_tangent");
+    let p_cr = 50.0 * v["stability_loss"]["load_factor"].as_f64().unwrap();
+    assert!((p_cr / 34.4006 - 1.0).abs() < 0.01, "{p_cr}");
+    assert_eq!(v["model"]["chosen"], "se3");
+}
+
 #[test]
 fn bad_specs_fail_cleanly_with_the_field_named() {
     let good = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/jobs/cc-nnm1-se2.json")).unwrap();

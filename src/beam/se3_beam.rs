@@ -652,6 +652,14 @@ impl Model for Se3Beam {
         Se3Beam::node_positions(self, q).iter().map(|x| [x.x, x.y]).collect()
     }
 
+    fn node_positions3(&self, q: &[f64]) -> Vec<[f64; 3]> {
+        Se3Beam::node_positions(self, q).iter().map(|x| [x.x, x.y, x.z]).collect()
+    }
+
+    fn is_spatial(&self) -> bool {
+        true
+    }
+
     fn inverted_modal_problem(&self) -> bool {
         true
     }

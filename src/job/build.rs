@@ -10,6 +10,8 @@ use crate::model::Model;
 use crate::nnm::{Continuation, ContinuationParams, IntegratorOptions, NnmProblem, ParamError, Params, PhaseCondition, Shooter, Stops, TonguePolicy};
 use nalgebra::Vector3;
 
+pub use super::auto::{Choice, Purpose, resolve};
+
 /// The reference line of a spec: straight, or a circular arch of the given rise.
 fn geometry(spec: &JobSpec) -> Geometry {
     let b = &spec.beam;
@@ -114,12 +116,24 @@ pub fn se3_beam(spec: &JobSpec) -> Result<Se3Beam, SpecError> {
     Ok(Se3Beam::new(Se3BeamParams { nodes, offsets, start: b.supports.start.fixed(), end: b.supports.end.fixed(), section, material, mass: spec.model.mass }))
 }
 
-/// The model a job runs on.
+/// The end loads of a spec (summed) on the end node of its SE(3) beam, global force and moment.
+pub fn se3_end_loads(spec: &JobSpec, beam: &Se3Beam) -> Vec<crate::statics::se3::NodeLoad3> {
+    let (mut f, mut m) = (Vector3::zeros(), Vector3::zeros());
+    for l in &spec.loads {
+        f += Vector3::from(l.force3());
+        m += Vector3::from(l.moment3());
+    }
+    vec![crate::statics::se3::NodeLoad3 { node: beam.nodes() - 1, force_n: f, moment_nm: m }]
+}
+
+/// The model a job runs on; `auto` chooses it for an orbit ([`resolve`]; a caller that also
+/// needs the parameters resolves once and passes the resolved spec to both).
 pub fn model(spec: &JobSpec) -> Result<Box<dyn Model>, SpecError> {
     match spec.model.kind {
         ModelKind::Se2 => Ok(Box::new(se2_beam(spec))),
         ModelKind::VonKarman => Ok(Box::new(vk_beam(spec))),
         ModelKind::Se3 => Ok(Box::new(se3_beam(spec)?)),
+        ModelKind::Auto => model(&resolve(spec, Purpose::Orbit)?.0),
     }
 }
 
@@ -127,7 +141,20 @@ pub fn model(spec: &JobSpec) -> Result<Box<dyn Model>, SpecError> {
 /// (a property of the process running the job, not of the job: the bits are the same either
 /// way). The start amplitude defaults to 1 % of the thickness (linear regime: the first point
 /// lies within 1e-4 of the linear frequency); probes default to mid-span.
+///
+/// With `model.kind = "auto"` the mode numbers are those of the chosen model ([`resolve`]);
+/// a spec it cannot resolve keeps its own (the error comes from [`model`]).
 pub fn params(spec: &JobSpec, threads: usize) -> Params {
+    if spec.model.kind == ModelKind::Auto
+        && let Ok((resolved, _)) = resolve(spec, Purpose::Orbit)
+    {
+        return params_as_given(&resolved, threads);
+    }
+    params_as_given(spec, threads)
+}
+
+/// [`params`] with the spec's own mode numbers (what validation checks, with no model built).
+pub fn params_as_given(spec: &JobSpec, threads: usize) -> Params {
     let c = &spec.continuation;
     let h = spec.beam.section.thickness_m;
     let probes: Vec<f64> = if spec.probes.is_empty() { vec![0.5] } else { spec.probes.iter().map(|p| p.x_over_length).collect() };

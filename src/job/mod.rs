@@ -1,5 +1,6 @@
 //! Jobs: the validated spec and the models built from it.
 
+pub mod auto;
 pub mod build;
 pub mod crossings;
 pub mod history;

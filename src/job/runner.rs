@@ -103,6 +103,8 @@ pub fn run_job(
     if let Some(e) = row.max_energy_j {
         spec.continuation.max_energy_j = Some(e);
     }
+    let (spec, choice) = build::resolve(&spec, build::Purpose::Orbit).map_err(|e| RunError::Spec(e.to_string()))?;
+    tracing::info!(job, model = super::auto::kind_name(choice.kind), reason = %choice.reason, "model chosen");
     let model = build::model(&spec).map_err(|e| RunError::Spec(e.to_string()))?;
     let resume = rt.block_on(store.last_checkpoint(job))?;
     let (checkpoint, done) = match resume {
@@ -144,8 +146,9 @@ fn switch_source(store: &Store, rt: &Handle, spec: &JobSpec, w: &super::spec::Sw
     let bad = RunError::Switch;
     let row = rt.block_on(store.job(&w.job)).map_err(|e| bad(format!("job {}: {e}", w.job)))?;
     let source = JobSpec::from_json(&row.spec).map_err(|e| bad(format!("job {}: {e}", w.job)))?;
+    let (source, _) = build::resolve(&source, build::Purpose::Orbit).map_err(|e| bad(format!("job {}: {e}", w.job)))?;
     if source.beam != spec.beam || source.model != spec.model || source.integration != spec.integration {
-        return Err(bad(format!("job {} has another beam, model or integration", w.job)));
+        return Err(bad(format!("job {} has another beam, model or integration (as they run: model.kind = \"auto\" chooses per job)", w.job)));
     }
     match rt.block_on(store.point(&w.job, w.seq as i64))? {
         Some((_, _, cp)) => Ok(cp),

@@ -114,6 +114,14 @@ pub struct SectionSpec {
     pub torsion_constant_m4: Option<f64>,
 }
 
+impl SectionSpec {
+    /// Whether the section has out-of-plane data (a rectangle or the explicit pair), the
+    /// SE(3)-only fields.
+    pub fn is_spatial(&self) -> bool {
+        self.width_m.is_some() || self.height_m.is_some() || self.second_moment_out_m4.is_some() || self.torsion_constant_m4.is_some()
+    }
+}
+
 fn default_shear_factor() -> f64 {
     5.0 / 6.0
 }
@@ -212,8 +220,10 @@ impl SupportSpec {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum ModelKind {
-    /// planar geometrically exact beam on SE(2), 3 dofs per node
+    /// SE(2) when the scene is planar, SE(3) otherwise ([`super::build::resolve`]; docs/spec.md)
     #[default]
+    Auto,
+    /// planar geometrically exact beam on SE(2), 3 dofs per node
     Se2,
     /// spatial beam on SE(3), 6 dofs per node (straight beams along x)
     Se3,
@@ -249,7 +259,7 @@ pub struct ModelSpec {
 
 impl Default for ModelSpec {
     fn default() -> Self {
-        ModelSpec { kind: ModelKind::Se2, mass: MassKind::Lumped, rotary_inertia: None, membrane_quadrature: None }
+        ModelSpec { kind: ModelKind::Auto, mass: MassKind::Lumped, rotary_inertia: None, membrane_quadrature: None }
     }
 }
 
@@ -428,10 +438,51 @@ pub enum LoadPoint {
 #[serde(deny_unknown_fields)]
 pub struct LoadSpec {
     pub at: LoadPoint,
+    /// `[fx, fy]`, or (an SE(3) spec) `[fx, fy, fz]`, N
+    #[serde(default = "planar_zero")]
+    pub force_n: Vec<f64>,
+    /// a planar couple (about z), or (an SE(3) spec) `[mx, my, mz]`, N·m
     #[serde(default)]
-    pub force_n: [f64; 2],
-    #[serde(default)]
-    pub moment_nm: f64,
+    pub moment_nm: MomentSpec,
+}
+
+fn planar_zero() -> Vec<f64> {
+    vec![0.0, 0.0]
+}
+
+/// `loads[i].moment_nm`: a scalar couple about z, or a 3-vector.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
+#[serde(untagged)]
+pub enum MomentSpec {
+    Planar(f64),
+    Spatial([f64; 3]),
+}
+
+impl Default for MomentSpec {
+    fn default() -> Self {
+        MomentSpec::Planar(0.0)
+    }
+}
+
+impl LoadSpec {
+    /// The force as a 3-vector (a planar one has fz = 0).
+    pub fn force3(&self) -> [f64; 3] {
+        [self.force_n.first().copied().unwrap_or(0.0), self.force_n.get(1).copied().unwrap_or(0.0), self.force_n.get(2).copied().unwrap_or(0.0)]
+    }
+
+    /// The moment as a 3-vector (a planar couple is about z).
+    pub fn moment3(&self) -> [f64; 3] {
+        match self.moment_nm {
+            MomentSpec::Planar(m) => [0.0, 0.0, m],
+            MomentSpec::Spatial(m) => m,
+        }
+    }
+
+    /// In the x-y plane: no force along z, no moment about x or y.
+    pub fn is_planar(&self) -> bool {
+        let (f, m) = (self.force3(), self.moment3());
+        f[2] == 0.0 && m[0] == 0.0 && m[1] == 0.0
+    }
 }
 
 impl JobSpec {
@@ -464,7 +515,7 @@ impl JobSpec {
         if let Some(a) = self.nnm.start_amplitude_m {
             positive("nnm.start_amplitude_m", a)?;
         }
-        super::build::validate(&super::build::params(self, 1))?;
+        super::build::validate(&super::build::params_as_given(self, 1))?;
         self.validate_loads()
     }
 
@@ -492,15 +543,43 @@ impl JobSpec {
         Ok(())
     }
 
+    /// The kind a spec is validated as: its own, or for `auto` the one whose fields it can
+    /// have: `se3` when the section has out-of-plane data (so the SE(3) model exists), `se2`
+    /// otherwise. `auto` may still run a spec validated as `se3` on SE(2)
+    /// ([`super::build::resolve`]).
+    pub fn validated_kind(&self) -> ModelKind {
+        match self.model.kind {
+            ModelKind::Auto if self.beam.section.is_spatial() => ModelKind::Se3,
+            ModelKind::Auto => ModelKind::Se2,
+            k => k,
+        }
+    }
+
+    /// The refusal of an SE(3)-only field on a spec validated as another kind.
+    fn se3_only(&self, field: &str, what: &str) -> SpecError {
+        if self.model.kind == ModelKind::Auto {
+            SpecError::new(
+                field,
+                format!(
+                    "{what} needs the SE(3) model, and model.kind = \"auto\" chooses it only with a section that has out-of-plane data \
+                     (beam.section.width_m and height_m, or second_moment_out_m4 and torsion_constant_m4)"
+                ),
+            )
+        } else {
+            SpecError::new(field, format!("{what} applies to model.kind = \"se3\" only"))
+        }
+    }
+
     /// Model options that the chosen kind does not have are refused, not ignored.
     fn validate_model(&self) -> Result<(), SpecError> {
-        if self.model.kind != ModelKind::Se3 {
+        let kind = self.validated_kind();
+        if kind != ModelKind::Se3 {
             if !self.beam.members.is_empty() {
-                return Err(SpecError::new("beam.members", "a frame of members applies to model.kind = \"se3\" only"));
+                return Err(self.se3_only("beam.members", "a frame of members"));
             }
             for (field, s) in [("start", &self.beam.supports.start), ("end", &self.beam.supports.end)] {
                 if matches!(s, SupportSpec::Fixed(_)) {
-                    return Err(SpecError::new(&format!("beam.supports.{field}"), "a list of fixed components applies to model.kind = \"se3\" only"));
+                    return Err(self.se3_only(&format!("beam.supports.{field}"), "a list of fixed components"));
                 }
             }
             let c = &self.beam.section;
@@ -515,8 +594,9 @@ impl JobSpec {
                 }
             }
         }
-        match self.model.kind {
-            ModelKind::Se2 => {
+        match kind {
+            // (validated_kind never gives auto)
+            ModelKind::Se2 | ModelKind::Auto => {
                 if self.model.membrane_quadrature.is_some() {
                     return Err(SpecError::new("model.membrane_quadrature", "applies to model.kind = \"von_karman\" only"));
                 }
@@ -535,7 +615,13 @@ impl JobSpec {
                     return Err(SpecError::new("model.rotary_inertia", "false makes the SE(3) mass matrix singular (massless rotations)"));
                 }
                 if self.beam.rise_m > 0.0 {
-                    return Err(SpecError::new("beam.rise_m", "model.kind = \"se3\" runs straight beams and frames only (rise_m = 0)"));
+                    let why = if self.model.kind == ModelKind::Auto {
+                        "an arch runs on SE(2) only, and a section with out-of-plane data makes model.kind = \"auto\" an SE(3) spec, \
+                         which runs straight beams and frames only (rise_m = 0)"
+                    } else {
+                        "model.kind = \"se3\" runs straight beams and frames only (rise_m = 0)"
+                    };
+                    return Err(SpecError::new("beam.rise_m", why));
                 }
                 for (field, s) in [("start", &self.beam.supports.start), ("end", &self.beam.supports.end)] {
                     if !s.fixed().is_subgroup() {
@@ -606,10 +692,27 @@ impl JobSpec {
     }
 
     fn validate_loads(&self) -> Result<(), SpecError> {
+        let se3 = self.validated_kind() == ModelKind::Se3;
         for (i, l) in self.loads.iter().enumerate() {
-            finite(&format!("loads[{i}].force_n[0]"), l.force_n[0])?;
-            finite(&format!("loads[{i}].force_n[1]"), l.force_n[1])?;
-            finite(&format!("loads[{i}].moment_nm"), l.moment_nm)?;
+            let f = |name: &str| format!("loads[{i}].{name}");
+            match l.force_n.len() {
+                2 => {}
+                3 if se3 => {}
+                3 => return Err(self.se3_only(&f("force_n"), "a force with a z component")),
+                n => return Err(SpecError::new(&f("force_n"), format!("[fx, fy] or [fx, fy, fz], got {n} numbers"))),
+            }
+            for (c, v) in l.force_n.iter().enumerate() {
+                finite(&format!("{}[{c}]", f("force_n")), *v)?;
+            }
+            match l.moment_nm {
+                MomentSpec::Planar(m) => finite(&f("moment_nm"), m)?,
+                MomentSpec::Spatial(_) if !se3 => return Err(self.se3_only(&f("moment_nm"), "a moment vector")),
+                MomentSpec::Spatial(m) => {
+                    for (c, v) in m.iter().enumerate() {
+                        finite(&format!("{}[{c}]", f("moment_nm")), *v)?;
+                    }
+                }
+            }
         }
         within("load_steps", self.load_steps, 1, caps::MAX_LOAD_STEPS)
     }
@@ -684,7 +787,7 @@ mod tests {
     #[test]
     fn minimal_spec_parses_with_documented_defaults() {
         let s = JobSpec::from_json(CC).unwrap();
-        assert_eq!(s.model.kind, ModelKind::Se2);
+        assert_eq!(s.model.kind, ModelKind::Auto);
         assert_eq!(s.model.mass, MassKind::Lumped);
         assert_eq!(s.integration.steps_per_period, 256);
         assert_eq!(s.integration.rho_inf, 1.0);

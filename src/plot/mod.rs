@@ -149,30 +149,104 @@ pub fn spectrum(title: &str, orbits: &[Orbit]) -> String {
     f.finish()
 }
 
-/// Deformed shapes at 8 instants of one orbit, true scale.
-pub fn shapes(title: &str, orbits: &[Orbit]) -> String {
-    let all = || orbits.iter().flat_map(|o| o.history.shapes.iter().flatten());
-    let x = Axis::fit("x (m)", Scale::Linear, all().map(|p| p[0]));
-    let mut y = Axis::fit("y (m)", Scale::Linear, all().map(|p| p[1]));
-    // true scale: the y span follows the x span (plot area 656 x 400 px)
-    let xspan = x.max - x.min;
-    let want = xspan * 400.0 / 656.0;
-    if want > y.max - y.min {
+/// Widens the axis of the smaller span so that a unit has the same length on both (the plot
+/// area is 656 x 400 px): true scale.
+fn true_scale(x: &mut Axis, y: &mut Axis) {
+    let (w, h) = (656.0, 400.0);
+    let (xs, ys) = (x.max - x.min, y.max - y.min);
+    if ys * w < xs * h {
         let mid = 0.5 * (y.max + y.min);
-        y.min = mid - want / 2.0;
-        y.max = mid + want / 2.0;
+        (y.min, y.max) = (mid - 0.5 * xs * h / w, mid + 0.5 * xs * h / w);
+    } else {
+        let mid = 0.5 * (x.max + x.min);
+        (x.min, x.max) = (mid - 0.5 * ys * w / h, mid + 0.5 * ys * w / h);
+    }
+}
+
+/// The 8 instants of an orbit its shape plots show.
+fn instants(h: &History) -> Vec<usize> {
+    let n = h.shapes.len().saturating_sub(1).max(1);
+    (0..8).map(|k| k * n / 8).filter(|&i| i < h.shapes.len()).collect()
+}
+
+/// Deformed shapes at 8 instants of one orbit, true scale; an SE(3) orbit in two projections
+/// ([`shape_projections`]).
+pub fn shapes(title: &str, orbits: &[Orbit]) -> String {
+    if orbits.iter().any(|o| o.history.spatial) {
+        return shapes_3d(title, orbits);
+    }
+    let all = || orbits.iter().flat_map(|o| o.history.shapes.iter().flatten());
+    let mut x = Axis::fit("x (m)", Scale::Linear, all().map(|p| p[0]));
+    let mut y = Axis::fit("y (m)", Scale::Linear, all().map(|p| p[1]));
+    // true scale: the y span follows the x span
+    let want = (x.max - x.min) * 400.0 / 656.0;
+    if want > y.max - y.min {
+        true_scale(&mut x, &mut y);
     }
     let mut f = Figure::new(title, x, y);
     for (i, o) in orbits.iter().enumerate() {
         let c = COLOURS[i % COLOURS.len()];
-        let n = o.history.shapes.len().saturating_sub(1).max(1);
-        for k in 0..8 {
-            let s = &o.history.shapes[k * n / 8];
-            let pts: Vec<_> = s.iter().map(|p| (p[0], p[1])).collect();
+        for k in instants(o.history) {
+            let pts: Vec<_> = o.history.shapes[k].iter().map(|p| (p[0], p[1])).collect();
             f.line(&pts, c, 1.2, i % 2 == 1);
         }
         f.legend(o.name, c, i % 2 == 1);
     }
+    f.finish()
+}
+
+/// A polyline in the figure's coordinates.
+pub type Polyline = Vec<(f64, f64)>;
+
+/// The two views of a spatial shape: its projection on the x-y plane (a planar frame's own
+/// plane, the SE(2) view) and the out-of-plane view, z against the reference arc length s
+/// (for a beam along x the x-z projection; a frame's members laid end to end).
+pub fn shape_projections(h: &History, shape: &[[f64; 3]]) -> (Polyline, Polyline) {
+    let xy = shape.iter().map(|p| (p[0], p[1])).collect();
+    let sz = shape.iter().zip(&h.arc_m).map(|(p, s)| (*s, p[2])).collect();
+    (xy, sz)
+}
+
+/// [`shapes`] of SE(3) orbits: the x-y projection above the out-of-plane view, each true scale.
+fn shapes_3d(title: &str, orbits: &[Orbit]) -> String {
+    let views: Vec<Vec<(Polyline, Polyline)>> =
+        orbits.iter().map(|o| instants(o.history).into_iter().map(|k| shape_projections(o.history, &o.history.shapes[k])).collect()).collect();
+    let panel = |which: usize, labels: (&str, &str), name: &str| {
+        let all = || views.iter().flatten().flat_map(|v| if which == 0 { &v.0 } else { &v.1 });
+        let mut x = Axis::fit(labels.0, Scale::Linear, all().map(|p| p.0));
+        let mut y = Axis::fit(labels.1, Scale::Linear, all().map(|p| p.1));
+        true_scale(&mut x, &mut y);
+        let mut f = Figure::new(&format!("{title}: {name}"), x, y);
+        for (i, (o, v)) in orbits.iter().zip(&views).enumerate() {
+            let c = COLOURS[i % COLOURS.len()];
+            for shape in v {
+                f.line(if which == 0 { &shape.0 } else { &shape.1 }, c, 1.2, i % 2 == 1);
+            }
+            f.legend(o.name, c, i % 2 == 1);
+        }
+        f.finish()
+    };
+    svg::stack(&[panel(0, ("x (m)", "y (m)"), "x-y projection"), panel(1, ("arc length s (m)", "z (m)"), "out of the x-y plane")])
+}
+
+/// The first probe's path over one period in the cross-section plane: its displacement along
+/// the section's axes 2 (in the x-y plane) and 3 (out of it), per thickness, true scale (a
+/// whirl draws a circle, a planar orbit a segment on the axis-2 line). SE(3) orbits only.
+pub fn section_path(title: &str, orbits: &[Orbit]) -> String {
+    let paths: Vec<Vec<(f64, f64)>> = orbits.iter().map(|o| o.history.probes[0].section.iter().map(|p| (p[0], p[1])).collect()).collect();
+    let mut x = Axis::fit("displacement along axis 2 (in plane) / thickness", Scale::Linear, paths.iter().flatten().map(|p| p.0));
+    let mut y = Axis::fit("along axis 3 (out of plane) / thickness", Scale::Linear, paths.iter().flatten().map(|p| p.1));
+    true_scale(&mut x, &mut y);
+    let mut f = Figure::new(title, x, y);
+    for (i, (o, p)) in orbits.iter().zip(&paths).enumerate() {
+        let c = COLOURS[i % COLOURS.len()];
+        f.line(p, c, 1.5, i % 2 == 1);
+        if let Some(start) = p.first() {
+            f.markers(&[*start], c, true);
+        }
+        f.legend(&format!("{} (x/L = {})", o.name, o.history.probes[0].x_over_length), c, i % 2 == 1);
+    }
+    f.legend("filled marker: t = 0", "none", false);
     f.finish()
 }
 
@@ -184,7 +258,7 @@ pub struct PlotError {
     pub input: bool,
 }
 
-pub const KINDS: [&str; 6] = ["fep", "amplitude", "history", "phase", "spectrum", "shape"];
+pub const KINDS: [&str; 7] = ["fep", "amplitude", "history", "phase", "spectrum", "shape", "section"];
 
 /// Renders `kind` for stored jobs (overlaid), reading the store and recomputing orbits as needed.
 pub async fn render(store: &crate::store::Store, jobs: &[String], kind: &str, seq: Option<i64>) -> Result<String, PlotError> {
@@ -237,7 +311,11 @@ pub async fn render_with(store: &crate::store::Store, jobs: &[String], kind: &st
                 histories.push((format!("{} (point {s})", job.name), h));
             }
             let orbits: Vec<Orbit> = histories.iter().map(|(n, h)| Orbit { name: n, history: h }).collect();
+            if kind == "section" && orbits.iter().any(|o| !o.history.spatial) {
+                return Err(bad("section: the probe's path in the cross-section plane needs an SE(3) job".into()));
+            }
             Ok(match kind {
+                "section" => section_path(&title, &orbits),
                 "history" => time_history(&title, &orbits),
                 "phase" => phase_portrait(&title, &orbits),
                 "spectrum" => spectrum(&title, &orbits),
@@ -287,5 +365,39 @@ mod tests {
             let cx: f64 = cap.split('"').next().unwrap().parse().unwrap();
             assert!((80.0..=736.0).contains(&cx), "{cx}");
         }
+    }
+
+    /// A spatial orbit: a beam along x whose nodes go round a circle of radius a·x (a whirl's
+    /// shape), the probe on the circle of radius 2 thicknesses.
+    fn whirl() -> History {
+        let (n, a) = (16usize, 0.1);
+        let arc_m: Vec<f64> = (0..=10).map(|i| i as f64 / 10.0).collect();
+        let t_s: Vec<f64> = (0..=n).map(|k| k as f64 / n as f64).collect();
+        let phase = |k: usize| 2.0 * std::f64::consts::PI * k as f64 / n as f64;
+        let shapes = (0..=n).map(|k| arc_m.iter().map(|x| [*x, a * x * phase(k).cos(), a * x * phase(k).sin()]).collect()).collect();
+        let section = (0..=n).map(|k| [2.0 * phase(k).cos(), 2.0 * phase(k).sin()]).collect();
+        let probe = crate::job::history::ProbeHistory { x_over_length: 1.0, transverse: vec![2.0; n + 1], axial: vec![0.0; n + 1], section };
+        History { period_s: 1.0, t_s, probes: vec![probe], shapes, spatial: true, arc_m }
+    }
+
+    #[test]
+    fn spatial_shapes_project_on_the_plane_and_out_of_it() {
+        let h = whirl();
+        // a quarter period: the shape is out of the plane entirely
+        let (xy, sz) = shape_projections(&h, &h.shapes[4]);
+        for (i, ((x, y), (s, z))) in xy.iter().zip(&sz).enumerate() {
+            let want = 0.1 * i as f64 / 10.0;
+            assert!((x - s).abs() < 1e-15 && y.abs() < 1e-15 && (z - want).abs() < 1e-15, "{i}: {x} {y} {s} {z}");
+        }
+        let svg = shapes("whirl", &[Orbit { name: "w", history: &h }]);
+        assert_eq!(svg.matches("<svg").count(), svg.matches("</svg>").count());
+        // the outer document and the two panels, each with its frame clip
+        assert_eq!(svg.matches("<svg").count(), 5, "{svg}");
+        assert!(svg.contains("x-y projection") && svg.contains("out of the x-y plane") && svg.contains("z (m)") && svg.contains("arc length s (m)"));
+        // 8 instants in each panel
+        assert_eq!(svg.matches("class=\"series\"").count(), 16);
+        let path = section_path("whirl", &[Orbit { name: "w", history: &h }]);
+        assert!(path.contains("in plane") && path.contains("out of plane"));
+        assert_eq!(path.matches("class=\"point\"").count(), 1);
     }
 }

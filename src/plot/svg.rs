@@ -93,6 +93,24 @@ fn esc(s: &str) -> String {
     s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
 }
 
+/// Finished figures one above the other in one document (each nested as its own `<svg>`).
+pub fn stack(figures: &[String]) -> String {
+    let mut body = String::new();
+    let (mut width, mut height) = (0.0f64, 0.0f64);
+    for f in figures {
+        let inner = f.trim_start_matches(r#"<?xml version="1.0" encoding="UTF-8"?>"#);
+        let attr =
+            |name: &str| -> f64 { inner.split(&format!(" {name}=\"")).nth(1).and_then(|r| r.split('"').next()).and_then(|v| v.parse().ok()).unwrap_or(0.0) };
+        let (w, h) = (attr("width"), attr("height"));
+        let _ = write!(body, "{}", inner.replacen("<svg ", &format!(r#"<svg x="0" y="{height}" "#), 1));
+        width = width.max(w);
+        height += h;
+    }
+    format!(
+        r#"<?xml version="1.0" encoding="UTF-8"?><svg xmlns="http://www.w3.org/2000/svg" width="{width}" height="{height}" viewBox="0 0 {width} {height}">{body}</svg>"#
+    )
+}
+
 /// One figure: call the drawing methods, then [`Figure::finish`].
 pub struct Figure {
     title: String,

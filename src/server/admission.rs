@@ -70,6 +70,9 @@ fn continuation_only(spec: &JobSpec) -> Result<(), Problem> {
 
 /// The linear modes named must exist: the model has one per free dof.
 fn modes(spec: &JobSpec) -> Result<(), Problem> {
+    // the mode numbers of the model `auto` chooses ([`build::resolve`])
+    let (spec, _) = build::resolve(spec, build::Purpose::Orbit).map_err(spec_problem)?;
+    let spec = &spec;
     let model = build::model(spec).map_err(spec_problem)?;
     let n = model.ndof();
     let check = |field: &str, mode: usize| {
@@ -103,6 +106,9 @@ async fn switch_source(store: &Store, spec: &JobSpec, w: &crate::job::spec::Swit
         Err(e) => return Err(e.into()),
     };
     let source = JobSpec::from_json(&row.spec).map_err(|e| Problem::internal("stored spec", format!("job {}: {e}", w.job)))?;
+    // compared as they run: `auto` may choose another model for another mode
+    let (source, _) = build::resolve(&source, build::Purpose::Orbit).map_err(spec_problem)?;
+    let (spec, _) = build::resolve(spec, build::Purpose::Orbit).map_err(spec_problem)?;
     if source.beam != spec.beam || source.model != spec.model || source.integration != spec.integration {
         return Err(Problem::invalid(TITLE, "nnm.switch.job", format!("nnm.switch.job: job {} has another beam, model or integration", w.job)));
     }

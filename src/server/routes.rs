@@ -391,7 +391,7 @@ fn path_seq(seq: &str) -> Result<i64, Problem> {
 
 /// `GET /v1/jobs/{id}/plots/{kind}.svg`
 #[utoipa::path(get, path = "/v1/jobs/{id}/plots/{kind}.svg", tag = "plots",
-    params(("id" = String, Path), ("kind" = String, Path, description = "fep, amplitude, history, phase, spectrum or shape"), ("seq" = Option<i64>, Query, description = "point of the orbit plots")),
+    params(("id" = String, Path), ("kind" = String, Path, description = "fep, amplitude, history, phase, spectrum, shape or section (SE(3))"), ("seq" = Option<i64>, Query, description = "point of the orbit plots")),
     responses((status = 200, description = "image/svg+xml"), (status = 401, description = "a token is configured and the request has no matching Authorization: Bearer header", body = ProblemBody, content_type = "application/problem+json"), (status = 404, description = "no such job", body = ProblemBody, content_type = "application/problem+json"), (status = 422, description = "unknown kind or point, named in `field`", body = ProblemBody, content_type = "application/problem+json")))]
 async fn plot(State(st): State<Shared>, headers: HeaderMap, Path((id, file)): Path<(String, String)>, RawQuery(q): RawQuery) -> Res {
     authorised(&st, &headers)?;
