@@ -457,7 +457,7 @@ struct Scenes {
 
 impl Scenes {
     fn meshes(&self) -> &'static [usize] {
-        if self.quick { &[15, 30] } else { &[15, 30, 60, 120, 240] }
+        if self.quick { &[15, 30, 60] } else { &[15, 30, 60, 120, 240] }
     }
 }
 

@@ -214,7 +214,7 @@ enum Command {
     /// both models; writes Markdown tables with the machine and this command
     #[command(after_help = "Example: cargo run --release -- bench --quick")]
     Bench {
-        /// smoke run: small meshes and few repetitions (seconds, not minutes)
+        /// smoke run: small meshes (15, 30, 60 elements) and few repetitions (a minute or two)
         #[arg(long)]
         quick: bool,
         /// also trace the whole branch of each of the twelve `jobs/` runs, this many at a time
@@ -839,7 +839,11 @@ fn bench(opts: lienm::bench::Options, out: &str) -> Result<(), Failure> {
         .and_then(|c| c.lines().find(|l| l.starts_with("model name")).map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string()))
         .unwrap_or_else(|| "unknown".into());
     let cores = std::thread::available_parallelism().map_or(0, |n| n.get());
-    let mut command = String::from(if quick { "cargo run --release -- bench --quick" } else { "cargo run --release -- bench" });
+    // the command as it was run: a debug build's timings are not the release tables
+    let mut command = String::from(if cfg!(debug_assertions) { "target/debug/lienm bench" } else { "cargo run --release -- bench" });
+    if quick {
+        command.push_str(" --quick");
+    }
     if opts.branches > 0 {
         command.push_str(&format!(" --branches {}", opts.branches));
     }
