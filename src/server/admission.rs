@@ -10,7 +10,9 @@ const TITLE: &str = "invalid job spec";
 
 /// All the checks, in the order a reader of the spec meets the fields.
 pub async fn admit(store: &Store, spec: &JobSpec) -> Result<(), Problem> {
-    admit_alone(spec)?;
+    // off the async workers: `model.kind = "auto"` may solve the SE(3) model's linear modes
+    let alone = spec.clone();
+    tokio::task::spawn_blocking(move || admit_alone(&alone)).await.map_err(|e| Problem::internal("admission", e.to_string()))??;
     if let Some(w) = &spec.nnm.switch {
         switch_source(store, spec, w).await?;
     }
@@ -106,9 +108,14 @@ async fn switch_source(store: &Store, spec: &JobSpec, w: &crate::job::spec::Swit
         Err(e) => return Err(e.into()),
     };
     let source = JobSpec::from_json(&row.spec).map_err(|e| Problem::internal("stored spec", format!("job {}: {e}", w.job)))?;
-    // compared as they run: `auto` may choose another model for another mode
-    let (source, _) = build::resolve(&source, build::Purpose::Orbit).map_err(spec_problem)?;
-    let (spec, _) = build::resolve(spec, build::Purpose::Orbit).map_err(spec_problem)?;
+    // compared as they run: `auto` may choose another model for another mode (off the async
+    // workers, as in `admit`)
+    let asked = spec.clone();
+    let (source, spec) = tokio::task::spawn_blocking(move || -> Result<(JobSpec, JobSpec), Problem> {
+        Ok((build::resolve(&source, build::Purpose::Orbit).map_err(spec_problem)?.0, build::resolve(&asked, build::Purpose::Orbit).map_err(spec_problem)?.0))
+    })
+    .await
+    .map_err(|e| Problem::internal("admission", e.to_string()))??;
     if source.beam != spec.beam || source.model != spec.model || source.integration != spec.integration {
         return Err(Problem::invalid(TITLE, "nnm.switch.job", format!("nnm.switch.job: job {} has another beam, model or integration", w.job)));
     }
