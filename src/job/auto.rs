@@ -21,7 +21,7 @@ use serde::Serialize;
 
 /// Out-of-plane share of a mode's kinetic energy below which it is in the plane: the SE(3)
 /// beam along x decouples the planes exactly, so an in-plane mode's share is at round-off
-/// (1e-30 measured on a 10 mm x 5 mm cantilever), far below this.
+/// (1e-33 measured on a clamped-clamped 10 mm x 5 mm beam), far below this.
 pub const PLANAR_SHARE: f64 = 1e-8;
 /// Relative frequency gap below which two modes of different planes are a degenerate pair (a
 /// square section): the solver returns an arbitrary mix, and the mode has no plane of its own.
