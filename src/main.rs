@@ -68,6 +68,10 @@ enum Command {
         /// database: a SQLite file (a path or sqlite://PATH) or postgres://USER@HOST/DB
         #[arg(long, default_value = "lienm.db")]
         db: String,
+        /// seconds the job stays this run's without a heartbeat (beats come every sixth of
+        /// it); after that a worker's reaper may take it over
+        #[arg(long, default_value_t = 60)]
+        lease_s: u64,
         /// print one JSON document instead of the human summary
         #[arg(long)]
         json: bool,
@@ -83,12 +87,42 @@ enum Command {
         /// raise continuation.max_points to this
         #[arg(long)]
         max_points: Option<usize>,
+        /// seconds the job stays this run's without a heartbeat (as for run)
+        #[arg(long, default_value_t = 60)]
+        lease_s: u64,
         /// raise continuation.max_energy_j to this (J)
         #[arg(long)]
         max_energy_j: Option<f64>,
         /// print one JSON document instead of the human summary
         #[arg(long)]
         json: bool,
+    },
+    /// Queues a campaign: a base job spec and the axes to vary (mode, elements,
+    /// steps_per_period, model, scene), one job per combination, every one validated before
+    /// any is queued; `lienm worker` or `lienm serve` runs them (docs/interface.md "Campaigns")
+    #[command(after_help = "Example: lienm campaign jobs/campaign-cc-mesh-steps.json --db lienm.db, then lienm worker --db lienm.db --exit-when-idle")]
+    Campaign {
+        /// campaign file (JSON), or - for stdin
+        file: String,
+        /// database: a SQLite file (a path or sqlite://PATH) or postgres://USER@HOST/DB
+        #[arg(long, env = "LIENM_DB", default_value = "lienm.db")]
+        db: String,
+        /// print one JSON document instead of the human summary
+        #[arg(long)]
+        json: bool,
+    },
+    /// A campaign's results as one table: a row per job with its axis values, state, points,
+    /// newest frequency, energy and probe amplitude, and stop reason
+    #[command(after_help = "Example: lienm campaign-results CAMPAIGN --db lienm.db --format csv > results.csv")]
+    CampaignResults {
+        /// campaign id (as `lienm campaign` printed it)
+        campaign: String,
+        /// database: a SQLite file (a path or sqlite://PATH) or postgres://USER@HOST/DB
+        #[arg(long, env = "LIENM_DB", default_value = "lienm.db")]
+        db: String,
+        /// csv or json
+        #[arg(long, default_value = "csv")]
+        format: String,
     },
     /// The jobs of a database, newest first (e.g. `lienm jobs --state failed`)
     #[command(after_help = "Example: lienm jobs --db lienm.db --state failed")]
@@ -207,6 +241,14 @@ enum Command {
         /// seconds a claimed job stays this worker's without a heartbeat (as for serve)
         #[arg(long, default_value_t = 60)]
         lease_s: u64,
+        /// threads for each job's sensitivity columns (default: cores / concurrency, 1 or 2);
+        /// give 1 where several workers share a host's cores. Same results either way
+        #[arg(long)]
+        job_threads: Option<usize>,
+        /// exit (status 0) once nothing is left to claim, each thread after its last job: for
+        /// a Slurm array or a Kubernetes Job in the work-queue pattern
+        #[arg(long)]
+        exit_when_idle: bool,
     },
     /// Speed against error (release build): cost per period and per shooting Newton iteration
     /// against elements and steps, and frequency error at a fixed amplitude against wall time,
@@ -465,8 +507,9 @@ fn progress_line(rt: &tokio::runtime::Runtime, store: &Store, job: &str) {
     }
 }
 
-/// Drives a claimed job to its end on this thread and records the outcome.
-fn drive(rt: &tokio::runtime::Runtime, store: &Store, db: &str, job: &str, fence: i64, as_json: bool) -> Result<(), Failure> {
+/// Drives a claimed job to its end on this thread, holding its lease as a worker does, and
+/// records the outcome.
+fn drive(rt: &tokio::runtime::Runtime, store: &Store, db: &str, job: &str, fence: i64, lease_ms: i64, as_json: bool) -> Result<(), Failure> {
     let cancel = Arc::new(AtomicBool::new(false));
     let flag = cancel.clone();
     rt.spawn(async move {
@@ -499,7 +542,9 @@ fn drive(rt: &tokio::runtime::Runtime, store: &Store, db: &str, job: &str, fence
         }
         progress_line(rt, store, job);
     };
+    let beat = lienm::job::lease::Heartbeat::start(store, rt.handle(), job, fence, lease_ms, cancel.clone());
     let outcome = lienm::job::runner::run_job(store, rt.handle(), job, fence, lienm::job::runner::sensitivity_threads(cores(), 1), cancel, &mut on_point);
+    drop(beat);
     // Ctrl-C here is the user's cancel: the job ends cancelled, to be resumed by `lienm resume`
     if let Some(end) = lienm::job::runner::outcome(&outcome, false) {
         rt.block_on(store.finish(job, fence, end.state, end.stop_reason, end.error.as_deref())).map_err(|e| Failure::run(e.to_string()))?;
@@ -534,7 +579,7 @@ fn cores() -> usize {
     std::thread::available_parallelism().map_or(1, |n| n.get())
 }
 
-fn run(path: &str, db: &str, as_json: bool) -> Result<(), Failure> {
+fn run(path: &str, db: &str, lease_ms: i64, as_json: bool) -> Result<(), Failure> {
     let spec = read_spec(path)?;
     lienm::server::admission::admit_alone(&spec).map_err(|p| Failure::input(format!("{path}: invalid spec: {}", p.detail())))?;
     let rt = runtime()?;
@@ -542,12 +587,12 @@ fn run(path: &str, db: &str, as_json: bool) -> Result<(), Failure> {
     let id = lienm::store::sqlite::new_job_id();
     let spec_json = serde_json::to_string(&spec).expect("specs serialise");
     rt.block_on(store.create_job(&id, &spec.name, &spec_json, JobState::Queued, None)).map_err(|e| Failure::run(e.to_string()))?;
-    let fence = rt.block_on(store.claim(&id, "cli", 60_000)).map_err(|e| Failure::run(e.to_string()))?.expect("a new job is claimable");
+    let fence = rt.block_on(store.claim(&id, &lienm::job::lease::owner("cli"), lease_ms)).map_err(|e| Failure::run(e.to_string()))?.expect("a new job is claimable");
     eprintln!("job {id} ({}) in {}", spec.name, shown(db));
-    drive(&rt, &store, db, &id, fence, as_json)
+    drive(&rt, &store, db, &id, fence, lease_ms, as_json)
 }
 
-fn resume(job: &str, db: &str, max_points: Option<usize>, max_energy_j: Option<f64>, as_json: bool) -> Result<(), Failure> {
+fn resume(job: &str, db: &str, max_points: Option<usize>, max_energy_j: Option<f64>, lease_ms: i64, as_json: bool) -> Result<(), Failure> {
     let rt = runtime()?;
     let store = existing_store(&rt, db)?;
     let row = rt.block_on(store.job(job)).map_err(|e| Failure::input(e.to_string()))?;
@@ -562,13 +607,60 @@ fn resume(job: &str, db: &str, max_points: Option<usize>, max_energy_j: Option<f
         return Err(Failure::input("--max-energy-j: must be a finite number > 0"));
     }
     rt.block_on(store.raise_limits(job, max_points.map(|v| v as i64), max_energy_j)).map_err(|e| Failure::run(e.to_string()))?;
-    // a job that ended (or whose process died) becomes claimable again
-    rt.block_on(store.transition(job, &[JobState::Succeeded, JobState::Cancelled, JobState::Failed, JobState::Running], JobState::Interrupted, None, None))
+    // a job whose process died is taken back (a live holder keeps it: its lease is renewed),
+    // and one that ended becomes claimable again
+    rt.block_on(store.recover(i64::MAX)).map_err(|e| Failure::run(e.to_string()))?;
+    rt.block_on(store.transition(job, &[JobState::Succeeded, JobState::Cancelled, JobState::Failed], JobState::Interrupted, None, None))
         .map_err(|e| Failure::run(e.to_string()))?;
-    let Some(fence) = rt.block_on(store.claim(job, "cli", 60_000)).map_err(|e| Failure::run(e.to_string()))? else {
+    let Some(fence) = rt.block_on(store.claim(job, &lienm::job::lease::owner("cli"), lease_ms)).map_err(|e| Failure::run(e.to_string()))? else {
         return Err(Failure::input(format!("job {job} is {} and cannot be resumed", row.state)));
     };
-    drive(&rt, &store, db, job, fence, as_json)
+    drive(&rt, &store, db, job, fence, lease_ms, as_json)
+}
+
+fn campaign(path: &str, db: &str, as_json: bool) -> Result<(), Failure> {
+    let text = if path == "-" {
+        let mut s = String::new();
+        std::io::stdin().read_to_string(&mut s).map_err(|e| Failure::input(format!("reading stdin: {e}")))?;
+        s
+    } else {
+        std::fs::read_to_string(path).map_err(|e| Failure::input(format!("{path}: {e}")))?
+    };
+    let c = lienm::job::campaign::CampaignSpec::from_json(&text).map_err(|e| Failure::input(format!("{path}: invalid campaign: {e}")))?;
+    let rt = runtime()?;
+    let store = open_store(&rt, db)?;
+    let row = rt.block_on(lienm::server::campaigns::create(&store, &c, None)).map_err(|p| {
+        let m = format!("{path}: invalid campaign: {}{}", p.field_name().map(|f| format!("{f}: ")).unwrap_or_default(), p.detail());
+        if p.status().is_client_error() { Failure::input(m) } else { Failure::run(m) }
+    })?;
+    let jobs = rt.block_on(store.campaign_jobs(&row.id)).map_err(|e| Failure::run(e.to_string()))?;
+    if as_json {
+        print_json(&lienm::server::campaigns::view(&row, &jobs));
+    } else {
+        println!("campaign {} ({}): {} jobs queued in {}", row.id, row.name, jobs.len(), shown(db));
+        for j in &jobs {
+            println!("  {}  {}", j.job.id, lienm::job::campaign::label(&serde_json::from_str(&j.axes).unwrap_or_default()));
+        }
+        println!("run them with `lienm worker --db {}` (or `lienm serve`); results: `lienm campaign-results {} --db {}`", shown(db), row.id, shown(db));
+    }
+    Ok(())
+}
+
+fn campaign_results(id: &str, db: &str, format: &str) -> Result<(), Failure> {
+    if !["csv", "json"].contains(&format) {
+        return Err(Failure::input(format!("--format: csv or json, not {format:?}")));
+    }
+    let rt = runtime()?;
+    let store = existing_store(&rt, db)?;
+    let c = rt.block_on(store.campaign(id)).map_err(|e| Failure::input(e.to_string()))?;
+    let jobs = rt.block_on(store.campaign_jobs(id)).map_err(|e| Failure::run(e.to_string()))?;
+    let (columns, rows) = lienm::server::campaigns::table(&c, &jobs);
+    if format == "json" {
+        print_json(&lienm::server::campaigns::json_rows(&c, &columns, &rows));
+    } else {
+        print!("{}", lienm::server::campaigns::csv(&columns, &rows));
+    }
+    Ok(())
 }
 
 fn jobs(db: &str, state: Option<&str>, as_json: bool) -> Result<(), Failure> {
@@ -708,18 +800,22 @@ fn serve(cfg: lienm::server::Config) -> Result<(), Failure> {
     })
 }
 
-fn worker(cfg: lienm::server::Config) -> Result<(), Failure> {
+fn worker(exit_when_idle: bool, cfg: lienm::server::Config) -> Result<(), Failure> {
     if !(1..=64).contains(&cfg.workers) {
         return Err(Failure::input("--concurrency: must be between 1 and 64"));
     }
     if cfg.max_attempts < 1 {
         return Err(Failure::input("--max-attempts: must be at least 1"));
     }
+    if cfg.job_threads.is_some_and(|n| !(1..=64).contains(&n)) {
+        return Err(Failure::input("--job-threads: must be between 1 and 64"));
+    }
     location(&cfg.db)?;
     let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().map_err(|e| Failure::run(e.to_string()))?;
     rt.block_on(async {
         let stop = shutdown_signal();
         let state = lienm::server::AppState::open(&cfg).await.map_err(Failure::run)?;
+        state.exit_when_idle.store(exit_when_idle, Ordering::Relaxed);
         // the line scripts wait for
         println!("lienm: worker running {} jobs at a time on {}", cfg.workers, shown(&cfg.db));
         tracing::info!(workers = cfg.workers, "working");
@@ -807,8 +903,12 @@ fn main() -> ExitCode {
         Command::Modes { spec, count, json } => modes(&spec, count, json),
         Command::Static { spec, json } => statics(&spec, json),
         Command::Simulate { spec, amplitude, periods, release, json } => simulate(&spec, amplitude, periods, release, json),
-        Command::Run { spec, db, json } => run(&spec, &db, json),
-        Command::Resume { job, db, max_points, max_energy_j, json } => resume(&job, &db, max_points, max_energy_j, json),
+        Command::Run { spec, db, json, lease_s } => lease_ms(lease_s).and_then(|lease| run(&spec, &db, lease, json)),
+        Command::Resume { job, db, max_points, max_energy_j, json, lease_s } => {
+            lease_ms(lease_s).and_then(|lease| resume(&job, &db, max_points, max_energy_j, lease, json))
+        }
+        Command::Campaign { file, db, json } => campaign(&file, &db, json),
+        Command::CampaignResults { campaign, db, format } => campaign_results(&campaign, &db, &format),
         Command::Jobs { db, state, json } => jobs(&db, state.as_deref(), json),
         Command::Points { job, db, json } => points(&job, &db, json),
         Command::Crossings { job, mode, every, db, json } => crossings(&job, mode, every, &db, json),
@@ -817,10 +917,10 @@ fn main() -> ExitCode {
             bench(lienm::bench::Options { quick, studies: !no_studies, branches: branches.unwrap_or(0) }, &out)
         }
         Command::Serve { db, bind, workers, token, max_attempts, max_db_pages, insecure, lease_s } => {
-            lease_ms(lease_s).and_then(|lease_ms| serve(lienm::server::Config { db, bind, workers, token, max_attempts, max_db_pages, insecure, lease_ms }))
+            lease_ms(lease_s).and_then(|lease_ms| serve(lienm::server::Config { db, bind, workers, token, max_attempts, max_db_pages, insecure, lease_ms, job_threads: None }))
         }
-        Command::Worker { db, concurrency, max_attempts, lease_s } => lease_ms(lease_s).and_then(|lease_ms| {
-            worker(lienm::server::Config {
+        Command::Worker { db, concurrency, max_attempts, lease_s, exit_when_idle, job_threads } => lease_ms(lease_s).and_then(|lease_ms| {
+            worker(exit_when_idle, lienm::server::Config {
                 db,
                 bind: String::new(),
                 workers: concurrency,
@@ -829,6 +929,7 @@ fn main() -> ExitCode {
                 max_db_pages: None,
                 insecure: false,
                 lease_ms,
+                job_threads,
             })
         }),
     };

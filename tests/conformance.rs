@@ -50,7 +50,7 @@ impl Backend {
     }
 
     fn config(&self, workers: usize, lease_ms: i64) -> Config {
-        Config { db: self.url.clone(), bind: String::new(), workers, token: None, max_attempts: 3, max_db_pages: None, insecure: false, lease_ms }
+        Config { db: self.url.clone(), bind: String::new(), workers, token: None, max_attempts: 3, max_db_pages: None, insecure: false, lease_ms, job_threads: None }
     }
 }
 
@@ -79,6 +79,7 @@ both!(seqs_stay_gapless_and_a_repeated_point_counts_once);
 both!(the_reaper_takes_back_only_expired_leases);
 both!(cancel_reaches_a_job_running_on_another_worker_within_one_heartbeat);
 both!(resume_on_another_worker_is_bit_exact);
+both!(a_campaign_expands_runs_and_exports_one_table);
 
 fn point(seq: u64, x: f64) -> BranchPoint {
     let checkpoint = Checkpoint {
@@ -347,4 +348,64 @@ async fn postgres_notifies_other_processes_and_leaves_live_jobs_alone() {
     // a bad URL is an error, not a panic
     let e = Store::open("postgres://nobody@127.0.0.1:1/none").await.unwrap_err();
     eprintln!("unreachable server: {e}");
+}
+
+/// A campaign of 2 meshes x 2 step counts is stored with its four jobs queued in expansion
+/// order; a combination the admission refuses stores nothing and names itself; the jobs run on
+/// another handle (another host), and the status and the results table are those of the jobs'
+/// own stored points.
+async fn a_campaign_expands_runs_and_exports_one_table(b: Backend) {
+    use lienm::job::campaign::CampaignSpec;
+    use lienm::server::campaigns;
+    let (api, worker) = (b.open().await, b.open().await);
+    let campaign = |axes: Value| CampaignSpec::from_json(&json!({ "name": "mesh x steps", "base": tiny_spec(3), "axes": axes }).to_string()).unwrap();
+    // the model of 4 elements has 9 modes: mode 40 is refused, naming the axis and the combination
+    let bad = campaigns::create(&api, &campaign(json!({ "mode": [1, 40], "elements": [4, 6] })), None).await.unwrap_err();
+    assert_eq!((bad.status().as_u16(), bad.field_name()), (422, Some("axes.mode")));
+    assert!(bad.detail().contains("job 2 (mode=40 elements=4)"), "{}", bad.detail());
+    assert!(api.list_jobs(None, 0, 100, false).await.unwrap().is_empty(), "a refused campaign queued a job");
+    let c = campaigns::create(&api, &campaign(json!({ "elements": [4, 6], "steps_per_period": [32, 48] })), Some(("k1", "h1"))).await.unwrap();
+    assert_eq!(c.axes, ["elements", "steps_per_period"]);
+    let (again, hash) = api.campaign_by_key("k1").await.unwrap().unwrap();
+    assert_eq!((again.id.as_str(), hash.as_deref()), (c.id.as_str(), Some("h1")));
+    let jobs = api.campaign_jobs(&c.id).await.unwrap();
+    let labels: Vec<String> = jobs.iter().map(|j| lienm::job::campaign::label(&serde_json::from_str(&j.axes).unwrap())).collect();
+    assert_eq!(labels, ["elements=4 steps_per_period=32", "elements=4 steps_per_period=48", "elements=6 steps_per_period=32", "elements=6 steps_per_period=48"]);
+    assert!(jobs.iter().all(|j| j.job.state == JobState::Queued && j.last.is_none()));
+    assert_eq!(campaigns::view(&c, &jobs)["state"], "queued");
+    // claimed in expansion order, each with its own mesh and steps
+    for j in &jobs {
+        let (id, fence) = worker.claim_next("w", 3, 60_000).await.unwrap().unwrap();
+        assert_eq!(id, j.job.id);
+        let spec = lienm::job::JobSpec::from_json(&worker.job(&id).await.unwrap().spec).unwrap();
+        let a: Value = serde_json::from_str(&j.axes).unwrap();
+        assert_eq!((json!(spec.beam.elements), json!(spec.integration.steps_per_period)), (a["elements"].clone(), a["steps_per_period"].clone()));
+        assert_eq!(run(&worker, &id, fence, None).await, StopReason::MaxPoints);
+        assert!(worker.finish(&id, fence, JobState::Succeeded, Some("max_points"), None).await.unwrap());
+    }
+    let jobs = api.campaign_jobs(&c.id).await.unwrap();
+    let v = campaigns::view(&c, &jobs);
+    assert_eq!((v["state"].as_str(), v["states"]["succeeded"].as_i64(), v["progress"]["points"].as_i64()), (Some("succeeded"), Some(4), Some(12)), "{v}");
+    let (columns, rows) = campaigns::table(&c, &jobs);
+    assert_eq!(columns[..4], ["job_id", "label", "elements", "steps_per_period"]);
+    for (j, row) in jobs.iter().zip(&rows) {
+        let last = api.points(&j.job.id, -1, 100).await.unwrap().pop().unwrap();
+        let cell = |name: &str| row[columns.iter().position(|c| c == name).unwrap()].clone();
+        assert_eq!(cell("frequency_hz").as_f64().unwrap().to_bits(), last.frequency_hz.to_bits());
+        assert_eq!(cell("energy_j").as_f64().unwrap().to_bits(), last.energy_j.to_bits());
+        assert_eq!(cell("probe_amplitude").as_f64().unwrap().to_bits(), last.probes[0].transverse.to_bits());
+        assert_eq!((cell("state"), cell("points"), cell("stop_reason")), (json!("succeeded"), json!(3), json!("max_points")));
+    }
+    // meshes differ, so the branches do: four distinct frequencies
+    let mut f: Vec<u64> = rows.iter().map(|r| r[columns.iter().position(|c| c == "frequency_hz").unwrap()].as_f64().unwrap().to_bits()).collect();
+    f.dedup();
+    assert_eq!(f.len(), 4);
+    let csv = campaigns::csv(&columns, &rows);
+    let lines: Vec<&str> = csv.lines().collect();
+    assert_eq!(lines.len(), 5);
+    assert!(lines[0].starts_with("job_id,label,elements,steps_per_period,state,points,frequency_hz"), "{}", lines[0]);
+    assert!(lines[1].contains(",elements=4 steps_per_period=32,4,32,succeeded,3,"), "{}", lines[1]);
+    let back: f64 = lines[1].split(',').nth(6).unwrap().parse().unwrap();
+    assert_eq!(back.to_bits(), rows[0][6].as_f64().unwrap().to_bits(), "CSV numbers round-trip");
+    assert!(matches!(api.campaign("nope").await, Err(StoreError::NoSuchCampaign(_))));
 }

@@ -50,6 +50,7 @@ impl InProcess {
             max_db_pages: None,
             insecure: false,
             lease_ms: lienm::server::state::DEFAULT_LEASE_MS,
+            job_threads: None,
         };
         let state = lienm::server::AppState::open(&cfg).await.unwrap();
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
@@ -354,6 +355,28 @@ async fn bad_input_matrix() {
             assert_eq!(v["field"], f, "{v}");
         }
     }
+    // campaigns: a bad axis or one refused combination is a 422 naming it, and queues nothing
+    let campaign = |axes: Value| json!({ "name": "c", "base": tiny_spec(1), "axes": axes }).to_string();
+    let campaigns: Vec<(String, u16, Option<&str>, &str)> = vec![
+        (campaign(json!({ "mode": [1, 150], "elements": [4, 6] })), 422, Some("axes.mode"), "job 2 (mode=150 elements=4)"),
+        (campaign(json!({ "elements": [4, 0] })), 422, Some("axes.elements"), "job 1 (elements=0)"),
+        (campaign(json!({ "steps_per_period": [] })), 422, Some("axes.steps_per_period"), ""),
+        (campaign(json!({ "colour": ["red"] })), 422, Some("axes.colour"), ""),
+        (json!({ "name": "c", "base": with(&|v| v["beam"]["length_m"] = json!(-1.0)) .parse::<Value>().unwrap() }).to_string(), 422, Some("base.beam.length_m"), "job 0 (base)"),
+        ("{ not json".into(), 400, None, ""),
+    ];
+    for (body, want, field, detail) in campaigns {
+        let r = c.post(s.url("/v1/campaigns")).header("content-type", "application/json").body(body.clone()).send().await.unwrap();
+        let code = r.status().as_u16();
+        let v: Value = r.json().await.unwrap();
+        assert_eq!(code, want, "{body}: {v}");
+        if let Some(f) = field {
+            assert_eq!(v["field"], f, "{v}");
+        }
+        assert!(v["detail"].as_str().unwrap().contains(detail), "{v}");
+    }
+    assert_eq!(c.get(s.url("/v1/campaigns/nope")).send().await.unwrap().status().as_u16(), 404);
+    assert_eq!(c.get(s.url("/v1/campaigns/nope/results?format=xml")).send().await.unwrap().status().as_u16(), 422);
     let v: Value = c.get(s.url("/v1/jobs")).send().await.unwrap().json().await.unwrap();
     assert_eq!(v["jobs"].as_array().unwrap().len(), 0, "a bad submission queued a job");
     assert_eq!(c.get(s.url("/v1/jobs/nope")).send().await.unwrap().status().as_u16(), 404);
@@ -413,13 +436,33 @@ async fn bad_input_matrix() {
         "/v1/jobs/{id}/events",
         "/v1/jobs/{id}/plots/{kind}.svg",
         "/v1/jobs/{id}/spec",
+        "/v1/campaigns",
+        "/v1/campaigns/{id}",
+        "/v1/campaigns/{id}/results",
         "/v1/healthz",
     ] {
         assert!(doc["paths"].get(path).is_some(), "openapi.json lacks {path}");
     }
     // with the schemas of what goes in and comes out, and every error as a problem
     let schemas = &doc["components"]["schemas"];
-    for name in ["JobSpec", "BeamSpec", "ContinuationSpec", "JobBody", "Progress", "PointRow", "ResumeBody", "ProblemBody", "JobsPage", "PointsPage"] {
+    for name in [
+        "JobSpec",
+        "BeamSpec",
+        "ContinuationSpec",
+        "JobBody",
+        "Progress",
+        "PointRow",
+        "ResumeBody",
+        "ProblemBody",
+        "JobsPage",
+        "PointsPage",
+        "CampaignSpec",
+        "Axes",
+        "Scene",
+        "CampaignBody",
+        "CampaignJobBody",
+        "ResultsBody",
+    ] {
         assert!(schemas.get(name).is_some(), "openapi.json lacks the schema {name}");
     }
     assert!(schemas["JobSpec"]["required"].as_array().unwrap().iter().any(|f| f == "beam"), "{}", schemas["JobSpec"]);
@@ -429,7 +472,19 @@ async fn bad_input_matrix() {
     for code in ["200", "201", "400", "401", "409", "413", "415", "422"] {
         assert!(submit["responses"].get(code).is_some(), "POST /v1/jobs lacks status {code}");
     }
-    for (path, method) in [("/v1/jobs/{id}", "get"), ("/v1/jobs/{id}/points", "get"), ("/v1/jobs/{id}/resume", "post"), ("/v1/jobs/{id}/events", "get")] {
+    let campaigns = &doc["paths"]["/v1/campaigns"]["post"];
+    assert!(campaigns["requestBody"]["content"]["application/json"]["schema"].to_string().contains("CampaignSpec"), "{campaigns}");
+    for code in ["200", "201", "400", "401", "409", "413", "415", "422"] {
+        assert!(campaigns["responses"].get(code).is_some(), "POST /v1/campaigns lacks status {code}");
+    }
+    for (path, method) in [
+        ("/v1/jobs/{id}", "get"),
+        ("/v1/jobs/{id}/points", "get"),
+        ("/v1/jobs/{id}/resume", "post"),
+        ("/v1/jobs/{id}/events", "get"),
+        ("/v1/campaigns/{id}", "get"),
+        ("/v1/campaigns/{id}/results", "get"),
+    ] {
         let r = &doc["paths"][path][method]["responses"];
         for code in ["401", "404"] {
             assert!(r[code]["content"]["application/problem+json"]["schema"].to_string().contains("ProblemBody"), "{method} {path} {code}: {r}");
@@ -958,5 +1013,61 @@ async fn the_page_and_its_assets_are_served_without_a_token() {
         assert!(html.contains(&format!("data-plot=\"{kind}\"")), "no link to the {kind} plot");
     }
     assert_eq!(c.get(s.url("/nothing.js")).send().await.unwrap().status().as_u16(), 404);
+    s.shutdown().await;
+}
+
+/// A campaign over HTTP: submitted twice with one Idempotency-Key (one campaign), run by the
+/// service's worker, its status aggregated from its jobs', its results one CSV and one JSON
+/// table whose rows are the jobs' own last points.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_campaign_runs_and_exports_one_table() {
+    let db = temp_db("campaign");
+    let c = reqwest::Client::new();
+    let s = InProcess::start(&db, 1, 3, None).await;
+    let body = json!({ "name": "modes x meshes", "base": tiny_spec(3), "axes": { "mode": [1, 2], "elements": [4, 6] } });
+    let post = || c.post(s.url("/v1/campaigns")).header("content-type", "application/json").header("Idempotency-Key", "camp-1").body(body.to_string()).send();
+    let r = post().await.unwrap();
+    assert_eq!(r.status().as_u16(), 201);
+    let location = r.headers()["location"].to_str().unwrap().to_string();
+    let first: Value = r.json().await.unwrap();
+    let r = post().await.unwrap();
+    assert_eq!(r.status().as_u16(), 200, "the same key and campaign: the existing one");
+    let again: Value = r.json().await.unwrap();
+    assert_eq!(again["id"], first["id"]);
+    assert_eq!(location, format!("/v1/campaigns/{}", first["id"].as_str().unwrap()));
+    assert_eq!(first["progress"]["jobs"], 4);
+    let t0 = Instant::now();
+    let done = loop {
+        let v: Value = c.get(s.url(&location)).send().await.unwrap().json().await.unwrap();
+        if v["state"] == "succeeded" {
+            break v;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(120), "campaign did not finish: {v}");
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    };
+    assert_eq!((done["states"]["succeeded"].as_i64(), done["progress"]["points"].as_i64(), done["progress"]["max_points"].as_i64()), (Some(4), Some(12), Some(12)), "{done}");
+    let labels: Vec<&str> = done["jobs"].as_array().unwrap().iter().map(|j| j["label"].as_str().unwrap()).collect();
+    assert_eq!(labels, ["mode=1 elements=4", "mode=1 elements=6", "mode=2 elements=4", "mode=2 elements=6"]);
+    let table: Value = c.get(s.url(&format!("{location}/results"))).send().await.unwrap().json().await.unwrap();
+    let rows = table["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 4);
+    for row in rows {
+        let id = row["job_id"].as_str().unwrap();
+        let pts: Value = c.get(s.url(&format!("/v1/jobs/{id}/points"))).send().await.unwrap().json().await.unwrap();
+        let last = pts["points"].as_array().unwrap().last().unwrap().clone();
+        assert_eq!(row["frequency_hz"], last["frequency_hz"], "{row}");
+        assert_eq!(row["energy_j"], last["energy_j"], "{row}");
+        assert_eq!(row["probe_amplitude"], last["probes"][0]["transverse"], "{row}");
+        assert_eq!((row["state"].as_str(), row["points"].as_i64(), row["stop_reason"].as_str()), (Some("succeeded"), Some(3), Some("max_points")));
+    }
+    // mode 2 of a clamped-clamped beam is well above mode 1 on either mesh
+    assert!(rows[2]["frequency_hz"].as_f64().unwrap() > 2.0 * rows[0]["frequency_hz"].as_f64().unwrap(), "{table}");
+    let r = c.get(s.url(&format!("{location}/results"))).header("accept", "text/csv").send().await.unwrap();
+    assert_eq!(r.headers()["content-type"], "text/csv");
+    let csv = r.text().await.unwrap();
+    let lines: Vec<&str> = csv.lines().collect();
+    assert_eq!(lines[0], "job_id,label,mode,elements,state,points,frequency_hz,energy_j,probe_amplitude,stop_reason,error");
+    assert_eq!(lines.len(), 5);
+    assert!(lines[4].contains(",mode=2 elements=6,2,6,succeeded,3,"), "{csv}");
     s.shutdown().await;
 }

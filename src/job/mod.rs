@@ -1,8 +1,10 @@
 //! Jobs: the validated spec and the models built from it.
 
 pub mod build;
+pub mod campaign;
 pub mod crossings;
 pub mod history;
+pub mod lease;
 pub mod runner;
 pub mod spec;
 

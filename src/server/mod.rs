@@ -4,12 +4,14 @@
 //!
 //! Layout: [`state`] is what handlers and workers share, [`routes`] the handlers and the
 //! router, [`problem`] the `application/problem+json` errors, [`query`] query strings,
-//! [`admission`] the checks a spec passes before it is queued, [`progress`] what a job's
+//! [`admission`] the checks a spec passes before it is queued, [`campaigns`] the
+//! submissions expanded into many jobs and their results table, [`progress`] what a job's
 //! progress means, [`events`] the server-sent event streams, [`workers`] the threads that run
 //! jobs, [`page`] the page at `/` for watching a branch grow. [`serve`] ties them together;
 //! the binary binds the socket and turns signals into its `shutdown` future.
 
 pub mod admission;
+pub mod campaigns;
 pub mod events;
 pub mod page;
 pub mod problem;
@@ -65,16 +67,21 @@ pub async fn serve(listener: TcpListener, state: Arc<AppState>, workers: usize, 
 }
 
 /// Runs `workers` job threads without serving HTTP (`lienm worker`) until `shutdown`
-/// completes; the workers then stop at their next time step (their jobs become
+/// completes, or, with [`AppState::exit_when_idle`] set, until every thread found nothing to
+/// claim; at a shutdown the workers stop at their next time step (their jobs become
 /// `interrupted`, spending no attempt, for any worker to resume), and this returns once each
 /// has recorded its job.
 pub async fn work(state: Arc<AppState>, workers: usize, shutdown: impl Future<Output = ()> + Send + 'static) {
     let threads = workers::spawn(workers, tokio::runtime::Handle::current(), state.clone());
-    let joiner = tokio::task::spawn_blocking(move || threads.into_iter().for_each(|t| drop(t.join())));
-    shutdown.await;
-    tracing::info!("shutting down: workers stop at the next time step");
-    state.stop_workers();
-    let _ = joiner.await;
+    let mut joiner = tokio::task::spawn_blocking(move || threads.into_iter().for_each(|t| drop(t.join())));
+    tokio::select! {
+        _ = shutdown => {
+            tracing::info!("shutting down: workers stop at the next time step");
+            state.stop_workers();
+            let _ = joiner.await;
+        }
+        _ = &mut joiner => tracing::info!("nothing left to claim: the workers are done"),
+    }
 }
 
 /// Refuses to listen beyond loopback without a bearer token, unless `insecure` says so: any

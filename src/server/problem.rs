@@ -79,6 +79,7 @@ impl From<StoreError> for Problem {
     fn from(e: StoreError) -> Self {
         match e {
             StoreError::NoSuchJob(id) => Problem::not_found(format!("no job {id}")),
+            StoreError::NoSuchCampaign(id) => Problem::not_found(format!("no campaign {id}")),
             other => Problem::new(StatusCode::SERVICE_UNAVAILABLE, "storage error", other.to_string()),
         }
     }

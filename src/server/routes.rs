@@ -5,7 +5,8 @@ use super::admission;
 use super::events::events;
 use super::problem::{Problem, body_problem, spec_problem};
 use super::query::Params;
-use super::schema::{JobBody, JobsPage, PointsPage, ProblemBody, Progress};
+use super::schema::{CampaignBody, JobBody, JobsPage, PointsPage, ProblemBody, Progress, ResultsBody};
+use crate::job::campaign::CampaignSpec;
 use super::state::AppState;
 use crate::job::JobSpec;
 use crate::nnm::StopReason;
@@ -67,7 +68,7 @@ pub fn authorised(state: &AppState, headers: &HeaderMap) -> Result<(), Problem> 
 }
 
 /// The whole body (chunked or not), which must be JSON when it is not empty.
-async fn read_body(req: Request) -> Result<(HeaderMap, Vec<u8>), Problem> {
+pub(super) async fn read_body(req: Request) -> Result<(HeaderMap, Vec<u8>), Problem> {
     let (parts, body) = req.into_parts();
     let bytes = axum::body::to_bytes(body, MAX_BODY_BYTES)
         .await
@@ -82,7 +83,7 @@ async fn read_body(req: Request) -> Result<(HeaderMap, Vec<u8>), Problem> {
 }
 
 /// The `Idempotency-Key`, any UTF-8 text of at most [`MAX_KEY_BYTES`].
-fn idempotency_key(headers: &HeaderMap) -> Result<Option<String>, Problem> {
+pub(super) fn idempotency_key(headers: &HeaderMap) -> Result<Option<String>, Problem> {
     let Some(v) = headers.get("idempotency-key") else { return Ok(None) };
     let bad = |why: &str| Problem::invalid("invalid header", "Idempotency-Key", why.to_string());
     let k = std::str::from_utf8(v.as_bytes()).map_err(|_| bad("must be UTF-8 text"))?;
@@ -454,8 +455,8 @@ async fn healthz() -> Response {
         title = "lienm",
         description = "Nonlinear normal modes of flexible beams: a batch job service. Every error is application/problem+json (ProblemBody); a route asked with another method answers 405 with Allow."
     ),
-    components(schemas(JobSpec, JobBody, Progress, PointRow, ResumeBody, ProblemBody, JobsPage, PointsPage)),
-    paths(submit, list, status, spec, delete, cancel, resume, points, point, plot, super::events::events, healthz, openapi)
+    components(schemas(JobSpec, JobBody, Progress, PointRow, ResumeBody, ProblemBody, JobsPage, PointsPage, CampaignSpec, CampaignBody, ResultsBody)),
+    paths(submit, list, status, spec, delete, cancel, resume, points, point, plot, super::events::events, super::campaigns::submit, super::campaigns::status, super::campaigns::results, healthz, openapi)
 )]
 pub struct ApiDoc;
 
@@ -509,6 +510,7 @@ pub fn router(state: Shared) -> Router {
         .route("/v1/jobs/{id}/points/{seq}", get(point))
         .route("/v1/jobs/{id}/events", get(events))
         .route("/v1/jobs/{id}/plots/{file}", get(plot))
+        .merge(super::campaigns::routes())
         .merge(super::page::routes())
         .fallback(not_found)
         .layer(axum::middleware::map_response(as_problem))

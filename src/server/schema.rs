@@ -102,3 +102,65 @@ pub struct PointsPage {
     /// pass as `after_seq` for the next page; null on the last
     next_after_seq: Option<i64>,
 }
+
+/// A campaign as the API shows it: its jobs' states aggregated.
+#[derive(ToSchema)]
+#[allow(dead_code)]
+pub struct CampaignBody {
+    id: String,
+    name: String,
+    created_at: String,
+    /// the axis names varied, in order
+    axes: Vec<String>,
+    /// `queued` (no job started), `running` (some job runs or waits), `succeeded` (all did),
+    /// `failed` (all ended, one failed) or `cancelled` (all ended, one cancelled, none failed)
+    state: String,
+    /// how many jobs are in each state (states with none left out)
+    #[schema(value_type = Object)]
+    states: std::collections::BTreeMap<String, i64>,
+    progress: CampaignProgress,
+    jobs: Vec<CampaignJobBody>,
+}
+
+/// How far a campaign has gone.
+#[derive(ToSchema)]
+#[allow(dead_code)]
+pub struct CampaignProgress {
+    jobs: i64,
+    /// jobs succeeded, failed or cancelled
+    ended: i64,
+    /// points stored, over all jobs
+    points: i64,
+    /// the sum of the jobs' max_points
+    max_points: i64,
+}
+
+/// One job of a campaign.
+#[derive(ToSchema)]
+#[allow(dead_code)]
+pub struct CampaignJobBody {
+    id: String,
+    /// the axis values, `mode=2 elements=8`
+    label: String,
+    /// axis name to value
+    #[schema(value_type = Object)]
+    axes: std::collections::BTreeMap<String, String>,
+    state: JobState,
+    points: i64,
+    max_points: Option<i64>,
+    stop_reason: Option<String>,
+    error: Option<String>,
+}
+
+/// A campaign's results: one row per job (`columns` gives their order; with format=csv the
+/// same table as text/csv). Columns: `job_id`, `label`, the axes, `state`, `points`, and of
+/// the newest point `frequency_hz`, `energy_j`, `probe_amplitude`; then `stop_reason`, `error`.
+#[derive(ToSchema)]
+#[allow(dead_code)]
+pub struct ResultsBody {
+    campaign: String,
+    name: String,
+    columns: Vec<String>,
+    #[schema(value_type = Vec<Object>)]
+    rows: Vec<std::collections::BTreeMap<String, String>>,
+}

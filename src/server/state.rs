@@ -21,6 +21,9 @@ pub struct Config {
     /// how long a claim holds a job without a heartbeat; workers beat every sixth of it, and
     /// another host takes the job over once it ran out
     pub lease_ms: i64,
+    /// threads for each job's sensitivity columns; None: cores / workers, 1 or 2
+    /// ([`crate::job::runner::sensitivity_threads`]). The results are the same bits either way.
+    pub job_threads: Option<usize>,
 }
 
 /// The lease when none is configured: a minute, renewed every 10 s.
@@ -38,6 +41,9 @@ pub struct AppState {
     pub sensitivity_threads: usize,
     /// set once, when the server begins to shut down; workers stop claiming
     pub shutdown: AtomicBool,
+    /// a worker thread ends once a claim finds nothing claimable (`lienm worker
+    /// --exit-when-idle`, for batch schedulers)
+    pub exit_when_idle: AtomicBool,
     /// cancel flags of running jobs, checked by the engine between time steps
     pub cancel_flags: Mutex<HashMap<String, Arc<AtomicBool>>>,
     /// wakes idle workers when a job is queued (a counter, so no wake-up is lost)
@@ -47,8 +53,8 @@ pub struct AppState {
 }
 
 impl AppState {
-    /// Opens the store and requeues the jobs a dead process left running (on PostgreSQL, the
-    /// jobs whose lease ran out, now and then on: other hosts' live jobs stay theirs).
+    /// Opens the store and requeues the jobs a dead process left running, now and (as their
+    /// leases run out) later: other processes' live jobs stay theirs.
     pub async fn open(cfg: &Config) -> Result<Arc<AppState>, String> {
         let where_ = crate::store::Location::parse(&cfg.db).map(|l| match l {
             crate::store::Location::Postgres(u) => crate::store::postgres::redact(&u),
@@ -64,16 +70,20 @@ impl AppState {
             token: cfg.token.clone(),
             max_attempts: cfg.max_attempts,
             lease_ms: cfg.lease_ms,
-            sensitivity_threads: crate::job::runner::sensitivity_threads(std::thread::available_parallelism().map_or(1, |n| n.get()), cfg.workers),
+            sensitivity_threads: cfg
+                .job_threads
+                .unwrap_or_else(|| crate::job::runner::sensitivity_threads(std::thread::available_parallelism().map_or(1, |n| n.get()), cfg.workers)),
             shutdown: AtomicBool::new(false),
+            exit_when_idle: AtomicBool::new(false),
             cancel_flags: Mutex::new(HashMap::new()),
             wake: (Mutex::new(0), Condvar::new()),
             closing: watch::Sender::new(false),
         });
         if let Some(queue) = state.store.subscribe_queue() {
             tokio::spawn(wake_on_notice(Arc::downgrade(&state), queue));
-            tokio::spawn(reaper(Arc::downgrade(&state)));
         }
+        // on SQLite too: another process on the file may die holding a job
+        tokio::spawn(reaper(Arc::downgrade(&state)));
         Ok(state)
     }
 

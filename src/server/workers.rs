@@ -7,6 +7,7 @@ use crate::store::JobState;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
+
 use tokio::runtime::Handle;
 
 /// Starts `n` worker threads.
@@ -19,19 +20,17 @@ pub fn spawn(n: usize, rt: Handle, state: Arc<AppState>) -> Vec<std::thread::Joi
         .collect()
 }
 
-/// Who holds a claim: host, process and worker, for the operator reading `lease_owner`.
-fn owner(index: usize) -> String {
-    let host = std::env::var("HOSTNAME").ok().filter(|h| !h.is_empty()).or_else(|| std::fs::read_to_string("/proc/sys/kernel/hostname").ok());
-    format!("{}/{}/worker-{index}", host.as_deref().map_or("host", str::trim), std::process::id())
-}
-
 /// Loops until shutdown: claim the oldest claimable job, run it, repeat; sleep on the
-/// wake-up signal when there is nothing to do.
+/// wake-up signal when there is nothing to do (or end, with `exit_when_idle`).
 pub fn worker_loop(index: usize, rt: Handle, state: Arc<AppState>) {
-    let owner = owner(index);
+    let owner = crate::job::lease::owner(&format!("worker-{index}"));
     while !state.shutdown.load(Ordering::Relaxed) {
         match rt.block_on(state.store.claim_next(&owner, state.max_attempts, state.lease_ms)) {
             Ok(Some((id, fence))) => run_one(&rt, &state, &id, fence),
+            Ok(None) if state.exit_when_idle.load(Ordering::Relaxed) => {
+                tracing::info!("nothing to claim: the worker ends");
+                return;
+            }
             Ok(None) => state.wait_for_work(state.poll()),
             Err(e) => {
                 tracing::error!(error = %e, "worker cannot claim from the queue");
@@ -54,40 +53,13 @@ fn run_one(rt: &Handle, state: &AppState, id: &str, fence: i64) {
         flag.store(true, Ordering::Relaxed);
     }
     tracing::info!("started");
-    // heartbeat: renews the lease every sixth of it while the job runs (a point of a large
-    // model can take longer than the lease) and carries a cancel asked on any host; a lost
-    // lease stops the run too (its next write would be fenced anyway)
-    let done = Arc::new(AtomicBool::new(false));
-    let beat = {
-        let (done, store, rt, id, flag, lease) = (done.clone(), state.store.clone(), rt.clone(), id.to_string(), flag.clone(), state.lease_ms);
-        let every = Duration::from_millis((lease / 6).max(50) as u64);
-        std::thread::spawn(move || {
-            loop {
-                let t0 = std::time::Instant::now();
-                while t0.elapsed() < every {
-                    if done.load(Ordering::Relaxed) {
-                        return;
-                    }
-                    std::thread::sleep(Duration::from_millis(20).min(every));
-                }
-                match rt.block_on(store.heartbeat(&id, fence, lease)) {
-                    Ok(b) if b.cancelling || !b.held => {
-                        if !b.held {
-                            tracing::warn!("lease lost: another worker holds the job");
-                        }
-                        flag.store(true, Ordering::Relaxed);
-                    }
-                    Ok(_) => {}
-                    Err(e) => tracing::warn!(error = %e, "heartbeat failed"),
-                }
-            }
-        })
-    };
+    // renews the lease while the job runs (a point of a large model can take longer than the
+    // lease) and carries a cancel asked on any host
+    let beat = crate::job::lease::Heartbeat::start(&state.store, rt, id, fence, state.lease_ms, flag.clone());
     let mut on_point = |p: &crate::nnm::BranchPoint| tracing::debug!(seq = p.seq, f = p.frequency_hz, "point");
     let result = run_job(&state.store, rt, id, fence, state.sensitivity_threads, flag.clone(), &mut on_point);
     state.cancel_flags.lock().expect("lock").remove(id);
-    done.store(true, Ordering::Relaxed);
-    let _ = beat.join();
+    drop(beat);
     let user_cancelled = rt.block_on(state.store.job(id)).map(|r| r.state == JobState::Cancelling).unwrap_or(false);
     // the cancel flag is raised by a user's cancel (the job is then cancelling) or by shutdown
     let Some(end) = outcome(&result, !user_cancelled) else {

@@ -10,7 +10,7 @@ pub mod rows;
 pub mod sqlite;
 pub mod state;
 
-pub use rows::{Beat, Committed, JobRow, PointRow, StoreError};
+pub use rows::{Beat, CampaignJob, CampaignRow, Committed, JobRow, LastPoint, NewJob, PointRow, StoreError};
 pub use state::JobState;
 
 use crate::nnm::{BranchPoint, Checkpoint};
@@ -128,9 +128,10 @@ impl Store {
         }
     }
 
-    /// Start-up recovery. SQLite (one process runs workers on a file): every job a dead process
-    /// left running is interrupted. PostgreSQL (live workers elsewhere): only expired leases are
-    /// taken back, as the reaper does. Returns how many running jobs were taken back.
+    /// Start-up recovery: only the jobs of holders that are gone are taken back, so live
+    /// processes keep theirs. SQLite: expired leases, and at once those of this host's
+    /// processes that have ended (a crash is recovered on restart). PostgreSQL: expired leases,
+    /// as the reaper does. Returns how many running jobs were taken back.
     pub async fn recover(&self, max_attempts: i64) -> Result<u64, StoreError> {
         match self {
             Store::Sqlite(s) => s.recover(max_attempts).await,
@@ -143,6 +144,20 @@ impl Store {
         fn create_job(&self, id: &str, name: &str, spec_json: &str, state: JobState, idempotency: Option<(&str, &str)>) -> JobRow
     );
     dispatch!(fn job(&self, id: &str) -> JobRow);
+    dispatch!(
+        /// Inserts a campaign and its jobs, all queued in their order, in one transaction:
+        /// all of them or none.
+        fn create_campaign(&self, id: &str, name: &str, spec_json: &str, axes: &[String], jobs: &[NewJob], idempotency: Option<(&str, &str)>) -> CampaignRow
+    );
+    dispatch!(fn campaign(&self, id: &str) -> CampaignRow);
+    dispatch!(
+        /// The campaign submitted with an idempotency key, if any, with the stored body hash.
+        fn campaign_by_key(&self, key: &str) -> Option<(CampaignRow, Option<String>)>
+    );
+    dispatch!(
+        /// A campaign's jobs in expansion order, each with its newest point (one query).
+        fn campaign_jobs(&self, id: &str) -> Vec<CampaignJob>
+    );
     dispatch!(
         /// Compare-and-set of the state: moves the job to `to` when it is in one of `from`;
         /// returns whether it happened. A move [`JobState::can_become`] forbids is an error.

@@ -14,6 +14,7 @@
 
 use super::checkpoint;
 use super::rows::{Beat, Committed, JobRow, PointRow, ProbeValue, StoreError, now_rfc3339};
+use super::rows::{CampaignJob, CampaignRow, LastPoint, NewJob};
 use super::rows::{FEED_CAPACITY, non_finite, reaped, same_point};
 use super::state::JobState;
 use crate::nnm::{BranchPoint, Checkpoint};
@@ -104,6 +105,17 @@ fn job_from_row(r: &PgRow) -> Result<JobRow, StoreError> {
         fence: r.try_get("fence")?,
         max_points: r.try_get("max_points")?,
         max_energy_j: r.try_get("max_energy_j")?,
+    })
+}
+
+fn campaign_from_row(r: &PgRow) -> Result<CampaignRow, StoreError> {
+    let axes: String = r.try_get("axes")?;
+    Ok(CampaignRow {
+        id: r.try_get("id")?,
+        name: r.try_get("name")?,
+        created_at: r.try_get("created_at")?,
+        axes: serde_json::from_str(&axes).map_err(|e| StoreError::Corrupt(e.to_string()))?,
+        spec: r.try_get("spec")?,
     })
 }
 
@@ -442,6 +454,100 @@ impl PgStore {
             }
             tx.commit().await?;
             Ok(true)
+        })
+        .await
+    }
+
+    pub async fn create_campaign(
+        &self,
+        id: &str,
+        name: &str,
+        spec_json: &str,
+        axes: &[String],
+        jobs: &[NewJob],
+        idempotency: Option<(&str, &str)>,
+    ) -> Result<CampaignRow, StoreError> {
+        let axes = serde_json::to_string(axes).expect("names");
+        retry("create campaign", |_| async {
+            let now = now_rfc3339();
+            let mut tx = self.pool.begin().await?;
+            sqlx::query("INSERT INTO campaigns (id, name, spec, axes, created_at, idempotency_key, body_sha256) VALUES ($1, $2, $3, $4, $5, $6, $7)")
+                .bind(id)
+                .bind(name)
+                .bind(spec_json)
+                .bind(&axes)
+                .bind(&now)
+                .bind(idempotency.map(|k| k.0))
+                .bind(idempotency.map(|k| k.1))
+                .execute(&mut *tx)
+                .await?;
+            for (i, j) in jobs.iter().enumerate() {
+                sqlx::query(
+                    "INSERT INTO jobs (id, name, spec, state, created_at, updated_at, campaign_id, campaign_index, campaign_axes) \
+                     VALUES ($1, $2, $3, 'queued', $4, $4, $5, $6, $7)",
+                )
+                .bind(&j.id)
+                .bind(&j.name)
+                .bind(&j.spec)
+                .bind(&now)
+                .bind(id)
+                .bind(i as i64)
+                .bind(&j.axes)
+                .execute(&mut *tx)
+                .await?;
+                Self::state_event(&mut tx, &j.id, JobState::Queued, None, None).await?;
+            }
+            tx.commit().await?;
+            Ok(())
+        })
+        .await
+        .or_else(|e| match &e {
+            // a retry after an unanswered commit finds its own rows
+            StoreError::Db(sqlx::Error::Database(d)) if d.is_unique_violation() && idempotency.is_none() => Ok(()),
+            _ => Err(e),
+        })?;
+        self.campaign(id).await
+    }
+
+    pub async fn campaign(&self, id: &str) -> Result<CampaignRow, StoreError> {
+        retry("read campaign", |_| async {
+            match sqlx::query("SELECT * FROM campaigns WHERE id = $1").bind(id).fetch_optional(&self.pool).await? {
+                Some(r) => campaign_from_row(&r),
+                None => Err(StoreError::NoSuchCampaign(id.to_string())),
+            }
+        })
+        .await
+    }
+
+    pub async fn campaign_by_key(&self, key: &str) -> Result<Option<(CampaignRow, Option<String>)>, StoreError> {
+        retry("read campaign", |_| async {
+            match sqlx::query("SELECT * FROM campaigns WHERE idempotency_key = $1").bind(key).fetch_optional(&self.pool).await? {
+                Some(r) => Ok(Some((campaign_from_row(&r)?, r.try_get("body_sha256")?))),
+                None => Ok(None),
+            }
+        })
+        .await
+    }
+
+    pub async fn campaign_jobs(&self, id: &str) -> Result<Vec<CampaignJob>, StoreError> {
+        retry("read campaign", |_| async {
+            let rows = sqlx::query(
+                "SELECT j.*, p.seq AS last_seq, p.frequency_hz AS last_frequency_hz, p.energy_j AS last_energy_j, p.probes AS last_probes \
+                 FROM jobs j LEFT JOIN points p ON p.job_id = j.id AND p.seq = j.points - 1 WHERE j.campaign_id = $1 ORDER BY j.campaign_index",
+            )
+            .bind(id)
+            .fetch_all(&self.pool)
+            .await?;
+            rows.iter()
+                .map(|r| {
+                    Ok(CampaignJob {
+                        job: job_from_row(r)?,
+                        index: r.try_get("campaign_index")?,
+                        axes: r.try_get("campaign_axes")?,
+                        last: LastPoint::from_parts(r.try_get("last_seq")?, r.try_get("last_frequency_hz")?, r.try_get("last_energy_j")?, r.try_get("last_probes")?)?,
+                    })
+                })
+                .collect()
         })
         .await
     }

@@ -12,6 +12,8 @@ pub enum StoreError {
     Migrate(#[from] sqlx::migrate::MigrateError),
     #[error("no job {0}")]
     NoSuchJob(String),
+    #[error("no campaign {0}")]
+    NoSuchCampaign(String),
     #[error("job {job} is no longer ours (fence {fence} is stale or the job left state running)")]
     Fenced { job: String, fence: i64 },
     #[error("point {seq} out of order: job {job} has {stored} points")]
@@ -104,6 +106,60 @@ pub struct JobRow {
     pub fence: i64,
     pub max_points: Option<i64>,
     pub max_energy_j: Option<f64>,
+}
+
+/// A campaign as stored (its jobs are [`CampaignJob`]s).
+#[derive(Clone, Debug, Serialize)]
+pub struct CampaignRow {
+    pub id: String,
+    pub name: String,
+    pub created_at: String,
+    /// the axis names varied, in order (the results table's columns)
+    pub axes: Vec<String>,
+    /// the campaign as submitted, JSON
+    #[serde(skip)]
+    pub spec: String,
+}
+
+/// A job of a campaign to be created: its id, name, validated spec (JSON) and axis values
+/// (a JSON object).
+#[derive(Clone, Debug)]
+pub struct NewJob {
+    pub id: String,
+    pub name: String,
+    pub spec: String,
+    pub axes: String,
+}
+
+/// A campaign's job with its place, its axis values (a JSON object) and its newest point.
+#[derive(Clone, Debug)]
+pub struct CampaignJob {
+    pub job: JobRow,
+    pub index: i64,
+    pub axes: String,
+    pub last: Option<LastPoint>,
+}
+
+/// The newest stored point of a job, as the results table shows it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LastPoint {
+    pub seq: i64,
+    pub frequency_hz: f64,
+    pub energy_j: f64,
+    /// the first probe's transverse amplitude
+    pub probe_amplitude: Option<f64>,
+}
+
+impl LastPoint {
+    /// From the `last_*` columns of a campaign's job query (None when the job has no point).
+    pub(crate) fn from_parts(seq: Option<i64>, frequency_hz: Option<f64>, energy_j: Option<f64>, probes: Option<String>) -> Result<Option<LastPoint>, StoreError> {
+        let (Some(seq), Some(frequency_hz), Some(energy_j)) = (seq, frequency_hz, energy_j) else { return Ok(None) };
+        let probes: Vec<ProbeValue> = match probes {
+            Some(p) => serde_json::from_str(&p).map_err(|e| StoreError::Corrupt(e.to_string()))?,
+            None => Vec::new(),
+        };
+        Ok(Some(LastPoint { seq, frequency_hz, energy_j, probe_amplitude: probes.first().map(|p| p.transverse) }))
+    }
 }
 
 /// A stored point, as `lienm points` and the API show it.

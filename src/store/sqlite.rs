@@ -1,6 +1,6 @@
 //! The SQLite store (sqlx, runtime queries; schema in `migrations/sqlite/`): the embedded
-//! default, for one machine (leases on this host's clock; start-up recovery takes back every
-//! job left running, so one process at a time runs workers on a file).
+//! default, for one machine (leases on this host's clock; start-up recovery and the reaper take
+//! back only the jobs of processes that are gone, so processes may share a file).
 //!
 //! Durability rules (crate-notes.md, held under 45 kill -9 runs): WAL, `synchronous=FULL`,
 //! `busy_timeout`, and every write transaction opened with `BEGIN IMMEDIATE` (a deferred
@@ -12,6 +12,7 @@
 use super::checkpoint;
 use super::rows::{BUDGET_SPENT, FEED_CAPACITY, non_finite};
 pub use super::rows::{Beat, Committed, JobRow, PointRow, ProbeValue, StoreError, new_job_id, now_rfc3339, rfc3339_ms, unix_ms};
+use super::rows::{CampaignJob, CampaignRow, LastPoint, NewJob};
 use super::state::JobState;
 use crate::nnm::{BranchPoint, Checkpoint, StopReason};
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
@@ -330,6 +331,87 @@ impl SqliteStore {
         Ok(true)
     }
 
+    /// Inserts a campaign and its jobs, queued in their order, in one transaction.
+    pub async fn create_campaign(
+        &self,
+        id: &str,
+        name: &str,
+        spec_json: &str,
+        axes: &[String],
+        jobs: &[NewJob],
+        idempotency: Option<(&str, &str)>,
+    ) -> Result<CampaignRow, StoreError> {
+        let now = now_rfc3339();
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        sqlx::query("INSERT INTO campaigns (id, name, spec, axes, created_at, idempotency_key, body_sha256) VALUES (?, ?, ?, ?, ?, ?, ?)")
+            .bind(id)
+            .bind(name)
+            .bind(spec_json)
+            .bind(serde_json::to_string(axes).expect("names"))
+            .bind(&now)
+            .bind(idempotency.map(|k| k.0))
+            .bind(idempotency.map(|k| k.1))
+            .execute(&mut *tx)
+            .await?;
+        for (i, j) in jobs.iter().enumerate() {
+            sqlx::query(
+                "INSERT INTO jobs (id, name, spec, state, created_at, updated_at, campaign_id, campaign_index, campaign_axes) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+            )
+            .bind(&j.id)
+            .bind(&j.name)
+            .bind(&j.spec)
+            .bind(JobState::Queued)
+            .bind(&now)
+            .bind(&now)
+            .bind(id)
+            .bind(i as i64)
+            .bind(&j.axes)
+            .execute(&mut *tx)
+            .await?;
+            Self::event(&mut tx, &j.id, "state", None, &serde_json::json!({ "state": JobState::Queued })).await?;
+        }
+        tx.commit().await?;
+        jobs.iter().for_each(|j| self.committed(&j.id));
+        self.campaign(id).await
+    }
+
+    pub async fn campaign(&self, id: &str) -> Result<CampaignRow, StoreError> {
+        let row = sqlx::query("SELECT * FROM campaigns WHERE id = ?").bind(id).fetch_optional(&self.pool).await?;
+        match row {
+            Some(r) => campaign_from_row(&r),
+            None => Err(StoreError::NoSuchCampaign(id.to_string())),
+        }
+    }
+
+    pub async fn campaign_by_key(&self, key: &str) -> Result<Option<(CampaignRow, Option<String>)>, StoreError> {
+        let row = sqlx::query("SELECT * FROM campaigns WHERE idempotency_key = ?").bind(key).fetch_optional(&self.pool).await?;
+        match row {
+            Some(r) => Ok(Some((campaign_from_row(&r)?, r.try_get("body_sha256")?))),
+            None => Ok(None),
+        }
+    }
+
+    /// A campaign's jobs in expansion order, each joined with its newest point.
+    pub async fn campaign_jobs(&self, id: &str) -> Result<Vec<CampaignJob>, StoreError> {
+        let rows = sqlx::query(
+            "SELECT j.*, p.seq AS last_seq, p.frequency_hz AS last_frequency_hz, p.energy_j AS last_energy_j, p.probes AS last_probes \
+             FROM jobs j LEFT JOIN points p ON p.job_id = j.id AND p.seq = j.points - 1 WHERE j.campaign_id = ? ORDER BY j.campaign_index",
+        )
+        .bind(id)
+        .fetch_all(&self.pool)
+        .await?;
+        rows.iter()
+            .map(|r| {
+                Ok(CampaignJob {
+                    job: job_from_row(r)?,
+                    index: r.try_get("campaign_index")?,
+                    axes: r.try_get("campaign_axes")?,
+                    last: LastPoint::from_parts(r.try_get("last_seq")?, r.try_get("last_frequency_hz")?, r.try_get("last_energy_j")?, r.try_get("last_probes")?)?,
+                })
+            })
+            .collect()
+    }
+
     /// The job submitted with an idempotency key, if any.
     pub async fn job_by_key(&self, key: &str) -> Result<Option<(JobRow, Option<String>)>, StoreError> {
         let row = sqlx::query("SELECT * FROM jobs WHERE idempotency_key = ?").bind(key).fetch_optional(&self.pool).await?;
@@ -369,18 +451,29 @@ impl SqliteStore {
         })
     }
 
-    /// Start-up recovery: jobs a dead process left `running` become `interrupted` (requeued by
-    /// the workers within the attempt budget); `cancelling` ones become `cancelled`. Jobs over
-    /// the budget fail. Returns how many were interrupted.
+    /// Start-up recovery: jobs left `running` by a process that is gone become `interrupted`
+    /// (requeued by the workers within the attempt budget), `cancelling` ones `cancelled`; jobs
+    /// over the budget fail. Gone means its lease ran out, or its holder was a process of this
+    /// host that no longer exists (a crash is recovered at once, without waiting out the
+    /// lease). A live process sharing the file keeps its jobs. Returns how many were
+    /// interrupted.
     pub async fn recover(&self, max_attempts: i64) -> Result<u64, StoreError> {
         let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
         let now = now_rfc3339();
-        let rows = sqlx::query("SELECT id, state, attempts FROM jobs WHERE state IN (?, ?, ?)")
+        let all = sqlx::query("SELECT id, state, attempts, lease_owner, lease_until_ms FROM jobs WHERE state IN (?, ?, ?)")
             .bind(JobState::Running)
             .bind(JobState::Cancelling)
             .bind(JobState::Interrupted)
             .fetch_all(&mut *tx)
             .await?;
+        let t = unix_ms();
+        let mut rows = Vec::new();
+        for r in all {
+            let (state, owner, until): (JobState, Option<String>, Option<i64>) = (r.try_get("state")?, r.try_get("lease_owner")?, r.try_get("lease_until_ms")?);
+            if !state.is_active() || until.is_none_or(|u| u < t) || owner.as_deref().is_some_and(holder_is_gone) {
+                rows.push(r);
+            }
+        }
         let mut changed = Vec::new();
         let mut interrupted = 0;
         for r in &rows {
@@ -572,6 +665,30 @@ impl SqliteStore {
         let rows = sqlx::query("SELECT checkpoint FROM points WHERE job_id = ? ORDER BY seq").bind(job).fetch_all(&self.pool).await?;
         Ok(rows.iter().map(|r| r.try_get("checkpoint")).collect::<Result<_, _>>()?)
     }
+}
+
+/// Whether the holder named by a lease owner (`host/pid/role`, [`crate::job::lease::owner`])
+/// is a process of this host that has ended (this process, at start-up, holds nothing yet).
+/// Unknown hosts and unreadable names are alive: their leases must run out.
+fn holder_is_gone(owner: &str) -> bool {
+    let mut parts = owner.split('/');
+    let (Some(host), Some(pid)) = (parts.next(), parts.next().and_then(|p| p.parse::<u32>().ok())) else { return false };
+    let here = crate::job::lease::owner("");
+    if !here.starts_with(&format!("{host}/")) || !cfg!(target_os = "linux") {
+        return false;
+    }
+    pid == std::process::id() || !std::path::Path::new(&format!("/proc/{pid}")).exists()
+}
+
+fn campaign_from_row(r: &sqlx::sqlite::SqliteRow) -> Result<CampaignRow, StoreError> {
+    let axes: String = r.try_get("axes")?;
+    Ok(CampaignRow {
+        id: r.try_get("id")?,
+        name: r.try_get("name")?,
+        created_at: r.try_get("created_at")?,
+        axes: serde_json::from_str(&axes).map_err(|e| StoreError::Corrupt(e.to_string()))?,
+        spec: r.try_get("spec")?,
+    })
 }
 
 fn point_from_row(r: &sqlx::sqlite::SqliteRow) -> Result<PointRow, StoreError> {
