@@ -80,6 +80,7 @@ both!(the_reaper_takes_back_only_expired_leases);
 both!(cancel_reaches_a_job_running_on_another_worker_within_one_heartbeat);
 both!(resume_on_another_worker_is_bit_exact);
 both!(a_campaign_expands_runs_and_exports_one_table);
+both!(a_heartbeat_keeps_a_job_from_the_reaper);
 
 fn point(seq: u64, x: f64) -> BranchPoint {
     let checkpoint = Checkpoint {
@@ -408,4 +409,24 @@ async fn a_campaign_expands_runs_and_exports_one_table(b: Backend) {
     let back: f64 = lines[1].split(',').nth(6).unwrap().parse().unwrap();
     assert_eq!(back.to_bits(), rows[0][6].as_f64().unwrap().to_bits(), "CSV numbers round-trip");
     assert!(matches!(api.campaign("nope").await, Err(StoreError::NoSuchCampaign(_))));
+}
+
+/// A job whose holder stores no point for many leases (a slow point) but beats is left alone
+/// by the reaper; once the beats stop, its lease runs out and the reaper takes it back.
+async fn a_heartbeat_keeps_a_job_from_the_reaper(b: Backend) {
+    let (holder, reaper) = (b.open().await, b.open().await);
+    let id = new_job(&holder, "{}").await;
+    let fence = holder.claim(&id, "slow", 300).await.unwrap().unwrap();
+    let cancel = Arc::new(AtomicBool::new(false));
+    let beat = lienm::job::lease::Heartbeat::start(&holder, &tokio::runtime::Handle::current(), &id, fence, 300, cancel.clone());
+    for _ in 0..8 {
+        tokio::time::sleep(Duration::from_millis(150)).await;
+        assert_eq!(reaper.reap(3).await.unwrap(), 0, "a beating holder lost its job");
+    }
+    assert_eq!(reaper.job(&id).await.unwrap().state, JobState::Running);
+    assert!(!cancel.load(Ordering::Relaxed));
+    drop(beat);
+    tokio::time::sleep(Duration::from_millis(700)).await;
+    assert_eq!(reaper.reap(3).await.unwrap(), 1);
+    assert_eq!(reaper.job(&id).await.unwrap().state, JobState::Interrupted);
 }

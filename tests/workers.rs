@@ -4,7 +4,10 @@
 //! with SIGSTOP past its lease and continued. Another worker takes the job over each time, the
 //! stale one's next commit is fenced, and the branch is bit for bit the uninterrupted one.
 //! A restart of the database server mid-job fails no job. Also measures how fast fenced
-//! points commit. The tests take turns: one restarts the server the others use.
+//! points commit. The tests take turns: one restarts the server the others use. `lienm run`
+//! holds its lease like a worker (a cancel from another process reaches it); on SQLite, a
+//! second process on the same file leaves a live process's job alone and recovers a killed
+//! one's at once; `--exit-when-idle` workers end once the queue is empty.
 
 use lienm::store::{JobState, Store};
 use serde_json::{Value, json};
@@ -275,4 +278,114 @@ async fn a_database_restart_mid_job_fails_no_job() {
         assert!(g == w, "checkpoint {i} differs from the uninterrupted run");
     }
     assert!(log.contains("retrying"), "the worker never saw the restart:\n{log}");
+}
+
+/// Waits until `what` holds of the job; the row.
+async fn until(store: &Store, id: &str, what: impl Fn(&lienm::store::JobRow) -> bool, timeout: Duration) -> lienm::store::JobRow {
+    let t0 = Instant::now();
+    loop {
+        let row = store.job(id).await.unwrap();
+        if what(&row) {
+            return row;
+        }
+        assert!(t0.elapsed() < timeout, "timed out: job {id} is {} with {} points", row.state, row.points);
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+}
+
+/// `lienm run` on PostgreSQL with 1 s leases while this process reaps every 100 ms: the job
+/// stays the CLI's (one attempt, fence 1), and a cancel asked by another process, which only
+/// the heartbeat can carry, stops it within a few beats.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn lienm_run_holds_its_lease_and_hears_a_cancel() {
+    let _turn = TURN.lock().await;
+    let Some(db) = postgres("cli_lease").await else { return };
+    let mut child = Command::new(env!("CARGO_BIN_EXE_lienm"))
+        .args(["run", "-", "--db", &db, "--lease-s", "1", "--json"])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    std::io::Write::write_all(&mut child.stdin.take().unwrap(), tiny_spec(100_000).to_string().as_bytes()).unwrap();
+    let store = Store::open(&db).await.unwrap();
+    let t0 = Instant::now();
+    let id = loop {
+        if let Some((_, row)) = store.list_jobs(None, 0, 1, false).await.unwrap().pop() {
+            break row.id;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(30), "lienm run stored no job");
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    };
+    // three leases long, with the reaper running
+    let t0 = Instant::now();
+    while t0.elapsed() < Duration::from_secs(3) {
+        store.reap(3).await.unwrap();
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    let row = store.job(&id).await.unwrap();
+    assert_eq!((row.state, row.attempts, row.fence), (JobState::Running, 1, 1), "{row:?}");
+    assert!(store.transition(&id, &[JobState::Running], JobState::Cancelling, None, None).await.unwrap());
+    let t_cancel = Instant::now();
+    let out = child.wait_with_output().unwrap();
+    let took = t_cancel.elapsed();
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!((v["state"].as_str(), v["stop_reason"].as_str()), (Some("cancelled"), Some("cancelled")), "{v}");
+    eprintln!("cancel reached lienm run in {took:?} (heartbeat every 167 ms)");
+    assert!(took < Duration::from_secs(10), "{took:?}");
+}
+
+/// Two `lienm worker` processes on one SQLite file: the second one's start-up leaves the
+/// first one's live job alone; after a kill -9 of the first, a new process recovers the job at
+/// once (its holder was a process of this host that is gone), not after the 60 s lease.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_second_process_on_a_sqlite_file_leaves_live_jobs_alone() {
+    let dir = temp_dir("sqlite-share");
+    let db = dir.join("lienm.db").to_string_lossy().into_owned();
+    let store = Store::open(&db).await.unwrap();
+    let id = lienm::store::sqlite::new_job_id();
+    let canonical = serde_json::to_string(&lienm::job::JobSpec::from_json(&tiny_spec(100_000).to_string()).unwrap()).unwrap();
+    store.create_job(&id, "share", &canonical, JobState::Queued, None).await.unwrap();
+    let first = Worker::with_lease(&db, &dir.join("first.log"), "60");
+    let row = until(&store, &id, |r| r.state == JobState::Running && r.points >= 3, Duration::from_secs(30)).await;
+    assert_eq!(row.fence, 1);
+    let second = Worker::with_lease(&db, &dir.join("second.log"), "60");
+    let before = store.job(&id).await.unwrap().points;
+    until(&store, &id, |r| r.points >= before + 5, Duration::from_secs(30)).await;
+    let row = store.job(&id).await.unwrap();
+    assert_eq!((row.state, row.fence, row.attempts), (JobState::Running, 1, 1), "the second process took the live job: {row:?}");
+    drop(second);
+    first.signal("-KILL");
+    drop(first);
+    let t0 = Instant::now();
+    let _third = Worker::with_lease(&db, &dir.join("third.log"), "60");
+    let row = until(&store, &id, |r| r.fence == 2 && r.state == JobState::Running, Duration::from_secs(20)).await;
+    eprintln!("a killed process's job was running again {:?} after a new start", t0.elapsed());
+    assert_eq!(row.attempts, 2);
+}
+
+/// `lienm worker --exit-when-idle` runs what is queued and exits 0 once nothing is left.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_worker_exits_when_idle() {
+    let dir = temp_dir("idle");
+    let db = dir.join("lienm.db").to_string_lossy().into_owned();
+    let store = Store::open(&db).await.unwrap();
+    let canonical = serde_json::to_string(&lienm::job::JobSpec::from_json(&tiny_spec(5).to_string()).unwrap()).unwrap();
+    let mut ids = Vec::new();
+    for _ in 0..3 {
+        let id = lienm::store::sqlite::new_job_id();
+        store.create_job(&id, "idle", &canonical, JobState::Queued, None).await.unwrap();
+        ids.push(id);
+    }
+    let out = Command::new(env!("CARGO_BIN_EXE_lienm"))
+        .args(["worker", "--db", &db, "--concurrency", "2", "--exit-when-idle"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .unwrap();
+    assert!(out.success());
+    for id in &ids {
+        let row = store.job(id).await.unwrap();
+        assert_eq!((row.state, row.points), (JobState::Succeeded, 5), "{row:?}");
+    }
 }
