@@ -587,7 +587,8 @@ fn run(path: &str, db: &str, lease_ms: i64, as_json: bool) -> Result<(), Failure
     let id = lienm::store::sqlite::new_job_id();
     let spec_json = serde_json::to_string(&spec).expect("specs serialise");
     rt.block_on(store.create_job(&id, &spec.name, &spec_json, JobState::Queued, None)).map_err(|e| Failure::run(e.to_string()))?;
-    let fence = rt.block_on(store.claim(&id, &lienm::job::lease::owner("cli"), lease_ms)).map_err(|e| Failure::run(e.to_string()))?.expect("a new job is claimable");
+    let fence =
+        rt.block_on(store.claim(&id, &lienm::job::lease::owner("cli"), lease_ms)).map_err(|e| Failure::run(e.to_string()))?.expect("a new job is claimable");
     eprintln!("job {id} ({}) in {}", spec.name, shown(db));
     drive(&rt, &store, db, &id, fence, lease_ms, as_json)
 }
@@ -854,6 +855,9 @@ fn shutdown_signal() -> impl std::future::Future<Output = ()> + Send + 'static {
     }
 }
 
+/// The heading of BENCHMARKS.md's section written by benches/campaign-throughput.sh.
+const THROUGHPUT: &str = "## Campaign throughput";
+
 fn bench(opts: lienm::bench::Options, out: &str) -> Result<(), Failure> {
     let quick = opts.quick;
     if cfg!(debug_assertions) {
@@ -886,6 +890,10 @@ fn bench(opts: lienm::bench::Options, out: &str) -> Result<(), Failure> {
         started.elapsed().as_secs_f64(),
         env!("CARGO_PKG_VERSION"),
     );
+    // the campaign throughput table is measured by benches/campaign-throughput.sh (processes
+    // and a PostgreSQL server), not here: a regenerated file keeps it
+    let kept = std::fs::read_to_string(out).ok().and_then(|old| old.find(THROUGHPUT).map(|at| old[at..].to_string())).unwrap_or_default();
+    let text = if kept.is_empty() { text } else { format!("{}\n\n{kept}", text.trim_end()) };
     std::fs::write(out, text).map_err(|e| Failure::run(format!("{out}: {e}")))?;
     eprintln!("lienm bench: wrote {out}");
     Ok(())
@@ -916,21 +924,23 @@ fn main() -> ExitCode {
         Command::Bench { quick, out, branches, no_studies } => {
             bench(lienm::bench::Options { quick, studies: !no_studies, branches: branches.unwrap_or(0) }, &out)
         }
-        Command::Serve { db, bind, workers, token, max_attempts, max_db_pages, insecure, lease_s } => {
-            lease_ms(lease_s).and_then(|lease_ms| serve(lienm::server::Config { db, bind, workers, token, max_attempts, max_db_pages, insecure, lease_ms, job_threads: None }))
-        }
+        Command::Serve { db, bind, workers, token, max_attempts, max_db_pages, insecure, lease_s } => lease_ms(lease_s)
+            .and_then(|lease_ms| serve(lienm::server::Config { db, bind, workers, token, max_attempts, max_db_pages, insecure, lease_ms, job_threads: None })),
         Command::Worker { db, concurrency, max_attempts, lease_s, exit_when_idle, job_threads } => lease_ms(lease_s).and_then(|lease_ms| {
-            worker(exit_when_idle, lienm::server::Config {
-                db,
-                bind: String::new(),
-                workers: concurrency,
-                token: None,
-                max_attempts,
-                max_db_pages: None,
-                insecure: false,
-                lease_ms,
-                job_threads,
-            })
+            worker(
+                exit_when_idle,
+                lienm::server::Config {
+                    db,
+                    bind: String::new(),
+                    workers: concurrency,
+                    token: None,
+                    max_attempts,
+                    max_db_pages: None,
+                    insecure: false,
+                    lease_ms,
+                    job_threads,
+                },
+            )
         }),
     };
     match result {

@@ -357,7 +357,9 @@ fn serve_beyond_loopback_needs_a_token_and_logs_plain_text() {
 /// Every subcommand's help describes each of its arguments and ends with an example.
 #[test]
 fn every_subcommand_help_describes_its_arguments_with_an_example() {
-    for cmd in ["modes", "simulate", "run", "resume", "jobs", "points", "crossings", "plot", "serve", "worker", "bench", "static"] {
+    for cmd in
+        ["modes", "simulate", "run", "resume", "campaign", "campaign-results", "jobs", "points", "crossings", "plot", "serve", "worker", "bench", "static"]
+    {
         let (code, out, err) = lienm(&[cmd, "--help"], None);
         assert_eq!(code, 0, "{cmd}: {err}");
         assert!(out.contains("Example: "), "{cmd} has no example:\n{out}");
@@ -390,4 +392,32 @@ fn a_bad_db_url_is_refused_with_a_clear_error() {
     let (code, _, err) = lienm(&["serve", "--db", "postgres://u@127.0.0.1:1/d", "--max-db-pages", "10"], None);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("--max-db-pages"), "{err}");
+}
+
+/// `lienm campaign` queues the example campaign's four jobs (two meshes by two step counts) and
+/// `lienm campaign-results` lists them; a campaign with one refused combination is bad input
+/// naming it and queues nothing.
+#[test]
+fn campaign_queues_every_combination_or_none() {
+    let db = temp_db("campaign");
+    let mut bad: serde_json::Value = serde_json::from_str(include_str!("../jobs/campaign-cc-mesh-steps.json")).unwrap();
+    bad["axes"]["elements"] = serde_json::json!([10, 2000]);
+    let (code, _, err) = lienm(&["campaign", "-", "--db", &db], Some(&bad.to_string()));
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("axes.elements") && err.contains("elements=2000 steps_per_period=128"), "{err}");
+    let (code, out, err) = lienm(&["jobs", "--db", &db, "--json"], None);
+    assert_eq!(code, 0, "{err}");
+    assert_eq!(serde_json::from_str::<serde_json::Value>(&out).unwrap()["jobs"].as_array().unwrap().len(), 0, "a refused campaign queued jobs");
+    let (code, out, err) = lienm(&["campaign", "jobs/campaign-cc-mesh-steps.json", "--db", &db, "--json"], None);
+    assert_eq!(code, 0, "{err}");
+    let c: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!((c["state"].as_str(), c["states"]["queued"].as_i64()), (Some("queued"), Some(4)), "{c}");
+    let (code, csv, err) = lienm(&["campaign-results", c["id"].as_str().unwrap(), "--db", &db], None);
+    assert_eq!(code, 0, "{err}");
+    let lines: Vec<&str> = csv.lines().collect();
+    assert_eq!(lines[0], "job_id,label,elements,steps_per_period,state,points,frequency_hz,energy_j,probe_amplitude,stop_reason,error");
+    assert_eq!(lines.len(), 5);
+    assert!(lines[4].contains(",elements=20 steps_per_period=256,20,256,queued,0,,,,,"), "{csv}");
+    let (code, _, err) = lienm(&["campaign-results", "nope", "--db", &db], None);
+    assert_eq!(code, 2, "{err}");
 }

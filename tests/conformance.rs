@@ -50,7 +50,17 @@ impl Backend {
     }
 
     fn config(&self, workers: usize, lease_ms: i64) -> Config {
-        Config { db: self.url.clone(), bind: String::new(), workers, token: None, max_attempts: 3, max_db_pages: None, insecure: false, lease_ms, job_threads: None }
+        Config {
+            db: self.url.clone(),
+            bind: String::new(),
+            workers,
+            token: None,
+            max_attempts: 3,
+            max_db_pages: None,
+            insecure: false,
+            lease_ms,
+            job_threads: None,
+        }
     }
 }
 
@@ -371,7 +381,10 @@ async fn a_campaign_expands_runs_and_exports_one_table(b: Backend) {
     assert_eq!((again.id.as_str(), hash.as_deref()), (c.id.as_str(), Some("h1")));
     let jobs = api.campaign_jobs(&c.id).await.unwrap();
     let labels: Vec<String> = jobs.iter().map(|j| lienm::job::campaign::label(&serde_json::from_str(&j.axes).unwrap())).collect();
-    assert_eq!(labels, ["elements=4 steps_per_period=32", "elements=4 steps_per_period=48", "elements=6 steps_per_period=32", "elements=6 steps_per_period=48"]);
+    assert_eq!(
+        labels,
+        ["elements=4 steps_per_period=32", "elements=4 steps_per_period=48", "elements=6 steps_per_period=32", "elements=6 steps_per_period=48"]
+    );
     assert!(jobs.iter().all(|j| j.job.state == JobState::Queued && j.last.is_none()));
     assert_eq!(campaigns::view(&c, &jobs)["state"], "queued");
     // claimed in expansion order, each with its own mesh and steps

@@ -362,7 +362,12 @@ async fn bad_input_matrix() {
         (campaign(json!({ "elements": [4, 0] })), 422, Some("axes.elements"), "job 1 (elements=0)"),
         (campaign(json!({ "steps_per_period": [] })), 422, Some("axes.steps_per_period"), ""),
         (campaign(json!({ "colour": ["red"] })), 422, Some("axes.colour"), ""),
-        (json!({ "name": "c", "base": with(&|v| v["beam"]["length_m"] = json!(-1.0)) .parse::<Value>().unwrap() }).to_string(), 422, Some("base.beam.length_m"), "job 0 (base)"),
+        (
+            json!({ "name": "c", "base": with(&|v| v["beam"]["length_m"] = json!(-1.0)) .parse::<Value>().unwrap() }).to_string(),
+            422,
+            Some("base.beam.length_m"),
+            "job 0 (base)",
+        ),
         ("{ not json".into(), 400, None, ""),
     ];
     for (body, want, field, detail) in campaigns {
@@ -1045,7 +1050,11 @@ async fn a_campaign_runs_and_exports_one_table() {
         assert!(t0.elapsed() < Duration::from_secs(120), "campaign did not finish: {v}");
         tokio::time::sleep(Duration::from_millis(100)).await;
     };
-    assert_eq!((done["states"]["succeeded"].as_i64(), done["progress"]["points"].as_i64(), done["progress"]["max_points"].as_i64()), (Some(4), Some(12), Some(12)), "{done}");
+    assert_eq!(
+        (done["states"]["succeeded"].as_i64(), done["progress"]["points"].as_i64(), done["progress"]["max_points"].as_i64()),
+        (Some(4), Some(12), Some(12)),
+        "{done}"
+    );
     let labels: Vec<&str> = done["jobs"].as_array().unwrap().iter().map(|j| j["label"].as_str().unwrap()).collect();
     assert_eq!(labels, ["mode=1 elements=4", "mode=1 elements=6", "mode=2 elements=4", "mode=2 elements=6"]);
     let table: Value = c.get(s.url(&format!("{location}/results"))).send().await.unwrap().json().await.unwrap();

@@ -156,7 +156,21 @@ impl CampaignSpec {
         type Edit<'a> = Box<dyn Fn(&mut Value) -> Result<(), SpecError> + 'a>;
         let mut axes: Vec<(&str, Vec<(Value, Edit)>)> = Vec::new();
         if let Some(scenes) = &a.scene {
-            axes.push(("scene", scenes.iter().map(|s| (json!(s.label), Box::new(move |v: &mut Value| Ok(merge_patch(v, &s.patch))) as Edit)).collect()));
+            axes.push((
+                "scene",
+                scenes
+                    .iter()
+                    .map(|s| {
+                        (
+                            json!(s.label),
+                            Box::new(move |v: &mut Value| {
+                                merge_patch(v, &s.patch);
+                                Ok(())
+                            }) as Edit,
+                        )
+                    })
+                    .collect(),
+            ));
         }
         if let Some(kinds) = &a.model {
             axes.push(("model", kinds.iter().map(|k| (json!(k), Box::new(move |v: &mut Value| set(v, &["model", "kind"], json!(k))) as Edit)).collect()));

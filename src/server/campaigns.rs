@@ -199,7 +199,8 @@ async fn existing(st: &AppState, key: &str, hash: &str) -> Result<Option<Respons
     match st.store.campaign_by_key(key).await? {
         Some((row, stored)) => {
             if stored.as_deref() != Some(hash) {
-                return Err(Problem::new(StatusCode::CONFLICT, "idempotency key reused", "this Idempotency-Key was used with another campaign").field("Idempotency-Key"));
+                return Err(Problem::new(StatusCode::CONFLICT, "idempotency key reused", "this Idempotency-Key was used with another campaign")
+                    .field("Idempotency-Key"));
             }
             let jobs = st.store.campaign_jobs(&row.id).await?;
             Ok(Some((StatusCode::OK, Json(view(&row, &jobs))).into_response()))

@@ -6,9 +6,9 @@ use super::events::events;
 use super::problem::{Problem, body_problem, spec_problem};
 use super::query::Params;
 use super::schema::{CampaignBody, JobBody, JobsPage, PointsPage, ProblemBody, Progress, ResultsBody};
-use crate::job::campaign::CampaignSpec;
 use super::state::AppState;
 use crate::job::JobSpec;
+use crate::job::campaign::CampaignSpec;
 use crate::nnm::StopReason;
 use crate::store::{JobRow, JobState, StoreError};
 use axum::extract::{Path, RawQuery, Request, State};
@@ -456,7 +456,24 @@ async fn healthz() -> Response {
         description = "Nonlinear normal modes of flexible beams: a batch job service. Every error is application/problem+json (ProblemBody); a route asked with another method answers 405 with Allow."
     ),
     components(schemas(JobSpec, JobBody, Progress, PointRow, ResumeBody, ProblemBody, JobsPage, PointsPage, CampaignSpec, CampaignBody, ResultsBody)),
-    paths(submit, list, status, spec, delete, cancel, resume, points, point, plot, super::events::events, super::campaigns::submit, super::campaigns::status, super::campaigns::results, healthz, openapi)
+    paths(
+        submit,
+        list,
+        status,
+        spec,
+        delete,
+        cancel,
+        resume,
+        points,
+        point,
+        plot,
+        super::events::events,
+        super::campaigns::submit,
+        super::campaigns::status,
+        super::campaigns::results,
+        healthz,
+        openapi
+    )
 )]
 pub struct ApiDoc;
 

@@ -544,7 +544,12 @@ impl PgStore {
                         job: job_from_row(r)?,
                         index: r.try_get("campaign_index")?,
                         axes: r.try_get("campaign_axes")?,
-                        last: LastPoint::from_parts(r.try_get("last_seq")?, r.try_get("last_frequency_hz")?, r.try_get("last_energy_j")?, r.try_get("last_probes")?)?,
+                        last: LastPoint::from_parts(
+                            r.try_get("last_seq")?,
+                            r.try_get("last_frequency_hz")?,
+                            r.try_get("last_energy_j")?,
+                            r.try_get("last_probes")?,
+                        )?,
                     })
                 })
                 .collect()

@@ -152,7 +152,12 @@ pub struct LastPoint {
 
 impl LastPoint {
     /// From the `last_*` columns of a campaign's job query (None when the job has no point).
-    pub(crate) fn from_parts(seq: Option<i64>, frequency_hz: Option<f64>, energy_j: Option<f64>, probes: Option<String>) -> Result<Option<LastPoint>, StoreError> {
+    pub(crate) fn from_parts(
+        seq: Option<i64>,
+        frequency_hz: Option<f64>,
+        energy_j: Option<f64>,
+        probes: Option<String>,
+    ) -> Result<Option<LastPoint>, StoreError> {
         let (Some(seq), Some(frequency_hz), Some(energy_j)) = (seq, frequency_hz, energy_j) else { return Ok(None) };
         let probes: Vec<ProbeValue> = match probes {
             Some(p) => serde_json::from_str(&p).map_err(|e| StoreError::Corrupt(e.to_string()))?,
