@@ -507,7 +507,8 @@ async fn storage_full_then_resume_and_a_locked_database() {
     let db = temp_db("full");
     let c = reqwest::Client::new();
     {
-        let s = Server::start(&db, &["--max-db-pages", "14"]);
+        // the schema takes 16 pages (migrations/sqlite/0001..0004), the job and a few points the rest
+        let s = Server::start(&db, &["--max-db-pages", "18"]);
         let (code, j) = submit(&c, &s, &spec, None).await;
         assert_eq!(code, 201, "{j}");
         let id = j["id"].as_str().unwrap().to_string();
