@@ -7,7 +7,6 @@ use crate::store::JobState;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
-
 use tokio::runtime::Handle;
 
 /// Starts `n` worker threads.
