@@ -631,7 +631,8 @@ fn campaign(path: &str, db: &str, as_json: bool) -> Result<(), Failure> {
     let rt = runtime()?;
     let store = open_store(&rt, db)?;
     let row = rt.block_on(lienm::server::campaigns::create(&store, &c, None)).map_err(|p| {
-        let m = format!("{path}: invalid campaign: {}{}", p.field_name().map(|f| format!("{f}: ")).unwrap_or_default(), p.detail());
+        // the detail names the field (and the combination) already
+        let m = format!("{path}: invalid campaign: {}", p.detail());
         if p.status().is_client_error() { Failure::input(m) } else { Failure::run(m) }
     })?;
     let jobs = rt.block_on(store.campaign_jobs(&row.id)).map_err(|e| Failure::run(e.to_string()))?;
