@@ -2,8 +2,10 @@
 
 pub mod auto;
 pub mod build;
+pub mod campaign;
 pub mod crossings;
 pub mod history;
+pub mod lease;
 pub mod runner;
 pub mod spec;
 
