@@ -378,8 +378,7 @@ mod tests {
             assert!(gap < 1e-8, "{ne} elements: tip {} {} (gap {gap:e})", t[0], t[1]);
             assert!((t[2] - 2.0 * PI).abs() < 1e-9, "tip rotation {}", t[2]);
             let r = 1.0 / (2.0 * PI);
-            for k in 0..=ne {
-                let [x, y, _] = frames[k];
+            for &[x, y, _] in &frames {
                 assert!(((x * x + (y - r) * (y - r)).sqrt() - r).abs() < 1e-9);
             }
         }
