@@ -415,6 +415,46 @@ mod tests {
         q
     }
 
+    /// The change `d - d0` formed from the changes equals the plain difference where that is
+    /// accurate (a large motion, straight and arched), and keeps its digits where the plain
+    /// difference cannot: a smooth motion scaled from 1e-9 to 1e-12 scales its change by 1e-3
+    /// to 1e-7 on the straight beam (the second-order part is 1e-9 of it), where the plain
+    /// difference, whose round-off is `ε l` ≈ 3e-17 against a change of about 1e-13, misses by
+    /// 1e-4. On the arch the nodes' angles are absolute (Θ up to 0.04 rad here), so the angle
+    /// change keeps `ε Θ` ≈ 1e-17 of round-off: 7e-6 of a 1e-13 change (measured), 1e-10 of
+    /// the 1e-7 rad of a 1e-4-thickness orbit.
+    #[test]
+    fn the_strain_change_is_the_plain_difference_and_stays_linear_in_a_tiny_motion() {
+        for rise in [0.0, 0.01] {
+            let b = paper_beam(Support::Free, Support::Free, rise, MassKind::Lumped, 8);
+            let q = deformed(&b);
+            for (i, e) in b.elements.iter().enumerate() {
+                let plain = b.element_relative(&q, i);
+                let (d, dd) = b.element_change(&q, i);
+                assert!((d - plain).norm() < 1e-14 * plain.norm(), "rise {rise}, element {i}: {d} vs {plain}");
+                assert!((dd - (plain - e.d0)).norm() < 1e-13 * (plain - e.d0).norm(), "rise {rise}, element {i}");
+            }
+            let n = b.ndof();
+            let x: Vec<f64> = (0..n).map(|i| ((i as f64) * 0.37).sin()).collect();
+            // per element: (the change formed from the changes, the plain difference)
+            let at = |s: f64| {
+                let xs: Vec<f64> = x.iter().map(|v| s * v).collect();
+                let mut qs = vec![0.0; b.config_len()];
+                b.retract(b.reference(), &xs, &mut qs);
+                (0..b.elements.len()).map(|i| (b.element_change(&qs, i).1, b.element_relative(&qs, i) - b.elements[i].d0)).collect::<Vec<_>>()
+            };
+            let (big, small) = (at(1e-9), at(1e-12));
+            let tolerance = if rise == 0.0 { 1e-7 } else { 2e-5 };
+            let (mut worst, mut plain_worst) = (0.0f64, 0.0f64);
+            for ((u, pu), (w, pw)) in big.iter().zip(&small) {
+                worst = worst.max((u * 1e-3 - w).norm() / w.norm());
+                plain_worst = plain_worst.max((pu * 1e-3 - pw).norm() / pw.norm());
+            }
+            assert!(worst < tolerance, "rise {rise}: the change is linear only to {worst:e}");
+            assert!(plain_worst > 4.0 * worst, "rise {rise}: the plain difference kept its digits ({plain_worst:e} against {worst:e})");
+        }
+    }
+
     #[test]
     fn assembled_forces_are_the_energy_gradient_and_stiffness_their_derivative() {
         for (start, end, rise) in [(Support::Clamped, Support::Free, 0.0), (Support::Clamped, Support::Clamped, 0.01), (Support::Pinned, Support::Pinned, 0.0)]

@@ -160,4 +160,21 @@ mod tests {
             assert!((db - beta_prime(p)).abs() < 1e-7 * (1.0 + db.abs()), "beta' at {p}");
         }
     }
+
+    /// `alpha_change` is `α(φ) - α(φ0)` where the plain difference is accurate, in each of
+    /// its three branches, and `α'(φ0) (φ - φ0)` to second order for a tiny change.
+    #[test]
+    fn alpha_change_is_the_difference_without_its_cancellation() {
+        for &(p0, p) in &[(0.0, 0.3), (0.002, -0.004), (0.05, 0.9), (-1.2, 2.0), (1e-9, 0.5), (0.0, 0.0)] {
+            let plain = alpha(p) - alpha(p0);
+            assert!((alpha_change(p0, p) - plain).abs() < 1e-14, "({p0}, {p}): {} vs {plain}", alpha_change(p0, p));
+        }
+        for &p0 in &[0.0, 0.003, 0.08, 0.6] {
+            let dp = 1e-9;
+            let linear = alpha_prime(p0) * dp;
+            let got = alpha_change(p0, p0 + dp);
+            // α'' ≤ 1/6: the second-order term is below 1e-19
+            assert!((got - linear).abs() < 1e-18 + 1e-7 * linear.abs(), "at {p0}: {got:e} vs {linear:e}");
+        }
+    }
 }
