@@ -181,21 +181,21 @@ impl SeBeam {
 
     /// Frame of the reference line at arc-length fraction `station` by the element's own
     /// exponential interpolation ([P] (25)), its translation from the reference position of
-    /// the element's first node (so that two configurations' frames differ by the motion alone).
-    fn frame_from_first_node(&self, q: &[f64], station: f64) -> Se2 {
+    /// the element's first node (so that two configurations' frames differ by the motion alone),
+    /// and that node.
+    fn frame_from_first_node(&self, q: &[f64], station: f64) -> (Se2, usize) {
         let ne = self.elements.len();
         let s = station.clamp(0.0, 1.0) * ne as f64;
         let i = (s.floor() as usize).min(ne - 1);
         let xi = s - i as f64;
-        node(q, self.elements[i].a).rplus(&(xi * self.element_relative(q, i)))
+        let a = self.elements[i].a;
+        (node(q, a).rplus(&(xi * self.element_relative(q, i))), a)
     }
 
     /// Frame of the reference line at arc-length fraction `station` (absolute).
     pub fn frame_at(&self, q: &[f64], station: f64) -> Se2 {
-        let h = self.frame_from_first_node(q, station);
-        let ne = self.elements.len();
-        let i = ((station.clamp(0.0, 1.0) * ne as f64).floor() as usize).min(ne - 1);
-        let x0 = self.geometry.nodes[self.elements[i].a].translation();
+        let (h, a) = self.frame_from_first_node(q, station);
+        let x0 = self.geometry.nodes[a].translation();
         Se2::new(x0.x + h.x, x0.y + h.y, h.theta)
     }
 
@@ -364,8 +364,8 @@ impl Model for SeBeam {
     }
 
     fn displacement_at(&self, q: &[f64], station: f64) -> [f64; 2] {
-        let h = self.frame_from_first_node(q, station);
-        let h0 = self.frame_from_first_node(&self.reference, station);
+        let (h, _) = self.frame_from_first_node(q, station);
+        let (h0, _) = self.frame_from_first_node(&self.reference, station);
         [h.x - h0.x, h.y - h0.y]
     }
 
