@@ -50,6 +50,7 @@ pub mod model;
 pub mod nnm;
 pub mod plot;
 pub mod release;
+pub mod reproduce;
 pub mod server;
 pub mod simulate;
 pub mod statics;

@@ -279,6 +279,24 @@ enum Command {
         #[arg(long, default_value = "BENCHMARKS.md")]
         out: String,
     },
+    /// The paper's §4 reproduced: every bundled paper run with both models, in parallel up to
+    /// the cores; writes REPRODUCTION.md (each number the paper states beside lienm's) and its
+    /// figures as SVG under reproduction/
+    #[command(after_help = "Example: cargo run --release -- reproduce --quick --out /tmp/repro")]
+    Reproduce {
+        /// coarse meshes and short branches: every row and figure in minutes, not the paper's numbers
+        #[arg(long)]
+        quick: bool,
+        /// directory for REPRODUCTION.md (the figures and measured.json go to DIR/reproduction)
+        #[arg(long, value_name = "DIR", default_value = ".")]
+        out: String,
+        /// branches at a time, one core each (default: the cores)
+        #[arg(long)]
+        parallel: Option<usize>,
+        /// re-render REPRODUCTION.md from DIR/reproduction/measured.json without running
+        #[arg(long)]
+        render_only: bool,
+    },
     /// Static equilibrium under the spec's end `loads`
     #[command(after_help = "Example: lienm static jobs/static-rollup.json --json")]
     Static {
@@ -998,6 +1016,30 @@ fn bench(opts: lienm::bench::Options, out: &str) -> Result<(), Failure> {
     Ok(())
 }
 
+fn reproduce(quick: bool, out: &str, parallel: Option<usize>, render_only: bool) -> Result<(), Failure> {
+    let out = std::path::PathBuf::from(out);
+    let measured = if render_only {
+        lienm::reproduce::render_only(&out).map_err(Failure::input)?
+    } else {
+        if cfg!(debug_assertions) && !quick {
+            eprintln!("lienm reproduce: this is a debug build; the full run takes far longer (cargo run --release -- reproduce)");
+        }
+        std::fs::create_dir_all(&out).map_err(|e| Failure::input(format!("{}: {e}", out.display())))?;
+        let parallel = parallel.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())).max(1);
+        let started = std::time::Instant::now();
+        let opts = lienm::reproduce::Options { quick, out: out.clone(), parallel };
+        lienm::reproduce::run(&opts, &|line| eprintln!("[{:7.1} s] {line}", started.elapsed().as_secs_f64())).map_err(Failure::run)?
+    };
+    let differ = measured.rows.iter().filter(|r| r.agrees == Some(false)).count();
+    eprintln!(
+        "lienm reproduce: wrote {} ({} rows, {} statements lienm's branches do not show)",
+        out.join("REPRODUCTION.md").display(),
+        measured.rows.len(),
+        differ
+    );
+    Ok(())
+}
+
 fn main() -> ExitCode {
     tracing_subscriber::fmt()
         .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")))
@@ -1020,6 +1062,7 @@ fn main() -> ExitCode {
         Command::Points { job, db, json } => points(&job, &db, json),
         Command::Crossings { job, mode, every, db, json } => crossings(&job, mode, every, &db, json),
         Command::Plot { jobs, kind, seq, out, db, divided } => plot(&jobs, &kind, seq, &out, &db, &divided),
+        Command::Reproduce { quick, out, parallel, render_only } => reproduce(quick, &out, parallel, render_only),
         Command::Bench { quick, out, branches, no_studies, cost_only } => {
             bench(lienm::bench::Options { quick, studies: !no_studies, branches: branches.unwrap_or(0), cost_only }, &out)
         }

@@ -440,3 +440,66 @@ fn campaign_queues_every_combination_or_none() {
     let (code, _, err) = lienm(&["campaign-results", "nope", "--db", &db], None);
     assert_eq!(code, 2, "{err}");
 }
+
+/// `lienm reproduce --quick` writes every row of the paper's §4 and every figure: the linear
+/// frequencies are the paper's mesh (mode 13 within 1 % of the paper's 3928 and 3672 Hz), the
+/// branch rows are computed (finite where reached) and `--render-only` rewrites the same report.
+#[test]
+fn reproduce_quick_writes_every_row_and_figure() {
+    let dir = std::env::temp_dir().join(format!("lienm-reproduce-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let out = dir.to_str().unwrap();
+    let (code, _, err) = lienm(&["reproduce", "--quick", "--out", out, "--parallel", "2"], None);
+    assert_eq!(code, 0, "{err}");
+    let report = std::fs::read_to_string(dir.join("REPRODUCTION.md")).unwrap();
+    let measured: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("reproduction/measured.json")).unwrap()).unwrap();
+    let rows = measured["rows"].as_array().unwrap();
+    let ids: Vec<&str> = rows.iter().map(|r| r["id"].as_str().unwrap()).collect();
+    for id in [
+        "lin-13-se2",
+        "lin-13-vk",
+        "cc1-5to1-se2",
+        "cc1-models",
+        "cc2-3to1-se2",
+        "cc2-5to1-vk",
+        "cc2-17to1-se2",
+        "cc2-17to1-vk",
+        "arch1-shape-se2",
+        "arch1-4to1-vk",
+        "arch2-3to1-se2-start",
+        "arch2-8to1-vk-end",
+        "arch2-24h-se2",
+        "arch2-12to1-vk",
+        "cant1-se2",
+        "cant1-vk",
+        "cant2-lowest-se2",
+        "cant2-41to1-se2",
+        "cant2-models",
+    ] {
+        assert!(ids.contains(&id), "row {id} missing: {ids:?}");
+    }
+    for r in rows {
+        // every row is in the report, and any number it gives is finite
+        assert!(report.contains(r["claim"].as_str().unwrap()), "{r}");
+        if let Some(v) = r["lienm_value"].as_f64() {
+            assert!(v.is_finite(), "{r}");
+        }
+    }
+    let value = |id: &str| rows.iter().find(|r| r["id"] == id).unwrap()["lienm_value"].as_f64().unwrap();
+    assert!((value("lin-13-se2") / 3928.0 - 1.0).abs() < 0.01, "{}", value("lin-13-se2"));
+    assert!((value("lin-13-vk") / 3672.0 - 1.0).abs() < 0.01, "{}", value("lin-13-vk"));
+    assert_eq!(measured["runs"].as_array().unwrap().len(), 14);
+    for fig in ["fig2-cc-nnm1-frequency-energy", "fig3-cc-nnm2-amplitude", "fig5-arch-nnm1-frequency-energy", "fig12-cantilever-nnm2-frequency-energy"] {
+        let svg = std::fs::read_to_string(dir.join(format!("reproduction/{fig}.svg"))).unwrap();
+        assert!(svg.contains("<svg") && svg.trim_end().ends_with("</svg>"), "{fig}");
+        assert!(report.contains(&format!("reproduction/{fig}.svg")), "{fig} not in the report");
+    }
+    std::fs::remove_file(dir.join("REPRODUCTION.md")).unwrap();
+    let (code, _, err) = lienm(&["reproduce", "--render-only", "--out", out], None);
+    assert_eq!(code, 0, "{err}");
+    assert_eq!(std::fs::read_to_string(dir.join("REPRODUCTION.md")).unwrap(), report);
+    let (code, _, err) = lienm(&["reproduce", "--render-only", "--out", dir.join("nowhere").to_str().unwrap()], None);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("measured.json") && err.contains("run `lienm reproduce` first"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
