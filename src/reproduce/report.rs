@@ -38,11 +38,43 @@ fn explanation(id: &str) -> &'static str {
     const WHY: &[(&str, &str)] = &[
         (
             "cc2-5to1",
-            "The paper reads \"approximately 207 Hz\" off its Fig. 3a, where the loop leaves the backbone; the share criterion marks the first orbit with 1 % of its modal energy in NNM6's fifth harmonic, which comes later on the same climb.",
+            "The paper reads its value off Fig. 3a; lienm's is the first orbit holding 1 % of its modal energy in NNM6's fifth harmonic, a criterion the paper does not use. On the von Kármán branch the same criterion lands within 2 % of the paper's value.",
         ),
         (
-            "cc2-17to1",
-            "The 17:1 interaction sits on the 5:1 tongue, where NNM13 (unresolved at 256 steps: 15 steps per cycle of its harmonic) is carried at its discrete frequency (docs/time-step.md); where the branch passes it depends on the steps per period, which the paper does not give.",
+            "cc2-17to1-se2",
+            "The 17:1 interaction sits on the 5:1 tongue, where NNM13 (about 15 steps per cycle of its harmonic at 256 steps) is carried at its discrete frequency (docs/time-step.md); where the branch passes it depends on the steps per period, which the paper does not give.",
+        ),
+        (
+            "cc2-17to1-vk",
+            "The von Kármán job's 1500 points end just below the paper's 221 Hz, and NNM13's Floquet ratio has not passed 17 by then; a longer run (`continuation.max_points`) would be needed to see the crossing.",
+        ),
+        (
+            "arch1-shape-se2",
+            "The SE(2) backbone run jumps the 4:1 tongue on the way down, but on the way up it meets the 4:1 resonance a second time (near 76.7 Hz, logged \"no tongue jump landed\"); the jump rule is then disarmed while the skipped harmonics' share stays above its threshold, so the 9:1 tongue with NNM5 that follows is climbed instead of jumped, and the run's last point lies on that tongue. The branch does harden before it, from the softening minimum to over 83 Hz at its largest amplitude (Fig. 5).",
+        ),
+        (
+            "arch2-3to1-se2-start",
+            "lienm counts the tongue from the first orbit with 1 % of NNM4 at harmonic 3; the paper reads the start off its Fig. 7, and the two readings need not pick the same orbit.",
+        ),
+        (
+            "arch2-3to1-vk-start",
+            "lienm counts the tongue from the first orbit with 1 % of NNM4 at harmonic 3; the paper reads the start off its Fig. 7, and the two readings need not pick the same orbit.",
+        ),
+        (
+            "arch2-3to1",
+            "Both jobs stop at their 1500-point cap inside the main tongue, below 180 Hz, so lienm's end of the span is where the run stopped, not where the tongue ends; a longer run (`continuation.max_points`) would follow it further.",
+        ),
+        (
+            "arch2-24h",
+            "No mode reaches the 1 % share at harmonic 24 on lienm's branch, which stops at its point cap near 172 Hz; 256 steps per period give harmonic 24 fewer than 11 steps per cycle, so a tongue there is one of the discrete orbit and its place depends on the step (docs/time-step.md).",
+        ),
+        (
+            "arch2-12to1-vk",
+            "The von Kármán job stops at its 1500-point cap near 169 Hz, before the 180 Hz where the paper sees the 12:1 interaction with NNM9.",
+        ),
+        (
+            "cant2-lowest-vk",
+            "The von Kármán branch stops with `min_step` near 10 thicknesses (no converged orbit even at the smallest step), before the softening reaches the paper's 44.8 Hz; the SE(2) branch gets within 1.5 % of it.",
         ),
         (
             "cant2-lowest",
@@ -53,8 +85,8 @@ fn explanation(id: &str) -> &'static str {
             "In continuous time the softening branch never meets 41:1 with NNM11 (ratio 41.2 at rest, growing as it softens); the crossing is one of the discrete orbit, and moves with the steps per period (docs/tongues.md).",
         ),
         (
-            "arch2",
-            "The arch's NNM2 tongues are read from the paper's Fig. 7 and depend on how far along the main tongue each continuation went; lienm's span is that of its points above the 1 % share.",
+            "cant2-models",
+            "The backbones agree within 0.6 % up to 5 thicknesses; the 10-thickness comparison is the von Kármán branch's last stretch before it stops with `min_step`, where it has softened 2.5 % further than SE(2).",
         ),
     ];
     WHY.iter().find(|(k, _)| id.starts_with(k)).map_or("", |(_, v)| v)
