@@ -497,3 +497,84 @@ pub fn rows(facts: &[RunFacts], progress: &(dyn Fn(&str) + Sync)) -> Result<Vec<
     rows.push(agreement(Claim::new("cant2-models", "§4.6", "NNM2: the backbones agree", "both"), "agree", [c2, c2v], &[2.0, 5.0, 10.0], 0.02));
     Ok(rows)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::store::rows::{PointRow, ProbeValue};
+
+    fn point(seq: i64, f: f64, a: f64) -> PointRow {
+        PointRow {
+            seq,
+            frequency_hz: f,
+            period_s: 1.0 / f,
+            energy_j: seq as f64,
+            probes: vec![ProbeValue { transverse: a, axial: 0.0 }],
+            stable: true,
+            fold: false,
+            interaction: None,
+            skipped: None,
+            iterations: 2,
+            residual: 1e-10,
+            step: 0.1,
+        }
+    }
+
+    /// A branch at 100, 110, 120, 130 Hz and 0, 1, 2, 3 thicknesses, with NNM4's share at
+    /// harmonic 3 at 0, 0.5 %, 2 % and 1 %.
+    fn branch() -> RunFacts {
+        let q = Query { mode: Some(4), harmonic: 3 };
+        RunFacts {
+            name: "cc-nnm2-vk",
+            title: String::new(),
+            model_kind: VK.into(),
+            elements: 30,
+            steps: 256,
+            mode: 2,
+            points: (0..4).map(|i| point(i, 100.0 + 10.0 * i as f64, i as f64)).collect(),
+            stop: "max_points".into(),
+            seconds: 1.0,
+            modes: Vec::new(),
+            shares: vec![(q, vec![(0.0, 4), (0.005, 4), (0.02, 4), (0.01, 4)])],
+            crossing: None,
+        }
+    }
+
+    #[test]
+    fn amplitudes_and_tongues_are_read_off_the_points() {
+        let b = branch();
+        let q = Query { mode: Some(4), harmonic: 3 };
+        assert_eq!(frequency_at(&b, 1.5), Some(115.0));
+        assert_eq!(frequency_at(&b, 3.5), None);
+        assert_eq!(onset(&b, q), Some((120.0, 2, 2.0)));
+        assert_eq!(span(&b, q), Some((120.0, 130.0, 4)));
+        assert_eq!(largest(&b, q), Some((0.02, 120.0, 4)));
+        // asked nothing of harmonic 5: no value, and the row says it was not reached
+        let r = tongue_start("x", "§4.2", "c", &b, Query { mode: Some(6), harmonic: 5 }, Some(207.0));
+        assert_eq!(r.lienm_value, None);
+        assert!(r.lienm.starts_with("not reached"), "{}", r.lienm);
+        let r = tongue_start("x", "§4.2", "c", &b, q, Some(125.0));
+        assert!((r.difference().unwrap() + 0.04).abs() < 1e-12, "{:?}", r.difference());
+        assert_eq!(r.model, VK);
+    }
+
+    #[test]
+    fn model_agreement_holds_for_the_statement_the_paper_makes() {
+        let a = branch();
+        let mut b = branch();
+        b.name = "cc-nnm2-se2";
+        for p in &mut b.points {
+            p.frequency_hz *= 1.01;
+        }
+        // 1 % apart: within a 2 % "agree", not beyond a 0.5 % "differ"
+        let agree = agreement(Claim::new("a", "§", "c", "both"), "agree", [&b, &a], &[1.0, 2.0], 0.02);
+        assert_eq!(agree.agrees, Some(true));
+        let differ = agreement(Claim::new("d", "§", "c", "both"), "differ", [&b, &a], &[1.0, 2.0], 0.005);
+        assert_eq!(differ.agrees, Some(true));
+        let differ = agreement(Claim::new("d", "§", "c", "both"), "differ", [&b, &a], &[1.0, 2.0], 0.02);
+        assert_eq!(differ.agrees, Some(false));
+        // no amplitude reached by both: no verdict
+        let none = agreement(Claim::new("n", "§", "c", "both"), "agree", [&b, &a], &[10.0], 0.02);
+        assert_eq!(none.agrees, None);
+    }
+}
