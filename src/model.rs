@@ -216,10 +216,16 @@ pub trait Model: Send + Sync {
     }
 
     /// Converts in place a configuration whose translations are absolute (checkpoints written
-    /// before this model held them from the reference: [`crate::nnm::Translations::Absolute`])
-    /// to this model's layout. Models that never held absolute translations in another
-    /// layout leave it.
+    /// before this model held them from the reference: [`Self::absolute_in`]) to this model's
+    /// layout. Models that never held absolute translations in another layout leave it.
     fn absolute_to_model(&self, _q: &mut [f64]) {}
+
+    /// Whether a checkpoint written in `layout` holds this model's configuration absolute (to
+    /// be converted by [`Self::absolute_to_model`]): the SE(2) beam held absolute translations
+    /// until `LNC3`, the SE(3) beam absolute frames until `LNC5`.
+    fn absolute_in(&self, layout: crate::nnm::Translations) -> bool {
+        layout == crate::nnm::Translations::Absolute
+    }
 
     /// True when the configuration space is R^n (then T = Ad = I and [`Self::nodal`] is unused).
     fn is_vector_space(&self) -> bool;

@@ -6,21 +6,33 @@
 //! keeps the frame of the member that ends there, and the first element of the next member
 //! sees it through a constant offset (se3-pitfalls.md §6), so every element stays straight.
 //!
-//! A configuration is a flat array of 12 numbers per node: the position, then the rotation
-//! matrix column by column. Increments are applied on the right (`H ∘ exp(h)`), so rotations
-//! never pass through a parametrisation and a node may turn any number of times.
+//! A configuration is a flat array of 12 numbers per node: the node's motion from its reference
+//! frame `H0`, `G = H0^{-1} H` ([`Motion`]), as its translation `R0ᵀ (x - x0)` and then its
+//! rotation less the identity, `R0ᵀ R - I`, column by column. Increments are applied on the
+//! right (`H ∘ exp(h)`, so `G ∘ exp(h)`), so rotations never pass through a parametrisation
+//! (not even `log(H0^{-1} H)`, which breaks past π: se3-pitfalls.md §2) and a node may turn any
+//! number of times.
+//!
+//! Why the motion and not `H`: an orbit is resolved to the round-off of what its forces are
+//! computed from (docs/method.md, "Tiny amplitudes"). Absolute positions (of order the beam's
+//! length) and rotations (entries of order 1 in any frame but the reference's) carry `ε L` and
+//! `ε` of round-off into every element's strain; the motion of a resting node is exactly zero
+//! and keeps the digits of a tiny one, and the element strain is formed from the motions
+//! ([`Se3Beam::element_change`]). It is the SE(3) analogue of the SE(2) beam's translations from
+//! the reference: there the rotation is one angle, whose round-off is relative already.
 
 use super::geometry::Support;
 use super::mass::MassKind;
-use super::se3_element::{Mat12, Se3Element, Se3Inertia, Vec12, nodal_operator, relative};
+use super::se3_element::{Mat12, Se3Element, Se3Inertia, Vec12, nodal_operator};
 use super::section::{Material, Section, SectionInertia3, SectionStiffness3};
 use crate::lie::LieGroup;
 use crate::lie::se3::Mat6;
-use crate::lie::se3::{Se3, Vec6, so3_exp};
+use crate::lie::se3::{Se3, Vec6, so3_expm1, so3_log, so3_rjac, so3_rjac_change, so3_rjac_inv, so3_rjac_inv_change};
 use crate::linalg::BandMatrix;
 use crate::linalg::dense::DenseError;
 use crate::modal::inverted_eigen;
 use crate::model::{DofRole, Model, NodalBlocks, NodalOp};
+use crate::nnm::Translations;
 use nalgebra::{Matrix3, Vector3};
 
 /// Numbers per node in a configuration array.
@@ -216,18 +228,77 @@ pub struct Se3Beam {
     offsets: Vec<Option<(Se3, Mat6)>>,
     inertia: Vec<Se3Inertia>,
     mass: BandMatrix,
+    /// all zeros: every node at rest in its reference frame
     reference: Vec<f64>,
+    /// the reference node frames `H0_k`
+    frames: Vec<Se3>,
+    /// per element, its reference relative frame `E0 = (H0_A C_A)^{-1} H0_B = exp(d0)`
+    relative0: Vec<Se3>,
 }
 
-pub fn node(q: &[f64], k: usize) -> Se3 {
-    let c = &q[NODE_LEN * k..NODE_LEN * (k + 1)];
-    Se3 { x: Vector3::new(c[0], c[1], c[2]), r: Matrix3::from_column_slice(&c[3..12]) }
+/// A node's motion from its reference frame, `G = H0^{-1} H = (I + m, u)` (module doc): the
+/// rotation is held as `m = R0ᵀ R - I`, so that a small one keeps its digits on the diagonal.
+/// The group operations below keep the identity out of every sum.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Motion {
+    /// translation, in the reference frame's axes
+    pub u: Vector3<f64>,
+    /// rotation less the identity
+    pub m: Matrix3<f64>,
 }
 
-pub fn set_node(q: &mut [f64], k: usize, h: &Se3) {
-    let c = &mut q[NODE_LEN * k..NODE_LEN * (k + 1)];
-    c[..3].copy_from_slice(h.x.as_slice());
-    c[3..].copy_from_slice(h.r.as_slice());
+impl Motion {
+    pub const REST: Motion = Motion { u: Vector3::new(0.0, 0.0, 0.0), m: Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0) };
+
+    /// Node k's motion in configuration q.
+    pub fn of(q: &[f64], k: usize) -> Motion {
+        let c = &q[NODE_LEN * k..NODE_LEN * (k + 1)];
+        Motion { u: Vector3::new(c[0], c[1], c[2]), m: Matrix3::from_column_slice(&c[3..12]) }
+    }
+
+    pub fn write(&self, q: &mut [f64], k: usize) {
+        let c = &mut q[NODE_LEN * k..NODE_LEN * (k + 1)];
+        c[..3].copy_from_slice(self.u.as_slice());
+        c[3..].copy_from_slice(self.m.as_slice());
+    }
+
+    /// The motion `H0^{-1} H` of a frame H from the reference frame `h0`. `R0ᵀ (R - R0)`: the
+    /// difference of two close rotations is exact, so nothing is lost that `H` held.
+    pub fn from_frame(h0: &Se3, h: &Se3) -> Motion {
+        let rt = h0.r.transpose();
+        Motion { u: rt * (h.x - h0.x), m: rt * (h.r - h0.r) }
+    }
+
+    /// The frame `H0 G` that this motion moves the reference frame `h0` to.
+    pub fn frame(&self, h0: &Se3) -> Se3 {
+        Se3 { r: h0.r + h0.r * self.m, x: h0.x + h0.r * self.u }
+    }
+
+    /// `G` as a group element (the identity formed: for what needs no small digits).
+    pub fn to_se3(&self) -> Se3 {
+        Se3 { r: Matrix3::identity() + self.m, x: self.u }
+    }
+
+    /// `G ∘ exp(h)`: `m' = m + e + m e` with `e = exp_SO3(Ω) - I`, `u' = u + t + m t`.
+    pub fn rplus(&self, h: &Vec6) -> Motion {
+        let w = h.fixed_rows::<3>(3).into_owned();
+        let e = crate::lie::se3::so3_expm1(&w);
+        let t = crate::lie::se3::so3_rjac(&w).transpose() * h.fixed_rows::<3>(0);
+        Motion { u: self.u + t + self.m * t, m: self.m + e + self.m * e }
+    }
+
+    /// `G_a^{-1} G_b`, the relative frame of two motions of the same reference frame (its
+    /// rotation `I + mₐᵀ + m_b + mₐᵀ m_b` summed before the identity is added).
+    pub fn between(&self, o: &Motion) -> Se3 {
+        let at = self.m.transpose();
+        Se3 { r: Matrix3::identity() + (at + o.m + at * o.m), x: (o.u - self.u) + at * (o.u - self.u) }
+    }
+
+    /// `C^{-1} G C`: the same motion seen from the frame `H0 C` (an element's offset start).
+    pub fn conjugated(&self, c: &Se3) -> Motion {
+        let ct = c.r.transpose();
+        Motion { u: ct * (self.u + self.m * c.x), m: ct * self.m * c.r }
+    }
 }
 
 fn scatter_vector(map: &[Option<usize>; 12], ge: &Vec12, g: &mut [f64]) {
@@ -282,12 +353,9 @@ impl Se3Beam {
         let dofs = DofMap6::chain(nn, p.start, p.end);
         let offsets: Vec<Option<(Se3, Mat6)>> =
             (0..nn - 1).map(|i| p.offsets.get(i).copied().flatten().map(|c| (c, crate::lie::se3::adj(&c.inverse())))).collect();
-        let elements: Vec<Se3Element> = (0..nn - 1)
-            .map(|i| {
-                let ha = offsets[i].map_or(p.nodes[i], |(c, _)| p.nodes[i].compose(&c));
-                Se3Element::new(i, i + 1, &ha, &p.nodes[i + 1])
-            })
-            .collect();
+        let starts: Vec<Se3> = (0..nn - 1).map(|i| offsets[i].map_or(p.nodes[i], |(c, _)| p.nodes[i].compose(&c))).collect();
+        let elements: Vec<Se3Element> = (0..nn - 1).map(|i| Se3Element::new(i, i + 1, &starts[i], &p.nodes[i + 1])).collect();
+        let relative0 = (0..nn - 1).map(|i| starts[i].between(&p.nodes[i + 1])).collect();
         let section_inertia = p.section.inertia(&p.material);
         let inertia: Vec<Se3Inertia> = elements.iter().map(|e| Se3Inertia::new(p.mass, e, &section_inertia)).collect();
         let w = dofs.bandwidth();
@@ -297,11 +365,23 @@ impl Se3Beam {
             to_node_matrix(offsets[i].as_ref(), &mut me);
             scatter_matrix(&dofs.element(e.a, e.b), &me, &mut mass);
         }
-        let mut reference = vec![0.0; NODE_LEN * nn];
-        for (k, h) in p.nodes.iter().enumerate() {
-            set_node(&mut reference, k, h);
-        }
-        Se3Beam { dofs, elements, stiffness: p.section.stiffness(&p.material), section_inertia, offsets, inertia, mass, reference }
+        let reference = vec![0.0; NODE_LEN * nn];
+        Se3Beam { dofs, elements, stiffness: p.section.stiffness(&p.material), section_inertia, offsets, inertia, mass, reference, frames: p.nodes, relative0 }
+    }
+
+    /// Node k's reference frame `H0_k`.
+    pub fn reference_frame(&self, k: usize) -> &Se3 {
+        &self.frames[k]
+    }
+
+    /// Node k's frame in configuration q (absolute: `H0_k G_k`).
+    pub fn node_frame(&self, q: &[f64], k: usize) -> Se3 {
+        Motion::of(q, k).frame(&self.frames[k])
+    }
+
+    /// Places node k at the (absolute) frame h in configuration q.
+    pub fn set_node_frame(&self, q: &mut [f64], k: usize, h: &Se3) {
+        Motion::from_frame(&self.frames[k], h).write(q, k);
     }
 
     pub fn ndof(&self) -> usize {
@@ -338,17 +418,56 @@ impl Se3Beam {
         v
     }
 
-    /// End frames `(H_A C_A, H_B)` of element `i` in configuration q.
-    fn element_frames(&self, q: &[f64], i: usize) -> (Se3, Se3) {
+    /// Element `i`'s start node's motion seen from its start frame `H0_A C_A`,
+    /// `Ĝ_A = C_A^{-1} G_A C_A` (so that `H_A C_A = (H0_A C_A) Ĝ_A`), and its end node's.
+    fn element_motions(&self, q: &[f64], i: usize) -> (Motion, Motion) {
         let e = &self.elements[i];
-        let a = node(q, e.a);
-        (self.offsets[i].map_or(a, |(c, _)| a.compose(&c)), node(q, e.b))
+        let a = Motion::of(q, e.a);
+        (self.offsets[i].map_or(a, |(c, _)| a.conjugated(&c)), Motion::of(q, e.b))
     }
 
-    /// Relative configuration `d = log((H_A C_A)^{-1} H_B)` of element `i`.
+    /// Element `i`'s reference start frame `H0_A C_A`.
+    fn start_frame(&self, i: usize) -> Se3 {
+        let h0 = &self.frames[self.elements[i].a];
+        self.offsets[i].map_or(*h0, |(c, _)| h0.compose(&c))
+    }
+
+    /// Relative configuration `d = log((H_A C_A)^{-1} H_B)` of element `i` from the absolute
+    /// end frames (the tests' check of [`Self::element_change`]).
+    #[cfg(test)]
     fn element_relative(&self, q: &[f64], i: usize) -> Vec6 {
-        let (a, b) = self.element_frames(q, i);
-        relative(&a, &b)
+        let (a, _) = self.element_motions(q, i);
+        super::se3_element::relative(&a.frame(&self.start_frame(i)), &self.node_frame(q, self.elements[i].b))
+    }
+
+    /// Element `i`'s relative configuration `d` and its change from the reference `d - d0`,
+    /// formed from the nodes' motions so that a tiny motion's strain keeps its digits (in
+    /// `d - d0` directly the round-off of the chord, `ε l`, would be the smallest strain seen;
+    /// the SE(2) beam's `element_change` is the planar case). The relative frame is
+    /// `D = Ĝ_A^{-1} E0 G_B` (`E0 = (R_E, p0) = exp(d0)`, [P] (26)); with `Ĝ_A = (I + a, û)`,
+    /// `G_B = (I + b, u_B)`:
+    /// - rotation `R_D = R_E (I + Δ)`, `Δ = Yᵀ + b + Yᵀ b`, `Y = R_Eᵀ a R_E`, and its rotation
+    ///   vector `Ω = log(R_D)`, `δ = Ω - Ω0` (exact for a straight element, `Ω0 = 0`; `ε |Ω0|`
+    ///   of round-off for a curved one, as the SE(2) arch's angles);
+    /// - translation `p - p0 = (I + aᵀ)(R_E u_B - û) + aᵀ p0`;
+    /// - `d = [T_SO3^{-T}(Ω) p; Ω]` (formulation.md §1.1), so
+    ///   `d - d0 = [T^{-T}(Ω)(p - p0) + (T^{-T}(Ω) - T^{-T}(Ω0)) p0; δ]`, the change of
+    ///   `T^{-1}` by [`so3_rjac_inv_change`].
+    fn element_change(&self, q: &[f64], i: usize) -> (Vec6, Vec6) {
+        let e = &self.elements[i];
+        let e0 = &self.relative0[i];
+        let (a, b) = self.element_motions(q, i);
+        let at = a.m.transpose();
+        let yt = e0.r.transpose() * at * e0.r;
+        let delta = yt + b.m + yt * b.m;
+        let w = so3_log(&(e0.r + e0.r * delta));
+        let w0 = e.d0.fixed_rows::<3>(3).into_owned();
+        let dw = w - w0;
+        let chord = e0.r * b.u - a.u;
+        let dp = chord + at * chord + at * e0.x;
+        let du = so3_rjac_inv(&w).transpose() * dp + so3_rjac_inv_change(&w0, &dw).transpose() * e0.x;
+        let dd = Vec6::new(du.x, du.y, du.z, dw.x, dw.y, dw.z);
+        (e.d0 + dd, dd)
     }
 
     /// Whether some element starts through an offset (a frame with joints).
@@ -359,7 +478,7 @@ impl Se3Beam {
     /// `out = q ∘ exp(x)` nodewise.
     pub fn retract(&self, q: &[f64], x: &[f64], out: &mut [f64]) {
         for k in 0..self.nodes() {
-            set_node(out, k, &node(q, k).rplus(&self.node_vec(x, k)));
+            Motion::of(q, k).rplus(&self.node_vec(x, k)).write(out, k);
         }
     }
 
@@ -369,7 +488,7 @@ impl Se3Beam {
             if d.iter().all(Option::is_none) {
                 continue;
             }
-            let h = node(qa, k).between(&node(qb, k)).log();
+            let h = Motion::of(qa, k).between(&Motion::of(qb, k)).log();
             for (c, i) in d.iter().enumerate() {
                 if let Some(i) = i {
                     out[*i] = h[c];
@@ -392,9 +511,9 @@ impl Se3Beam {
         }
         let mut ke = Mat12::zeros();
         for (i, e) in self.elements.iter().enumerate() {
-            let d = self.element_relative(q, i);
+            let (d, dd) = self.element_change(q, i);
             let map = self.dofs.element(e.a, e.b);
-            let mut ge = e.forces(&self.stiffness, &d, kt.is_some().then_some(&mut ke));
+            let mut ge = e.forces_with_change(&self.stiffness, &d, &dd, kt.is_some().then_some(&mut ke));
             to_node_vec(self.offsets[i].as_ref(), &mut ge);
             scatter_vector(&map, &ge, g);
             if let Some(k) = kt.as_deref_mut() {
@@ -428,7 +547,7 @@ impl Se3Beam {
     }
 
     pub fn strain_energy(&self, q: &[f64]) -> f64 {
-        self.elements.iter().enumerate().map(|(i, e)| e.energy(&self.stiffness, &self.element_relative(q, i))).sum()
+        self.elements.iter().enumerate().map(|(i, e)| e.energy_of_change(&self.stiffness, &self.element_change(q, i).1)).sum()
     }
 
     /// `½ vᵀ M v`.
@@ -440,7 +559,7 @@ impl Se3Beam {
 
     /// Global node positions.
     pub fn node_positions(&self, q: &[f64]) -> Vec<Vector3<f64>> {
-        (0..self.nodes()).map(|k| node(q, k).x).collect()
+        (0..self.nodes()).map(|k| self.node_frame(q, k).x).collect()
     }
 
     /// Normal of the plane holding the reference line: from the first two non-parallel
@@ -450,10 +569,7 @@ impl Se3Beam {
         let x = Se3Beam::node_positions(self, &self.reference);
         let total: f64 = self.elements.iter().map(|e| e.l).sum();
         let t0 = (x[1] - x[0]).normalize();
-        let n = x
-            .windows(2)
-            .find_map(|w| t0.cross(&(w[1] - w[0]).normalize()).try_normalize(1e-9))
-            .unwrap_or_else(|| node(&self.reference, 0).r.column(2).into_owned());
+        let n = x.windows(2).find_map(|w| t0.cross(&(w[1] - w[0]).normalize()).try_normalize(1e-9)).unwrap_or_else(|| self.frames[0].r.column(2).into_owned());
         x.iter().all(|p| n.dot(&(p - x[0])).abs() <= 1e-9 * total).then_some(n)
     }
 
@@ -466,7 +582,7 @@ impl Se3Beam {
         let n = self.plane_normal()?;
         let mut out = vec![0.0; phi.len()];
         for (k, d) in self.dofs.node_dofs.iter().enumerate() {
-            let nl = node(&self.reference, k).r.transpose() * n;
+            let nl = self.frames[k].r.transpose() * n;
             let v = self.node_vec(phi, k);
             let u = nl * nl.dot(&v.fixed_rows::<3>(0));
             let w = v.fixed_rows::<3>(3) - nl * nl.dot(&v.fixed_rows::<3>(3));
@@ -485,12 +601,12 @@ impl Se3Beam {
         (all > 0.0).then(|| quad(&out) / all)
     }
 
-    /// Frame of the reference line at arc-length fraction `station`, by the element's own
-    /// exponential interpolation ([P] (25)). A straight beam has a uniform mesh; a frame's
-    /// members may not, so there the station is located by the reference element lengths.
-    pub fn frame_at(&self, q: &[f64], station: f64) -> Se3 {
+    /// The element and the fraction of it at arc-length fraction `station`. A straight beam
+    /// has a uniform mesh; a frame's members may not, so there the station is located by the
+    /// reference element lengths.
+    fn locate(&self, station: f64) -> (usize, f64) {
         let ne = self.elements.len();
-        let (i, xi) = if self.has_joints() {
+        if self.has_joints() {
             let total: f64 = self.elements.iter().map(|e| e.l).sum();
             let mut s = station.clamp(0.0, 1.0) * total;
             let mut i = 0;
@@ -503,14 +619,32 @@ impl Se3Beam {
             let s = station.clamp(0.0, 1.0) * ne as f64;
             let i = (s.floor() as usize).min(ne - 1);
             (i, s - i as f64)
-        };
-        let (a, b) = self.element_frames(q, i);
-        a.rplus(&(xi * relative(&a, &b)))
+        }
     }
 
-    /// Global displacement of the reference-line point at `station` from its reference position.
+    /// Frame of the reference line at arc-length fraction `station`, by the element's own
+    /// exponential interpolation ([P] (25)): `(H0_A C_A) Ĝ_A exp(ξ d)`.
+    pub fn frame_at(&self, q: &[f64], station: f64) -> Se3 {
+        let (i, xi) = self.locate(station);
+        let (a, _) = self.element_motions(q, i);
+        a.frame(&self.start_frame(i)).compose(&Se3::exp(&(xi * self.element_change(q, i).0)))
+    }
+
+    /// Global displacement of the reference-line point at `station` from its reference
+    /// position, formed from the motions as the strains are: in the start frame `H0_A C_A`
+    /// it is `û + t(ξd) - t(ξd0) + a t(ξd)` (`Ĝ_A = (I + a, û)`, `t(h)` the translation of
+    /// `exp(h)`, `T_SO3(ξΩ)ᵀ ξU`), whose change `t(ξd) - t(ξd0)` is taken from `d - d0` by
+    /// [`so3_rjac_change`].
     pub fn displacement_at(&self, q: &[f64], station: f64) -> Vector3<f64> {
-        self.frame_at(q, station).x - self.frame_at(&self.reference, station).x
+        let (i, xi) = self.locate(station);
+        let (a, _) = self.element_motions(q, i);
+        let dd = self.element_change(q, i).1;
+        let d0 = &self.elements[i].d0;
+        let (w0, dw) = (xi * d0.fixed_rows::<3>(3), xi * dd.fixed_rows::<3>(3));
+        let (u0, du) = (xi * d0.fixed_rows::<3>(0), xi * dd.fixed_rows::<3>(0));
+        let t = so3_rjac(&(w0 + dw)).transpose() * (u0 + du);
+        let dt = so3_rjac(&(w0 + dw)).transpose() * du + so3_rjac_change(&w0, &dw).transpose() * u0;
+        self.start_frame(i).r * (a.u + dt + a.m * t)
     }
 
     /// Configuration reached from the reference by `amplitude * φ` (free dofs, local
@@ -521,9 +655,7 @@ impl Se3Beam {
         let mut q = self.reference.clone();
         for k in 0..self.nodes() {
             let h = amplitude * self.node_vec(phi, k);
-            let h0 = node(&self.reference, k);
-            let moved = Se3 { r: h0.r * so3_exp(&h.fixed_rows::<3>(3).into_owned()), x: h0.x + h0.r * h.fixed_rows::<3>(0) };
-            set_node(&mut q, k, &moved);
+            Motion { u: h.fixed_rows::<3>(0).into_owned(), m: so3_expm1(&h.fixed_rows::<3>(3).into_owned()) }.write(&mut q, k);
         }
         q
     }
@@ -590,6 +722,25 @@ impl Model for Se3Beam {
 
     fn reference(&self) -> &[f64] {
         &self.reference
+    }
+
+    /// The shortest element: the motions are added to reference chords of that size.
+    fn resolution(&self) -> f64 {
+        self.elements.iter().fold(f64::INFINITY, |m, e| m.min(e.l))
+    }
+
+    /// Checkpoints written before the motions from the reference (`LNC1` to `LNC5`) hold the
+    /// absolute frames `H`.
+    fn absolute_in(&self, layout: Translations) -> bool {
+        layout != Translations::AsModel
+    }
+
+    fn absolute_to_model(&self, q: &mut [f64]) {
+        for (k, h0) in self.frames.iter().enumerate() {
+            let c = &q[NODE_LEN * k..NODE_LEN * (k + 1)];
+            let h = Se3 { x: Vector3::new(c[0], c[1], c[2]), r: Matrix3::from_column_slice(&c[3..12]) };
+            Motion::from_frame(h0, &h).write(q, k);
+        }
     }
 
     fn is_vector_space(&self) -> bool {

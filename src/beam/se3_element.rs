@@ -132,14 +132,25 @@ impl Se3Element {
 
     /// Strain energy `W = (l/2) εᵀ K_c ε` ([P] (13), exact since ε is constant).
     pub fn energy(&self, k: &SectionStiffness3, d: &Vec6) -> f64 {
-        let e = self.strain(d);
+        self.energy_of_change(k, &(d - self.d0))
+    }
+
+    /// [`Self::energy`] from `d - d0` (which a caller may form more accurately than `d`).
+    pub fn energy_of_change(&self, k: &SectionStiffness3, dd: &Vec6) -> f64 {
+        let e = dd / self.l;
         0.5 * self.l * e.dot(&k.diag().component_mul(&e))
     }
 
     /// Internal forces `g = Pᵀ σ`, `σ = K_c ε` (formulation.md §2.3), and optionally the tangent
     /// `K = Pᵀ (K_c/l) P + [G(-d,σ); G(d,σ)] P` (§2.4; not symmetric away from equilibrium).
     pub fn forces(&self, k: &SectionStiffness3, d: &Vec6, tangent: Option<&mut Mat12>) -> Vec12 {
-        let sigma = k.diag().component_mul(&self.strain(d));
+        self.forces_with_change(k, d, &(d - self.d0), tangent)
+    }
+
+    /// [`Self::forces`] with the strain taken from `dd = d - d0` (formed by the caller without
+    /// the cancellation of `d - d0`: a tiny motion's strain is far below the round-off of `d`).
+    pub fn forces_with_change(&self, k: &SectionStiffness3, d: &Vec6, dd: &Vec6, tangent: Option<&mut Mat12>) -> Vec12 {
+        let sigma = k.diag().component_mul(&(dd / self.l));
         let p = strain_operator(d);
         let g = p.transpose() * sigma;
         if let Some(kt) = tangent {

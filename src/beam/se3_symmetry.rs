@@ -7,12 +7,18 @@
 //! beam then comes in a continuous family (a planar NNM in every plane through the axis), and
 //! shooting needs a condition against the family's direction.
 //!
-//! The generator at a state: `δq_k = Ad_{H_k^{-1}} ĝ - ê₁` (right-trivialised increment of
-//! `g H_k r^{-1}`) and `δv_k = ad_{ê₁} w_k` (the body velocity turns as `Ad_r w`).
+//! Every reference frame lies on the axis with its axis 1 along it, so `H0_k^{-1} g H0_k = r`
+//! and on the nodes' motions from the reference (`H_k = H0_k G_k`) the turn is the
+//! conjugation `G_k → r G_k r^{-1}`, which keeps a small motion's digits.
+//!
+//! The generator at a state: `δq_k = Ad_{G_k^{-1}} ê₁ - ê₁` (right-trivialised increment of
+//! `r G_k r^{-1}`; `Ad_{H_k^{-1}} ĝ - ê₁` in absolute frames) and `δv_k = ad_{ê₁} w_k` (the body
+//! velocity turns as `Ad_r w`).
 
-use super::se3_beam::{Se3Beam, node, set_node};
+use super::se3_beam::{Motion, Se3Beam};
 use crate::lie::LieGroup;
 use crate::lie::se3::{Se3, Vec6, ad, adj};
+use nalgebra::Vector3;
 
 /// Relative tolerance of the equalities the symmetry needs (stiffness and inertia of the two
 /// bending directions, alignment of the reference frames).
@@ -37,11 +43,11 @@ impl Se3Beam {
         if ends.iter().any(|d| d[1].is_some() != d[2].is_some() || d[4].is_some() != d[5].is_some()) {
             return None;
         }
-        let h0 = node(self.reference(), 0);
+        let h0 = self.reference_frame(0);
         let d = h0.r.column(0).into_owned();
-        let scale = (node(self.reference(), self.nodes() - 1).x - h0.x).norm().max(f64::MIN_POSITIVE);
+        let scale = (self.reference_frame(self.nodes() - 1).x - h0.x).norm().max(f64::MIN_POSITIVE);
         for j in 1..self.nodes() {
-            let h = node(self.reference(), j);
+            let h = self.reference_frame(j);
             let off = h.x - h0.x;
             if (h.r - h0.r).abs().max() > SAME.sqrt() || (off - off.dot(&d) * d).norm() > SAME.sqrt() * scale {
                 return None;
@@ -55,13 +61,19 @@ impl Se3Beam {
     /// The symmetry's generator at `(q, v)` over the free dofs, `[δq; δv]` (module doc);
     /// empty when the beam has none ([`Self::axial_symmetry`]).
     pub fn axial_generator(&self, q: &[f64], v: &[f64]) -> Vec<f64> {
-        let Some(g) = self.axial_symmetry() else { return Vec::new() };
+        if self.axial_symmetry().is_none() {
+            return Vec::new();
+        }
         let n = self.ndof();
         let e1 = Vec6::new(0.0, 0.0, 0.0, 1.0, 0.0, 0.0);
         let turn = ad(&e1);
         let mut out = vec![0.0; 2 * n];
         for (k, d) in self.dofs.node_dofs.iter().enumerate() {
-            let dq = adj(&node(q, k).inverse()) * g - e1;
+            // Ad_{G^{-1}} [0; e₁] - [0; e₁] = [(I + m)ᵀ (e₁ × u); mᵀ e₁] for G = (I + m, u)
+            let g = Motion::of(q, k);
+            let (mt, e) = (g.m.transpose(), Vector3::x());
+            let (t, w) = (e.cross(&g.u) + mt * e.cross(&g.u), mt * e);
+            let dq = Vec6::new(t.x, t.y, t.z, w.x, w.y, w.z);
             let dv = turn * self.node_vec(v, k);
             for (c, i) in d.iter().enumerate() {
                 if let Some(i) = i {
@@ -78,11 +90,13 @@ impl Se3Beam {
     /// `q_out = S_θ q`: every node `H_k → g_θ H_k r_θ^{-1}` (module doc); false, with `q_out`
     /// untouched, without the symmetry.
     pub fn axial_turn(&self, angle: f64, q: &[f64], q_out: &mut [f64]) -> bool {
-        let Some(g) = self.axial_symmetry() else { return false };
-        let g = Se3::exp(&(angle * g));
-        let r_inv = Se3::exp(&Vec6::new(0.0, 0.0, 0.0, -angle, 0.0, 0.0));
+        if self.axial_symmetry().is_none() {
+            return false;
+        }
+        let r = Se3::exp(&Vec6::new(0.0, 0.0, 0.0, angle, 0.0, 0.0));
         for k in 0..self.nodes() {
-            set_node(q_out, k, &g.compose(&node(q, k)).compose(&r_inv));
+            // r G r^{-1} (module doc): the conjugation of a motion by the pure rotation r^{-1}
+            Motion::of(q, k).conjugated(&r.inverse()).write(q_out, k);
         }
         true
     }
@@ -172,7 +186,7 @@ mod tests {
         let rel = |a: f64, c: f64| (a - c).abs() / a.abs();
         assert!(rel(b.strain_energy(&q), b.strain_energy(&turned_q)) < 1e-11, "{} {}", b.strain_energy(&q), b.strain_energy(&turned_q));
         // the clamped node stays where it was: the turn maps the supports onto themselves
-        let (h0, t0) = (node(b.reference(), 0), node(&turned(&b, b.reference(), 0.7), 0));
+        let (h0, t0) = (b.node_frame(b.reference(), 0), b.node_frame(&turned(&b, b.reference(), 0.7), 0));
         assert!((h0.r - t0.r).abs().max() < 1e-14 && (h0.x - t0.x).norm() < 1e-15);
         // the body velocities turn by Ad_r: the kinetic energy is unchanged
         let mut turned_v = v.clone();

@@ -155,7 +155,6 @@ fn check_sensitivities_tol(b: &dyn Model, qbase: &[f64], qamp: f64, vamp: f64, p
 /// `d = l [1, 0, 0, κ]`, `κ = (1.0, 0.8, 1.2)` rad/m (twist and both curvatures, tip rotation
 /// 1.7 rad): the SE(3) analogue of the bent cantilever, stressed in bending and torsion only.
 fn helical_se3_cantilever(ne: usize) -> (crate::beam::se3_beam::Se3Beam, Vec<f64>) {
-    use crate::beam::se3_beam::{node, set_node};
     use crate::lie::LieGroup;
     use crate::lie::se3::{Se3, Vec6};
     let mut spec = JobSpec::from_json(include_str!("../../jobs/cantilever-nnm1-se2.json")).unwrap();
@@ -168,8 +167,8 @@ fn helical_se3_cantilever(ne: usize) -> (crate::beam::se3_beam::Se3Beam, Vec<f64
     let step = Se3::exp(&Vec6::new(l, 0.0, 0.0, l, 0.8 * l, 1.2 * l));
     let mut q = b.reference().to_vec();
     for k in 1..=ne {
-        let h = node(&q, k - 1).compose(&step);
-        set_node(&mut q, k, &h);
+        let h = b.node_frame(&q, k - 1).compose(&step);
+        b.set_node_frame(&mut q, k, &h);
     }
     (b, q)
 }
@@ -375,7 +374,7 @@ fn the_damped_fallback_solves_steps_the_simplified_iteration_cannot() {
 /// `(axis + 1) % 3`, for `duration` with step `h`. Returns the smallest cosine between that
 /// body axis and its initial direction, and the largest relative energy deviation.
 fn spun_body(axis: usize, h: f64, duration: f64) -> (f64, f64) {
-    use crate::beam::se3_beam::{Se3Beam, Se3BeamParams, node, straight_frames};
+    use crate::beam::se3_beam::{Se3Beam, Se3BeamParams, straight_frames};
     use crate::beam::section::{Material, Section};
     use nalgebra::Vector3;
     let nodes = straight_frames(Vector3::zeros(), Vector3::x(), Vector3::y(), 0.1, 4).unwrap();
@@ -393,10 +392,10 @@ fn spun_body(axis: usize, h: f64, duration: f64) -> (f64, f64) {
     let mut omega = Vector3::zeros();
     omega[axis] = rate;
     omega[(axis + 1) % 3] = 1e-3 * rate;
-    let centre = node(b.reference(), 2).x;
+    let centre = b.reference_frame(2).x;
     let mut v0 = vec![0.0; b.ndof()];
     for k in 0..b.nodes() {
-        let h0 = node(b.reference(), k);
+        let h0 = *b.reference_frame(k);
         let (u, w) = (h0.r.transpose() * omega.cross(&(h0.x - centre)), h0.r.transpose() * omega);
         for c in 0..3 {
             v0[6 * k + c] = u[c];
@@ -406,11 +405,11 @@ fn spun_body(axis: usize, h: f64, duration: f64) -> (f64, f64) {
     let mut st = Stepper::new(&b, 1.0);
     let mut s = st.initial_state(b.reference(), &v0).unwrap();
     let e0 = energy(&b, &s);
-    let a0 = node(&s.q, 2).r.column(axis).into_owned();
+    let a0 = b.node_frame(&s.q, 2).r.column(axis).into_owned();
     let (mut min_cos, mut dev) = (1.0f64, 0.0f64);
     for _ in 0..(duration / h).round() as usize {
         st.step(&mut s, h).unwrap();
-        min_cos = min_cos.min(node(&s.q, 2).r.column(axis).dot(&a0));
+        min_cos = min_cos.min(b.node_frame(&s.q, 2).r.column(axis).dot(&a0));
         dev = dev.max((energy(&b, &s) / e0 - 1.0).abs());
     }
     (min_cos, dev)

@@ -69,6 +69,36 @@ pub fn so3_rjac_inv(w: &V3) -> M3 {
     M3::identity() + 0.5 * s + series::kcoef(p) * s * s
 }
 
+/// `exp_SO3(Ω) - I = a Ω̃ + b Ω̃²` without forming I: a rotation near the identity keeps the
+/// digits of its small entries on the diagonal too (`-b (φ² - Ω_i²)`).
+pub fn so3_expm1(w: &V3) -> M3 {
+    let p = w.norm();
+    let s = skew(w);
+    series::sinc(p) * s + series::cosc2(p) * s * s
+}
+
+/// `T_SO3^{-1}(Ω0 + δ) - T_SO3^{-1}(Ω0)` from δ, without the cancellation of the difference
+/// (formulation.md §1.1): with `Ω = Ω0 + δ`, `Ω̃² - Ω̃0² = δ̃ Ω̃ + Ω̃0 δ̃`, so the change is
+/// `½ δ̃ + k(φ) (δ̃ Ω̃ + Ω̃0 δ̃) + (k(φ) - k(φ0)) Ω̃0²`, the change of k by
+/// [`series::kcoef_change`].
+pub fn so3_rjac_inv_change(w0: &V3, dw: &V3) -> M3 {
+    let w = w0 + dw;
+    let (s0, sd, s) = (skew(w0), skew(dw), skew(&w));
+    // φ² - φ0² = δ·(2Ω0 + δ)
+    let dk = series::kcoef_change(w0.norm(), dw.dot(&(2.0 * w0 + dw)));
+    0.5 * sd + series::kcoef(w.norm()) * (sd * s + s0 * sd) + dk * s0 * s0
+}
+
+/// `T_SO3(Ω0 + δ) - T_SO3(Ω0)` from δ, as [`so3_rjac_inv_change`]:
+/// `-b(φ) δ̃ - (b(φ) - b(φ0)) Ω̃0 + c(φ) (δ̃ Ω̃ + Ω̃0 δ̃) + (c(φ) - c(φ0)) Ω̃0²`.
+pub fn so3_rjac_change(w0: &V3, dw: &V3) -> M3 {
+    let w = w0 + dw;
+    let (s0, sd, s) = (skew(w0), skew(dw), skew(&w));
+    let (p, p0, dpsq) = (w.norm(), w0.norm(), dw.dot(&(2.0 * w0 + dw)));
+    let (b, c) = (series::cosc2(p), series::sinc3(p));
+    -b * sd - series::cosc2_change(p0, dpsq) * s0 + c * (sd * s + s0 * sd) + series::sinc3_change(p0, dpsq) * s0 * s0
+}
+
 /// Rotation vector of R in the ball |Ω| ≤ π (Shepperd's pivot, q0 ≥ 0).
 pub fn so3_log(r: &M3) -> V3 {
     let tr = r.trace();
@@ -351,6 +381,34 @@ mod tests {
         assert!((adj(&g) * xi - rhs).norm() < 1e-13);
         let w = Vec6::new(1.0, -2.0, 0.5, 0.3, 0.7, -0.2);
         assert!((ad(&xi).transpose() * w - breve(&w) * xi).norm() < 1e-14);
+    }
+
+    /// The changes of `T_SO3^{-1}`, `T_SO3` and `exp_SO3 - I` are the plain differences where
+    /// those are accurate, and linear in a tiny change (from 1e-9 to 1e-12: 1e-3 of it, to
+    /// the second-order part's 1e-9) where the plain differences keep only `ε` of it, from
+    /// any `Ω0` below the series' 0.3 rad (above, the coefficients' closed-form differences
+    /// keep `ε/|δ|` of theirs: 3e-4 of a 1e-12 change at 0.8 rad).
+    #[test]
+    fn changes_of_the_rotation_operators_are_the_differences_without_cancellation() {
+        let dir = V3::new(0.2, -0.7, 0.4);
+        for &p0 in &[0.0, 1e-4, 0.05, 0.8, 2.5] {
+            let w0 = V3::new(0.3, -0.5, 0.8).normalize() * p0;
+            let dw = dir * 0.3;
+            let plain_inv = so3_rjac_inv(&(w0 + dw)) - so3_rjac_inv(&w0);
+            let plain = so3_rjac(&(w0 + dw)) - so3_rjac(&w0);
+            assert!((so3_rjac_inv_change(&w0, &dw) - plain_inv).norm() < 1e-14, "φ0 = {p0}");
+            assert!((so3_rjac_change(&w0, &dw) - plain).norm() < 1e-14, "φ0 = {p0}");
+            assert!((so3_expm1(&(w0 + dw)) - (so3_exp(&(w0 + dw)) - M3::identity())).norm() < 1e-15);
+            for (f, name) in [(so3_rjac_inv_change as fn(&V3, &V3) -> M3, "T^-1"), (so3_rjac_change, "T")].into_iter().filter(|_| p0 < 0.3) {
+                let (big, small) = (f(&w0, &(dir * 1e-9)), f(&w0, &(dir * 1e-12)));
+                let err = (big * 1e-3 - small).norm() / small.norm();
+                assert!(err < 1e-8, "{name} at φ0 = {p0}: linear to {err:e}");
+            }
+        }
+        // exp - I keeps the diagonal's second-order digits: -(φ² - Ω_i²)/2
+        let w = V3::new(1e-9, 2e-9, -3e-9);
+        let e = so3_expm1(&w);
+        assert!((e[(0, 0)] + 0.5 * (w.norm_squared() - w.x * w.x)).abs() < 1e-33);
     }
 
     proptest! {

@@ -69,6 +69,58 @@ pub fn alpha_change(p0: f64, p: f64) -> f64 {
     }
 }
 
+/// Taylor coefficients in φ² of [`kcoef`] (`|B_2j|/(2j)!`), [`cosc2`] and [`sinc3`]; each
+/// sums to round-off for φ < 0.3 with 8 terms (the last term below 1e-20).
+const KCOEF_SERIES: [f64; 8] =
+    [1.0 / 12.0, 1.0 / 720.0, 1.0 / 30240.0, 1.0 / 1209600.0, 1.0 / 47900160.0, 691.0 / 1307674368000.0, 1.0 / 74724249600.0, 3617.0 / 10670622842880000.0];
+const COSC2_SERIES: [f64; 8] =
+    [0.5, -1.0 / 24.0, 1.0 / 720.0, -1.0 / 40320.0, 1.0 / 3628800.0, -1.0 / 479001600.0, 1.0 / 87178291200.0, -1.0 / 20922789888000.0];
+const SINC3_SERIES: [f64; 8] =
+    [1.0 / 6.0, -1.0 / 120.0, 1.0 / 5040.0, -1.0 / 362880.0, 1.0 / 39916800.0, -1.0 / 6227020800.0, 1.0 / 1307674368000.0, -1.0 / 355687428096000.0];
+/// Below this angle the changes sum their series; above, they are the closed forms'
+/// differences, whose round-off (`ε` of the coefficient) is what a change smaller than `ε`
+/// relative keeps (no element of the SE(3) beam is curved so far: their `Ω0` is 0).
+const CHANGE_SERIES_BELOW: f64 = 0.3;
+
+/// `f(φ) - f(φ0)` for an even f with Taylor coefficients `c` in φ², from `x = φ0²` and
+/// `dx = φ² - φ0²` (formed by the caller without cancellation): `Σ c_j (y^j - x^j)`,
+/// `y^j - x^j = y (y^{j-1} - x^{j-1}) + x^{j-1} dx`.
+fn even_series_change(c: &[f64], x: f64, dx: f64) -> f64 {
+    let y = x + dx;
+    let (mut d, mut xp, mut sum) = (0.0, 1.0, 0.0);
+    for cj in &c[1..] {
+        d = y * d + xp * dx;
+        xp *= x;
+        sum += cj * d;
+    }
+    sum
+}
+
+fn even_change(f: fn(f64) -> f64, c: &[f64], p0: f64, p0sq: f64, dpsq: f64) -> f64 {
+    let psq = p0sq + dpsq;
+    if p0.abs() < CHANGE_SERIES_BELOW && psq < CHANGE_SERIES_BELOW * CHANGE_SERIES_BELOW {
+        even_series_change(c, p0sq, dpsq)
+    } else {
+        f(psq.max(0.0).sqrt()) - f(p0)
+    }
+}
+
+/// `k(φ) - k(φ0)` ([`kcoef`]) from `φ0` and `φ² - φ0²`, without the cancellation of the
+/// difference (and of the closed form's `1 - α`, which keeps only `ε/φ²` of k).
+pub fn kcoef_change(p0: f64, dpsq: f64) -> f64 {
+    even_change(kcoef, &KCOEF_SERIES, p0, p0 * p0, dpsq)
+}
+
+/// `cosc2(φ) - cosc2(φ0)` from `φ0` and `φ² - φ0²`, as [`kcoef_change`].
+pub fn cosc2_change(p0: f64, dpsq: f64) -> f64 {
+    even_change(cosc2, &COSC2_SERIES, p0, p0 * p0, dpsq)
+}
+
+/// `sinc3(φ) - sinc3(φ0)` from `φ0` and `φ² - φ0²`, as [`kcoef_change`].
+pub fn sinc3_change(p0: f64, dpsq: f64) -> f64 {
+    even_change(sinc3, &SINC3_SERIES, p0, p0 * p0, dpsq)
+}
+
 /// α(φ) = (φ/2) cot(φ/2) (even; singular at φ = ±2π).
 pub fn alpha(p: f64) -> f64 {
     if p.abs() < 1e-2 {

@@ -39,13 +39,17 @@ pub struct Checkpoint {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Translations {
-    /// as the model holds them ([`crate::model::Model::reference`]: the SE(2) beam's from each
-    /// node's reference position)
+    /// as the model holds them ([`crate::model::Model::reference`]: the SE(2) beam's
+    /// translations from each node's reference position, the SE(3) beam's motions from each
+    /// node's reference frame; store encodings `LNC6`, `LNC7`)
     #[default]
     AsModel,
-    /// absolute: SE(2) checkpoints written before the SE(2) beam held translations from the
+    /// absolute: checkpoints written before the SE(2) beam held translations from the
     /// reference (store encodings `LNC1` to `LNC3`)
     Absolute,
+    /// SE(2) translations from the reference, SE(3) frames absolute: checkpoints written
+    /// before the SE(3) beam held motions from the reference (`LNC4`, `LNC5`)
+    PlanarFromReference,
 }
 
 impl Translations {
@@ -61,9 +65,9 @@ impl Checkpoint {
     pub fn adopted(&self, model: &dyn crate::model::Model) -> std::borrow::Cow<'_, Checkpoint> {
         match self.translations {
             Translations::AsModel => std::borrow::Cow::Borrowed(self),
-            Translations::Absolute => {
+            layout => {
                 let mut cp = self.clone();
-                if cp.q_base.len() == model.config_len() {
+                if cp.q_base.len() == model.config_len() && model.absolute_in(layout) {
                     model.absolute_to_model(&mut cp.q_base);
                 }
                 cp.translations = Translations::AsModel;

@@ -159,6 +159,28 @@ fn an_orbit_of_a_ten_thousandth_of_the_thickness_closes_to_1e_10() {
     }
 }
 
+/// An SE(3) orbit of 1 µm (1e-4 of the L-frame's 10 mm section, its NNM2 in plane, 4
+/// elements an arm, 128 steps, half periods) closes to a relative residual of 1e-10: the
+/// nodes' motions from their reference frames and the strains formed from them leave the
+/// residual a floor far below that of absolute frames (docs/method.md, "Tiny amplitudes"; the
+/// second arm's frames are turned, whose rotation entries of order 1 kept `ε` of round-off).
+#[test]
+fn an_se3_orbit_of_a_micrometre_closes_to_1e_10() {
+    let mut spec = JobSpec::from_json(include_str!("../../jobs/l-frame-nnm2-se3.json")).unwrap();
+    spec.beam.elements = 8;
+    spec.beam.members.iter_mut().for_each(|member| member.elements = 4);
+    (spec.nnm.start_amplitude_m, spec.integration.steps_per_period, spec.continuation.tolerance) = (Some(1e-6), 128, 1e-10);
+    spec.validate().unwrap();
+    let m = build::model(&spec).unwrap();
+    let params = build::params(&spec, 1);
+    assert!(params.integrator.half_period && params.problem.mode == 2);
+    let mut c = Continuation::with_params(m.as_ref(), params);
+    let p = c.start(&mut Collect { points: vec![] }).unwrap().unwrap();
+    eprintln!("L-frame NNM2 at 1 µm: residual {:e} after {} iterations", p.residual, p.iterations);
+    assert!(p.residual < 1e-10, "residual {:e}", p.residual);
+    assert!(p.probes[0][0] > 0.0 && p.stable);
+}
+
 /// A branch turned back to rest stops there, by name: from the 6th point of the
 /// clamped-clamped NNM1 with its tangent reversed the steps (0.1 to 0.4 thicknesses) shrink the
 /// orbit until one comes within a tenth of the start orbit's distance from rest or crosses it

@@ -15,7 +15,7 @@
 //! linear buckling problem `(K_0 + s K_σ) φ = 0`). A beam with a mechanism (`K_0` singular)
 //! is normalised by the diagonal of `K_0` instead.
 
-use crate::beam::se3_beam::{NODE_LEN, Se3Beam, node};
+use crate::beam::se3_beam::{Motion, Se3Beam};
 use crate::lie::se3::so3_log;
 use crate::linalg::dense::generalized_symmetric_eigen;
 use crate::linalg::{BandLu, BandMatrix};
@@ -180,7 +180,7 @@ impl<'a> Newton<'a> {
         }
         for load in &self.loads {
             let dofs = self.beam.dofs.node_dofs[load.node];
-            let rt = node(q, load.node).r.transpose();
+            let rt = self.beam.node_frame(q, load.node).r.transpose();
             let (f, m) = (rt * (s * load.force_n), rt * (s * load.moment_nm));
             for c in 0..6 {
                 let v = if c < 3 { f[c] } else { m[c - 3] };
@@ -275,11 +275,11 @@ fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
 /// `R R_0ᵀ` (global axes, the turn from the reference frame, below π) and `R` by columns
 /// (the node's axes in global coordinates).
 pub fn pose(beam: &Se3Beam, q: &[f64], k: usize) -> ([f64; 3], [f64; 3], [f64; 9]) {
-    let h = node(q, k);
-    let h0 = node(beam.reference(), k);
-    let w = so3_log(&(h.r * h0.r.transpose()));
+    let h = beam.node_frame(q, k);
+    // R R0ᵀ = R0 (I + m) R0ᵀ: its rotation vector is R0 log(I + m)
+    let w = beam.reference_frame(k).r * so3_log(&Motion::of(q, k).to_se3().r);
     let mut r = [0.0; 9];
-    r.copy_from_slice(&q[NODE_LEN * k + 3..NODE_LEN * (k + 1)]);
+    r.copy_from_slice(h.r.as_slice());
     ([h.x.x, h.x.y, h.x.z], [w.x, w.y, w.z], r)
 }
 

@@ -5,9 +5,13 @@ use crate::nnm::Checkpoint;
 
 use crate::nnm::Translations;
 
-const MAGIC: &[u8; 4] = b"LNC4";
+const MAGIC: &[u8; 4] = b"LNC6";
 /// checkpoints of a moving start: `v_base` follows the tangent (`nv u32` after `nt`)
-const MAGIC_MOVING: &[u8; 4] = b"LNC5";
+const MAGIC_MOVING: &[u8; 4] = b"LNC7";
+/// `LNC6` and `LNC7` before SE(3) configurations held motions from the reference (read as
+/// [`Translations::PlanarFromReference`])
+const MAGIC_PLANAR: &[u8; 4] = b"LNC4";
+const MAGIC_MOVING_PLANAR: &[u8; 4] = b"LNC5";
 /// `LNC4` and `LNC5` before SE(2) configurations held translations from the reference
 /// (read as [`Translations::Absolute`])
 const MAGIC_ABSOLUTE: &[u8; 4] = b"LNC2";
@@ -26,17 +30,19 @@ pub fn bytes_to_f64s(b: &[u8]) -> Result<Vec<f64>, String> {
     Ok(b.chunks_exact(8).map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes"))).collect())
 }
 
-/// `LNC4, seq u64, nq u32, nt u32, period, step, period_scale, tongue_share, q_base[nq],
-/// tangent[nt]`; a checkpoint with a start velocity is `LNC5, seq, nq, nt, nv u32, the four
-/// scalars, q_base, tangent, v_base[nv]`. `LNC2` and `LNC3` are the same layouts with absolute
-/// translations in `q_base` ([`Translations`]), `LNC1` (still read) is `LNC2` without
-/// `tongue_share`.
+/// `LNC6, seq u64, nq u32, nt u32, period, step, period_scale, tongue_share, q_base[nq],
+/// tangent[nt]`; a checkpoint with a start velocity is `LNC7, seq, nq, nt, nv u32, the four
+/// scalars, q_base, tangent, v_base[nv]`. `LNC4` and `LNC5` are the same layouts with absolute
+/// SE(3) frames in `q_base`, `LNC2` and `LNC3` with absolute translations too
+/// ([`Translations`]); `LNC1` (still read) is `LNC2` without `tongue_share`.
 pub fn encode(cp: &Checkpoint) -> Vec<u8> {
     let moving = !cp.v_base.is_empty();
     let mut out = Vec::with_capacity(4 + 20 + 8 * (4 + cp.q_base.len() + cp.tangent.len() + cp.v_base.len()));
     out.extend_from_slice(match (moving, cp.translations) {
         (false, Translations::AsModel) => MAGIC,
         (true, Translations::AsModel) => MAGIC_MOVING,
+        (false, Translations::PlanarFromReference) => MAGIC_PLANAR,
+        (true, Translations::PlanarFromReference) => MAGIC_MOVING_PLANAR,
         (false, Translations::Absolute) => MAGIC_ABSOLUTE,
         (true, Translations::Absolute) => MAGIC_MOVING_ABSOLUTE,
     });
@@ -56,11 +62,18 @@ pub fn encode(cp: &Checkpoint) -> Vec<u8> {
 }
 
 pub fn decode(b: &[u8]) -> Result<Checkpoint, String> {
-    if b.len() < 20 || ![MAGIC, MAGIC_MOVING, MAGIC_ABSOLUTE, MAGIC_MOVING_ABSOLUTE, MAGIC_V1].contains(&&b[..4].try_into().expect("4 bytes")) {
+    const LAYOUTS: [(&[u8; 4], bool, Translations); 7] = [
+        (MAGIC, false, Translations::AsModel),
+        (MAGIC_MOVING, true, Translations::AsModel),
+        (MAGIC_PLANAR, false, Translations::PlanarFromReference),
+        (MAGIC_MOVING_PLANAR, true, Translations::PlanarFromReference),
+        (MAGIC_ABSOLUTE, false, Translations::Absolute),
+        (MAGIC_MOVING_ABSOLUTE, true, Translations::Absolute),
+        (MAGIC_V1, false, Translations::Absolute),
+    ];
+    let Some(&(_, moving, translations)) = LAYOUTS.iter().find(|(m, _, _)| b.len() >= 20 && &b[..4] == *m) else {
         return Err("not a lienm checkpoint".into());
-    }
-    let moving = &b[..4] == MAGIC_MOVING || &b[..4] == MAGIC_MOVING_ABSOLUTE;
-    let translations = if &b[..4] == MAGIC || &b[..4] == MAGIC_MOVING { Translations::AsModel } else { Translations::Absolute };
+    };
     let scalars = if &b[..4] == MAGIC_V1 { 3 } else { 4 };
     let word = |at: usize| u32::from_le_bytes(b[at..at + 4].try_into().expect("4 bytes")) as usize;
     let seq = u64::from_le_bytes(b[4..12].try_into().expect("8 bytes"));
@@ -133,12 +146,16 @@ mod tests {
         assert_eq!(back, moving);
         assert!(decode(&bytes[..bytes.len() - 8]).is_err());
         assert!(decode(&bytes[..22]).is_err());
-        // the layouts with absolute translations keep their tags both ways
+        // the older layouts keep their tags both ways
         for c in [cp.clone(), moving] {
-            let old = Checkpoint { translations: Translations::Absolute, ..c };
-            let bytes = encode(&old);
-            assert_eq!(&bytes[..4], if old.v_base.is_empty() { MAGIC_ABSOLUTE } else { MAGIC_MOVING_ABSOLUTE });
-            assert_eq!(decode(&bytes).unwrap(), old);
+            for (layout, tags) in
+                [(Translations::Absolute, [MAGIC_ABSOLUTE, MAGIC_MOVING_ABSOLUTE]), (Translations::PlanarFromReference, [MAGIC_PLANAR, MAGIC_MOVING_PLANAR])]
+            {
+                let old = Checkpoint { translations: layout, ..c.clone() };
+                let bytes = encode(&old);
+                assert_eq!(&bytes[..4], tags[usize::from(!old.v_base.is_empty())]);
+                assert_eq!(decode(&bytes).unwrap(), old);
+            }
         }
     }
 }

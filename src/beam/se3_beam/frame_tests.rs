@@ -28,7 +28,7 @@ fn l_frame(per_arm: usize, start: Support, end: Support) -> Se3Beam {
 
 /// Three members not in one plane, with joint angles other than 90° and reference vectors
 /// that twist the section from member to member.
-fn spatial_frame(start: Fixed6, end: Fixed6, mass: MassKind) -> Se3Beam {
+pub(super) fn spatial_frame(start: Fixed6, end: Fixed6, mass: MassKind) -> Se3Beam {
     let ms = [
         member(Vector3::new(1.0, 0.2, 0.0), 0.4, 3, Vector3::new(0.0, 1.0, 0.3)),
         member(Vector3::new(0.3, 1.0, 0.5), 0.3, 2, Vector3::new(1.0, 0.0, 1.0)),
@@ -141,7 +141,7 @@ fn frames_are_frame_invariant_with_six_rigid_modes_and_their_whole_mass() {
     let m = Se3::exp(&Vec6::new(2.0, -3.0, 1.0, 0.4, 2.2, -1.3));
     let mut q2 = q.clone();
     for k in 0..b.nodes() {
-        set_node(&mut q2, k, &m.compose(&node(&q, k)));
+        b.set_node_frame(&mut q2, k, &m.compose(&b.node_frame(&q, k)));
     }
     let (mut g1, mut g2) = (vec![0.0; b.ndof()], vec![0.0; b.ndof()]);
     b.internal(&q, &mut g1, None);
@@ -152,7 +152,7 @@ fn frames_are_frame_invariant_with_six_rigid_modes_and_their_whole_mass() {
     let dir = Vector3::new(0.3, -0.5, 0.8);
     let mut v = vec![0.0; b.ndof()];
     for k in 0..b.nodes() {
-        let local = node(b.reference(), k).r.transpose() * dir;
+        let local = b.reference_frame(k).r.transpose() * dir;
         for c in 0..3 {
             v[b.dofs.node_dofs[k][c].unwrap()] = local[c];
         }
@@ -342,7 +342,7 @@ fn l_frame_tip_deflection_matches_castigliano() {
         b.internal(b.reference(), &mut g, Some(&mut k));
         let tip = b.nodes() - 1;
         let global = Vector3::from_fn(|i, _| if i == component { 1.0 } else { 0.0 });
-        let local = node(b.reference(), tip).r.transpose() * global;
+        let local = b.reference_frame(tip).r.transpose() * global;
         let mut f = vec![0.0; n];
         for c in 0..3 {
             f[b.dofs.node_dofs[tip][c].unwrap()] = local[c];
@@ -350,7 +350,7 @@ fn l_frame_tip_deflection_matches_castigliano() {
         let mut lu = BandLu::new(n, w, w);
         lu.factor(&k).unwrap();
         lu.solve_in_place(&mut f);
-        let u = node(b.reference(), tip).r * b.node_vec(&f, tip).fixed_rows::<3>(0);
+        let u = b.reference_frame(tip).r * b.node_vec(&f, tip).fixed_rows::<3>(0);
         (u[component], b)
     };
     for (component, what) in [(2, "out of plane"), (0, "in plane")] {

@@ -113,7 +113,7 @@ fn superposed_rigid_motion_leaves_energy_and_local_forces_unchanged() {
     let m = Se3::exp(&Vec6::new(2.0, -3.0, 1.0, 0.4, 2.2, -1.3));
     let mut q2 = q.clone();
     for k in 0..b.nodes() {
-        set_node(&mut q2, k, &m.compose(&node(&q, k)));
+        b.set_node_frame(&mut q2, k, &m.compose(&b.node_frame(&q, k)));
     }
     let (mut g1, mut g2) = (vec![0.0; b.ndof()], vec![0.0; b.ndof()]);
     b.internal(&q, &mut g1, None);
@@ -269,12 +269,12 @@ fn end_moment_statics(b: &Se3Beam, local_moment: Vector3<f64>, steps: usize) -> 
 #[test]
 fn end_moment_rolls_the_cantilever_into_a_circle() {
     let b = beam(skew_dir(), Support::Clamped, Support::Free, MassKind::Lumped, 30);
-    let h0 = node(b.reference(), 0);
+    let h0 = *b.reference_frame(0);
     for (axis, ei) in [(2, b.stiffness.ei3), (1, b.stiffness.ei2)] {
         let mut m = Vector3::zeros();
         m[axis] = 2.0 * PI * ei;
         let (q, most) = end_moment_statics(&b, m, 200);
-        let tip = node(&q, b.nodes() - 1);
+        let tip = b.node_frame(&q, b.nodes() - 1);
         let closure = (tip.x - h0.x).norm();
         let frame = (tip.r - h0.r).norm();
         // centre: from the root, a radius L/2π along the direction the beam bends towards
@@ -295,9 +295,9 @@ fn end_moment_rolls_the_cantilever_into_a_circle() {
 fn end_torque_twists_the_tip_once_round() {
     let b = beam(skew_dir(), Support::Clamped, Support::Free, MassKind::Lumped, 30);
     let (q, most) = end_moment_statics(&b, Vector3::new(2.0 * PI * b.stiffness.gj, 0.0, 0.0), 40);
-    let (tip, tip0) = (node(&q, b.nodes() - 1), node(b.reference(), b.nodes() - 1));
-    let mid = node(&q, 15);
-    let half_turn = mid.r.column(1).dot(&node(b.reference(), 15).r.column(1));
+    let (tip, tip0) = (b.node_frame(&q, b.nodes() - 1), *b.reference_frame(b.nodes() - 1));
+    let mid = b.node_frame(&q, 15);
+    let half_turn = mid.r.column(1).dot(&b.reference_frame(15).r.column(1));
     eprintln!(
         "torque: tip position {:.1e} m, tip frame {:.1e}; mid-span axis 2 turned to cos = {half_turn:.6}; at most {most} Newton iterations per step",
         (tip.x - tip0.x).norm(),
@@ -349,4 +349,82 @@ fn displaced_mode_stores_the_linear_energy() {
             }
         }
     }
+}
+
+/// The change `d - d0` formed from the motions is the plain difference of the absolute
+/// frames' relative configuration where that is accurate (a large 3D motion of an oblique
+/// beam and of the spatial frame, joints included), and keeps its digits where it is not: a
+/// smooth motion scaled from 1e-9 to 1e-12 scales the change by 1e-3 to 1e-9 relative (its
+/// second-order part is 1e-9 of it), where the plain difference, whose round-off is `ε l`
+/// and `ε` against changes of about 1e-13, misses by far more. The displacement of a
+/// reference-line point is the plain difference of the frames too.
+#[test]
+fn the_strain_change_is_the_plain_difference_and_stays_linear_in_a_tiny_motion() {
+    let beams = [
+        beam(skew_dir(), Support::Free, Support::Free, MassKind::Lumped, 6),
+        super::frame_tests::spatial_frame(Fixed6([false; 6]), Fixed6([false; 6]), MassKind::Lumped),
+    ];
+    for (which, b) in beams.iter().enumerate() {
+        let q = deformed(b);
+        for i in 0..b.elements.len() {
+            let plain = b.element_relative(&q, i);
+            let (d, dd) = b.element_change(&q, i);
+            assert!((d - plain).norm() < 1e-13 * plain.norm(), "beam {which}, element {i}: {d} vs {plain}");
+            assert!((dd - (plain - b.elements[i].d0)).norm() < 1e-12 * dd.norm(), "beam {which}, element {i}");
+        }
+        for station in [0.0, 0.13, 0.5, 0.77, 1.0] {
+            let plain = b.frame_at(&q, station).x - b.frame_at(b.reference(), station).x;
+            let d = b.displacement_at(&q, station);
+            assert!((d - plain).norm() < 1e-13 * plain.norm(), "beam {which}, station {station}: {d} vs {plain}");
+        }
+        let x: Vec<f64> = (0..b.ndof()).map(|i| ((i as f64) * 0.37).sin()).collect();
+        let at = |s: f64| {
+            let xs: Vec<f64> = x.iter().map(|v| s * v).collect();
+            let mut qs = vec![0.0; b.config_len()];
+            b.retract(b.reference(), &xs, &mut qs);
+            (0..b.elements.len()).map(|i| (b.element_change(&qs, i).1, b.element_relative(&qs, i) - b.elements[i].d0)).collect::<Vec<_>>()
+        };
+        let (big, small) = (at(1e-9), at(1e-12));
+        let (mut worst, mut plain_worst) = (0.0f64, 0.0f64);
+        for ((u, pu), (w, pw)) in big.iter().zip(&small) {
+            worst = worst.max((u * 1e-3 - w).norm() / w.norm());
+            plain_worst = plain_worst.max((pu * 1e-3 - pw).norm() / pw.norm());
+        }
+        eprintln!("beam {which}: the change is linear to {worst:.1e}, the plain difference to {plain_worst:.1e}");
+        assert!(worst < 1e-7, "beam {which}: the change is linear only to {worst:e}");
+        assert!(plain_worst > 100.0 * worst, "beam {which}: the plain difference kept its digits ({plain_worst:e} against {worst:e})");
+    }
+}
+
+/// A checkpoint written before the motions from the reference (`LNC4`: absolute frames) is
+/// adopted as the same configuration in motions.
+#[test]
+fn an_absolute_checkpoint_is_adopted_as_motions() {
+    use crate::nnm::{Checkpoint, Translations};
+    let b = super::frame_tests::spatial_frame(Fixed6([true; 6]), Fixed6([false; 6]), MassKind::Lumped);
+    let q = deformed(&b);
+    let mut absolute = q.clone();
+    for k in 0..b.nodes() {
+        let h = b.node_frame(&q, k);
+        absolute[NODE_LEN * k..NODE_LEN * k + 3].copy_from_slice(h.x.as_slice());
+        absolute[NODE_LEN * k + 3..NODE_LEN * (k + 1)].copy_from_slice(h.r.as_slice());
+    }
+    let cp = Checkpoint {
+        seq: 3,
+        q_base: absolute,
+        v_base: Vec::new(),
+        period_s: 0.1,
+        tangent: vec![1.0],
+        step: 0.1,
+        period_scale_s: 0.1,
+        tongue_share: 0.0,
+        translations: Translations::PlanarFromReference,
+    };
+    let adopted = cp.adopted(&b);
+    assert_eq!(adopted.translations, Translations::AsModel);
+    let worst = adopted.q_base.iter().zip(&q).map(|(a, c)| (a - c).abs()).fold(0.0, f64::max);
+    assert!(worst < 1e-14, "{worst:e}");
+    // a configuration already in motions is borrowed as it is
+    let current = Checkpoint { q_base: q.clone(), translations: Translations::AsModel, ..cp };
+    assert!(matches!(current.adopted(&b), std::borrow::Cow::Borrowed(_)));
 }

@@ -108,7 +108,8 @@ fn the_l_frame_nnm1_branch_runs() {
     let tip = model.config_len() / crate::beam::se3_beam::NODE_LEN - 1;
     for (k, pt) in p.iter().enumerate() {
         let q = &pt.checkpoint.q_base;
-        let d = crate::beam::se3_beam::node(q, tip).x - crate::beam::se3_beam::node(model.reference(), tip).x;
+        // the tip's translation from its reference frame, whose axes are the global ones
+        let d = crate::beam::se3_beam::Motion::of(q, tip).u;
         eprintln!(
             "point {k}: {:.6} Hz (linear {f_h:.6}), tip {:.4} thicknesses, tip at rest: out of plane {:.2e} m, in plane {:.2e} m, residual {:.1e}",
             pt.frequency_hz,
