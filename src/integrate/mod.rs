@@ -4,9 +4,11 @@
 
 pub mod gen_alpha;
 pub mod sensitivity;
+pub mod tape;
 
 pub use gen_alpha::{GenAlpha, NewtonControl, State, StepError, Stepper};
 pub use sensitivity::{Columns, Sensitivity};
+pub use tape::Tape;
 
 /// Sees every state of an integration (step 0 = initial state); may ask to stop.
 pub trait Observer {
@@ -191,6 +193,39 @@ pub fn integrate(
         tracing::debug!(steps = st.damped_steps - damped_before, of = steps, "integration: damped fallback solved steps");
     }
     Ok(Orbit { end: s, sensitivity, newton_iterations: newton })
+}
+
+/// Integrates like [`integrate`] with sensitivities, but records each step's linearisation on
+/// `tape` instead of propagating columns ([`Tape::apply`] propagates directions afterwards).
+/// The steps are those of [`integrate`] with sensitivities, bit for bit (the stepper keeps its
+/// linearisation at every converged state either way).
+pub fn integrate_taped(
+    st: &mut Stepper,
+    q0: &[f64],
+    v0: &[f64],
+    duration: f64,
+    steps: usize,
+    qbar: &[f64],
+    tape: &mut Tape,
+    observer: &mut dyn Observer,
+) -> Result<Orbit, IntegrateError> {
+    let h = duration / steps as f64;
+    let fail = |step, source| IntegrateError::Step { step, steps, source };
+    let mut s = st.initial_state(q0, v0).map_err(|e| fail(0, e))?;
+    st.keep_linearisation = true;
+    tape.begin(st, &s, qbar, h, steps).map_err(|e| fail(0, e))?;
+    observer.observe(0, 0.0, &s);
+    let mut newton = 0;
+    for k in 1..=steps {
+        if observer.cancelled() {
+            return Err(IntegrateError::Cancelled);
+        }
+        st.step(&mut s, h).map_err(|e| fail(k, e))?;
+        newton += st.newton_iterations;
+        tape.push(st, &s);
+        observer.observe(k, k as f64 * h, &s);
+    }
+    Ok(Orbit { end: s, sensitivity: None, newton_iterations: newton })
 }
 
 /// Snapshots in flight between the stepping thread and the helper: the stepper may run this

@@ -83,15 +83,15 @@ pub struct Sensitivity {
 #[derive(Clone, Debug)]
 pub(crate) struct Chunk {
     /// first column of the chunk
-    first: usize,
-    q: Vec<Lanes>,
-    v: Vec<Lanes>,
-    vdot: Vec<Lanes>,
-    a: Vec<Lanes>,
+    pub(super) first: usize,
+    pub(super) q: Vec<Lanes>,
+    pub(super) v: Vec<Lanes>,
+    pub(super) vdot: Vec<Lanes>,
+    pub(super) a: Vec<Lanes>,
 }
 
 /// Column-major `n x m` into chunks of [`LANES`] columns (padded with zero columns).
-fn to_lanes(src: &[f64], n: usize, first: usize, m: usize) -> Vec<Lanes> {
+pub(super) fn to_lanes(src: &[f64], n: usize, first: usize, m: usize) -> Vec<Lanes> {
     let mut out = vec![[0.0; LANES]; n];
     for l in 0..LANES {
         let j = first + l;
@@ -158,8 +158,7 @@ impl Sensitivity {
                 Chunk { first, q: to_lanes(&q, n, first, m), v: to_lanes(&v, n, first, m), a: vd.clone(), vdot: vd }
             })
             .collect();
-        let z = vec![[0.0; LANES]; n];
-        let work = Work { xp: z.clone(), vp: z.clone(), w: z.clone(), y: z };
+        let work = Work::new(n);
         Ok(Sensitivity { n, m, columns, q: Vec::new(), v: Vec::new(), chunks, work })
     }
 
@@ -415,4 +414,11 @@ pub(crate) struct Work {
     vp: Vec<Lanes>,
     w: Vec<Lanes>,
     y: Vec<Lanes>,
+}
+
+impl Work {
+    pub(super) fn new(n: usize) -> Self {
+        let z = vec![[0.0; LANES]; n];
+        Work { xp: z.clone(), vp: z.clone(), w: z.clone(), y: z }
+    }
 }

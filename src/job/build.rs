@@ -1,13 +1,15 @@
 //! From a validated spec to a model: the one place that knows how spec fields map to physics.
 
 use super::spec::MemberSpec;
-use super::spec::{JobSpec, MembraneQuadrature, ModelKind, PhaseConditionSpec, SpecError};
+use super::spec::{JobSpec, LinearSolverSpec, MembraneQuadrature, ModelKind, PhaseConditionSpec, SpecError};
 use crate::beam::se3_beam::{Member, Se3Beam, Se3BeamParams, polyline_frames, straight_frames};
 use crate::beam::section::{Material, Section, rectangle_torsion_constant};
 use crate::beam::vk::{VkBeam, VkParams};
 use crate::beam::{BeamParams, Geometry, SeBeam, SectionInertia, SectionStiffness};
 use crate::model::Model;
-use crate::nnm::{Continuation, ContinuationParams, IntegratorOptions, NnmProblem, ParamError, Params, PhaseCondition, Shooter, Stops, TonguePolicy};
+use crate::nnm::{
+    Continuation, ContinuationParams, IntegratorOptions, LinearSolver, NnmProblem, ParamError, Params, PhaseCondition, Shooter, Stops, TonguePolicy,
+};
 use nalgebra::Vector3;
 
 pub use super::auto::{Choice, Purpose, resolve};
@@ -170,7 +172,20 @@ pub fn params_as_given(spec: &JobSpec, threads: usize) -> Params {
         PhaseConditionSpec::Rest => PhaseCondition::Rest,
         PhaseConditionSpec::Poincare => PhaseCondition::Poincare,
     };
-    let integrator = IntegratorOptions { steps_per_period: i.steps_per_period, rho_inf: i.rho_inf, half_period: i.half_period, threads, phase, whirl: i.whirl };
+    let linear_solver = match i.linear_solver {
+        LinearSolverSpec::Direct => LinearSolver::Direct,
+        LinearSolverSpec::Krylov => LinearSolver::Krylov,
+        LinearSolverSpec::Auto => LinearSolver::Auto,
+    };
+    let integrator = IntegratorOptions {
+        steps_per_period: i.steps_per_period,
+        rho_inf: i.rho_inf,
+        half_period: i.half_period,
+        threads,
+        phase,
+        whirl: i.whirl,
+        linear_solver,
+    };
     let stops = Stops {
         max_points: c.max_points,
         max_energy_j: c.max_energy_j,

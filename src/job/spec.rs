@@ -329,6 +329,28 @@ pub struct IntegrationSpec {
     /// `phase_condition = "poincare"` and `steps_per_period` divisible by 4
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub whirl: bool,
+    /// how the corrector solves its linear systems: `direct` (the default: n + 1 sensitivity
+    /// columns per Newton iteration), `krylov` (matrix-free GMRES on directional derivatives,
+    /// for fine meshes; shooting from rest only) or `auto` (krylov from
+    /// [`crate::nnm::params::KRYLOV_FROM_DOFS`] degrees of freedom); docs/method.md
+    #[serde(skip_serializing_if = "LinearSolverSpec::is_direct")]
+    pub linear_solver: LinearSolverSpec,
+}
+
+/// `integration.linear_solver` ([`crate::nnm::LinearSolver`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum LinearSolverSpec {
+    #[default]
+    Direct,
+    Krylov,
+    Auto,
+}
+
+impl LinearSolverSpec {
+    fn is_direct(&self) -> bool {
+        *self == LinearSolverSpec::Direct
+    }
 }
 
 /// `integration.phase_condition` ([`crate::nnm::PhaseCondition`]).
@@ -355,6 +377,7 @@ impl Default for IntegrationSpec {
             half_period: o.half_period,
             phase_condition: PhaseConditionSpec::Rest,
             whirl: o.whirl,
+            linear_solver: LinearSolverSpec::Direct,
         }
     }
 }

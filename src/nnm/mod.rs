@@ -24,9 +24,11 @@ pub mod tongues;
 
 pub use branch::{BranchPoint, Checkpoint, SpecialKind, SpecialPoint, Step, StopReason, Translations};
 pub use continuation::{Continuation, EngineError, Sink};
-pub use params::{ContinuationParams, IntegratorOptions, NnmProblem, ParamError, Params, PhaseCondition, Stops, TONGUE_SHARE, TonguePolicy};
+pub use params::{ContinuationParams, IntegratorOptions, LinearSolver, NnmProblem, ParamError, Params, PhaseCondition, Stops, TONGUE_SHARE, TonguePolicy};
 pub use shooting::Shooter;
 
+#[cfg(test)]
+mod krylov_tests;
 #[cfg(test)]
 mod moving_start_tests;
 #[cfg(test)]

@@ -85,6 +85,35 @@ pub enum PhaseCondition {
     Poincare,
 }
 
+/// How the corrector solves its linear systems (docs/method.md, "Newton-Krylov shooting").
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum LinearSolver {
+    /// the shooting Jacobian from n + 1 propagated sensitivity columns, solved densely
+    #[default]
+    Direct,
+    /// matrix-free: each step's linearisation is recorded and GMRES asks for directional
+    /// derivatives, preconditioned by the previous point's Jacobian (starts from rest only;
+    /// other shooting problems stay direct)
+    Krylov,
+    /// [`Self::Krylov`] from [`KRYLOV_FROM_DOFS`] unknowns on, else [`Self::Direct`]
+    Auto,
+}
+
+/// Where `auto` switches to Krylov: from this many degrees of freedom (BENCHMARKS.md,
+/// "Newton-Krylov shooting").
+pub const KRYLOV_FROM_DOFS: usize = 360;
+
+impl LinearSolver {
+    /// Whether a shooting problem of `ndof` unknowns is solved matrix-free.
+    pub fn krylov_for(&self, ndof: usize) -> bool {
+        match self {
+            LinearSolver::Direct => false,
+            LinearSolver::Krylov => true,
+            LinearSolver::Auto => ndof >= KRYLOV_FROM_DOFS,
+        }
+    }
+}
+
 /// How one orbit is integrated and shot ([P] §3.1, formulation.md §4-5).
 #[derive(Clone, Debug, PartialEq)]
 pub struct IntegratorOptions {
@@ -102,11 +131,20 @@ pub struct IntegratorOptions {
     /// T/4 to that image ([`crate::nnm::Shooter`], docs/method.md). Needs the Poincaré phase
     /// condition and steps per period divisible by 4.
     pub whirl: bool,
+    pub linear_solver: LinearSolver,
 }
 
 impl Default for IntegratorOptions {
     fn default() -> Self {
-        IntegratorOptions { steps_per_period: 256, rho_inf: 1.0, half_period: false, threads: 1, phase: PhaseCondition::Rest, whirl: false }
+        IntegratorOptions {
+            steps_per_period: 256,
+            rho_inf: 1.0,
+            half_period: false,
+            threads: 1,
+            phase: PhaseCondition::Rest,
+            whirl: false,
+            linear_solver: LinearSolver::Direct,
+        }
     }
 }
 
@@ -125,6 +163,12 @@ impl IntegratorOptions {
         }
         if self.whirl && (self.phase != PhaseCondition::Poincare || !self.steps_per_period.is_multiple_of(4)) {
             return Err(ParamError::new("whirl", "needs the poincare phase condition (a whirl is never at rest) and steps_per_period divisible by 4"));
+        }
+        if self.linear_solver == LinearSolver::Krylov && self.phase != PhaseCondition::Rest {
+            return Err(ParamError::new(
+                "linear_solver",
+                "krylov needs the rest phase condition (a moving start is solved directly; auto chooses direct there)",
+            ));
         }
         within("threads", self.threads, 1, 2)
     }

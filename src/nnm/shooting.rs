@@ -27,8 +27,8 @@
 //! `Φ_T = R Φ_{T/2}^{-1} R Φ_{T/2}`, `R = diag(I, -I)`.
 
 use super::params::{IntegratorOptions, PhaseCondition};
-use crate::integrate::{self, Columns, IntegrateError, Observer, Orbit, Sensitivity, Stepper};
-use crate::model::{Model, NodalOp};
+use crate::integrate::{self, Columns, IntegrateError, Observer, Orbit, Sensitivity, Stepper, Tape};
+use crate::model::{Model, NodalBlocks, NodalOp};
 
 /// Everything a shooting evaluation returns.
 #[derive(Clone, Debug)]
@@ -49,6 +49,20 @@ pub struct Shooter<'m> {
     pub model: &'m dyn Model,
     pub stepper: Stepper<'m>,
     pub options: IntegratorOptions,
+    /// the steps of the last [`Self::evaluate_taped`] (matrix-free shooting)
+    tape: Tape,
+}
+
+/// The shooting Jacobian of one taped evaluation as an operator ([`Shooter::jvp`]): the
+/// nodal maps of its start `q̄` and end `e`, and `∂ψ/∂T` once propagated.
+pub struct ShotOperator {
+    t_qbar: NodalBlocks,
+    ti_e: NodalBlocks,
+    ti_me: NodalBlocks,
+    /// `∂ψ/∂T` (propagated with the first direction)
+    period_column: Option<Vec<f64>>,
+    /// directions propagated so far
+    pub directions: usize,
 }
 
 impl<'m> Shooter<'m> {
@@ -57,7 +71,110 @@ impl<'m> Shooter<'m> {
     pub fn new(model: &'m dyn Model, options: &IntegratorOptions) -> Self {
         let mut stepper = Stepper::new(model, options.rho_inf);
         stepper.threads = options.threads;
-        Shooter { model, stepper, options: options.clone() }
+        let tape = Tape::new(model.ndof(), model.is_vector_space());
+        Shooter { model, stepper, options: options.clone(), tape }
+    }
+
+    /// Whether the corrector solves matrix-free ([`super::LinearSolver`]): asked for, and a
+    /// start from rest (a moving start is always solved directly).
+    pub fn krylov(&self) -> bool {
+        self.options.linear_solver.krylov_for(self.model.ndof()) && !self.moving_start() && !self.options.whirl
+    }
+
+    /// [`Self::evaluate`] from rest without sensitivity columns, the steps' linearisations
+    /// recorded for [`Self::jvp`] instead; the residual is the direct evaluation's bit for bit.
+    pub fn evaluate_taped(&mut self, q_base: &[f64], x: &[f64], period: f64, observer: &mut dyn Observer) -> Result<Evaluation, IntegrateError> {
+        assert!(!self.moving_start() && !self.options.whirl, "matrix-free shooting starts from rest");
+        let model = self.model;
+        let n = model.ndof();
+        let qbar = &x[..n];
+        let mut q0 = vec![0.0; model.config_len()];
+        model.retract(q_base, qbar, &mut q0);
+        let v0 = vec![0.0; n];
+        let steps = self.options.steps_per_period;
+        let (duration, steps) = if self.options.half_period { (0.5 * period, steps / 2) } else { (period, steps) };
+        let orbit = integrate::integrate_taped(&mut self.stepper, &q0, &v0, duration, steps, qbar, &mut self.tape, observer)?;
+        let psi = if self.options.half_period {
+            orbit.end.v.clone()
+        } else {
+            let mut psi = vec![0.0; 2 * n];
+            model.difference(&q0, &orbit.end.q, &mut psi[..n]);
+            for i in 0..n {
+                psi[n + i] = orbit.end.v[i] - v0[i];
+            }
+            psi
+        };
+        Ok(Evaluation { q0, v0, psi, jacobian: None, orbit })
+    }
+
+    /// The Jacobian of the last taped evaluation `ev` (at `q̄ = qbar`) as an operator.
+    pub fn operator(&self, ev: &Evaluation, qbar: &[f64]) -> ShotOperator {
+        let model = self.model;
+        let n = model.ndof();
+        let (mut ti_e, mut ti_me, mut t_qbar) = (model.nodal_layout(), model.nodal_layout(), model.nodal_layout());
+        if !model.is_vector_space() && !self.options.half_period {
+            model.nodal(&qbar[..n], NodalOp::Rjac, &mut t_qbar);
+            let e = &ev.psi[..n];
+            let me: Vec<f64> = e.iter().map(|x| -x).collect();
+            model.nodal(e, NodalOp::RjacInv, &mut ti_e);
+            model.nodal(&me, NodalOp::RjacInv, &mut ti_me);
+        }
+        ShotOperator { t_qbar, ti_e, ti_me, period_column: None, directions: 0 }
+    }
+
+    /// `∂ψ/∂(q̄, T) [dq; dt]` of the last taped evaluation (module doc): the direction's
+    /// derivatives propagated over the recorded steps, and the columns' formulas of
+    /// [`Self::evaluate`] applied to them. The first call also propagates `∂/∂T`.
+    pub fn jvp(&self, op: &mut ShotOperator, dq: &[f64], dt: f64) -> Vec<f64> {
+        let n = self.model.ndof();
+        let first = op.period_column.is_none();
+        let m = if first { 2 } else { 1 };
+        let mut q = vec![0.0; n * m];
+        q[..n].copy_from_slice(dq);
+        let (qt, vt) = self.tape.apply(&q, &vec![0.0; n * m], m, first.then_some(1));
+        op.directions += 1;
+        if first {
+            op.period_column = Some(self.psi_column(op, &qt[n..], &vt[n..], None));
+        }
+        let mut col = self.psi_column(op, &qt[..n], &vt[..n], Some(dq));
+        let per = op.period_column.as_ref().expect("set above");
+        for (c, p) in col.iter_mut().zip(per) {
+            *c += dt * p;
+        }
+        col
+    }
+
+    /// `∂ψ` from the end derivatives `(Q, V)` of one direction, whose start increment is `dq`
+    /// (`None`: the period's column): `V/2` for half periods (the period column's `∂/∂(T/2)`),
+    /// else `[T^{-1}(e) Q - T^{-1}(-e) T(q̄) dq; V]`.
+    fn psi_column(&self, op: &ShotOperator, qt: &[f64], vt: &[f64], dq: Option<&[f64]>) -> Vec<f64> {
+        let model = self.model;
+        let n = model.ndof();
+        if self.options.half_period {
+            let f = if dq.is_none() { 0.5 } else { 1.0 };
+            return vt.iter().map(|v| f * v).collect();
+        }
+        let flat = model.is_vector_space();
+        let mut col = vec![0.0; 2 * n];
+        if flat {
+            col[..n].copy_from_slice(qt);
+        } else {
+            op.ti_e.apply(qt, &mut col[..n]);
+        }
+        col[n..].copy_from_slice(vt);
+        if let Some(dq) = dq {
+            // minus the start's increment T^{-1}(-e) T(q̄) dq
+            let mut tmp = dq.to_vec();
+            if !flat {
+                let mut q0col = vec![0.0; n];
+                op.t_qbar.apply(dq, &mut q0col);
+                op.ti_me.apply(&q0col, &mut tmp);
+            }
+            for i in 0..n {
+                col[i] -= tmp[i];
+            }
+        }
+        col
     }
 
     /// Rows of the residual: 2n, or n for half-period shooting.

@@ -31,7 +31,7 @@ impl Sink for Collect {
     }
 }
 
-fn cc_model(ne: usize, mass: &str) -> Box<dyn Model> {
+pub(super) fn cc_model(ne: usize, mass: &str) -> Box<dyn Model> {
     let mut spec = JobSpec::from_json(include_str!("../../jobs/cc-nnm1-se2.json")).unwrap();
     spec.beam.elements = ne;
     spec.model.mass = serde_json::from_str(&format!("\"{mass}\"")).unwrap();
@@ -682,7 +682,7 @@ fn branch_switching_at_a_floquet_crossing_enters_the_41_1_tongue() {
 /// explicit out-of-plane ones (`second_moment_out_m4` = 56.25 I, out-of-plane bending 1 at 7.5
 /// times the in-plane one, clear of integer ratios with NNM1; J = 2 I) so that the in-plane
 /// mode 1 is not degenerate (a square section's two bending planes are).
-fn se3_twin(ne: usize) -> Box<dyn Model> {
+pub(super) fn se3_twin(ne: usize) -> Box<dyn Model> {
     model_of(include_str!("../../jobs/cc-nnm1-se2.json"), ne, |s| {
         s.model.kind = crate::job::spec::ModelKind::Se3;
         let i = s.beam.section.second_moment_m4;

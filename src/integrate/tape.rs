@@ -1,0 +1,132 @@
+//! The linearisation of every step of one integration, kept so that directional derivatives
+//! of the flow can be propagated afterwards, one direction at a time (matrix-free
+//! Newton-Krylov shooting, docs/method.md).
+//!
+//! Each converged step leaves the factored `S_t`, `K_t`, `C_t`, `T(x)`, `Ad_{exp(-x)}` and its
+//! accelerations ([`Snapshot`]); [`Tape::apply`] runs the recursion of [`super::sensitivity`]
+//! over the stored steps for the given start derivatives. The arithmetic per column is that of
+//! the direct sensitivities: a direction `e_j` gives column j of the direct Jacobian bit for bit.
+//! One factorisation per step serves every direction of a Newton iteration.
+
+use super::gen_alpha::{State, StepError, Stepper};
+use super::sensitivity::{Chunk, Snapshot, Work, propagate_chunks, to_lanes};
+use crate::linalg::band::LANES;
+use crate::linalg::{BandLu, BandMatrix};
+use crate::model::{NodalBlocks, NodalOp};
+
+/// What the start derivatives need: `K_t(q_0)`, `C_t(v_0)`, `T(q̄)` and the factored mass.
+struct Start {
+    kt: BandMatrix,
+    ct: BandMatrix,
+    has_gyroscopic: bool,
+    rjac: NodalBlocks,
+    mass: BandLu,
+}
+
+/// The stored linearisations of one integration of `steps` steps of `h`.
+pub struct Tape {
+    n: usize,
+    flat: bool,
+    h: f64,
+    steps: usize,
+    start: Option<Start>,
+    /// a pool: the first `len` hold this integration's steps, the rest are reused next time
+    snaps: Vec<Snapshot>,
+    len: usize,
+}
+
+impl Tape {
+    pub fn new(n: usize, flat: bool) -> Self {
+        Tape { n, flat, h: 0.0, steps: 0, start: None, snaps: Vec::new(), len: 0 }
+    }
+
+    /// Starts a recording at the initial state `s0` of `q(0) = q_base exp(q̄)`; the same
+    /// assembly as [`super::Sensitivity::start`].
+    pub fn begin(&mut self, st: &mut Stepper, s0: &State, qbar: &[f64], h: f64, steps: usize) -> Result<(), StepError> {
+        let model = st.model;
+        let mut rjac = model.nodal_layout();
+        if !self.flat {
+            model.nodal(qbar, NodalOp::Rjac, &mut rjac);
+        }
+        let mut g = vec![0.0; self.n];
+        model.internal(&s0.q, &mut g, Some(&mut st.kt));
+        let has_gyroscopic = model.gyroscopic(&s0.v, &mut g, Some(&mut st.ct));
+        let mass = match self.start.take() {
+            Some(s) => s.mass,
+            None => {
+                let w = model.half_bandwidth();
+                let mut lu = BandLu::new(self.n, w, w);
+                lu.factor(model.mass())?;
+                lu
+            }
+        };
+        self.start = Some(Start { kt: st.kt.clone(), ct: st.ct.clone(), has_gyroscopic, rjac, mass });
+        (self.h, self.steps, self.len) = (h, steps, 0);
+        Ok(())
+    }
+
+    /// Records the step `st` has just taken (state `s` after it).
+    pub fn push(&mut self, st: &Stepper, s: &State) {
+        if self.len < self.snaps.len() {
+            self.snaps[self.len].capture(st, s);
+        } else {
+            self.snaps.push(Snapshot::new(st, s));
+        }
+        self.len += 1;
+    }
+
+    /// Steps recorded.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// `(∂q(T), ∂v(T))`, column-major `n x m`, of the `m` directions `(δq̄, δv(0))` given as
+    /// column-major `dq`, `dv` (`n x m`); lane `per` (if any) also carries the period's
+    /// derivative, as the period column of [`super::Columns`] does (give it zero start
+    /// columns for ∂/∂T alone).
+    pub fn apply(&self, dq: &[f64], dv: &[f64], m: usize, per: Option<usize>) -> (Vec<f64>, Vec<f64>) {
+        let n = self.n;
+        let start = self.start.as_ref().expect("a recorded integration");
+        // Q_0 = T(q̄) δq̄, V_0 = δv, V̇_0 = A_0 = -M^{-1} (K_t Q_0 + C_t V_0)
+        let mut q = vec![0.0; n * m];
+        for j in 0..m {
+            let (src, dst) = (&dq[j * n..(j + 1) * n], &mut q[j * n..(j + 1) * n]);
+            if self.flat { dst.copy_from_slice(src) } else { start.rjac.apply(src, dst) }
+        }
+        let mut vdot = vec![0.0; n * m];
+        for j in 0..m {
+            let out = &mut vdot[j * n..(j + 1) * n];
+            start.kt.mul_vec_add(-1.0, &q[j * n..(j + 1) * n], out);
+            if start.has_gyroscopic {
+                start.ct.mul_vec_add(-1.0, &dv[j * n..(j + 1) * n], out);
+            }
+        }
+        start.mass.solve_many_in_place(&mut vdot, m);
+        let mut chunks: Vec<Chunk> = (0..m.div_ceil(LANES))
+            .map(|c| {
+                let first = c * LANES;
+                let vd = to_lanes(&vdot, n, first, m);
+                Chunk { first, q: to_lanes(&q, n, first, m), v: to_lanes(dv, n, first, m), a: vd.clone(), vdot: vd }
+            })
+            .collect();
+        let mut work = Work::new(n);
+        for snap in &self.snaps[..self.len] {
+            propagate_chunks(&mut chunks, &mut work, &snap.view(), self.h, self.steps, per);
+        }
+        let (mut qt, mut vt) = (vec![0.0; n * m], vec![0.0; n * m]);
+        for ch in &chunks {
+            for l in 0..LANES.min(m - ch.first) {
+                let j = ch.first + l;
+                for i in 0..n {
+                    qt[j * n + i] = ch.q[i][l];
+                    vt[j * n + i] = ch.v[i][l];
+                }
+            }
+        }
+        (qt, vt)
+    }
+}

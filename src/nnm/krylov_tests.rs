@@ -1,0 +1,68 @@
+//! Tests of matrix-free shooting: directional derivatives against the direct sensitivity
+//! columns, and branches traced by either linear solver.
+
+use super::tests::{cc_model, se3_twin};
+use super::*;
+use crate::integrate::{Columns, Silent};
+use crate::model::Model;
+
+/// A start `q̄` away from any orbit: bending mode 1 at `a` thicknesses plus, on SE(3), the
+/// first out-of-plane mode at a third of it.
+fn displaced(m: &dyn Model, a: f64) -> Vec<f64> {
+    let modes = crate::modal::linear_modes(m).unwrap();
+    let mut qbar = vec![0.0; m.ndof()];
+    for (kind, amplitude) in [(crate::modal::ModeKind::Bending, 0.01 * a), (crate::modal::ModeKind::BendingOutOfPlane, 0.003 * a)] {
+        let Some(mode) = modes.iter().find(|md| md.kind == kind) else { continue };
+        let scale = crate::simulate::transverse_scale(m, &mode.shape, amplitude);
+        qbar.iter_mut().zip(&mode.shape).for_each(|(q, p)| *q += scale * p);
+    }
+    qbar
+}
+
+/// The Jacobian-vector products of a taped evaluation are the direct Jacobian's columns (unit
+/// directions: the same arithmetic lane for lane) and its products with a dense direction,
+/// for full- and half-period shooting on SE(2) and SE(3); the taped residual is the direct one.
+#[test]
+fn jacobian_vector_products_match_the_direct_columns() {
+    for m in [cc_model(6, "lumped"), se3_twin(4)] {
+        let n = m.ndof();
+        let modes = crate::modal::linear_modes(m.as_ref()).unwrap();
+        let qbar = displaced(m.as_ref(), 1.0);
+        let period = 2.0 * std::f64::consts::PI / modes[0].omega;
+        for half_period in [false, true] {
+            let options = IntegratorOptions { steps_per_period: 40, half_period, ..IntegratorOptions::default() };
+            let mut shooter = Shooter::new(m.as_ref(), &options);
+            let direct = shooter.evaluate(m.reference(), &[], &qbar, period, Some(Columns::CORRECTOR), &mut Silent).unwrap();
+            let jac = direct.jacobian.as_ref().unwrap();
+            let rows = direct.psi.len();
+            let taped = shooter.evaluate_taped(m.reference(), &qbar, period, &mut Silent).unwrap();
+            assert_eq!(taped.psi, direct.psi, "the taped residual is the direct one, bit for bit");
+            let mut op = shooter.operator(&taped, &qbar);
+            let scale = jac.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+            let mut unit = vec![0.0; n];
+            let mut worst = 0.0f64;
+            for j in (0..n).step_by(3).chain([n - 1]) {
+                unit.fill(0.0);
+                unit[j] = 1.0;
+                let col = shooter.jvp(&mut op, &unit, 0.0);
+                worst = worst.max(col.iter().zip(&jac[j * rows..(j + 1) * rows]).fold(0.0, |a, (x, y)| a.max((x - y).abs())));
+            }
+            unit.fill(0.0);
+            let col = shooter.jvp(&mut op, &unit, 1.0);
+            let period_err = col.iter().zip(&jac[n * rows..]).fold(0.0f64, |a, (x, y)| a.max((x - y).abs()));
+            // a dense direction against the dense product J d
+            let d: Vec<f64> = (0..n).map(|i| ((i * 7919) % 1000) as f64 / 500.0 - 1.0).collect();
+            let dt = 1e-3 * period;
+            let jd: Vec<f64> = (0..rows).map(|i| (0..n).map(|j| jac[j * rows + i] * d[j]).sum::<f64>() + jac[n * rows + i] * dt).collect();
+            let prod = shooter.jvp(&mut op, &d, dt);
+            // the sums cancel: measured against what round-off scales with, |J| |d|
+            let size = (0..rows).map(|i| (0..n).map(|j| (jac[j * rows + i] * d[j]).abs()).sum::<f64>()).fold(0.0f64, f64::max);
+            let dense_err = prod.iter().zip(&jd).fold(0.0f64, |a, (x, y)| a.max((x - y).abs())) / size;
+            eprintln!("{n} dofs, half {half_period}: unit columns {:e}, period {period_err:e}, dense {dense_err:e} (of {scale:e})", worst / scale);
+            assert!(worst <= 1e-14 * scale, "{n} dofs: unit columns differ by {worst:e} of {scale:e}");
+            assert!(period_err <= 1e-14 * jac[n * rows..].iter().fold(0.0f64, |a, v| a.max(v.abs())), "period column differs by {period_err:e}");
+            // (the recursion's round-off over the steps: measured 8e-12 on SE(2), full period)
+            assert!(dense_err < 1e-10, "{n} dofs: J d differs by {dense_err:e}");
+        }
+    }
+}
