@@ -188,3 +188,25 @@ mod tests {
         }
     }
 }
+
+/// A factored `nrows x ncols` matrix (`nrows ≥ ncols`, full column rank) for repeated
+/// least-squares solves: Householder QR once, then `R^{-1} Qᵀ b` per right-hand side.
+pub struct LeastSquares {
+    qr: faer::linalg::solvers::Qr<f64>,
+    nrows: usize,
+    ncols: usize,
+}
+
+impl LeastSquares {
+    pub fn new(a: &[f64], nrows: usize, ncols: usize) -> Self {
+        LeastSquares { qr: view(a, nrows, ncols).qr(), nrows, ncols }
+    }
+
+    /// The least-squares solution of `A x = b`.
+    pub fn solve(&self, b: &[f64]) -> Vec<f64> {
+        use faer::linalg::solvers::SolveLstsq;
+        assert_eq!(b.len(), self.nrows);
+        let x = self.qr.solve_lstsq(view(b, self.nrows, 1));
+        (0..self.ncols).map(|i| x[(i, 0)]).collect()
+    }
+}

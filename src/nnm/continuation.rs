@@ -13,6 +13,8 @@ use super::corrector::{Chart, Corrected};
 use super::params::{ContinuationParams, NnmProblem, Params, TonguePolicy};
 use super::shooting::{Shooter, norm};
 use super::tongues::Jump;
+use crate::integrate::{Columns, IntegrateError};
+use crate::linalg::dense::LeastSquares;
 use crate::modal;
 use crate::model::Model;
 
@@ -80,12 +82,31 @@ pub struct Continuation<'m> {
     /// smallest relative residual any corrector iterate reached since it was last reset (the
     /// start of each step): tells a residual floor from a predictor that was too far off
     pub(super) best_residual: f64,
+    /// the matrix-free solver's preconditioner and counts
+    pub(super) krylov: KrylovState,
+}
+
+/// The preconditioner of matrix-free shooting: the bordered matrix of a checkpoint's full
+/// Jacobian, factored. It is a function of the checkpoint alone (its base, period, scale and
+/// the attempt's border), recomputed from them when not at hand, so that a resumed branch
+/// is bit-identical to an uninterrupted one.
+#[derive(Default)]
+pub struct KrylovState {
+    /// the last finished point's Jacobian `(q_base, period, ∂ψ/∂(q̄, T))`
+    pub(super) last: Option<(Vec<f64>, f64, Vec<f64>)>,
+    /// the factored bordered matrix and what it was made from `(q_base, period, border, t_ref)`
+    factored: Option<(Vec<f64>, f64, Vec<f64>, f64, LeastSquares)>,
+    /// GMRES solves and the directions they used
+    pub solves: usize,
+    pub directions: usize,
+    /// Jacobians evaluated only for a preconditioner (a resumed branch's first step)
+    pub refreshed: usize,
 }
 
 impl<'m> Continuation<'m> {
     pub fn new(shooter: Shooter<'m>, problem: NnmProblem, params: ContinuationParams, tongues: TonguePolicy) -> Self {
         let model = shooter.model;
-        Continuation { model, problem, params, tongues, shooter, modes: Vec::new(), last_modal: Vec::new(), best_residual: f64::INFINITY }
+        Continuation { model, problem, params, tongues, shooter, modes: Vec::new(), last_modal: Vec::new(), best_residual: f64::INFINITY, krylov: KrylovState::default() }
     }
 
     /// How close to rest the branch may come before it stops ([`StopReason::BackToRest`]): a
@@ -150,7 +171,16 @@ impl<'m> Continuation<'m> {
             return Ok(Attempt::Failed);
         }
         let chart = Chart { q_base: &cp.q_base, v_base: &cp.v_base, previous_tangent: &cp.tangent, t_ref: cp.period_scale_s, orient_by_energy: false };
-        match self.correct(&chart, qbar, period, border, cp.seq + 1, sink) {
+        let pre = match self.preconditioner(cp, border, sink) {
+            Ok(pre) => pre,
+            Err(IntegrateError::Cancelled) => return Ok(Attempt::Cancelled),
+            Err(e) => return Err(EngineError::Start(format!("the preconditioner's evaluation at point {} failed: {e}", cp.seq))),
+        };
+        let corrected = self.correct(&chart, qbar, period, border, cp.seq + 1, pre.as_ref().map(|p| &p.4), sink);
+        if self.shooter.krylov() {
+            self.krylov.factored = pre;
+        }
+        match corrected {
             Corrected::Converged(c) => {
                 let Some(mut p) = self.finish_point(cp.seq + 1, *c, &chart, step, sink)? else {
                     return Ok(Attempt::Cancelled);
@@ -161,6 +191,51 @@ impl<'m> Continuation<'m> {
             Corrected::Cancelled => Ok(Attempt::Cancelled),
             Corrected::Failed => Ok(Attempt::Failed),
         }
+    }
+
+    /// The factored preconditioner for attempts from `cp` bordered by `border`, taken out of
+    /// the cache (the caller puts it back): made from the last finished point's Jacobian when
+    /// that point is `cp`, else from a full evaluation at `cp` (after a resume). `None` for the
+    /// direct solver.
+    #[allow(clippy::type_complexity)]
+    fn preconditioner(&mut self, cp: &Checkpoint, border: &[f64], sink: &dyn Sink) -> Result<Option<(Vec<f64>, f64, Vec<f64>, f64, LeastSquares)>, IntegrateError> {
+        if !self.shooter.krylov() {
+            return Ok(None);
+        }
+        let t_ref = cp.period_scale_s;
+        if let Some(f) = self.krylov.factored.take()
+            && f.0 == cp.q_base
+            && f.1.to_bits() == cp.period_s.to_bits()
+            && f.2 == border
+            && f.3.to_bits() == t_ref.to_bits()
+        {
+            return Ok(Some(f));
+        }
+        let jac = match self.krylov.last.take() {
+            Some((q, t, jac)) if q == cp.q_base && t.to_bits() == cp.period_s.to_bits() => {
+                let jac_copy = jac.clone();
+                self.krylov.last = Some((q, t, jac));
+                jac_copy
+            }
+            _ => {
+                // the same evaluation as the finished point's (a fresh integration: same bits)
+                struct Quiet<'a>(&'a dyn Sink);
+                impl crate::integrate::Observer for Quiet<'_> {
+                    fn observe(&mut self, _: usize, _: f64, _: &crate::integrate::State) {}
+                    fn cancelled(&self) -> bool {
+                        self.0.cancelled()
+                    }
+                }
+                let zero = vec![0.0; self.shooter.unknowns()];
+                let ev = self.shooter.evaluate(&cp.q_base, &cp.v_base, &zero, cp.period_s, Some(Columns::ALL), &mut Quiet(sink))?;
+                self.krylov.refreshed += 1;
+                let jac = ev.jacobian.expect("all columns");
+                self.krylov.last = Some((cp.q_base.clone(), cp.period_s, jac.clone()));
+                jac
+            }
+        };
+        let (a, rows, cols) = self.bordered_matrix(&jac, &[], border, t_ref);
+        Ok(Some((cp.q_base.clone(), cp.period_s, border.to_vec(), t_ref, LeastSquares::new(&a, rows, cols))))
     }
 
     /// The step after one that converged in `iterations`: scaled towards the target count by a
@@ -199,7 +274,7 @@ impl<'m> Continuation<'m> {
         let border = unit_border(&mode.shape, k);
         let reference = model.reference().to_vec();
         let chart = Chart { q_base: &reference, v_base: &[], previous_tangent: &border, t_ref: t_lin, orient_by_energy: true };
-        let corrected = self.correct(&chart, qbar, period, &border, 0, sink);
+        let corrected = self.correct(&chart, qbar, period, &border, 0, None, sink);
         self.started(corrected, &chart, sink)
     }
 
@@ -231,7 +306,7 @@ impl<'m> Continuation<'m> {
         }
         let border = unit_border(&dir, k);
         let chart = Chart { q_base: &q_start, v_base: &v_start, previous_tangent: &border, t_ref: t_lin, orient_by_energy: true };
-        let corrected = self.correct(&chart, vec![0.0; k], period, &border, 0, sink);
+        let corrected = self.correct(&chart, vec![0.0; k], period, &border, 0, None, sink);
         self.started(corrected, &chart, sink)
     }
 

@@ -8,7 +8,7 @@ use super::harmonics::ModalRecorder;
 use super::shooting::{Evaluation, norm};
 use crate::floquet;
 use crate::integrate::{Both, Columns, IntegrateError, Observer, ProbeRecorder, Silent, State};
-use crate::linalg::dense::lstsq_min_norm;
+use crate::linalg::dense::{LeastSquares, lstsq_min_norm};
 
 /// A corrector iterate whose predecessor's residual is below this is expected to converge,
 /// so it is integrated re-based and with all columns and recorders: when it converges it is
@@ -20,6 +20,9 @@ use crate::linalg::dense::lstsq_min_norm;
 /// corrector integrations and a fourth, full one; at 3e-4 the third is the full one, and the
 /// whole branch (264 points, full-period shooting) takes 46 s instead of 52 s.
 const FULL_BELOW: f64 = 3e-4;
+
+/// Directions one GMRES solve may use before the corrector takes its (inexact) result.
+const MAX_DIRECTIONS: usize = 100;
 
 /// Where a corrector run starts from: the chart's base, the previous branch tangent (which
 /// orients the new one) and the period scale of the unknowns.
@@ -85,6 +88,8 @@ impl Observer for Cancellable<'_> {
 enum Evaluated {
     /// the iterate at `q̄ ≠ 0` with the corrector's columns
     Corrector(Evaluation),
+    /// the iterate at `q̄ ≠ 0`, its steps taped for the matrix-free solve
+    Taped(Evaluation),
     /// the re-based iterate with all columns and recorders ([`FULL_BELOW`])
     Full(Finished),
 }
@@ -92,7 +97,7 @@ enum Evaluated {
 impl Evaluated {
     fn evaluation(&self) -> &Evaluation {
         match self {
-            Evaluated::Corrector(ev) => ev,
+            Evaluated::Corrector(ev) | Evaluated::Taped(ev) => ev,
             Evaluated::Full(f) => &f.ev,
         }
     }
@@ -146,13 +151,38 @@ impl Continuation<'_> {
     /// `[ψ_q; ψ_v]`, or n rows `ψ_v` for half-period shooting.
     #[allow(clippy::too_many_arguments)]
     fn bordered(&self, jac: &[f64], phase: &[Vec<f64>], rhs_phase: &[f64], border: &[f64], rhs: &[f64], rhs_border: f64, t_ref: f64) -> Vec<f64> {
-        let n = self.model.ndof();
+        let (a, rows, cols) = self.bordered_matrix(jac, phase, border, t_ref);
+        let b = self.bordered_rhs(phase.len(), rhs_phase, rhs, rhs_border, t_ref);
+        lstsq_min_norm(&a, rows, cols, &b, 1e-13).unwrap_or_else(|_| vec![f64::NAN; cols])
+    }
+
+    /// The weight of residual row `i` in the bordered system: `1/ℓ` for ψ_q, `T_ref/ℓ` for ψ_v.
+    fn row_weight(&self, i: usize, t_ref: f64) -> f64 {
+        let (n, m) = (self.model.ndof(), self.shooter.rows());
+        let l = self.problem.length_scale_m;
+        // the first m - n rows are ψ_q (none for half periods), the rest ψ_v
+        if i < m - n { 1.0 / l } else { t_ref / l }
+    }
+
+    /// The right-hand side `[W rhs; rhs_phase; b]` of [`Self::bordered`].
+    fn bordered_rhs(&self, phases: usize, rhs_phase: &[f64], rhs: &[f64], rhs_border: f64, t_ref: f64) -> Vec<f64> {
+        let m = self.shooter.rows();
+        let rows = m + phases + 1;
+        let mut b = vec![0.0; rows];
+        for i in 0..m {
+            b[i] = rhs[i] * self.row_weight(i, t_ref);
+        }
+        b[m..m + phases].copy_from_slice(rhs_phase);
+        b[rows - 1] = rhs_border;
+        b
+    }
+
+    /// The matrix `[W J D; P; border]` of [`Self::bordered`], column-major, with its shape.
+    pub(super) fn bordered_matrix(&self, jac: &[f64], phase: &[Vec<f64>], border: &[f64], t_ref: f64) -> (Vec<f64>, usize, usize) {
         let m = self.shooter.rows();
         let cols = self.shooter.unknowns() + 1;
         let rows = m + phase.len() + 1;
-        let l = self.problem.length_scale_m;
-        // the first m - n rows are ψ_q (none for half periods), the rest ψ_v
-        let weight = |i: usize| if i < m - n { 1.0 / l } else { t_ref / l };
+        let weight = |i: usize| self.row_weight(i, t_ref);
         let mut a = vec![0.0; rows * cols];
         for j in 0..cols {
             let dj = self.unknown_scale(j, t_ref);
@@ -164,24 +194,48 @@ impl Continuation<'_> {
             }
             a[j * rows + rows - 1] = border[j];
         }
-        let mut b = vec![0.0; rows];
-        for i in 0..m {
-            b[i] = rhs[i] * weight(i);
+        (a, rows, cols)
+    }
+
+    /// The bordered system of [`Self::bordered`] (from rest: no phase rows) for the taped
+    /// evaluation `ev` at `q̄ = qbar`, solved matrix-free: GMRES on `P⁺ A Δy = P⁺ b`, `P` the
+    /// factored bordered matrix of the previous point ([`super::continuation::Preconditioner`]),
+    /// to a relative residual `tol`. Returns Δy and the solve's directions.
+    #[allow(clippy::too_many_arguments)]
+    fn bordered_krylov(&self, ev: &Evaluation, qbar: &[f64], pre: &LeastSquares, border: &[f64], rhs: &[f64], rhs_border: f64, t_ref: f64, tol: f64) -> (Vec<f64>, usize) {
+        let (n, k, m) = (self.model.ndof(), self.shooter.unknowns(), self.shooter.rows());
+        let scale: Vec<f64> = (0..=k).map(|j| self.unknown_scale(j, t_ref)).collect();
+        let weight: Vec<f64> = (0..m).map(|i| self.row_weight(i, t_ref)).collect();
+        let mut op = self.shooter.operator(ev, qbar);
+        let shooter = &self.shooter;
+        let apply = |u: &[f64]| {
+            let dq: Vec<f64> = (0..n).map(|j| scale[j] * u[j]).collect();
+            let col = shooter.jvp(&mut op, &dq, scale[k] * u[k]);
+            let mut au: Vec<f64> = col.iter().zip(&weight).map(|(c, w)| c * w).collect();
+            au.push(border.iter().zip(u).map(|(b, x)| b * x).sum());
+            pre.solve(&au)
+        };
+        let c = pre.solve(&self.bordered_rhs(0, &[], rhs, rhs_border, t_ref));
+        let solved = super::krylov::gmres(apply, &c, tol, MAX_DIRECTIONS);
+        tracing::debug!(directions = solved.directions, residual = solved.residual, tol, "corrector: GMRES");
+        if solved.residual > tol {
+            tracing::debug!(directions = solved.directions, residual = solved.residual, tol, "corrector: GMRES stopped short of its tolerance");
         }
-        b[m..m + phase.len()].copy_from_slice(rhs_phase);
-        b[rows - 1] = rhs_border;
-        lstsq_min_norm(&a, rows, cols, &b, 1e-13).unwrap_or_else(|_| vec![f64::NAN; cols])
+        (solved.x, solved.directions)
     }
 
     /// Integrates one corrector iterate: re-based and in full when `full`, else with the
     /// corrector's columns only.
-    fn evaluate_iterate(&mut self, base: &mut Base, x: &mut [f64], period: f64, full: bool, sink: &dyn Sink) -> Result<Evaluated, IntegrateError> {
+    fn evaluate_iterate(&mut self, base: &mut Base, x: &mut [f64], period: f64, full: bool, taped: bool, sink: &dyn Sink) -> Result<Evaluated, IntegrateError> {
         if full {
             self.rebase(base, x);
             return self.evaluate_full(base, period, sink).map(Evaluated::Full);
         }
         let mut quiet = Silent;
         let mut obs = Cancellable { sink, inner: &mut quiet };
+        if taped {
+            return self.shooter.evaluate_taped(&base.q, x, period, &mut obs).map(Evaluated::Taped);
+        }
         self.shooter.evaluate(&base.q, &base.v, x, period, Some(Columns::CORRECTOR), &mut obs).map(Evaluated::Corrector)
     }
 
@@ -189,8 +243,21 @@ impl Continuation<'_> {
     /// moving start), corrections orthogonal to `border` (scaled unknowns), [P] (34), and for
     /// a moving start the whole increment on the phase rows of the chart's base. An iterate
     /// expected to converge ([`FULL_BELOW`]) is first re-based (`q_base ← q_base ∘ exp(q̄)`,
-    /// `v_base ← v_base + v̄`, `X ← 0`) and integrated in full.
-    pub(super) fn correct(&mut self, chart: &Chart<'_>, mut x: Vec<f64>, mut period: f64, border: &[f64], seq: u64, sink: &mut dyn Sink) -> Corrected {
+    /// `v_base ← v_base + v̄`, `X ← 0`) and integrated in full. With a preconditioner (the
+    /// matrix-free solver, [`super::LinearSolver::Krylov`]) the other iterates are taped and
+    /// their corrections solved by GMRES; a full iterate's is solved directly (its Jacobian
+    /// is at hand).
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn correct(
+        &mut self,
+        chart: &Chart<'_>,
+        mut x: Vec<f64>,
+        mut period: f64,
+        border: &[f64],
+        seq: u64,
+        pre: Option<&LeastSquares>,
+        sink: &mut dyn Sink,
+    ) -> Corrected {
         let k = self.shooter.unknowns();
         let mut base = Base { q: chart.q_base.to_vec(), v: chart.v_base.to_vec() };
         let phase = match self.scaled_phase_rows(chart.q_base, chart.v_base, chart.t_ref) {
@@ -206,7 +273,7 @@ impl Continuation<'_> {
         let mut previous = f64::INFINITY;
         for it in 0..=self.params.max_iterations {
             let full = previous < FULL_BELOW;
-            let evaluated = match self.evaluate_iterate(&mut base, &mut x, period, full, &*sink) {
+            let evaluated = match self.evaluate_iterate(&mut base, &mut x, period, full, pre.is_some(), &*sink) {
                 Ok(e) => e,
                 Err(IntegrateError::Cancelled) => return Corrected::Cancelled,
                 Err(e) => {
@@ -228,7 +295,7 @@ impl Continuation<'_> {
                 }
                 let finished = match evaluated {
                     Evaluated::Full(f) => Some(f),
-                    Evaluated::Corrector(_) => None,
+                    Evaluated::Corrector(_) | Evaluated::Taped(_) => None,
                 };
                 let Base { q: q_base, v: v_base } = base;
                 return Corrected::Converged(Box::new(Converged { q_base, v_base, period, iterations: it, residual: res, finished }));
@@ -238,7 +305,21 @@ impl Continuation<'_> {
             }
             let minus_psi: Vec<f64> = ev.psi.iter().map(|v| -v).collect();
             let off: Vec<f64> = phase.iter().map(|r| -r[..k].iter().zip(&total).map(|(a, b)| a * b).sum::<f64>()).collect();
-            let dy = self.bordered(ev.jacobian.as_ref().expect("corrector columns"), &phase, &off, border, &minus_psi, 0.0, chart.t_ref);
+            let dy = match (&evaluated, pre) {
+                (Evaluated::Taped(ev), Some(pre)) => {
+                    // an inexact Newton step (Eisenstat and Walker) with a forcing term of a
+                    // hundredth of the residual: quadratic convergence, and the iterates of the
+                    // direct solver (measured on the cc NNM1 branch: the same iteration counts
+                    // and frequencies to 2e-14; a forcing term of the residual itself took an
+                    // extra iteration at some points, which then changes the step sequence)
+                    let tol = (1e-2 * res).clamp(1e-12, 1e-4);
+                    let (dy, directions) = self.bordered_krylov(ev, &x[..k], pre, border, &minus_psi, 0.0, chart.t_ref, tol);
+                    self.krylov.directions += directions;
+                    self.krylov.solves += 1;
+                    dy
+                }
+                _ => self.bordered(ev.jacobian.as_ref().expect("corrector columns"), &phase, &off, border, &minus_psi, 0.0, chart.t_ref),
+            };
             if dy.iter().any(|v| !v.is_finite()) {
                 return Corrected::Failed;
             }
@@ -346,6 +427,10 @@ impl Continuation<'_> {
         };
         let Base { q: q_base, v: v_base } = base;
         let jac = ev.jacobian.as_ref().expect("all columns");
+        if self.shooter.krylov() {
+            // the next step's preconditioner ([`Continuation::preconditioner`])
+            self.krylov.last = Some((q_base.clone(), period, jac.clone()));
+        }
         let phase =
             self.scaled_phase_rows(&q_base, &v_base, chart.t_ref).map_err(|e| EngineError::Start(format!("phase condition at a converged orbit: {e}")))?;
         let mut tangent = self.branch_tangent(jac, &phase, chart.previous_tangent, chart.t_ref);

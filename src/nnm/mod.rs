@@ -18,6 +18,7 @@ pub mod branch;
 pub mod continuation;
 pub mod corrector;
 pub mod harmonics;
+mod krylov;
 pub mod params;
 pub mod shooting;
 pub mod tongues;
