@@ -24,6 +24,8 @@ pub struct Options {
     pub branches: usize,
     /// of the studies, only the cost of a period and of a Newton iteration
     pub cost_only: bool,
+    /// only the direct against the matrix-free (Krylov) solver, against the mesh
+    pub krylov: bool,
 }
 
 /// The paper's twelve runs, as bundled in `jobs/`.
@@ -403,6 +405,11 @@ fn spec_of(text: &str) -> JobSpec {
 /// Runs the studies and returns the Markdown report; `progress` sees one line per measurement.
 pub fn run(opts: Options, progress: &mut dyn FnMut(&str)) -> Result<String, String> {
     let mut md = String::new();
+    if opts.krylov {
+        let meshes: &[usize] = if opts.quick { &[30, 60] } else { &[30, 60, 120, 240, 480] };
+        krylov_section(&mut md, meshes, if opts.quick { &[] } else { &[30, 60] }, progress)?;
+        return Ok(md);
+    }
     if opts.studies {
         let scenes = Scenes {
             cc: spec_of(include_str!("../jobs/cc-nnm1-se2.json")),
@@ -515,6 +522,158 @@ fn cost_section(md: &mut String, sc: &Scenes, rate: f64, progress: &mut dyn FnMu
         );
     }
 
+    Ok(())
+}
+
+/// One mesh of the solver comparison ([`krylov_section`]).
+struct SolverRow {
+    ndof: usize,
+    plain_ms: f64,
+    /// half-period evaluations: with the n + 1 columns, taped, and with all 2n + 1 columns
+    direct_eval_ms: f64,
+    taped_ms: f64,
+    full_ms: f64,
+    /// one directional derivative over the taped half period
+    direction_ms: f64,
+    /// the direct solver's dense bordered solve (SVD) of one iteration
+    dense_solve_ms: f64,
+    /// one continuation step from the same checkpoint, each solver: wall ms and iterations
+    point_direct_ms: f64,
+    point_krylov_ms: f64,
+    iterations: (usize, usize),
+    /// GMRES directions per solve in the Krylov step
+    directions_per_solve: f64,
+    /// relative frequency difference of the two steps' points
+    frequency_difference: f64,
+}
+
+/// The clamped-clamped NNM1 job (half-period shooting, 256 steps) on `elements`: both solvers
+/// take the same continuation step (the third point, about 0.05 thickness on from the start),
+/// and the parts of a Newton iteration are timed alone.
+fn solver_row(spec: &JobSpec, elements: usize) -> Result<SolverRow, String> {
+    use crate::nnm::LinearSolver;
+    let mut spec = with_mesh(spec, elements, spec.integration.steps_per_period);
+    spec.integration.linear_solver = crate::job::spec::LinearSolverSpec::Krylov;
+    let model = build::model(&spec).map_err(|e| e.to_string())?;
+    let m = model.as_ref();
+    let n = m.ndof();
+    let mut sink = Collect(Vec::new());
+    let mut krylov = build::continuation(&spec, m, 1);
+    let p0 = krylov.start(&mut sink).map_err(|e| e.to_string())?.ok_or("cancelled")?;
+    let p1 = match krylov.step_from(&p0.checkpoint, &mut sink).map_err(|e| e.to_string())? {
+        Step::Point(p) => *p,
+        Step::Stop(s) => return Err(format!("second point: {}", s.as_str())),
+    };
+    let (s0, d0, _) = krylov.krylov_counts();
+    let t = Instant::now();
+    let pk = match krylov.step_from(&p1.checkpoint, &mut sink).map_err(|e| e.to_string())? {
+        Step::Point(p) => *p,
+        Step::Stop(s) => return Err(format!("third point (krylov): {}", s.as_str())),
+    };
+    let point_krylov_ms = 1e3 * t.elapsed().as_secs_f64();
+    let (s1, d1, _) = krylov.krylov_counts();
+    let mut params = build::params(&spec, 1);
+    params.integrator.linear_solver = LinearSolver::Direct;
+    let mut direct = crate::nnm::Continuation::with_params(m, params.clone());
+    let t = Instant::now();
+    let pd = match direct.step_from(&p1.checkpoint, &mut sink).map_err(|e| e.to_string())? {
+        Step::Point(p) => *p,
+        Step::Stop(s) => return Err(format!("third point (direct): {}", s.as_str())),
+    };
+    let point_direct_ms = 1e3 * t.elapsed().as_secs_f64();
+    // the parts, at the second point's orbit (q̄ = 0 on its base)
+    let cp = &p1.checkpoint;
+    let mut shooter = Shooter::new(m, &params.integrator);
+    let zero = vec![0.0; n];
+    let reps = if elements >= 240 { 1 } else { 3 };
+    let steps = params.integrator.steps_per_period;
+    let plain_ms = 1e3
+        * best_of(reps, || {
+            let s = shooter.stepper.initial_state(&cp.q_base, &zero).expect("start");
+            drop(integrate(&mut shooter.stepper, &s.q, &zero, cp.period_s, steps, None, &mut Silent).expect("plain period"));
+        });
+    let mut jac = Vec::new();
+    let direct_eval_ms = 1e3
+        * best_of(reps, || {
+            jac = shooter.evaluate(&cp.q_base, &[], &zero, cp.period_s, Some(Columns::CORRECTOR), &mut Silent).expect("evaluation").jacobian.expect("columns")
+        });
+    let full_ms = 1e3 * best_of(1, || drop(shooter.evaluate(&cp.q_base, &[], &zero, cp.period_s, Some(Columns::ALL), &mut Silent).expect("full evaluation")));
+    let mut ev = None;
+    let taped_ms = 1e3 * best_of(reps, || ev = Some(shooter.evaluate_taped(&cp.q_base, &zero, cp.period_s, &mut Silent).expect("taped evaluation")));
+    let ev = ev.expect("evaluated");
+    let mut op = shooter.operator(&ev, &zero);
+    let dir: Vec<f64> = (0..n).map(|i| ((i * 7919) % 1000) as f64 / 500.0 - 1.0).collect();
+    drop(shooter.jvp(&mut op, &dir, 0.0));
+    let direction_ms = 1e3 * best_of(3 * reps, || drop(shooter.jvp(&mut op, &dir, 0.0)));
+    let rows = jac.len() / (n + 1);
+    let dense_solve_ms = 1e3
+        * best_of(reps, || {
+            drop(crate::linalg::dense::lstsq_min_norm(&jac, rows, n + 1, &vec![1.0; rows], 1e-13));
+        });
+    Ok(SolverRow {
+        ndof: n,
+        plain_ms,
+        direct_eval_ms,
+        taped_ms,
+        full_ms,
+        direction_ms,
+        dense_solve_ms,
+        point_direct_ms,
+        point_krylov_ms,
+        iterations: (pd.iterations, pk.iterations),
+        directions_per_solve: (d1 - d0) as f64 / (s1 - s0).max(1) as f64,
+        frequency_difference: (pk.frequency_hz - pd.frequency_hz).abs() / pd.frequency_hz,
+    })
+}
+
+/// Direct against matrix-free shooting against the mesh: the parts of a Newton iteration, in
+/// plain periods, and one continuation step by each solver from the same checkpoint.
+fn krylov_section(md: &mut String, meshes: &[usize], se3_meshes: &[usize], progress: &mut dyn FnMut(&str)) -> Result<(), String> {
+    let cc = spec_of(include_str!("../jobs/cc-nnm1-se2.json"));
+    let _ = writeln!(
+        md,
+        "## Newton-Krylov shooting against the mesh
+"
+    );
+    let _ = writeln!(
+        md,
+        "The clamped-clamped NNM1 job (`jobs/cc-nnm1-se2.json`: half-period shooting, 256 steps per period) on          each mesh; one thread. The parts are timed at the second branch point's orbit (best of 1-3): *plain* = one          full period without sensitivities; *direct eval* = the half period with the n + 1 corrector columns;          *dense solve* = the direct solver's SVD of its bordered system; *taped* = the half period with each step's          linearisation recorded; *direction* = one directional derivative over the taped steps. *Krylov          iteration* = taped + directions × direction, with the directions per GMRES solve of the step below;          *direct iteration* = direct eval + dense solve. *Step* = one whole continuation step (corrector, the          full 2n + 1-column evaluation, tangent, multipliers) from the second point's checkpoint, each solver;          iterations direct/Krylov and the relative difference of the two points' frequencies. Ratios are in          plain periods.\n"
+    );
+    let _ = writeln!(
+        md,
+        "| model | elements | n | plain ms | direct eval ms | dense solve ms | full ms | taped ms | direction ms | directions/solve | direct iteration (periods) | Krylov iteration (periods) | step direct ms | step Krylov ms | step Krylov (periods) | iterations | Δf/f |"
+    );
+    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    let se3 = se3_twin(&cc);
+    for (name, spec, list) in [("SE(2)", &cc, meshes), ("SE(3)", &se3, se3_meshes)] {
+        for &ne in list {
+            let r = solver_row(spec, ne)?;
+            let krylov_it = r.taped_ms + r.directions_per_solve * r.direction_ms;
+            let direct_it = r.direct_eval_ms + r.dense_solve_ms;
+            let row = format!(
+                "| {name} | {ne} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.2} | {:.1} | {:.1} | {:.1} | {:.0} | {:.0} | {:.1} | {}/{} | {:.1e} |",
+                r.ndof,
+                r.plain_ms,
+                r.direct_eval_ms,
+                r.dense_solve_ms,
+                r.full_ms,
+                r.taped_ms,
+                r.direction_ms,
+                r.directions_per_solve,
+                direct_it / r.plain_ms,
+                krylov_it / r.plain_ms,
+                r.point_direct_ms,
+                r.point_krylov_ms,
+                r.point_krylov_ms / r.plain_ms,
+                r.iterations.0,
+                r.iterations.1,
+                r.frequency_difference
+            );
+            // the row as measured: a long run stopped early keeps what it has
+            progress(&row);
+            let _ = writeln!(md, "{row}");
+        }
+    }
     Ok(())
 }
 

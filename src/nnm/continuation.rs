@@ -106,7 +106,17 @@ pub struct KrylovState {
 impl<'m> Continuation<'m> {
     pub fn new(shooter: Shooter<'m>, problem: NnmProblem, params: ContinuationParams, tongues: TonguePolicy) -> Self {
         let model = shooter.model;
-        Continuation { model, problem, params, tongues, shooter, modes: Vec::new(), last_modal: Vec::new(), best_residual: f64::INFINITY, krylov: KrylovState::default() }
+        Continuation {
+            model,
+            problem,
+            params,
+            tongues,
+            shooter,
+            modes: Vec::new(),
+            last_modal: Vec::new(),
+            best_residual: f64::INFINITY,
+            krylov: KrylovState::default(),
+        }
     }
 
     /// How close to rest the branch may come before it stops ([`StopReason::BackToRest`]): a
@@ -141,6 +151,12 @@ impl<'m> Continuation<'m> {
     pub fn with_params(model: &'m dyn Model, params: Params) -> Self {
         let Params { problem, integrator, continuation, tongues } = params;
         Continuation::new(Shooter::new(model, &integrator), problem, continuation, tongues)
+    }
+
+    /// The matrix-free solver's counts so far: GMRES solves, the directions they used, and
+    /// Jacobians evaluated only for a preconditioner.
+    pub fn krylov_counts(&self) -> (usize, usize, usize) {
+        (self.krylov.solves, self.krylov.directions, self.krylov.refreshed)
     }
 
     /// The shooting problem the branch is traced on.
@@ -198,7 +214,12 @@ impl<'m> Continuation<'m> {
     /// that point is `cp`, else from a full evaluation at `cp` (after a resume). `None` for the
     /// direct solver.
     #[allow(clippy::type_complexity)]
-    fn preconditioner(&mut self, cp: &Checkpoint, border: &[f64], sink: &dyn Sink) -> Result<Option<(Vec<f64>, f64, Vec<f64>, f64, LeastSquares)>, IntegrateError> {
+    fn preconditioner(
+        &mut self,
+        cp: &Checkpoint,
+        border: &[f64],
+        sink: &dyn Sink,
+    ) -> Result<Option<(Vec<f64>, f64, Vec<f64>, f64, LeastSquares)>, IntegrateError> {
         if !self.shooter.krylov() {
             return Ok(None);
         }

@@ -202,7 +202,17 @@ impl Continuation<'_> {
     /// factored bordered matrix of the previous point ([`super::continuation::Preconditioner`]),
     /// to a relative residual `tol`. Returns Δy and the solve's directions.
     #[allow(clippy::too_many_arguments)]
-    fn bordered_krylov(&self, ev: &Evaluation, qbar: &[f64], pre: &LeastSquares, border: &[f64], rhs: &[f64], rhs_border: f64, t_ref: f64, tol: f64) -> (Vec<f64>, usize) {
+    fn bordered_krylov(
+        &self,
+        ev: &Evaluation,
+        qbar: &[f64],
+        pre: &LeastSquares,
+        border: &[f64],
+        rhs: &[f64],
+        rhs_border: f64,
+        t_ref: f64,
+        tol: f64,
+    ) -> (Vec<f64>, usize) {
         let (n, k, m) = (self.model.ndof(), self.shooter.unknowns(), self.shooter.rows());
         let scale: Vec<f64> = (0..=k).map(|j| self.unknown_scale(j, t_ref)).collect();
         let weight: Vec<f64> = (0..m).map(|i| self.row_weight(i, t_ref)).collect();

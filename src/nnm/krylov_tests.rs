@@ -1,7 +1,7 @@
 //! Tests of matrix-free shooting: directional derivatives against the direct sensitivity
 //! columns, and branches traced by either linear solver.
 
-use super::tests::{cc_model, se3_twin};
+use super::tests::{Collect, assert_resume_is_bit_identical, cc_model, se3_twin, small_params};
 use super::*;
 use crate::integrate::{Columns, Silent};
 use crate::model::Model;
@@ -65,4 +65,66 @@ fn jacobian_vector_products_match_the_direct_columns() {
             assert!(dense_err < 1e-10, "{n} dofs: J d differs by {dense_err:e}");
         }
     }
+}
+
+fn krylov(mut p: Params) -> Params {
+    p.integrator.linear_solver = LinearSolver::Krylov;
+    p
+}
+
+/// A short clamped-clamped NNM1 branch (10 elements, 10 points) traced matrix-free, full- and
+/// half-period, and every one of its steps taken again by the direct solver from the same
+/// checkpoint: the same stability labels, and frequencies to 1e-9 relative where both took the
+/// same corrector iterations. Where a residual lands next to the tolerance (1e-8) one solver may
+/// stop an iteration before the other, and the two orbits then differ by what that tolerance
+/// allows (measured 5e-9 in frequency): those points are held to 1e-8. (The direct solver does
+/// not trace its own branch here: a different count changes the next step.)
+#[test]
+fn a_branch_traced_by_either_solver_agrees() {
+    let m = cc_model(10, "lumped");
+    for half_period in [false, true] {
+        let params = |solver: LinearSolver| {
+            let mut p = small_params(10);
+            p.integrator.half_period = half_period;
+            p.integrator.linear_solver = solver;
+            p
+        };
+        let mut matrix_free = Collect { points: vec![] };
+        let mut c = Continuation::with_params(m.as_ref(), params(LinearSolver::Krylov));
+        c.run(None, 0, &mut matrix_free).unwrap();
+        assert!(c.krylov.solves >= 9, "{} GMRES solves", c.krylov.solves);
+        let mut direct = Continuation::with_params(m.as_ref(), params(LinearSolver::Direct));
+        let mut sink = Collect { points: vec![] };
+        let (mut worst, mut worst_differing, mut counts_differ) = (0.0f64, 0.0f64, 0);
+        for pair in matrix_free.points.windows(2) {
+            let d = direct.step_from(&pair[0].checkpoint, &mut sink).unwrap().point();
+            let k = &pair[1];
+            assert_eq!(d.stable, k.stable, "seq {}", k.seq);
+            let diff = (d.frequency_hz - k.frequency_hz).abs() / d.frequency_hz;
+            if d.iterations == k.iterations {
+                worst = worst.max(diff);
+            } else {
+                counts_differ += 1;
+                worst_differing = worst_differing.max(diff);
+            }
+        }
+        let last = matrix_free.points.last().unwrap();
+        eprintln!(
+            "half {half_period}: {} points to {:.2} thicknesses, {} solves of {:.1} directions, frequencies within {worst:e}, {counts_differ} iteration counts differ (within {worst_differing:e})",
+            matrix_free.points.len(),
+            last.probes[0][0],
+            c.krylov.solves,
+            c.krylov.directions as f64 / c.krylov.solves as f64
+        );
+        assert!(worst < 1e-9, "frequencies differ by {worst:e} relative");
+        assert!(worst_differing < 1e-8, "frequencies of points with different iteration counts differ by {worst_differing:e}");
+        assert!(counts_differ <= 3, "{counts_differ} of 9 steps took different iteration counts");
+    }
+}
+
+/// A branch traced matrix-free and resumed from a stored checkpoint is bit-identical to an
+/// uninterrupted one: the preconditioner is recomputed from the checkpoint.
+#[test]
+fn krylov_resume_is_bit_identical() {
+    assert_resume_is_bit_identical(|n| krylov(small_params(n)), 4, 8);
 }

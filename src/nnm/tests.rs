@@ -10,7 +10,7 @@ fn with(mut p: Params, edit: impl FnOnce(&mut Params)) -> Params {
 
 impl Step {
     /// The step's point; panics with the stop reason otherwise.
-    fn point(self) -> BranchPoint {
+    pub(super) fn point(self) -> BranchPoint {
         match self {
             Step::Point(p) => *p,
             Step::Stop(stop) => panic!("the step stopped: {stop:?}"),
@@ -101,7 +101,7 @@ fn clamped_clamped_nnm1_hardens_from_the_linear_mode() {
     assert!(near_one[1] < 1e-3, "two multipliers at +1: {:?}", &near_one[..3]);
 }
 
-fn small_params(max_points: usize) -> Params {
+pub(super) fn small_params(max_points: usize) -> Params {
     with(Params::default(), |p| {
         p.integrator.steps_per_period = 64;
         p.continuation.stops.max_points = max_points;
@@ -119,7 +119,7 @@ fn resume_from_a_checkpoint_is_bit_identical() {
 
 /// Traces `total` points of the 6-element beam whole, and again as `split` points, a stored
 /// (encoded and decoded) checkpoint, and the rest resumed from it: the two are the same bits.
-fn assert_resume_is_bit_identical(params: impl Fn(usize) -> Params, split: usize, total: usize) {
+pub(super) fn assert_resume_is_bit_identical(params: impl Fn(usize) -> Params, split: usize, total: usize) {
     let m = cc_model(6, "lumped");
     let mut whole = Collect { points: vec![] };
     Continuation::with_params(m.as_ref(), params(total)).run(None, 0, &mut whole).unwrap();
