@@ -199,6 +199,7 @@ pub fn integrate(
 /// `tape` instead of propagating columns ([`Tape::apply`] propagates directions afterwards).
 /// The steps are those of [`integrate`] with sensitivities, bit for bit (the stepper keeps its
 /// linearisation at every converged state either way).
+#[allow(clippy::too_many_arguments)]
 pub fn integrate_taped(
     st: &mut Stepper,
     q0: &[f64],

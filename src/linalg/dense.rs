@@ -153,6 +153,28 @@ pub fn gemm_square(n: usize) -> f64 {
     c[(n / 2, n / 3)]
 }
 
+/// A factored `nrows x ncols` matrix (`nrows ≥ ncols`, full column rank) for repeated
+/// least-squares solves: Householder QR once, then `R^{-1} Qᵀ b` per right-hand side.
+pub struct LeastSquares {
+    qr: faer::linalg::solvers::Qr<f64>,
+    nrows: usize,
+    ncols: usize,
+}
+
+impl LeastSquares {
+    pub fn new(a: &[f64], nrows: usize, ncols: usize) -> Self {
+        LeastSquares { qr: view(a, nrows, ncols).qr(), nrows, ncols }
+    }
+
+    /// The least-squares solution of `A x = b`.
+    pub fn solve(&self, b: &[f64]) -> Vec<f64> {
+        use faer::linalg::solvers::SolveLstsq;
+        assert_eq!(b.len(), self.nrows);
+        let x = self.qr.solve_lstsq(view(b, self.nrows, 1));
+        (0..self.ncols).map(|i| x[(i, 0)]).collect()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -186,27 +208,5 @@ mod tests {
         for (re, im) in ev {
             assert!(((re * re + im * im).sqrt() - 1.0).abs() < 1e-14);
         }
-    }
-}
-
-/// A factored `nrows x ncols` matrix (`nrows ≥ ncols`, full column rank) for repeated
-/// least-squares solves: Householder QR once, then `R^{-1} Qᵀ b` per right-hand side.
-pub struct LeastSquares {
-    qr: faer::linalg::solvers::Qr<f64>,
-    nrows: usize,
-    ncols: usize,
-}
-
-impl LeastSquares {
-    pub fn new(a: &[f64], nrows: usize, ncols: usize) -> Self {
-        LeastSquares { qr: view(a, nrows, ncols).qr(), nrows, ncols }
-    }
-
-    /// The least-squares solution of `A x = b`.
-    pub fn solve(&self, b: &[f64]) -> Vec<f64> {
-        use faer::linalg::solvers::SolveLstsq;
-        assert_eq!(b.len(), self.nrows);
-        let x = self.qr.solve_lstsq(view(b, self.nrows, 1));
-        (0..self.ncols).map(|i| x[(i, 0)]).collect()
     }
 }

@@ -86,6 +86,9 @@ pub struct Continuation<'m> {
     pub(super) krylov: KrylovState,
 }
 
+/// A factored preconditioner and what it was made from: `(q_base, period, border, t_ref, P)`.
+type Factored = (Vec<f64>, f64, Vec<f64>, f64, LeastSquares);
+
 /// The preconditioner of matrix-free shooting: the bordered matrix of a checkpoint's full
 /// Jacobian, factored. It is a function of the checkpoint alone (its base, period, scale and
 /// the attempt's border), recomputed from them when not at hand, so that a resumed branch
@@ -95,7 +98,7 @@ pub struct KrylovState {
     /// the last finished point's Jacobian `(q_base, period, ∂ψ/∂(q̄, T))`
     pub(super) last: Option<(Vec<f64>, f64, Vec<f64>)>,
     /// the factored bordered matrix and what it was made from `(q_base, period, border, t_ref)`
-    factored: Option<(Vec<f64>, f64, Vec<f64>, f64, LeastSquares)>,
+    factored: Option<Factored>,
     /// GMRES solves and the directions they used
     pub solves: usize,
     pub directions: usize,
