@@ -406,8 +406,10 @@ fn spec_of(text: &str) -> JobSpec {
 pub fn run(opts: Options, progress: &mut dyn FnMut(&str)) -> Result<String, String> {
     let mut md = String::new();
     if opts.krylov {
-        let meshes: &[usize] = if opts.quick { &[30, 60] } else { &[30, 60, 120, 240, 480] };
-        krylov_section(&mut md, meshes, if opts.quick { &[] } else { &[30, 60] }, progress)?;
+        // the 480-element row last: it takes as long as all the others
+        let meshes: &[usize] = if opts.quick { &[30, 60] } else { &[30, 60, 120, 240] };
+        let (se3, finest): (&[usize], &[usize]) = if opts.quick { (&[], &[]) } else { (&[30, 60], &[480]) };
+        krylov_section(&mut md, meshes, se3, finest, progress)?;
         return Ok(md);
     }
     if opts.studies {
@@ -628,7 +630,7 @@ fn solver_row(spec: &JobSpec, elements: usize) -> Result<SolverRow, String> {
 
 /// Direct against matrix-free shooting against the mesh: the parts of a Newton iteration, in
 /// plain periods, and one continuation step by each solver from the same checkpoint.
-fn krylov_section(md: &mut String, meshes: &[usize], se3_meshes: &[usize], progress: &mut dyn FnMut(&str)) -> Result<(), String> {
+fn krylov_section(md: &mut String, meshes: &[usize], se3_meshes: &[usize], finest: &[usize], progress: &mut dyn FnMut(&str)) -> Result<(), String> {
     let cc = spec_of(include_str!("../jobs/cc-nnm1-se2.json"));
     let _ = writeln!(
         md,
@@ -645,7 +647,7 @@ fn krylov_section(md: &mut String, meshes: &[usize], se3_meshes: &[usize], progr
     );
     let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     let se3 = se3_twin(&cc);
-    for (name, spec, list) in [("SE(2)", &cc, meshes), ("SE(3)", &se3, se3_meshes)] {
+    for (name, spec, list) in [("SE(2)", &cc, meshes), ("SE(3)", &se3, se3_meshes), ("SE(2)", &cc, finest)] {
         for &ne in list {
             let r = solver_row(spec, ne)?;
             let krylov_it = r.taped_ms + r.directions_per_solve * r.direction_ms;

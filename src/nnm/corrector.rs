@@ -317,11 +317,12 @@ impl Continuation<'_> {
             let off: Vec<f64> = phase.iter().map(|r| -r[..k].iter().zip(&total).map(|(a, b)| a * b).sum::<f64>()).collect();
             let dy = match (&evaluated, pre) {
                 (Evaluated::Taped(ev), Some(pre)) => {
-                    // an inexact Newton step (Eisenstat and Walker) with a forcing term of a
-                    // hundredth of the residual: quadratic convergence, and the iterates of the
-                    // direct solver (measured on the cc NNM1 branch: the same iteration counts
-                    // and frequencies to 2e-14; a forcing term of the residual itself took an
-                    // extra iteration at some points, which then changes the step sequence)
+                    // an inexact Newton step (Eisenstat and Walker) with a forcing term of 1e-2
+                    // of the residual: quadratic convergence, and on the cc NNM1 branch the
+                    // direct solver's iteration counts (a forcing term of the residual itself
+                    // took an extra iteration at some points); 1e-4 cost 15 % more directions
+                    // and left the converged frequencies as far from the direct ones (both
+                    // are within the corrector's tolerance of the orbit, not closer)
                     let tol = (1e-2 * res).clamp(1e-12, 1e-4);
                     let (dy, directions) = self.bordered_krylov(ev, &x[..k], pre, border, &minus_psi, 0.0, chart.t_ref, tol);
                     self.krylov.directions += directions;

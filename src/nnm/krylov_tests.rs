@@ -116,7 +116,14 @@ fn a_branch_traced_by_either_solver_agrees() {
             c.krylov.solves,
             c.krylov.directions as f64 / c.krylov.solves as f64
         );
-        assert!(worst < 1e-9, "frequencies differ by {worst:e} relative");
+        // Full-period shooting's bordered system has 2n + 1 rows for n + 1 unknowns: away from
+        // an orbit it is inconsistent, and the preconditioned GMRES solution (an oblique
+        // projection) differs from the direct least-squares one by the part of the residual
+        // outside the Jacobian's range. Both iterations converge, to orbits within the
+        // corrector's tolerance (1e-8) of each other (measured 5.2e-9 in frequency, whatever
+        // the forcing term). The half-period system is square: the same Newton steps.
+        let limit = if half_period { 1e-9 } else { 1e-8 };
+        assert!(worst < limit, "frequencies differ by {worst:e} relative");
         assert!(worst_differing < 1e-8, "frequencies of points with different iteration counts differ by {worst_differing:e}");
         assert!(counts_differ <= 3, "{counts_differ} of 9 steps took different iteration counts");
     }
