@@ -10,7 +10,7 @@ fn with(mut p: Params, edit: impl FnOnce(&mut Params)) -> Params {
 
 impl Step {
     /// The step's point; panics with the stop reason otherwise.
-    fn point(self) -> BranchPoint {
+    pub(super) fn point(self) -> BranchPoint {
         match self {
             Step::Point(p) => *p,
             Step::Stop(stop) => panic!("the step stopped: {stop:?}"),
@@ -31,7 +31,7 @@ impl Sink for Collect {
     }
 }
 
-fn cc_model(ne: usize, mass: &str) -> Box<dyn Model> {
+pub(super) fn cc_model(ne: usize, mass: &str) -> Box<dyn Model> {
     let mut spec = JobSpec::from_json(include_str!("../../jobs/cc-nnm1-se2.json")).unwrap();
     spec.beam.elements = ne;
     spec.model.mass = serde_json::from_str(&format!("\"{mass}\"")).unwrap();
@@ -101,7 +101,7 @@ fn clamped_clamped_nnm1_hardens_from_the_linear_mode() {
     assert!(near_one[1] < 1e-3, "two multipliers at +1: {:?}", &near_one[..3]);
 }
 
-fn small_params(max_points: usize) -> Params {
+pub(super) fn small_params(max_points: usize) -> Params {
     with(Params::default(), |p| {
         p.integrator.steps_per_period = 64;
         p.continuation.stops.max_points = max_points;
@@ -119,7 +119,7 @@ fn resume_from_a_checkpoint_is_bit_identical() {
 
 /// Traces `total` points of the 6-element beam whole, and again as `split` points, a stored
 /// (encoded and decoded) checkpoint, and the rest resumed from it: the two are the same bits.
-fn assert_resume_is_bit_identical(params: impl Fn(usize) -> Params, split: usize, total: usize) {
+pub(super) fn assert_resume_is_bit_identical(params: impl Fn(usize) -> Params, split: usize, total: usize) {
     let m = cc_model(6, "lumped");
     let mut whole = Collect { points: vec![] };
     Continuation::with_params(m.as_ref(), params(total)).run(None, 0, &mut whole).unwrap();
@@ -704,7 +704,7 @@ fn branch_switching_at_a_floquet_crossing_enters_the_41_1_tongue() {
 /// explicit out-of-plane ones (`second_moment_out_m4` = 56.25 I, out-of-plane bending 1 at 7.5
 /// times the in-plane one, clear of integer ratios with NNM1; J = 2 I) so that the in-plane
 /// mode 1 is not degenerate (a square section's two bending planes are).
-fn se3_twin(ne: usize) -> Box<dyn Model> {
+pub(super) fn se3_twin(ne: usize) -> Box<dyn Model> {
     model_of(include_str!("../../jobs/cc-nnm1-se2.json"), ne, |s| {
         s.model.kind = crate::job::spec::ModelKind::Se3;
         let i = s.beam.section.second_moment_m4;

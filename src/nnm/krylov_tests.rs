@@ -1,0 +1,137 @@
+//! Tests of matrix-free shooting: directional derivatives against the direct sensitivity
+//! columns, and branches traced by either linear solver.
+
+use super::tests::{Collect, assert_resume_is_bit_identical, cc_model, se3_twin, small_params};
+use super::*;
+use crate::integrate::{Columns, Silent};
+use crate::model::Model;
+
+/// A start `q̄` away from any orbit: bending mode 1 at `a` thicknesses plus, on SE(3), the
+/// first out-of-plane mode at a third of it.
+fn displaced(m: &dyn Model, a: f64) -> Vec<f64> {
+    let modes = crate::modal::linear_modes(m).unwrap();
+    let mut qbar = vec![0.0; m.ndof()];
+    for (kind, amplitude) in [(crate::modal::ModeKind::Bending, 0.01 * a), (crate::modal::ModeKind::BendingOutOfPlane, 0.003 * a)] {
+        let Some(mode) = modes.iter().find(|md| md.kind == kind) else { continue };
+        let scale = crate::simulate::transverse_scale(m, &mode.shape, amplitude);
+        qbar.iter_mut().zip(&mode.shape).for_each(|(q, p)| *q += scale * p);
+    }
+    qbar
+}
+
+/// The Jacobian-vector products of a taped evaluation are the direct Jacobian's columns (unit
+/// directions: the same arithmetic lane for lane) and its products with a dense direction,
+/// for full- and half-period shooting on SE(2) and SE(3); the taped residual is the direct one.
+#[test]
+fn jacobian_vector_products_match_the_direct_columns() {
+    for m in [cc_model(6, "lumped"), se3_twin(4)] {
+        let n = m.ndof();
+        let modes = crate::modal::linear_modes(m.as_ref()).unwrap();
+        let qbar = displaced(m.as_ref(), 1.0);
+        let period = 2.0 * std::f64::consts::PI / modes[0].omega;
+        for half_period in [false, true] {
+            let options = IntegratorOptions { steps_per_period: 40, half_period, ..IntegratorOptions::default() };
+            let mut shooter = Shooter::new(m.as_ref(), &options);
+            let direct = shooter.evaluate(m.reference(), &[], &qbar, period, Some(Columns::CORRECTOR), &mut Silent).unwrap();
+            let jac = direct.jacobian.as_ref().unwrap();
+            let rows = direct.psi.len();
+            let taped = shooter.evaluate_taped(m.reference(), &qbar, period, &mut Silent).unwrap();
+            assert_eq!(taped.psi, direct.psi, "the taped residual is the direct one, bit for bit");
+            let mut op = shooter.operator(&taped, &qbar);
+            let scale = jac.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+            let mut unit = vec![0.0; n];
+            let mut worst = 0.0f64;
+            for j in (0..n).step_by(3).chain([n - 1]) {
+                unit.fill(0.0);
+                unit[j] = 1.0;
+                let col = shooter.jvp(&mut op, &unit, 0.0);
+                worst = worst.max(col.iter().zip(&jac[j * rows..(j + 1) * rows]).fold(0.0, |a, (x, y)| a.max((x - y).abs())));
+            }
+            unit.fill(0.0);
+            let col = shooter.jvp(&mut op, &unit, 1.0);
+            let period_err = col.iter().zip(&jac[n * rows..]).fold(0.0f64, |a, (x, y)| a.max((x - y).abs()));
+            // a dense direction against the dense product J d
+            let d: Vec<f64> = (0..n).map(|i| ((i * 7919) % 1000) as f64 / 500.0 - 1.0).collect();
+            let dt = 1e-3 * period;
+            let jd: Vec<f64> = (0..rows).map(|i| (0..n).map(|j| jac[j * rows + i] * d[j]).sum::<f64>() + jac[n * rows + i] * dt).collect();
+            let prod = shooter.jvp(&mut op, &d, dt);
+            // the sums cancel: measured against what round-off scales with, |J| |d|
+            let size = (0..rows).map(|i| (0..n).map(|j| (jac[j * rows + i] * d[j]).abs()).sum::<f64>()).fold(0.0f64, f64::max);
+            let dense_err = prod.iter().zip(&jd).fold(0.0f64, |a, (x, y)| a.max((x - y).abs())) / size;
+            eprintln!("{n} dofs, half {half_period}: unit columns {:e}, period {period_err:e}, dense {dense_err:e} (of {scale:e})", worst / scale);
+            assert!(worst <= 1e-14 * scale, "{n} dofs: unit columns differ by {worst:e} of {scale:e}");
+            assert!(period_err <= 1e-14 * jac[n * rows..].iter().fold(0.0f64, |a, v| a.max(v.abs())), "period column differs by {period_err:e}");
+            // (the recursion's round-off over the steps: measured 8e-12 on SE(2), full period)
+            assert!(dense_err < 1e-10, "{n} dofs: J d differs by {dense_err:e}");
+        }
+    }
+}
+
+fn krylov(mut p: Params) -> Params {
+    p.integrator.linear_solver = LinearSolver::Krylov;
+    p
+}
+
+/// A short clamped-clamped NNM1 branch (10 elements, 10 points) traced matrix-free, full- and
+/// half-period, and every one of its steps taken again by the direct solver from the same
+/// checkpoint: the same stability labels, and frequencies to 1e-9 relative where both took the
+/// same corrector iterations. Where a residual lands next to the tolerance (1e-8) one solver may
+/// stop an iteration before the other, and the two orbits then differ by what that tolerance
+/// allows (measured 5e-9 in frequency): those points are held to 1e-8. (The direct solver does
+/// not trace its own branch here: a different count changes the next step.)
+#[test]
+fn a_branch_traced_by_either_solver_agrees() {
+    let m = cc_model(10, "lumped");
+    for half_period in [false, true] {
+        let params = |solver: LinearSolver| {
+            let mut p = small_params(10);
+            p.integrator.half_period = half_period;
+            p.integrator.linear_solver = solver;
+            p
+        };
+        let mut matrix_free = Collect { points: vec![] };
+        let mut c = Continuation::with_params(m.as_ref(), params(LinearSolver::Krylov));
+        c.run(None, 0, &mut matrix_free).unwrap();
+        assert!(c.krylov.solves >= 9, "{} GMRES solves", c.krylov.solves);
+        let mut direct = Continuation::with_params(m.as_ref(), params(LinearSolver::Direct));
+        let mut sink = Collect { points: vec![] };
+        let (mut worst, mut worst_differing, mut counts_differ) = (0.0f64, 0.0f64, 0);
+        for pair in matrix_free.points.windows(2) {
+            let d = direct.step_from(&pair[0].checkpoint, &mut sink).unwrap().point();
+            let k = &pair[1];
+            assert_eq!(d.stable, k.stable, "seq {}", k.seq);
+            let diff = (d.frequency_hz - k.frequency_hz).abs() / d.frequency_hz;
+            if d.iterations == k.iterations {
+                worst = worst.max(diff);
+            } else {
+                counts_differ += 1;
+                worst_differing = worst_differing.max(diff);
+            }
+        }
+        let last = matrix_free.points.last().unwrap();
+        eprintln!(
+            "half {half_period}: {} points to {:.2} thicknesses, {} solves of {:.1} directions, frequencies within {worst:e}, {counts_differ} iteration counts differ (within {worst_differing:e})",
+            matrix_free.points.len(),
+            last.probes[0][0],
+            c.krylov.solves,
+            c.krylov.directions as f64 / c.krylov.solves as f64
+        );
+        // Full-period shooting's bordered system has 2n + 1 rows for n + 1 unknowns: away from
+        // an orbit it is inconsistent, and the preconditioned GMRES solution (an oblique
+        // projection) differs from the direct least-squares one by the part of the residual
+        // outside the Jacobian's range. Both iterations converge, to orbits within the
+        // corrector's tolerance (1e-8) of each other (measured 5.2e-9 in frequency, whatever
+        // the forcing term). The half-period system is square: the same Newton steps.
+        let limit = if half_period { 1e-9 } else { 1e-8 };
+        assert!(worst < limit, "frequencies differ by {worst:e} relative");
+        assert!(worst_differing < 1e-8, "frequencies of points with different iteration counts differ by {worst_differing:e}");
+        assert!(counts_differ <= 3, "{counts_differ} of 9 steps took different iteration counts");
+    }
+}
+
+/// A branch traced matrix-free and resumed from a stored checkpoint is bit-identical to an
+/// uninterrupted one: the preconditioner is recomputed from the checkpoint.
+#[test]
+fn krylov_resume_is_bit_identical() {
+    assert_resume_is_bit_identical(|n| krylov(small_params(n)), 4, 8);
+}
