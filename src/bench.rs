@@ -4,7 +4,10 @@
 //! never asserted (tests assert numbers that do not depend on the machine's load).
 //!
 //! Everything here runs the engine exactly as a job does (job spec → model → shooting /
-//! continuation); the tables are returned as Markdown for `BENCHMARKS.md`.
+//! continuation); the tables are returned as Markdown for `BENCHMARKS.md`. The hard-case
+//! suite (`hard`, `lienm bench --hard`) writes a section of its own.
+
+pub mod hard;
 
 use crate::integrate::{Columns, Silent, integrate};
 use crate::job::{JobSpec, build};
@@ -396,6 +399,28 @@ pub fn at_amplitude(spec: &JobSpec, elements: usize, steps: usize, amplitude: f6
     })
 }
 
+/// The heading of the section `lienm bench --hard` writes ([`hard::run`]).
+pub const HARD: &str = "## Hard cases";
+
+/// `old` with its section headed `heading` (up to the next `## ` heading) replaced by
+/// `section`; without one, `section` goes before the section headed `before`, or at the end.
+pub fn splice(old: &str, heading: &str, section: &str, before: &str) -> String {
+    let section = format!("{}\n\n", section.trim_end());
+    let at = |h: &str| old.match_indices(h).map(|(i, _)| i).find(|&i| i == 0 || old[..i].ends_with('\n'));
+    let text = if let Some(start) = at(heading) {
+        let body = start + heading.len();
+        let end = old[body..].find("\n## ").map_or(old.len(), |k| body + k + 1);
+        format!("{}{section}{}", &old[..start], &old[end..])
+    } else if let Some(b) = at(before) {
+        format!("{}{section}{}", &old[..b], &old[b..])
+    } else if old.trim().is_empty() {
+        section
+    } else {
+        format!("{}\n\n{section}", old.trim_end())
+    };
+    format!("{}\n", text.trim_end())
+}
+
 fn spec_of(text: &str) -> JobSpec {
     JobSpec::from_json(text).expect("bundled job spec")
 }
@@ -660,6 +685,20 @@ fn work_precision_section(md: &mut String, sc: &Scenes, progress: &mut dyn FnMut
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A section is replaced in place, inserted before another, or appended; the rest of the
+    /// file stays as it was.
+    #[test]
+    fn splice_replaces_only_its_section() {
+        let old = "# B\n\n## A\n\nx\n\n## Hard cases\n\nold\n\n### sub\n\nold\n\n## Campaign throughput\n\nkept\n";
+        let new = splice(old, HARD, "## Hard cases\n\nnew\n", "## Campaign throughput");
+        assert_eq!(new, "# B\n\n## A\n\nx\n\n## Hard cases\n\nnew\n\n## Campaign throughput\n\nkept\n");
+        let without = "# B\n\n## A\n\nx\n\n## Campaign throughput\n\nkept\n";
+        assert_eq!(splice(without, HARD, "## Hard cases\n\nnew", "## Campaign throughput"), new);
+        assert_eq!(splice("# B\n", HARD, "## Hard cases\n\nnew", "## C"), "# B\n\n## Hard cases\n\nnew\n");
+        // the last section of a file is replaced to the end
+        assert_eq!(splice("# B\n\n## Hard cases\n\nold\n", HARD, "## Hard cases\n\nnew", "## C"), "# B\n\n## Hard cases\n\nnew\n");
+    }
 
     /// The fixed-amplitude orbit of the work-precision study lands on the amplitude asked for,
     /// and its frequency lies between those of the branch points around it (a hardening

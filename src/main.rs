@@ -275,6 +275,12 @@ enum Command {
         /// von Karman and SE(3) rows)
         #[arg(long)]
         cost_only: bool,
+        /// the hard-case suite alone (many steps, fine meshes, slender, stocky and long beams,
+        /// extreme legal numbers, a beam rolled twice round), two rows at a time; rewrites only
+        /// its section of the output, after each finished row (several minutes on two quiet
+        /// cores; with --quick, a smoke run of seconds)
+        #[arg(long, conflicts_with_all = ["branches", "no_studies", "cost_only"])]
+        hard: bool,
         /// Markdown output file
         #[arg(long, default_value = "BENCHMARKS.md")]
         out: String,
@@ -947,6 +953,25 @@ fn shutdown_signal() -> impl std::future::Future<Output = ()> + Send + 'static {
     }
 }
 
+/// `lienm bench --hard`: the hard-case suite, written over its own section of `out` (the
+/// rest of the file kept).
+fn bench_hard(quick: bool, out: &str) -> Result<(), Failure> {
+    let started = std::time::Instant::now();
+    let parallel = if quick { 1 } else { std::thread::available_parallelism().map_or(1, |n| n.get().min(2)) };
+    let mut failed = None;
+    lienm::bench::hard::run(quick, parallel, &mut |line| eprintln!("[{:7.1} s] {line}", started.elapsed().as_secs_f64()), &mut |section| {
+        let old = std::fs::read_to_string(out).unwrap_or_default();
+        if let Err(e) = std::fs::write(out, lienm::bench::splice(&old, lienm::bench::HARD, section, THROUGHPUT)) {
+            failed = Some(Failure::run(format!("{out}: {e}")));
+        }
+    });
+    if let Some(f) = failed {
+        return Err(f);
+    }
+    eprintln!("lienm bench: wrote the hard cases to {out}");
+    Ok(())
+}
+
 /// The heading of BENCHMARKS.md's section written by benches/campaign-throughput.sh.
 const THROUGHPUT: &str = "## Campaign throughput";
 
@@ -991,7 +1016,13 @@ fn bench(opts: lienm::bench::Options, out: &str) -> Result<(), Failure> {
     );
     // the campaign throughput table is measured by benches/campaign-throughput.sh (processes
     // and a PostgreSQL server), not here: a regenerated file keeps it
-    let kept = std::fs::read_to_string(out).ok().and_then(|old| old.find(THROUGHPUT).map(|at| old[at..].to_string())).unwrap_or_default();
+    // nor the hard-case section (`--hard`), which comes before it
+    let kept = std::fs::read_to_string(out)
+        .ok()
+        .and_then(|old| {
+            [lienm::bench::HARD, THROUGHPUT].iter().filter_map(|h| old.find(&format!("\n{h}")).map(|at| at + 1)).min().map(|at| old[at..].to_string())
+        })
+        .unwrap_or_default();
     let text = if kept.is_empty() { text } else { format!("{}\n\n{kept}", text.trim_end()) };
     std::fs::write(out, text).map_err(|e| Failure::run(format!("{out}: {e}")))?;
     eprintln!("lienm bench: wrote {out}");
@@ -1020,7 +1051,8 @@ fn main() -> ExitCode {
         Command::Points { job, db, json } => points(&job, &db, json),
         Command::Crossings { job, mode, every, db, json } => crossings(&job, mode, every, &db, json),
         Command::Plot { jobs, kind, seq, out, db, divided } => plot(&jobs, &kind, seq, &out, &db, &divided),
-        Command::Bench { quick, out, branches, no_studies, cost_only } => {
+        Command::Bench { quick, hard: true, out, .. } => bench_hard(quick, &out),
+        Command::Bench { quick, out, branches, no_studies, cost_only, .. } => {
             bench(lienm::bench::Options { quick, studies: !no_studies, branches: branches.unwrap_or(0), cost_only }, &out)
         }
         Command::Serve { db, bind, workers, token, max_attempts, max_db_pages, insecure, lease_s } => lease_ms(lease_s)

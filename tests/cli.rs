@@ -107,6 +107,40 @@ fn bad_specs_fail_cleanly_with_the_field_named() {
     assert!(err.contains("loads"));
 }
 
+/// `bench --hard --quick` runs every hard case for a few points and writes its section over
+/// the file's own, keeping the rest: the statics close the circle in one load step, no point
+/// is non-finite, and the extreme rows the engine cannot run say why.
+#[test]
+fn bench_hard_quick_writes_its_section_and_keeps_the_rest() {
+    let out = std::env::temp_dir().join(format!("lienm-bench-hard-{}.md", std::process::id()));
+    std::fs::write(&out, "# lienm benchmarks\n\n## Cost\n\nkept 1\n\n## Campaign throughput\n\nkept 2\n").unwrap();
+    let (code, _, err) = lienm(&["bench", "--hard", "--quick", "--out", out.to_str().unwrap()], None);
+    assert_eq!(code, 0, "{err}");
+    let md = std::fs::read_to_string(&out).unwrap();
+    let _ = std::fs::remove_file(&out);
+    let (cost, hard, thru) = (md.find("## Cost").unwrap(), md.find("## Hard cases").unwrap(), md.find("## Campaign throughput").unwrap());
+    assert!(cost < hard && hard < thru && md.contains("kept 1") && md.contains("kept 2"), "{md}");
+    let rows: Vec<Vec<&str>> =
+        md.lines().filter(|l| l.starts_with("| cantilever NNM1") || l.starts_with("| clamped-clamped NNM1")).map(|l| l.split(" | ").collect()).collect();
+    assert_eq!(rows.len(), 15, "{md}");
+    for r in &rows {
+        assert_eq!(r[12], "0", "non-finite points: {r:?}");
+        // a row ran its three points, or says why it could not start
+        assert!(r[3] == "max_points" && r[4] == "3" || r[3].starts_with("error: ") && r[4] == "0", "{r:?}");
+    }
+    for name in ["cantilever NNM1, 4096 steps", "120 elements", "slender 1 mm", "stocky 50 mm", "10 m long", "largest legal E"] {
+        assert!(rows.iter().any(|r| r[0].contains(name)), "no row {name}");
+    }
+    // rolled twice round: one load step closes the tip on the root on 1, 10 and 30 elements
+    let rolls: Vec<Vec<&str>> =
+        md.lines().filter(|l| ["| 1 |", "| 10 |", "| 30 |"].iter().any(|p| l.starts_with(p))).map(|l| l.split(" | ").collect()).collect();
+    assert_eq!(rolls.len(), 3, "{md}");
+    for r in rolls {
+        assert_eq!(r[1], "1", "{r:?}");
+        assert!(r[3].parse::<f64>().unwrap() < 1e-12, "tip distance {r:?}");
+    }
+}
+
 #[test]
 fn simulate_reports_period_and_energy() {
     let (code, out, err) = lienm(&["simulate", "jobs/cc-nnm1-se2.json", "--amplitude", "0.0001", "--periods", "2", "--json"], None);
