@@ -91,6 +91,7 @@ both!(cancel_reaches_a_job_running_on_another_worker_within_one_heartbeat);
 both!(resume_on_another_worker_is_bit_exact);
 both!(a_campaign_expands_runs_and_exports_one_table);
 both!(a_heartbeat_keeps_a_job_from_the_reaper);
+both!(no_nan_or_infinity_is_ever_checkpointed);
 
 fn point(seq: u64, x: f64) -> BranchPoint {
     let checkpoint = Checkpoint {
@@ -208,6 +209,38 @@ async fn seqs_stay_gapless_and_a_repeated_point_counts_once(b: Backend) {
     assert_eq!(mu[1][0].to_bits(), f64::MIN_POSITIVE.to_bits());
     assert_eq!(mu[1][1].to_bits(), (-1.0f64 / 3.0).to_bits());
     assert_eq!(cp.q_base[2].to_bits(), (-0.0f64).to_bits());
+}
+
+/// A point holding NaN or an infinity in any of its numbers, its checkpoint included, is
+/// refused with an error naming the job, the point and the field; nothing of it is stored, and
+/// the finite point after it goes in as the first.
+async fn no_nan_or_infinity_is_ever_checkpointed(b: Backend) {
+    let s = b.open().await;
+    let id = new_job(&s, "{}").await;
+    let fence = s.claim(&id, "w", 60_000).await.unwrap().unwrap();
+    let poisons: [(&str, fn(&mut BranchPoint)); 9] = [
+        ("period_s", |p| p.period_s = f64::NAN),
+        ("period_s", |p| p.residual = f64::INFINITY),
+        ("probes", |p| p.probes[0][1] = f64::NAN),
+        ("multipliers", |p| p.multipliers[1][0] = f64::NEG_INFINITY),
+        ("checkpoint.q_base", |p| p.checkpoint.q_base[2] = f64::NAN),
+        ("checkpoint.v_base", |p| p.checkpoint.v_base = vec![0.0, f64::INFINITY, 0.0]),
+        ("checkpoint.tangent", |p| p.checkpoint.tangent[1] = f64::NAN),
+        ("checkpoint", |p| p.checkpoint.period_s = f64::INFINITY),
+        ("checkpoint", |p| p.checkpoint.tongue_share = f64::NAN),
+    ];
+    for (field, poison) in poisons {
+        let mut p = point(0, 0.1);
+        poison(&mut p);
+        let e = s.insert_point(&id, fence, &p).await.unwrap_err();
+        assert!(matches!(&e, StoreError::NonFinite { field: f, seq: 0, .. } if *f == field), "{field}: {e:?}");
+        let text = e.to_string();
+        assert!(text.contains(&id) && text.contains(field) && text.contains("not finite"), "{text}");
+    }
+    assert_eq!(s.job(&id).await.unwrap().points, 0);
+    assert!(s.points(&id, -1, 10).await.unwrap().is_empty());
+    s.insert_point(&id, fence, &point(0, 0.1)).await.unwrap();
+    assert_eq!(s.job(&id).await.unwrap().points, 1);
 }
 
 /// The reaper interrupts a job whose lease ran out and leaves a live one alone; a job past its
