@@ -218,7 +218,8 @@ async fn no_nan_or_infinity_is_ever_checkpointed(b: Backend) {
     let s = b.open().await;
     let id = new_job(&s, "{}").await;
     let fence = s.claim(&id, "w", 60_000).await.unwrap().unwrap();
-    let poisons: [(&str, fn(&mut BranchPoint)); 9] = [
+    type Poison = fn(&mut BranchPoint);
+    let poisons: [(&str, Poison); 9] = [
         ("period_s", |p| p.period_s = f64::NAN),
         ("period_s", |p| p.residual = f64::INFINITY),
         ("probes", |p| p.probes[0][1] = f64::NAN),

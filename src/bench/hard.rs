@@ -82,6 +82,9 @@ fn scaled(spec: &mut JobSpec, k: f64) {
     s.thickness_m *= k;
 }
 
+/// A change of a bundled spec.
+type Change = fn(&mut JobSpec);
+
 /// The rows, the most expensive first ([`run`] starts from the cheapest).
 fn cases() -> Vec<Case> {
     let steps = |n: usize| move |s: &mut JobSpec| s.integration.steps_per_period = n;
@@ -102,7 +105,7 @@ fn cases() -> Vec<Case> {
         case("clamped-clamped NNM1, stocky 50 mm square", CLAMPED, |s| square(s, 5e-2), None),
         case("clamped-clamped NNM1, 10 m long", CLAMPED, |s| s.beam.length_m = 10.0, None),
     ];
-    let extreme: [(&str, fn(&mut JobSpec)); 8] = [
+    let extreme: [(&str, Change); 8] = [
         ("E x 1e150 (2.1e161 Pa)", |s| s.beam.material.youngs_modulus_pa *= 1e150),
         ("E x 1e-150 (2.1e-139 Pa)", |s| s.beam.material.youngs_modulus_pa *= 1e-150),
         ("rho x 1e150", |s| s.beam.material.density_kg_m3 *= 1e150),
