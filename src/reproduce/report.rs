@@ -53,6 +53,10 @@ fn explanation(id: &str) -> &'static str {
             "The SE(2) backbone run jumps the 4:1 tongue on the way down, but on the way up it meets the 4:1 resonance a second time (near 76.7 Hz, logged \"no tongue jump landed\"); the jump rule is then disarmed while the skipped harmonics' share stays above its threshold, so the 9:1 tongue with NNM5 that follows is climbed instead of jumped, and the run's last point lies on that tongue. The branch does harden before it, from the softening minimum to over 83 Hz at its largest amplitude (Fig. 5).",
         ),
         (
+            "arch1-models",
+            "The verdict holds only at 1 thickness: the von Kármán backbone run ends at its 1500-point cap without reaching twice the thickness (its largest amplitude is in the run table), so the paper's statement beyond that is not tested here.",
+        ),
+        (
             "arch2-3to1-se2-start",
             "lienm counts the tongue from the first orbit with 1 % of NNM4 at harmonic 3; the paper reads the start off its Fig. 7, and the two readings need not pick the same orbit.",
         ),
@@ -102,8 +106,13 @@ fn difference_cell(r: &Row) -> String {
     }
 }
 
+/// A comparison of the two models holds its verdict over the amplitudes both branches reached
+/// ([`super::claims`]); a row that could not compare at every amplitude says why.
 fn needs_sentence(r: &Row) -> bool {
-    r.difference().is_some_and(|d| d.abs() > EXPLAIN_ABOVE) || r.agrees == Some(false) || (r.paper_value.is_some() && r.lienm_value.is_none())
+    r.difference().is_some_and(|d| d.abs() > EXPLAIN_ABOVE)
+        || r.agrees == Some(false)
+        || (r.paper_value.is_some() && r.lienm_value.is_none())
+        || r.lienm.contains("not reached by both")
 }
 
 /// The report.
