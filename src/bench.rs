@@ -12,7 +12,7 @@ pub mod hard;
 use crate::integrate::{Columns, Silent, integrate};
 use crate::job::{JobSpec, build};
 use crate::model::Model;
-use crate::nnm::{BranchPoint, Checkpoint, IntegratorOptions, Shooter, Sink, SpecialKind, Step, StopReason};
+use crate::nnm::{BranchPoint, Checkpoint, Collect, IntegratorOptions, Shooter, SpecialKind, Step, StopReason};
 use std::fmt::Write as _;
 use std::time::Instant;
 
@@ -86,32 +86,16 @@ fn run_branch(name: &'static str, text: &str) -> Result<BranchRun, String> {
 
 /// Whole branches of the paper's runs, `parallel` at a time on one core each, as Markdown.
 fn branches(parallel: usize, progress: &mut dyn FnMut(&str)) -> String {
-    let next = std::sync::atomic::AtomicUsize::new(0);
-    let (tx, rx) = std::sync::mpsc::channel();
-    let mut results: Vec<(usize, Result<BranchRun, String>)> = Vec::new();
-    std::thread::scope(|scope| {
-        for _ in 0..parallel.max(1) {
-            let tx = tx.clone();
-            let next = &next;
-            scope.spawn(move || {
-                loop {
-                    let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                    let Some(&(name, text)) = PAPER_RUNS.get(i) else { break };
-                    let _ = tx.send((i, run_branch(name, text)));
-                }
-            });
-        }
-        drop(tx);
-        // report each branch as it finishes
-        for (i, r) in rx.iter() {
-            match &r {
-                Ok(b) => progress(&format!("{}: {} points in {:.0} s, {}", b.name, b.points, b.seconds, b.stop)),
-                Err(e) => progress(&format!("{}: failed: {e}", PAPER_RUNS[i].0)),
-            }
-            results.push((i, r));
-        }
-    });
-    results.sort_by_key(|r| r.0);
+    // report each branch as it finishes
+    let results = crate::parallel::each(
+        PAPER_RUNS.len(),
+        parallel,
+        |i| run_branch(PAPER_RUNS[i].0, PAPER_RUNS[i].1),
+        |i, r| match r {
+            Ok(b) => progress(&format!("{}: {} points in {:.0} s, {}", b.name, b.points, b.seconds, b.stop)),
+            Err(e) => progress(&format!("{}: failed: {e}", PAPER_RUNS[i].0)),
+        },
+    );
     let mut md = String::new();
     let _ = writeln!(
         md,
@@ -127,7 +111,7 @@ fn branches(parallel: usize, progress: &mut dyn FnMut(&str)) -> String {
     );
     let _ = writeln!(md, "| run | points | wall s | s/point | iterations | stop | first Hz | last Hz | max probe | folds | tongue jumps |");
     let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|---|");
-    for (i, r) in results {
+    for (i, r) in results.into_iter().enumerate() {
         match r {
             Ok(b) => {
                 let _ = writeln!(
@@ -330,15 +314,6 @@ fn exudyn_period() -> Result<serde_json::Value, String> {
     let text = String::from_utf8_lossy(&out.stdout);
     let last = text.lines().rev().find(|l| l.starts_with('{')).ok_or("no JSON line in the script's output")?;
     serde_json::from_str(last).map_err(|e| e.to_string())
-}
-
-struct Collect(Vec<BranchPoint>);
-
-impl Sink for Collect {
-    fn accept(&mut self, p: &BranchPoint) -> Result<(), String> {
-        self.0.push(p.clone());
-        Ok(())
-    }
 }
 
 /// The NNM orbit at a fixed probe amplitude: the branch is traced (max_step 1) until the

@@ -48,6 +48,7 @@ pub mod linalg;
 pub mod modal;
 pub mod model;
 pub mod nnm;
+pub mod parallel;
 pub mod plot;
 pub mod release;
 pub mod reproduce;

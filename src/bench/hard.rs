@@ -3,9 +3,10 @@
 //! numbers, a beam rolled twice round), each run as a job runs it, with what it reached, what
 //! it cost and how well its orbits hold. Timings are reported, never asserted.
 
-use super::{Collect, spec_of};
+use super::spec_of;
 use crate::integrate::{Observer, State, integrate};
 use crate::job::{JobSpec, build};
+use crate::nnm::Collect;
 use crate::nnm::{BranchPoint, Sink, StopReason};
 use std::fmt::Write as _;
 use std::sync::mpsc::Sender;

@@ -43,6 +43,17 @@ pub trait Sink {
     fn progress(&mut self, _seq: u64, _iteration: usize, _residual: f64) {}
 }
 
+/// A sink that keeps every point in memory (benchmarks, the reproduction, examples).
+#[derive(Default)]
+pub struct Collect(pub Vec<BranchPoint>);
+
+impl Sink for Collect {
+    fn accept(&mut self, p: &BranchPoint) -> Result<(), String> {
+        self.0.push(p.clone());
+        Ok(())
+    }
+}
+
 /// A step that fails down to the minimum step after some corrector iterate came within this
 /// factor of the tolerance stops as [`StopReason::ResidualFloor`]: measured, the stagnating
 /// residuals were 1-7 times the tolerance (clamped-clamped NNM2 deep in its 5:1 tongue).

@@ -24,7 +24,7 @@ pub mod shooting;
 pub mod tongues;
 
 pub use branch::{BranchPoint, Checkpoint, SpecialKind, SpecialPoint, Step, StopReason, Translations};
-pub use continuation::{Continuation, EngineError, Sink};
+pub use continuation::{Collect, Continuation, EngineError, Sink};
 pub use params::{ContinuationParams, IntegratorOptions, LinearSolver, NnmProblem, ParamError, Params, PhaseCondition, Stops, TONGUE_SHARE, TonguePolicy};
 pub use shooting::Shooter;
 

@@ -8,7 +8,7 @@ use crate::job::crossings::{Crossing, crossings, mode_ratios};
 use crate::job::history::replay;
 use crate::modal::{Mode, linear_modes};
 use crate::nnm::harmonics::{ModalRecorder, harmonic_energies};
-use crate::nnm::{BranchPoint, Sink, SpecialKind};
+use crate::nnm::{BranchPoint, Collect, SpecialKind};
 use crate::store::rows::{PointRow, ProbeValue};
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
@@ -121,15 +121,6 @@ fn row(p: &BranchPoint) -> PointRow {
     }
 }
 
-struct Collect(Vec<BranchPoint>);
-
-impl Sink for Collect {
-    fn accept(&mut self, p: &BranchPoint) -> Result<(), String> {
-        self.0.push(p.clone());
-        Ok(())
-    }
-}
-
 /// Traces and measures one run on one core.
 pub fn measure(run: &PaperRun, progress: &(dyn Fn(&str) + Sync)) -> Result<RunFacts, String> {
     let spec = &run.spec;
@@ -193,21 +184,5 @@ pub fn measure(run: &PaperRun, progress: &(dyn Fn(&str) + Sync)) -> Result<RunFa
 
 /// Measures every run, `parallel` at a time on one core each, in the order given.
 pub fn measure_all(runs: &[PaperRun], parallel: usize, progress: &(dyn Fn(&str) + Sync)) -> Result<Vec<RunFacts>, String> {
-    let next = std::sync::atomic::AtomicUsize::new(0);
-    let results: std::sync::Mutex<Vec<(usize, Result<RunFacts, String>)>> = std::sync::Mutex::new(Vec::new());
-    std::thread::scope(|scope| {
-        for _ in 0..parallel.max(1) {
-            scope.spawn(|| {
-                loop {
-                    let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                    let Some(run) = runs.get(i) else { break };
-                    let r = measure(run, progress);
-                    results.lock().unwrap_or_else(|p| p.into_inner()).push((i, r));
-                }
-            });
-        }
-    });
-    let mut results = results.into_inner().unwrap_or_else(|p| p.into_inner());
-    results.sort_by_key(|r| r.0);
-    results.into_iter().map(|(_, r)| r).collect()
+    crate::parallel::each(runs.len(), parallel, |i| measure(&runs[i], progress), |_, _| {}).into_iter().collect()
 }
