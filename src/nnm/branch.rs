@@ -27,12 +27,28 @@ pub struct Checkpoint {
     pub period_scale_s: f64,
     /// energy share of what the point holds of the tongues the run skips
     /// ([`super::tongues::Tongues::skippable`]), 0 when under the policy's threshold or when the
-    /// run skips none: a jump is tried only when a step crosses from 0 to above
+    /// run skips none: a jump is tried when a step crosses from 0 to above, or from one skipped
+    /// tongue into another ([`Checkpoint::skipped`])
     pub tongue_share: f64,
+    /// which skipped tongue that share belongs to; `None` with a share of 0, and in checkpoints
+    /// written before it was recorded
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub skipped: Option<SkippedTongue>,
     /// how `q_base` holds translations: what this build writes, or the absolute ones of a
     /// checkpoint written before ([`Checkpoint::adopted`])
     #[serde(default, skip_serializing_if = "Translations::is_current")]
     pub translations: Translations,
+}
+
+/// The skipped tongue an orbit holds ([`Checkpoint::tongue_share`]): an interaction at a
+/// harmonic from `skip_from_harmonic` on, or content at harmonics the time step does not
+/// resolve (whose strongest interaction is not part of its identity: there it wanders from
+/// orbit to orbit).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SkippedTongue {
+    Interaction { mode: u32, harmonic: u32 },
+    Unresolved,
 }
 
 /// How a checkpoint's configuration holds the nodes' translations.
@@ -41,7 +57,7 @@ pub struct Checkpoint {
 pub enum Translations {
     /// as the model holds them ([`crate::model::Model::reference`]: the SE(2) beam's
     /// translations from each node's reference position, the SE(3) beam's motions from each
-    /// node's reference frame; store encodings `LNC6`, `LNC7`)
+    /// node's reference frame; store encodings `LNC6` to `LNC8`)
     #[default]
     AsModel,
     /// absolute: checkpoints written before the SE(2) beam held translations from the

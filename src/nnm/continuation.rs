@@ -77,6 +77,15 @@ pub(super) fn unit_border(u: &[f64], unknowns: usize) -> Vec<f64> {
     b
 }
 
+/// True when the step from `from` to `to` enters a tongue the run skips: from outside every
+/// one, or from another. After a jump that did not land the branch climbs the tongue it
+/// missed, and may leave it straight into the next (the arch's NNM1 from its 4:1 tongue with
+/// NNM3 into the 9:1 with NNM5). A checkpoint that does not record its tongue
+/// ([`Checkpoint::skipped`]) counts as holding the same one.
+pub(super) fn enters_skipped_tongue(from: &Checkpoint, to: &Checkpoint) -> bool {
+    to.tongue_share > 0.0 && (from.tongue_share == 0.0 || from.skipped.is_some_and(|f| to.skipped != Some(f)))
+}
+
 /// The continuation of one branch: the shooting problem on its model, what the branch is
 /// ([`NnmProblem`]), how it is stepped ([`ContinuationParams`]) and what it does at tongues
 /// ([`TonguePolicy`]).
@@ -367,7 +376,7 @@ impl<'m> Continuation<'m> {
     /// failure down to the minimum step), re-basing. A step that enters the neck of a tongue
     /// the run skips ([`TonguePolicy`]) is replaced by a jump over it; if no jump lands the
     /// branch follows the tongue (its points then keep a share above the threshold, so no second
-    /// jump is tried until the branch is out).
+    /// jump is tried until the branch is out of it or enters another skipped tongue).
     pub fn step_from(&mut self, cp: &Checkpoint, sink: &mut dyn Sink) -> Result<Step, EngineError> {
         let adopted = cp.adopted(self.model);
         let cp = adopted.as_ref();
@@ -409,10 +418,10 @@ impl<'m> Continuation<'m> {
         }
     }
 
-    /// A converged step `z` from `cp` to `p`: jumped over the tongue it entered, when the run
-    /// skips that tongue and a jump lands, or kept with its next step set.
+    /// A converged step `z` from `cp` to `p`: jumped over the tongue it entered
+    /// ([`enters_skipped_tongue`]), when a jump lands, or kept with its next step set.
     fn after_attempt(&mut self, cp: &Checkpoint, mut p: BranchPoint, z: f64, sink: &mut dyn Sink) -> Result<Step, EngineError> {
-        if cp.tongue_share == 0.0 && p.checkpoint.tongue_share > 0.0 {
+        if enters_skipped_tongue(cp, &p.checkpoint) {
             let tongue = self.entered_tongue(p.frequency_hz);
             let label = tongue.label().unwrap_or_default();
             match self.jump(cp, &p, tongue, sink)? {

@@ -23,7 +23,7 @@ pub mod params;
 pub mod shooting;
 pub mod tongues;
 
-pub use branch::{BranchPoint, Checkpoint, SpecialKind, SpecialPoint, Step, StopReason, Translations};
+pub use branch::{BranchPoint, Checkpoint, SkippedTongue, SpecialKind, SpecialPoint, Step, StopReason, Translations};
 pub use continuation::{Collect, Continuation, EngineError, Sink};
 pub use params::{ContinuationParams, IntegratorOptions, LinearSolver, NnmProblem, ParamError, Params, PhaseCondition, Stops, TONGUE_SHARE, TonguePolicy};
 pub use shooting::Shooter;

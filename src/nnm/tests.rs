@@ -435,6 +435,33 @@ fn a_skipped_tongue_is_jumped_and_the_jump_resumes_exactly() {
     assert_eq!(again, *landing);
 }
 
+#[test]
+fn a_jump_is_tried_on_entering_a_skipped_tongue_from_outside_or_from_another() {
+    use super::branch::SkippedTongue;
+    use super::continuation::enters_skipped_tongue;
+    let cp = |share: f64, skipped: Option<SkippedTongue>| Checkpoint {
+        seq: 0,
+        q_base: vec![],
+        v_base: vec![],
+        period_s: 1.0,
+        tangent: vec![],
+        step: 0.1,
+        period_scale_s: 1.0,
+        tongue_share: share,
+        skipped,
+        translations: Default::default(),
+    };
+    let (four, nine) = (SkippedTongue::Interaction { mode: 3, harmonic: 4 }, SkippedTongue::Interaction { mode: 5, harmonic: 9 });
+    let outside = cp(0.0, None);
+    assert!(enters_skipped_tongue(&outside, &cp(0.02, Some(four))), "from outside");
+    assert!(!enters_skipped_tongue(&outside, &outside), "still outside");
+    assert!(!enters_skipped_tongue(&cp(0.02, Some(four)), &cp(0.05, Some(four))), "climbing the tongue a jump missed");
+    assert!(enters_skipped_tongue(&cp(0.05, Some(four)), &cp(0.06, Some(nine))), "from one tongue into the next");
+    assert!(enters_skipped_tongue(&cp(0.05, Some(four)), &cp(0.01, Some(SkippedTongue::Unresolved))), "into unresolved content");
+    assert!(!enters_skipped_tongue(&cp(0.05, None), &cp(0.06, Some(nine))), "an older checkpoint names no tongue: the same one");
+    assert!(!enters_skipped_tongue(&cp(0.05, Some(four)), &outside), "leaving");
+}
+
 fn model_of(text: &str, ne: usize, edit: impl Fn(&mut JobSpec)) -> Box<dyn Model> {
     let mut spec = JobSpec::from_json(text).unwrap();
     spec.beam.elements = ne;

@@ -6,7 +6,7 @@
 //! secondary mode's share of the orbit's energy grows and the branch turns back in frequency.
 //! [`TonguePolicy`] says which tongues a run follows and which it jumps over.
 
-use super::branch::{BranchPoint, Checkpoint, SpecialKind, SpecialPoint};
+use super::branch::{BranchPoint, Checkpoint, SkippedTongue, SpecialKind, SpecialPoint};
 use super::continuation::{Attempt, Continuation, EngineError, Sink, unit_border};
 use super::harmonics::{harmonic_energies, interaction, octave_ratio, resolved_harmonics, unresolved_share};
 use super::params::TonguePolicy;
@@ -42,9 +42,10 @@ pub(super) enum Jump {
 }
 
 /// A tongue the run skips, as found in one orbit: what it is (a [`SpecialKind::TongueJump`]
-/// to be) and the share of the orbit's energy it holds.
+/// to be), which it is, and the share of the orbit's energy it holds.
 pub(super) struct Skippable {
     pub special: SpecialPoint,
+    pub id: SkippedTongue,
     pub share: f64,
 }
 
@@ -53,7 +54,8 @@ impl Continuation<'_> {
     /// checkpoint it was stepped from: a fold when the period component of the branch tangent
     /// changed sign, with the orbit's strongest interaction ("5:1 with NNM3") when that holds at
     /// least [`TonguePolicy::share`] (a fold under it is a turning point of the backbone itself,
-    /// not a tongue). Also records the share of what the run skips ([`Checkpoint::tongue_share`]).
+    /// not a tongue). Also records the share of what the run skips and which tongue it is
+    /// ([`Checkpoint::tongue_share`], [`Checkpoint::skipped`]).
     pub(super) fn classify(&self, p: &mut BranchPoint, from: &Checkpoint) {
         let k = self.shooter.unknowns();
         let fold = (p.checkpoint.tangent[k] > 0.0) != (from.tangent[k] > 0.0);
@@ -64,7 +66,9 @@ impl Continuation<'_> {
             p.special.push(SpecialPoint::fold(strongest.filter(|i| i.share >= self.tongues.share)));
         }
         let Some(energies) = energies else { return };
-        p.checkpoint.tongue_share = self.skippable(&energies, p.frequency_hz).map_or(0.0, |s| s.share);
+        let skipped = self.skippable(&energies, p.frequency_hz);
+        p.checkpoint.tongue_share = skipped.as_ref().map_or(0.0, |s| s.share);
+        p.checkpoint.skipped = skipped.map(|s| s.id);
     }
 
     /// [`harmonic_energies`] of the point just finished (`last_modal`); none from too few samples.
@@ -81,16 +85,16 @@ impl Continuation<'_> {
         let TonguePolicy { skip_from_harmonic, share: threshold, skip_unresolved } = self.tongues;
         let (main, steps) = (self.problem.mode, self.shooter.options.steps_per_period);
         let jump = |interaction, unresolved_above| SpecialPoint { kind: SpecialKind::TongueJump, interaction, unresolved_above };
-        let mut best = skip_from_harmonic
-            .and_then(|k| interaction(energies, &self.modes, main, frequency_hz, k, steps))
-            .filter(|i| i.share >= threshold)
-            .map(|i| Skippable { share: i.share, special: jump(Some(i), None) });
+        let mut best =
+            skip_from_harmonic.and_then(|k| interaction(energies, &self.modes, main, frequency_hz, k, steps)).filter(|i| i.share >= threshold).map(|i| {
+                Skippable { share: i.share, id: SkippedTongue::Interaction { mode: i.mode as u32, harmonic: i.harmonic as u32 }, special: jump(Some(i), None) }
+            });
         if skip_unresolved {
             let share = unresolved_share(energies, steps);
             if share >= UNRESOLVED_SHARE && octave_ratio(energies, steps) >= UNRESOLVED_RATIO && best.as_ref().is_none_or(|b| share > b.share) {
                 let resolved = resolved_harmonics(steps);
                 let strongest = interaction(energies, &self.modes, main, frequency_hz, resolved + 1, steps);
-                best = Some(Skippable { share, special: jump(strongest, Some(resolved)) });
+                best = Some(Skippable { share, id: SkippedTongue::Unresolved, special: jump(strongest, Some(resolved)) });
             }
         }
         best

@@ -1,13 +1,14 @@
 //! Bit-exact encoding of a continuation checkpoint and of f64 arrays: little-endian IEEE 754
 //! words, so that a resumed branch starts from exactly the stored state.
 
-use crate::nnm::Checkpoint;
+use crate::nnm::{Checkpoint, SkippedTongue, Translations};
 
-use crate::nnm::Translations;
-
-const MAGIC: &[u8; 4] = b"LNC6";
-/// checkpoints of a moving start: `v_base` follows the tangent (`nv u32` after `nt`)
-const MAGIC_MOVING: &[u8; 4] = b"LNC7";
+/// the current layout, with a start velocity or without (`nv = 0`) and the skipped tongue
+const MAGIC: &[u8; 4] = b"LNC8";
+/// `LNC8` before the skipped tongue was recorded (read as `skipped = None`); `LNC7` is the
+/// layout of a moving start (`nv u32` after `nt`), `LNC6` of one from rest (no `nv`)
+const MAGIC_UNNAMED: &[u8; 4] = b"LNC6";
+const MAGIC_MOVING_UNNAMED: &[u8; 4] = b"LNC7";
 /// `LNC6` and `LNC7` before SE(3) configurations held motions from the reference (read as
 /// [`Translations::PlanarFromReference`])
 const MAGIC_PLANAR: &[u8; 4] = b"LNC4";
@@ -30,17 +31,19 @@ pub fn bytes_to_f64s(b: &[u8]) -> Result<Vec<f64>, String> {
     Ok(b.chunks_exact(8).map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes"))).collect())
 }
 
-/// `LNC6, seq u64, nq u32, nt u32, period, step, period_scale, tongue_share, q_base[nq],
-/// tangent[nt]`; a checkpoint with a start velocity is `LNC7, seq, nq, nt, nv u32, the four
-/// scalars, q_base, tangent, v_base[nv]`. `LNC4` and `LNC5` are the same layouts with absolute
-/// SE(3) frames in `q_base`, `LNC2` and `LNC3` with absolute translations too
-/// ([`Translations`]); `LNC1` (still read) is `LNC2` without `tongue_share`.
+/// `LNC8, seq u64, nq u32, nt u32, nv u32, tongue u32, mode u32, harmonic u32, period, step,
+/// period_scale, tongue_share, q_base[nq], tangent[nt], v_base[nv]`, with `tongue` 0 for none,
+/// 1 for an interaction (`mode`, `harmonic`; else both 0), 2 for unresolved harmonics
+/// ([`SkippedTongue`]). `LNC6` (from rest) and `LNC7` (moving, `nv` after `nt`) lack the three
+/// tongue words; `LNC4` and `LNC5` are those layouts with absolute SE(3) frames in `q_base`,
+/// `LNC2` and `LNC3` with absolute translations too ([`Translations`]); `LNC1` (still read) is
+/// `LNC2` without `tongue_share`. A checkpoint in an older translation layout is written in it.
 pub fn encode(cp: &Checkpoint) -> Vec<u8> {
     let moving = !cp.v_base.is_empty();
-    let mut out = Vec::with_capacity(4 + 20 + 8 * (4 + cp.q_base.len() + cp.tangent.len() + cp.v_base.len()));
+    let current = cp.translations == Translations::AsModel;
+    let mut out = Vec::with_capacity(4 + 36 + 8 * (4 + cp.q_base.len() + cp.tangent.len() + cp.v_base.len()));
     out.extend_from_slice(match (moving, cp.translations) {
-        (false, Translations::AsModel) => MAGIC,
-        (true, Translations::AsModel) => MAGIC_MOVING,
+        (_, Translations::AsModel) => MAGIC,
         (false, Translations::PlanarFromReference) => MAGIC_PLANAR,
         (true, Translations::PlanarFromReference) => MAGIC_MOVING_PLANAR,
         (false, Translations::Absolute) => MAGIC_ABSOLUTE,
@@ -49,8 +52,18 @@ pub fn encode(cp: &Checkpoint) -> Vec<u8> {
     out.extend_from_slice(&cp.seq.to_le_bytes());
     out.extend_from_slice(&(cp.q_base.len() as u32).to_le_bytes());
     out.extend_from_slice(&(cp.tangent.len() as u32).to_le_bytes());
-    if moving {
+    if moving || current {
         out.extend_from_slice(&(cp.v_base.len() as u32).to_le_bytes());
+    }
+    if current {
+        let words = match cp.skipped {
+            None => [0, 0, 0],
+            Some(SkippedTongue::Interaction { mode, harmonic }) => [1, mode, harmonic],
+            Some(SkippedTongue::Unresolved) => [2, 0, 0],
+        };
+        for w in words {
+            out.extend_from_slice(&w.to_le_bytes());
+        }
     }
     for x in [cp.period_s, cp.step, cp.period_scale_s, cp.tongue_share] {
         out.extend_from_slice(&x.to_le_bytes());
@@ -62,9 +75,12 @@ pub fn encode(cp: &Checkpoint) -> Vec<u8> {
 }
 
 pub fn decode(b: &[u8]) -> Result<Checkpoint, String> {
+    if b.len() >= 4 && &b[..4] == MAGIC {
+        return decode_current(b);
+    }
     const LAYOUTS: [(&[u8; 4], bool, Translations); 7] = [
-        (MAGIC, false, Translations::AsModel),
-        (MAGIC_MOVING, true, Translations::AsModel),
+        (MAGIC_UNNAMED, false, Translations::AsModel),
+        (MAGIC_MOVING_UNNAMED, true, Translations::AsModel),
         (MAGIC_PLANAR, false, Translations::PlanarFromReference),
         (MAGIC_MOVING_PLANAR, true, Translations::PlanarFromReference),
         (MAGIC_ABSOLUTE, false, Translations::Absolute),
@@ -91,19 +107,56 @@ pub fn decode(b: &[u8]) -> Result<Checkpoint, String> {
         return Err(format!("checkpoint holds {} numbers, header says {}", f.len(), scalars + nq + nt + nv));
     }
     let tongue_share = if scalars == 4 { f[3] } else { 0.0 };
+    Ok(assemble(seq, &f, scalars, tongue_share, (nq, nt), None, translations))
+}
+
+/// An `LNC8` checkpoint.
+fn decode_current(b: &[u8]) -> Result<Checkpoint, String> {
+    const HEADER: usize = 36;
+    if b.len() < HEADER {
+        return Err("not a lienm checkpoint".into());
+    }
+    let word = |at: usize| u32::from_le_bytes(b[at..at + 4].try_into().expect("4 bytes"));
+    let seq = u64::from_le_bytes(b[4..12].try_into().expect("8 bytes"));
+    let (nq, nt, nv) = (word(12) as usize, word(16) as usize, word(20) as usize);
+    let skipped = match (word(24), word(28), word(32)) {
+        (0, 0, 0) => None,
+        (1, mode, harmonic) => Some(SkippedTongue::Interaction { mode, harmonic }),
+        (2, 0, 0) => Some(SkippedTongue::Unresolved),
+        (kind, mode, harmonic) => return Err(format!("checkpoint names no skipped tongue ({kind}, {mode}, {harmonic})")),
+    };
+    let f = bytes_to_f64s(&b[HEADER..])?;
+    if f.len() != 4 + nq + nt + nv {
+        return Err(format!("checkpoint holds {} numbers, header says {}", f.len(), 4 + nq + nt + nv));
+    }
+    Ok(assemble(seq, &f, 4, f[3], (nq, nt), skipped, Translations::AsModel))
+}
+
+/// A checkpoint from its decoded numbers: `scalars` scalars, then `q_base[nq]`, `tangent[nt]`
+/// and the start velocity.
+fn assemble(
+    seq: u64,
+    f: &[f64],
+    scalars: usize,
+    tongue_share: f64,
+    (nq, nt): (usize, usize),
+    skipped: Option<SkippedTongue>,
+    translations: Translations,
+) -> Checkpoint {
     let (q_base, rest) = f[scalars..].split_at(nq);
     let (tangent, v_base) = rest.split_at(nt);
-    Ok(Checkpoint {
+    Checkpoint {
         seq,
         period_s: f[0],
         step: f[1],
         period_scale_s: f[2],
         tongue_share,
+        skipped,
         q_base: q_base.to_vec(),
         v_base: v_base.to_vec(),
         tangent: tangent.to_vec(),
         translations,
-    })
+    }
 }
 
 #[cfg(test)]
@@ -123,6 +176,7 @@ mod tests {
             step: 0.123456789012345678,
             period_scale_s: std::f64::consts::PI,
             tongue_share: 0.012345678901234567,
+            skipped: Some(SkippedTongue::Interaction { mode: 5, harmonic: 9 }),
             translations: Default::default(),
         };
         let back = decode(&encode(&cp)).unwrap();
@@ -131,27 +185,44 @@ mod tests {
             assert_eq!(a.to_bits(), b.to_bits());
         }
         assert!(decode(&encode(&cp)[..30]).is_err());
-        // a version-1 checkpoint (no tongue share) still reads
-        let mut v1 = encode(&cp);
-        v1[..4].copy_from_slice(MAGIC_V1);
-        v1.drain(44..52);
-        assert_eq!(decode(&v1).unwrap(), Checkpoint { tongue_share: 0.0, translations: Translations::Absolute, ..cp.clone() });
         assert!(decode(b"nope").is_err());
+        for skipped in [None, Some(SkippedTongue::Unresolved)] {
+            let c = Checkpoint { skipped, ..cp.clone() };
+            assert_eq!(decode(&encode(&c)).unwrap(), c);
+        }
+        // a tongue word that names nothing is refused
+        let mut bad = encode(&cp);
+        bad[24] = 3;
+        assert!(decode(&bad).is_err());
         // a moving start's velocity round-trips too, and its truncation is refused
         let moving = Checkpoint { v_base: vec![-0.0, 1e-310, 2.5, -7.0 / 3.0], ..cp.clone() };
         let bytes = encode(&moving);
-        assert_eq!(&bytes[..4], MAGIC_MOVING);
+        assert_eq!(&bytes[..4], MAGIC);
         let back = decode(&bytes).unwrap();
         assert_eq!(back.v_base.iter().map(|x| x.to_bits()).collect::<Vec<_>>(), moving.v_base.iter().map(|x| x.to_bits()).collect::<Vec<_>>());
         assert_eq!(back, moving);
         assert!(decode(&bytes[..bytes.len() - 8]).is_err());
         assert!(decode(&bytes[..22]).is_err());
-        // the older layouts keep their tags both ways
+        // checkpoints written before the skipped tongue was recorded still read, without it
+        let mut unnamed = encode(&cp);
+        unnamed.drain(20..36);
+        unnamed[..4].copy_from_slice(MAGIC_UNNAMED);
+        assert_eq!(decode(&unnamed).unwrap(), Checkpoint { skipped: None, ..cp.clone() });
+        let mut unnamed = encode(&moving);
+        unnamed.drain(24..36);
+        unnamed[..4].copy_from_slice(MAGIC_MOVING_UNNAMED);
+        assert_eq!(decode(&unnamed).unwrap(), Checkpoint { skipped: None, ..moving.clone() });
+        // a version-1 checkpoint (no tongue share) still reads
+        let mut v1 = encode(&Checkpoint { skipped: None, translations: Translations::Absolute, ..cp.clone() });
+        v1[..4].copy_from_slice(MAGIC_V1);
+        v1.drain(44..52);
+        assert_eq!(decode(&v1).unwrap(), Checkpoint { tongue_share: 0.0, skipped: None, translations: Translations::Absolute, ..cp.clone() });
+        // the older translation layouts keep their tags both ways
         for c in [cp.clone(), moving] {
             for (layout, tags) in
                 [(Translations::Absolute, [MAGIC_ABSOLUTE, MAGIC_MOVING_ABSOLUTE]), (Translations::PlanarFromReference, [MAGIC_PLANAR, MAGIC_MOVING_PLANAR])]
             {
-                let old = Checkpoint { translations: layout, ..c.clone() };
+                let old = Checkpoint { translations: layout, skipped: None, ..c.clone() };
                 let bytes = encode(&old);
                 assert_eq!(&bytes[..4], tags[usize::from(!old.v_base.is_empty())]);
                 assert_eq!(decode(&bytes).unwrap(), old);
