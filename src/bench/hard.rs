@@ -202,6 +202,11 @@ fn run_case(c: &Case, tx: &Sender<Msg>) -> Row {
         energy: Err("no orbit".into()),
         non_finite: 0,
     };
+    // what `lienm run` and the service would refuse (job/scales.rs), the row says so
+    if let Err(e) = c.spec.validate() {
+        row.stop = Err(format!("refused: {e}"));
+        return row;
+    }
     let model = match build::model(&c.spec) {
         Ok(m) => m,
         Err(e) => {
@@ -241,6 +246,7 @@ fn advice(r: &Row) -> String {
         Ok(StopReason::ResidualFloor) => "start higher (nnm.start_amplitude_m) or loosen continuation.tolerance".into(),
         Ok(StopReason::BackToRest) => "the branch came back to rest: a tongue loop (skip_tongues_from_harmonic)".into(),
         Ok(s) => format!("stopped at {}", s.as_str()),
+        Err(e) if e.starts_with("refused: ") => "give the spec in other units (docs/spec.md, \"Units\")".into(),
         Err(_) => "rescale the units (the numbers leave the range the solver's tolerances are set for)".into(),
     }
 }
@@ -452,12 +458,23 @@ mod tests {
         }
     }
 
-    /// The extreme rows are legal specs (the suite measures what the engine does with them,
-    /// not what the validation refuses).
+    /// Every row but the extreme ones is a legal spec; of the extreme ones, those whose
+    /// numbers leave f64's room (job/scales.rs) are refused by the validation, naming an input
+    /// of the beam, and the rest are legal (the suite measures what the engine does with them).
     #[test]
-    fn every_case_is_a_legal_spec() {
+    fn every_case_is_legal_or_refused_naming_its_input() {
+        let mut refused = Vec::new();
         for c in cases() {
-            c.spec.validate().unwrap_or_else(|e| panic!("{}: {e}", c.name));
+            match c.spec.validate() {
+                Ok(()) => {}
+                Err(e) if c.name.contains(" x 1e") || c.name.contains("legal E") || c.name.contains("1e-300") => {
+                    assert!(e.field.starts_with("beam."), "{}: {e}", c.name);
+                    refused.push(c.name);
+                }
+                Err(e) => panic!("{}: {e}", c.name),
+            }
         }
+        assert_eq!(refused.len(), 4, "{refused:?}");
+        assert!(refused.iter().all(|n| n.contains(" E") || n.contains("1e-300")), "{refused:?}");
     }
 }

@@ -7,6 +7,7 @@ pub mod crossings;
 pub mod history;
 pub mod lease;
 pub mod runner;
+pub mod scales;
 pub mod spec;
 
 pub use spec::{JobSpec, SpecError};

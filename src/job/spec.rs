@@ -531,6 +531,7 @@ impl JobSpec {
     pub fn validate(&self) -> Result<(), SpecError> {
         self.validate_beam()?;
         self.validate_model()?;
+        super::scales::check(self)?;
         self.validate_switch()?;
         if self.probes.len() > caps::MAX_PROBES {
             return Err(SpecError::new("probes", format!("at most {} probes, got {}", caps::MAX_PROBES, self.probes.len())));
