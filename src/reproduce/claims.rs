@@ -351,22 +351,30 @@ pub fn rows(facts: &[RunFacts], progress: &(dyn Fn(&str) + Sync)) -> Result<Vec<
     for (tongue, backbone) in [(a1, b1), (a1v, b1v)] {
         let m = tongue.name.rsplit('-').next().unwrap_or("");
         let f0 = backbone.f0();
-        let lowest = backbone.points.iter().min_by(|a, b| a.frequency_hz.total_cmp(&b.frequency_hz));
-        let last = backbone.points.last();
-        let (text, agrees) = match (lowest, last) {
-            (Some(lo), Some(end)) => {
+        // the hardening is read at the largest amplitude after the softening minimum: a run
+        // may end climbing a tongue it could not jump, below its largest amplitude
+        let lo_at = backbone.points.iter().enumerate().min_by(|a, b| a.1.frequency_hz.total_cmp(&b.1.frequency_hz)).map(|(i, _)| i);
+        let lowest = lo_at.map(|i| &backbone.points[i]);
+        let top = lo_at.and_then(|i| backbone.points[i..].iter().max_by(|a, b| probe(a).total_cmp(&probe(b))));
+        let (text, agrees) = match (lowest, top, backbone.points.last()) {
+            (Some(lo), Some(top), Some(end)) => {
                 let soft = lo.frequency_hz < f0 * (1.0 - 1e-3);
-                let hard = end.frequency_hz > lo.frequency_hz * (1.0 + 1e-3) && probe(end) > probe(lo);
+                let hard = top.frequency_hz > lo.frequency_hz * (1.0 + 1e-3) && probe(top) > probe(lo);
+                let ends = if std::ptr::eq(top, end) {
+                    String::new()
+                } else {
+                    format!("; the run ends at {} and {:.2} thicknesses", hz(end.frequency_hz), probe(end))
+                };
                 (
                     format!(
-                        "from {} softens to {} ({:+.2} %) at {:.2} thicknesses, then {} {} at {:.2} thicknesses ({}, tongue jumped)",
+                        "from {} softens to {} ({:+.2} %) at {:.2} thicknesses, then {} {} at {:.2} thicknesses, its largest amplitude ({}, tongue jumped{ends})",
                         hz(f0),
                         hz(lo.frequency_hz),
                         100.0 * (lo.frequency_hz / f0 - 1.0),
                         probe(lo),
-                        if hard { "hardens to" } else { "ends at" },
-                        hz(end.frequency_hz),
-                        probe(end),
+                        if hard { "hardens to" } else { "reaches" },
+                        hz(top.frequency_hz),
+                        probe(top),
                         backbone.stop
                     ),
                     soft && hard,

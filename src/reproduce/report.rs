@@ -50,7 +50,7 @@ fn explanation(id: &str) -> &'static str {
         ),
         (
             "arch1-shape-se2",
-            "The SE(2) backbone run jumps the 4:1 tongue on the way down, but on the way up it meets the 4:1 resonance a second time (near 76.7 Hz, logged \"no tongue jump landed\"); the jump rule is then disarmed while the skipped harmonics' share stays above its threshold, so the 9:1 tongue with NNM5 that follows is climbed instead of jumped, and the run's last point lies on that tongue. The branch does harden before it, from the softening minimum to over 83 Hz at its largest amplitude (Fig. 5).",
+            "The SE(2) backbone run jumps the 4:1 tongue on the way down; on the way up it meets the 4:1 resonance a second time (near 76.7 Hz), where no jump lands: the orbits beyond it hold more of the 4:1 share, not less. It follows the hardening backbone with that share to its largest amplitude, then the 9:1 tongue with NNM5, whose jump lands on no orbit beyond it, holds the branch to the end of the run (docs/tongues.md).",
         ),
         (
             "arch1-models",
