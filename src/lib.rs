@@ -1,4 +1,4 @@
-//! lienm: nonlinear normal modes of highly flexible beams on SE(2), by Lie group
+//! lienm: nonlinear normal modes of highly flexible beams on SE(2) and SE(3), by Lie group
 //! generalised-alpha time integration, shooting and pseudo-arclength continuation
 //! (Bagheri, Sonneville, Renson, Nonlinear Dyn. 2023), served as a batch job service.
 //!

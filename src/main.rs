@@ -16,7 +16,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 #[command(
     name = "lienm",
     version,
-    about = "Nonlinear normal modes of highly flexible beams on SE(2)",
+    about = "Nonlinear normal modes of highly flexible beams on SE(2) and SE(3)",
     after_help = "Example: lienm run jobs/cc-nnm1-se2.json, then lienm plot JOB --out fep.svg; lienm serve for the HTTP service"
 )]
 struct Cli {

@@ -59,6 +59,12 @@ impl Sink for Collect {
 /// residuals were 1-7 times the tolerance (clamped-clamped NNM2 deep in its 5:1 tongue).
 const FLOOR_FACTOR: f64 = 10.0;
 
+/// A converged orbit whose stored residual (for half-period shooting the full-period one it
+/// implies) exceeds this many tolerances does not close over its period, and is not kept:
+/// measured, every bundled and hard-case branch stores at most 2 tolerances, while the SE(2)
+/// beam of 1 µm (docs/speed.md, "Hard cases") stores 5e4 after its half period converged.
+const CLOSURE_FACTOR: f64 = 1000.0;
+
 /// One corrector run from a checkpoint's chart ([`Continuation::attempt`]).
 pub(super) enum Attempt {
     /// converged, finished and classified (its `step` recorded, its next step not yet set)
@@ -224,6 +230,10 @@ impl<'m> Continuation<'m> {
                 let Some(mut p) = self.finish_point(cp.seq + 1, *c, &chart, step, sink)? else {
                     return Ok(Attempt::Cancelled);
                 };
+                if !self.closes(&p) {
+                    tracing::debug!(seq = p.seq, residual = p.residual, "converged orbit does not close over its period");
+                    return Ok(Attempt::Failed);
+                }
                 self.classify(&mut p, cp);
                 Ok(Attempt::Point(Box::new(p)))
             }
@@ -280,6 +290,11 @@ impl<'m> Continuation<'m> {
         };
         let (a, rows, cols) = self.bordered_matrix(&jac, &[], border, t_ref);
         Ok(Some((cp.q_base.clone(), cp.period_s, border.to_vec(), t_ref, LeastSquares::new(&a, rows, cols))))
+    }
+
+    /// The converged point `p` closes over its period ([`CLOSURE_FACTOR`]).
+    fn closes(&self, p: &BranchPoint) -> bool {
+        p.residual <= CLOSURE_FACTOR * self.params.tolerance
     }
 
     /// The step after one that converged in `iterations`: scaled towards the target count by a
@@ -361,6 +376,14 @@ impl<'m> Continuation<'m> {
                 let Some(mut p) = self.finish_point(0, *c, chart, 0.0, sink)? else {
                     return Ok(None);
                 };
+                if !self.closes(&p) {
+                    return Err(EngineError::Start(format!(
+                        "the half-period corrector from linear mode {} converged, but over its full period the orbit closes only to a \
+                         relative {:.1e} (tolerance {:.0e}): the flow's round-off is too large for this beam; a beam far from 1 m long \
+                         closes better given in units in which its length is of order one (docs/speed.md, \"Hard cases\")",
+                        self.problem.mode, p.residual, self.params.tolerance
+                    )));
+                }
                 p.checkpoint.step = self.params.initial_step;
                 Ok(Some(p))
             }

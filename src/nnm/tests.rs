@@ -462,6 +462,23 @@ fn a_jump_is_tried_on_entering_a_skipped_tongue_from_outside_or_from_another() {
     assert!(!enters_skipped_tongue(&cp(0.05, Some(four)), &outside), "leaving");
 }
 
+/// A converged orbit that does not close over its full period is not kept: the SE(2) beam of
+/// 1 µm (every length of `cc-nnm1-se2` times 1e-6) converges over its half period to 3e-9
+/// but closes over the whole only to 5e-4, and the run stops at its first orbit saying so.
+#[test]
+fn an_orbit_that_does_not_close_over_its_full_period_is_not_kept() {
+    let mut spec = JobSpec::from_json(include_str!("../../jobs/cc-nnm1-se2.json")).unwrap();
+    let (b, k) = (&mut spec.beam, 1e-6);
+    b.length_m *= k;
+    b.section.area_m2 *= k * k;
+    b.section.second_moment_m4 *= k.powi(4);
+    b.section.thickness_m *= k;
+    let model = build::model(&spec).unwrap();
+    let err = build::continuation(&spec, model.as_ref(), 1).start(&mut Collect { points: vec![] }).unwrap_err();
+    let EngineError::Start(msg) = err else { panic!("{err}") };
+    assert!(msg.contains("closes only to") && msg.contains("units"), "{msg}");
+}
+
 fn model_of(text: &str, ne: usize, edit: impl Fn(&mut JobSpec)) -> Box<dyn Model> {
     let mut spec = JobSpec::from_json(text).unwrap();
     spec.beam.elements = ne;
