@@ -84,7 +84,7 @@ pub(super) fn unit_border(u: &[f64], unknowns: usize) -> Vec<f64> {
 }
 
 /// True when the step from `from` to `to` enters a tongue the run skips: from outside every
-/// one, or from another. After a jump that did not land the branch climbs the tongue it
+/// one, or from another (as [`Continuation::classify`] records them). After a jump that did not land the branch climbs the tongue it
 /// missed, and may leave it straight into the next (the arch's NNM1 from its 4:1 tongue with
 /// NNM3 into the 9:1 with NNM5). A checkpoint that does not record its tongue
 /// ([`Checkpoint::skipped`]) counts as holding the same one.

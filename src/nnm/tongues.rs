@@ -68,7 +68,20 @@ impl Continuation<'_> {
         let Some(energies) = energies else { return };
         let skipped = self.skippable(&energies, p.frequency_hz);
         p.checkpoint.tongue_share = skipped.as_ref().map_or(0.0, |s| s.share);
-        p.checkpoint.skipped = skipped.map(|s| s.id);
+        p.checkpoint.skipped = skipped.map(|s| self.sticky(s.id, from));
+    }
+
+    /// The skipped tongue a point holds, as recorded: an interaction at a harmonic the time step
+    /// does not resolve keeps the tongue of the point it was stepped from, if any. Such
+    /// interactions take turns as the strongest while a branch climbs a resolved tongue (the
+    /// arch's NNM1: 42:1 with NNM12 and 137:1 with NNM28 about the 9:1 with NNM5), and a
+    /// tongue recorded anew at each turn would try a jump at each.
+    fn sticky(&self, id: SkippedTongue, from: &Checkpoint) -> SkippedTongue {
+        let resolved = resolved_harmonics(self.shooter.options.steps_per_period) as u32;
+        match (id, from.skipped) {
+            (SkippedTongue::Interaction { harmonic, .. }, Some(before)) if harmonic > resolved && from.tongue_share > 0.0 => before,
+            _ => id,
+        }
     }
 
     /// [`harmonic_energies`] of the point just finished (`last_modal`); none from too few samples.
