@@ -3,6 +3,7 @@
 //! computed; a job resumes from its last stored checkpoint, so an interruption loses at most
 //! the point in progress.
 
+use super::spec::{PhaseConditionSpec, SwitchOnto};
 use super::{JobSpec, build};
 use crate::nnm::{BranchPoint, EngineError, Sink, StopReason};
 use crate::store::{JobState, Store, StoreError};
@@ -117,14 +118,19 @@ pub fn run_job(
         // a fresh job that starts by branch switching: its first point comes from another job's
         (Some(w), None) => {
             let from = switch_source(store, rt, &spec, w)?;
-            let Some(p) = engine.switch_branch(&from, w.mode, w.amplitude_m, 0, &mut sink).map_err(RunError::Engine)? else {
+            let switched = match w.onto {
+                SwitchOnto::Tongue => engine.switch_branch(&from, w.mode, w.amplitude_m, 0, &mut sink),
+                SwitchOnto::Whirl => engine.switch_to_whirl(&from, w.mode, 0, &mut sink),
+            };
+            let Some(p) = switched.map_err(RunError::Engine)? else {
                 if sink.cancelled() {
                     return Ok(StopReason::Cancelled);
                 }
-                return Err(RunError::Engine(EngineError::Start(format!(
-                    "branch switching from point {} of job {} onto NNM{} at {} m did not converge",
-                    w.seq, w.job, w.mode, w.amplitude_m
-                ))));
+                let onto = match w.onto {
+                    SwitchOnto::Tongue => format!("onto NNM{} at {} m", w.mode, w.amplitude_m),
+                    SwitchOnto::Whirl => "onto the whirl".to_string(),
+                };
+                return Err(RunError::Engine(EngineError::Start(format!("branch switching from point {} of job {} {onto} did not converge", w.seq, w.job))));
             };
             if let Err(msg) = sink.accept(&p) {
                 return Err(sink.refused(msg));
@@ -141,18 +147,37 @@ pub fn run_job(
 }
 
 /// The checkpoint a switching job starts from: point `w.seq` of job `w.job`, whose spec must
-/// have this one's beam, model and integration (the orbit is the same discrete system's).
+/// have this one's beam, model and integration (the orbit is the same discrete system's); a
+/// switch onto the whirl starts from a job from rest (a planar NNM), whose integration differs.
 fn switch_source(store: &Store, rt: &Handle, spec: &JobSpec, w: &super::spec::SwitchSpec) -> Result<crate::nnm::Checkpoint, RunError> {
     let bad = RunError::Switch;
     let row = rt.block_on(store.job(&w.job)).map_err(|e| bad(format!("job {}: {e}", w.job)))?;
     let source = JobSpec::from_json(&row.spec).map_err(|e| bad(format!("job {}: {e}", w.job)))?;
     let (source, _) = build::resolve(&source, build::Purpose::Orbit).map_err(|e| bad(format!("job {}: {e}", w.job)))?;
-    if source.beam != spec.beam || source.model != spec.model || source.integration != spec.integration {
-        return Err(bad(format!("job {} has another beam, model or integration (as they run: model.kind = \"auto\" chooses per job)", w.job)));
+    if let Some(why) = switch_mismatch(&source, spec, w) {
+        return Err(bad(format!("job {} {why}", w.job)));
     }
     match rt.block_on(store.point(&w.job, w.seq as i64))? {
         Some((_, _, cp)) => Ok(cp),
         None => Err(bad(format!("job {} has no point {}", w.job, w.seq))),
+    }
+}
+
+/// Why job spec `source` cannot be the start of `spec`'s switch `w` (both as they run:
+/// `model.kind = "auto"` chooses per job), or `None`: onto a tongue the same beam, model and
+/// integration; onto the whirl the same beam and model, and a source traced from rest.
+pub fn switch_mismatch(source: &JobSpec, spec: &JobSpec, w: &super::spec::SwitchSpec) -> Option<&'static str> {
+    match w.onto {
+        SwitchOnto::Tongue if source.beam != spec.beam || source.model != spec.model || source.integration != spec.integration => {
+            Some("has another beam, model or integration (as they run: model.kind = \"auto\" chooses per job)")
+        }
+        SwitchOnto::Whirl if source.beam != spec.beam || source.model != spec.model => {
+            Some("has another beam or model (as they run: model.kind = \"auto\" chooses per job)")
+        }
+        SwitchOnto::Whirl if source.integration.phase_condition != PhaseConditionSpec::Rest => {
+            Some("is not traced from rest: a whirl is switched onto from a planar NNM (integration.phase_condition = \"rest\")")
+        }
+        _ => None,
     }
 }
 

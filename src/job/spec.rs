@@ -283,7 +283,9 @@ pub struct NnmSpec {
 
 /// Branch switching from point `seq` of job `job` (same beam, model and integration) onto the
 /// tongue of linear mode `mode`: its first orbit has that mode's modal coordinate
-/// `amplitude_m` above the stored orbit's ([`crate::nnm::Continuation::switch_branch`]).
+/// `amplitude_m` above the stored orbit's ([`crate::nnm::Continuation::switch_branch`]). With
+/// `onto = "whirl"`, from a planar orbit of a job from rest (same beam and model) onto the
+/// whirl, `mode` the planar mode's degenerate twin ([`crate::nnm::Continuation::switch_to_whirl`]).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct SwitchSpec {
@@ -292,6 +294,26 @@ pub struct SwitchSpec {
     pub mode: usize,
     #[serde(default = "default_switch_amplitude")]
     pub amplitude_m: f64,
+    /// which family the switch enters (absent: a tongue)
+    #[serde(default, skip_serializing_if = "SwitchOnto::is_tongue")]
+    pub onto: SwitchOnto,
+}
+
+/// The family a branch switch enters ([`SwitchSpec::onto`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum SwitchOnto {
+    /// the tongue of `mode` at a Floquet crossing (docs/tongues.md)
+    #[default]
+    Tongue,
+    /// the whirl, from a planar NNM of an axially symmetric beam (docs/method.md)
+    Whirl,
+}
+
+impl SwitchOnto {
+    fn is_tongue(&self) -> bool {
+        *self == SwitchOnto::Tongue
+    }
 }
 
 fn default_switch_amplitude() -> f64 {
@@ -710,6 +732,23 @@ impl JobSpec {
             }
             within("nnm.switch.mode", w.mode, 1, caps::MAX_MODE)?;
             positive("nnm.switch.amplitude_m", w.amplitude_m)?;
+            let whirl = self.integration.whirl;
+            match w.onto {
+                SwitchOnto::Whirl if !whirl => {
+                    return Err(SpecError::new("nnm.switch.onto", "\"whirl\" needs integration.whirl = true (the whirl's shooting)"));
+                }
+                SwitchOnto::Whirl if w.amplitude_m != default_switch_amplitude() => {
+                    return Err(SpecError::new("nnm.switch.amplitude_m", "not used by onto = \"whirl\" (the whirl keeps the planar orbit's amplitude)"));
+                }
+                SwitchOnto::Whirl if w.mode == self.nnm.mode => {
+                    return Err(SpecError::new("nnm.switch.mode", "onto = \"whirl\": the degenerate twin of nnm.mode, not nnm.mode itself"));
+                }
+                SwitchOnto::Whirl if self.nnm.partner_mode.is_some() => {
+                    return Err(SpecError::new("nnm.partner_mode", "not used with nnm.switch (the whirl's start is the switched planar orbit)"));
+                }
+                SwitchOnto::Tongue if whirl => return Err(SpecError::new("nnm.switch.onto", "a whirl job switches onto the whirl: onto = \"whirl\"")),
+                _ => {}
+            }
         }
         Ok(())
     }

@@ -319,7 +319,6 @@ impl<'m> Continuation<'m> {
     fn start_moving(&mut self, mode: modal::Mode, q_start: Vec<f64>, period: f64, t_lin: f64, sink: &mut dyn Sink) -> Result<Option<BranchPoint>, EngineError> {
         let model = self.model;
         let n = model.ndof();
-        let k = self.shooter.unknowns();
         if self.shooter.options.whirl && model.symmetry_generators(model.reference(), &vec![0.0; n]).is_empty() {
             return Err(EngineError::Start("a whirl needs a model with an axial symmetry (a straight SE(3) beam whose section bends alike both ways)".into()));
         }
@@ -332,35 +331,70 @@ impl<'m> Continuation<'m> {
             }
             None => vec![0.0; n],
         };
+        match self.first_moving_orbit(&q_start, &v_start, period, t_lin, sink)? {
+            Attempt::Point(p) => Ok(Some(*p)),
+            Attempt::Cancelled => Ok(None),
+            Attempt::Failed => Err(self.start_failed()),
+        }
+    }
+
+    /// The first orbit of a branch that starts moving, from the state `(q_start, v_start)`:
+    /// the chart's base is that state, and the correction keeps its component along the
+    /// state's direction from the reference (scaled unknowns, period scale `t_ref`), so that
+    /// Newton cannot fall onto rest. A converged orbit is point 0 with the initial step.
+    pub(super) fn first_moving_orbit(
+        &mut self,
+        q_start: &[f64],
+        v_start: &[f64],
+        period: f64,
+        t_ref: f64,
+        sink: &mut dyn Sink,
+    ) -> Result<Attempt, EngineError> {
+        let model = self.model;
+        let n = model.ndof();
+        let k = self.shooter.unknowns();
         // the start state's direction from the reference, in scaled unknowns
         let mut dir = vec![0.0; k];
-        model.difference(model.reference(), &q_start, &mut dir[..n]);
+        model.difference(model.reference(), q_start, &mut dir[..n]);
         let l = self.problem.length_scale_m;
-        for (d, v) in dir[n..].iter_mut().zip(&v_start) {
-            *d = v * t_lin / (std::f64::consts::TAU * l);
+        for (d, v) in dir[n..].iter_mut().zip(v_start) {
+            *d = v * t_ref / (std::f64::consts::TAU * l);
         }
         let border = unit_border(&dir, k);
-        let chart = Chart { q_base: &q_start, v_base: &v_start, previous_tangent: &border, t_ref: t_lin, orient_by_energy: true };
+        let chart = Chart { q_base: q_start, v_base: v_start, previous_tangent: &border, t_ref, orient_by_energy: true };
         let corrected = self.correct(&chart, vec![0.0; k], period, &border, 0, None, sink);
-        self.started(corrected, &chart, sink)
+        self.first_point(corrected, &chart, sink)
     }
 
     /// The first point from its corrector run.
     fn started(&mut self, corrected: Corrected, chart: &Chart<'_>, sink: &mut dyn Sink) -> Result<Option<BranchPoint>, EngineError> {
+        match self.first_point(corrected, chart, sink)? {
+            Attempt::Point(p) => Ok(Some(*p)),
+            Attempt::Cancelled => Ok(None),
+            Attempt::Failed => Err(self.start_failed()),
+        }
+    }
+
+    /// Point 0, with the initial step, from its corrector run.
+    fn first_point(&mut self, corrected: Corrected, chart: &Chart<'_>, sink: &mut dyn Sink) -> Result<Attempt, EngineError> {
         match corrected {
             Corrected::Converged(c) => {
                 let Some(mut p) = self.finish_point(0, *c, chart, 0.0, sink)? else {
-                    return Ok(None);
+                    return Ok(Attempt::Cancelled);
                 };
                 p.checkpoint.step = self.params.initial_step;
-                Ok(Some(p))
+                Ok(Attempt::Point(Box::new(p)))
             }
-            Corrected::Cancelled => Ok(None),
-            Corrected::Failed => Err(EngineError::Start(format!(
-                "shooting from linear mode {} at {} m did not converge in {} iterations",
-                self.problem.mode, self.problem.start_amplitude_m, self.params.max_iterations
-            ))),
+            Corrected::Cancelled => Ok(Attempt::Cancelled),
+            Corrected::Failed => Ok(Attempt::Failed),
         }
+    }
+
+    fn start_failed(&self) -> EngineError {
+        EngineError::Start(format!(
+            "shooting from linear mode {} at {} m did not converge in {} iterations",
+            self.problem.mode, self.problem.start_amplitude_m, self.params.max_iterations
+        ))
     }
 
     /// One continuation step from a checkpoint: predictor, corrector (halving the step on

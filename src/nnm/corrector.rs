@@ -450,9 +450,13 @@ impl Continuation<'_> {
         }
         let (phi, full_period_residual) = self.shooter.monodromy_and_residual(&ev, period).map_or((None, None), |(phi, r)| (Some(phi), r));
         let mu = phi.map(|phi| floquet::multipliers(self.model, &phi)).transpose().map_err(|e| EngineError::Modes(e.to_string()))?.unwrap_or_default();
-        // a moving start's orbit leaves out its trivial multipliers, doubled by a symmetry
-        // (from rest every multiplier counts, as the paper's test does)
-        let trivial = if self.shooter.moving_start() { 2 + 2 * self.model.symmetry_generators(&q_base, &v_base).len() } else { 0 };
+        // a moving start's orbit leaves out its trivial multipliers, doubled by a symmetry;
+        // from rest every multiplier counts, as in the paper's test, unless the model has a
+        // symmetry: then the planar orbit's out-of-plane copy adds a second Jordan block at +1,
+        // and round-off splits the four by up to 1e-3 (docs/method.md, "Switching onto the whirl")
+        let v_at = if v_base.is_empty() { vec![0.0; self.model.ndof()] } else { v_base.clone() };
+        let symmetries = self.model.symmetry_generators(&q_base, &v_at).len();
+        let trivial = if self.shooter.moving_start() || symmetries > 0 { 2 + 2 * symmetries } else { 0 };
         let stable = floquet::stable(&mu, trivial, self.params.stability_tolerance);
         let l = self.problem.length_scale_m;
         let point = BranchPoint {

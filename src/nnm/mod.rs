@@ -11,6 +11,7 @@
 //! - [`continuation`]: the driver (start, step control, stops)
 //! - [`corrector`]: the Newton corrector and the finishing of a converged orbit
 //! - [`tongues`]: fold labels, the skip rule, tongue jumps, branch switching
+//! - [`whirl_switch`]: branch switching from a planar NNM onto the whirl
 //! - [`harmonics`]: modal and harmonic content of an orbit
 //! - [`branch`]: the results (points, special points, checkpoints, stop reasons)
 
@@ -22,6 +23,7 @@ mod krylov;
 pub mod params;
 pub mod shooting;
 pub mod tongues;
+pub mod whirl_switch;
 
 pub use branch::{BranchPoint, Checkpoint, SpecialKind, SpecialPoint, Step, StopReason, Translations};
 pub use continuation::{Collect, Continuation, EngineError, Sink};

@@ -275,3 +275,111 @@ fn a_clamped_clamped_whirl_hardens_four_thirds_as_fast_as_the_planar_nnm() {
     eprintln!("mid-span radius along the last orbit: {lo:.9e} to {hi:.9e} m ({:e} relative)", 1.0 - lo / hi);
     assert!(lo > (1.0 - 1e-6) * hi, "not circular: {lo} to {hi}");
 }
+
+/// The largest |y| and |z| of the tip (local axes) and the smallest and largest speed of the
+/// tip along an orbit.
+struct TipPath<'a> {
+    m: &'a dyn Model,
+    y: f64,
+    z: f64,
+    last: Option<[f64; 3]>,
+    speeds: Vec<f64>,
+    h: f64,
+}
+
+impl crate::integrate::Observer for TipPath<'_> {
+    fn observe(&mut self, _step: usize, _t: f64, s: &crate::integrate::State) {
+        let d = self.m.displacement_local_at(&s.q, 1.0);
+        (self.y, self.z) = (self.y.max(d[1].abs()), self.z.max(d[2].abs()));
+        if let Some(p) = self.last {
+            self.speeds.push(((d[0] - p[0]).powi(2) + (d[1] - p[1]).powi(2) + (d[2] - p[2]).powi(2)).sqrt() / self.h);
+        }
+        self.last = Some(d);
+    }
+}
+
+/// Branch switching from the square cantilever's planar NNM onto its whirl (8 elements, 64
+/// steps). The planar branch (mode 2, in the x-y plane, from rest) to 5 thicknesses keeps the
+/// out-of-plane copy's multiplier pair at +1: mode 1's Floquet ratio is 1 (a Jordan block, split
+/// by round-off) and four multipliers lie near +1, so no crossing marks where the whirl
+/// branches. From its last point, the planar extreme with its own quarter-period velocity
+/// turned a quarter turn about the axis converges to a whirl: the tip's out-of-plane amplitude
+/// equals its in-plane one, its speed is constant (never at rest), the orbit closes to the
+/// tolerance, its frequency is that of the whirl traced from the linear pair at the same radius,
+/// and the switched branch goes on, circular, to a larger radius.
+#[test]
+fn a_planar_square_cantilever_nnm_switches_onto_its_whirl() {
+    let m = square_cantilever(8);
+    let modes = crate::modal::linear_modes(m.as_ref()).unwrap();
+    assert!(m.out_of_plane_share(&modes[1].shape).unwrap() < 1e-8, "mode 2 bends in the x-y plane");
+    let mut rest = Params { integrator: IntegratorOptions { steps_per_period: 64, half_period: true, ..IntegratorOptions::default() }, ..Params::default() };
+    rest.problem.mode = 2;
+    rest.problem.probes = vec![1.0];
+    rest.continuation.stops.max_probe_amplitude = Some(5.0);
+    rest.continuation.max_step = 2.0;
+    let mut sink = Collect { points: vec![] };
+    let mut planar_run = Continuation::with_params(m.as_ref(), rest.clone());
+    planar_run.run(None, 0, &mut sink).unwrap();
+    let top = sink.points.last().unwrap().clone();
+    let amp = |p: &BranchPoint| p.probes[0][0];
+    assert!(amp(&top) > 5.0, "the planar branch stopped at {}", amp(&top));
+    // the planar orbit's out-of-plane copy: mode 1's multiplier stays at +1
+    let mut shooter = Shooter::new(m.as_ref(), &rest.integrator);
+    let ev = shooter.evaluate(&top.checkpoint.q_base, &[], &vec![0.0; m.ndof()], top.period_s, Some(Columns::ALL), &mut Silent).unwrap();
+    let phi = shooter.monodromy(&ev).unwrap();
+    let mu = crate::floquet::multipliers(m.as_ref(), &phi).unwrap();
+    let near_one = mu.iter().filter(|(re, im)| (re - 1.0).hypot(*im) < 1e-2).count();
+    let oop = crate::floquet::mode_multiplier(&phi, &mu, &modes[0].shape, m.mass(), modes[0].omega, modes[0].frequency_hz / top.frequency_hz);
+    eprintln!(
+        "planar top: {} points, {:.3} thicknesses, {:.6} Hz; {near_one} multipliers within 1e-2 of +1; mode 1 ratio {:.3e} - 1, multiplier {:?}",
+        sink.points.len(),
+        amp(&top),
+        top.frequency_hz,
+        oop.ratio - 1.0,
+        oop.multiplier
+    );
+    assert_eq!(near_one, 4, "time shift, energy, turn and momentum: {mu:?}");
+    let split = mu.iter().map(|(re, im)| (re - 1.0).hypot(*im)).filter(|d| *d < 1e-2).fold(0.0f64, f64::max);
+    let largest = mu.iter().map(|(re, im)| re.hypot(*im)).fold(0.0f64, f64::max);
+    eprintln!("four multipliers within {split:.1e} of +1, largest |μ| {largest:.9}");
+    let flagged: Vec<u64> = sink.points.iter().filter(|p| !p.stable).map(|p| p.seq).collect();
+    assert!(flagged.is_empty(), "planar orbits judged unstable: {flagged:?}");
+    assert!((oop.ratio - 1.0).abs() < 1e-2 && oop.distance() < 1e-2, "mode 1 on the planar orbit: {oop:?}");
+    // the switch, and three steps of the whirl
+    let mut p = Params { integrator: whirling(64), ..rest };
+    p.continuation.stops.max_points = 4;
+    p.continuation.stops.max_probe_amplitude = None;
+    p.validate().unwrap();
+    let mut c = Continuation::with_params(m.as_ref(), p.clone());
+    let mut sink = Collect { points: vec![] };
+    let w0 = c.switch_to_whirl(&top.checkpoint, 1, 0, &mut sink).unwrap().expect("the switch converges");
+    sink.accept(&w0).unwrap();
+    c.run(Some(w0.checkpoint.clone()), 1, &mut sink).unwrap();
+    let whirl = sink.points;
+    let mut tip = TipPath { m: m.as_ref(), y: 0.0, z: 0.0, last: None, speeds: vec![], h: w0.period_s / 64.0 };
+    let mut st = crate::integrate::Stepper::new(m.as_ref(), 1.0);
+    crate::integrate::integrate(&mut st, &w0.checkpoint.q_base, &w0.checkpoint.v_base, w0.period_s, 64, None, &mut tip).unwrap();
+    let (slow, fast) = tip.speeds.iter().fold((f64::INFINITY, 0.0f64), |(a, b), s| (a.min(*s), b.max(*s)));
+    eprintln!(
+        "switched: {:.6} Hz at {:.4} thicknesses, residual {:.1e}; tip |y| {:.6e} |z| {:.6e} m, speed {slow:.6e} to {fast:.6e} m/s; last {:.4} thicknesses, {:.6} Hz",
+        w0.frequency_hz,
+        amp(&w0),
+        w0.residual,
+        tip.y,
+        tip.z,
+        amp(whirl.last().unwrap()),
+        whirl.last().unwrap().frequency_hz
+    );
+    assert!(w0.special.iter().any(|s| s.kind == SpecialKind::BranchSwitch));
+    assert!(w0.residual < p.continuation.tolerance, "residual {}", w0.residual);
+    assert!((tip.z / tip.y - 1.0).abs() < 1e-3, "out of plane {} against in plane {}", tip.z, tip.y);
+    assert!(slow > 0.999 * fast, "the tip's speed {slow} to {fast}: not a whirl");
+    assert_eq!(whirl.len(), 4);
+    assert!(amp(whirl.last().unwrap()) > amp(&w0), "the switched branch grows");
+    // on the whirl family: the frequency of the whirl traced from the linear pair at that radius
+    let from_pair = branch(m.as_ref(), whirling(64), Some(2), amp(&w0) + 1.0, 60, 2.0);
+    let f_pair = frequency_at(&from_pair, amp(&w0));
+    eprintln!("whirl from the linear pair at {:.4} thicknesses: {f_pair:.6} Hz ({:e} off)", amp(&w0), w0.frequency_hz / f_pair - 1.0);
+    assert!((w0.frequency_hz / f_pair - 1.0).abs() < 1e-6, "{} against {f_pair}", w0.frequency_hz);
+    assert!(w0.frequency_hz > top.frequency_hz, "the whirl hardens faster than the planar NNM");
+}

@@ -116,8 +116,8 @@ async fn switch_source(store: &Store, spec: &JobSpec, w: &crate::job::spec::Swit
     })
     .await
     .map_err(|e| Problem::internal("admission", e.to_string()))??;
-    if source.beam != spec.beam || source.model != spec.model || source.integration != spec.integration {
-        return Err(Problem::invalid(TITLE, "nnm.switch.job", format!("nnm.switch.job: job {} has another beam, model or integration", w.job)));
+    if let Some(why) = runner::switch_mismatch(&source, &spec, w) {
+        return Err(Problem::invalid(TITLE, "nnm.switch.job", format!("nnm.switch.job: job {} {why}", w.job)));
     }
     // a job still running may yet store the point
     if row.state.is_terminal() && w.seq as i64 >= row.points {
