@@ -110,12 +110,27 @@ pub fn se3_beam(spec: &JobSpec) -> Result<Se3Beam, SpecError> {
     let material =
         Material { youngs_modulus_pa: b.material.youngs_modulus_pa, density_kg_m3: b.material.density_kg_m3, poisson_ratio: b.material.poisson_ratio };
     let bad = |field: &str| SpecError::new(field, "does not give a frame of straight members");
-    let (nodes, offsets) = if b.members.is_empty() {
+    let (nodes, offsets) = if b.rise_m > 0.0 {
+        (arch_frames(&Geometry::arch(b.length_m, b.rise_m, b.elements)), Vec::new())
+    } else if b.members.is_empty() {
         (straight_frames(Vector3::zeros(), Vector3::x(), Vector3::y(), b.length_m, b.elements).ok_or_else(|| bad("beam.length_m"))?, Vec::new())
     } else {
         polyline_frames(Vector3::zeros(), &member_references(&b.members)?).ok_or_else(|| bad("beam.members"))?
     };
     Ok(Se3Beam::new(Se3BeamParams { nodes, offsets, start: b.supports.start.fixed(), end: b.supports.end.fixed(), section, material, mass: spec.model.mass }))
+}
+
+/// The SE(2) arch's node frames on SE(3): the same positions in the x-y plane, turned about z
+/// by the same angles (axis 1 along the arc, 2 in the plane, 3 along z), so that every element
+/// has the SE(2) arch's `d0`, its curvature about axis 3, and the in-plane physics is SE(2)'s.
+fn arch_frames(arch: &Geometry) -> Vec<crate::lie::se3::Se3> {
+    arch.nodes
+        .iter()
+        .map(|n| {
+            let (s, c) = n.theta.sin_cos();
+            crate::lie::se3::Se3 { r: nalgebra::Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0), x: Vector3::new(n.x, n.y, 0.0) }
+        })
+        .collect()
 }
 
 /// The end loads of a spec (summed) on the end node of its SE(3) beam, global force and moment.

@@ -659,14 +659,11 @@ impl JobSpec {
                 if self.model.rotary_inertia == Some(false) {
                     return Err(SpecError::new("model.rotary_inertia", "false makes the SE(3) mass matrix singular (massless rotations)"));
                 }
-                if self.beam.rise_m > 0.0 {
-                    let why = if self.model.kind == ModelKind::Auto {
-                        "an arch runs on SE(2) only, and a section with out-of-plane data makes model.kind = \"auto\" an SE(3) spec, \
-                         which runs straight beams and frames only (rise_m = 0)"
-                    } else {
-                        "model.kind = \"se3\" runs straight beams and frames only (rise_m = 0)"
-                    };
-                    return Err(SpecError::new("beam.rise_m", why));
+                if self.beam.rise_m > 0.0 && !self.beam.members.is_empty() {
+                    return Err(SpecError::new(
+                        "beam.rise_m",
+                        "an arch is one curved member in the x-y plane: a frame of beam.members has straight members only",
+                    ));
                 }
                 for (field, s) in [("start", &self.beam.supports.start), ("end", &self.beam.supports.end)] {
                     if !s.fixed().is_subgroup() {
@@ -859,6 +856,34 @@ mod tests {
 
     fn err(text: &str) -> SpecError {
         JobSpec::from_json(text).unwrap_err()
+    }
+
+    /// `nnm.switch.onto`: absent is a tongue and stays out of the stored spec; `"whirl"` needs
+    /// the whirl's shooting and the planar mode's twin, and takes no amplitude or partner.
+    #[test]
+    fn a_switch_onto_the_whirl_is_checked() {
+        let whirl: serde_json::Value = serde_json::from_str(include_str!("../../jobs/square-cantilever-whirl-se3.json")).unwrap();
+        let with = |edit: &dyn Fn(&mut serde_json::Value)| {
+            let mut v = whirl.clone();
+            v["nnm"] = serde_json::json!({ "mode": 2, "switch": { "job": "j", "seq": 3, "mode": 1, "onto": "whirl" } });
+            edit(&mut v);
+            v.to_string()
+        };
+        let ok = JobSpec::from_json(&with(&|_| {})).unwrap();
+        assert_eq!(ok.nnm.switch.as_ref().unwrap().onto, SwitchOnto::Whirl);
+        assert!(serde_json::to_string(&ok).unwrap().contains("\"onto\":\"whirl\""));
+        assert_eq!(err(&with(&|v| v["integration"]["whirl"] = false.into())).field, "nnm.switch.onto");
+        assert_eq!(err(&with(&|v| v["nnm"]["switch"]["amplitude_m"] = 1e-3.into())).field, "nnm.switch.amplitude_m");
+        assert_eq!(err(&with(&|v| v["nnm"]["switch"]["mode"] = 2.into())).field, "nnm.switch.mode");
+        assert_eq!(err(&with(&|v| v["nnm"]["partner_mode"] = 1.into())).field, "nnm.partner_mode");
+        assert_eq!(err(&with(&|v| v["nnm"]["switch"]["onto"] = "tongue".into())).field, "nnm.switch.onto");
+        assert!(err(&with(&|v| v["nnm"]["switch"]["onto"] = "circle".into())).field.starts_with("nnm.switch"));
+        let mut tongue = whirl.clone();
+        tongue["integration"] = serde_json::json!({ "half_period": true });
+        tongue["nnm"] = serde_json::json!({ "mode": 2, "switch": { "job": "j", "seq": 3, "mode": 4 } });
+        let t = JobSpec::from_json(&tongue.to_string()).unwrap();
+        assert_eq!(t.nnm.switch.as_ref().unwrap().onto, SwitchOnto::Tongue);
+        assert!(!serde_json::to_string(&t).unwrap().contains("onto"));
     }
 
     #[test]

@@ -831,6 +831,49 @@ fn planar_se3_backbone_is_the_se2_one() {
     assert!(planar < 1e-15, "out-of-plane coordinates reach {planar:e}");
 }
 
+/// The paper's shallow arch on SE(3) has the SE(2) NNM1 backbone: 10 elements, 64 steps, from
+/// rest to 1 thickness at mid-span, down the softening part (measured: 20 points each, to 1.07
+/// thicknesses at 69.24 Hz from 76.76; the same points, 2.3e-13 apart in frequency; the
+/// out-of-plane coordinates stay below 1.5e-20 m). The SE(3) arch has the SE(2) arch's node frames turned about z, so its curved
+/// elements have the same `d0`; its out-of-plane section is the stiff one of [`se3_twin`].
+#[test]
+fn the_arch_on_se3_has_the_se2_backbone() {
+    let arch = include_str!("../../jobs/arch-nnm1-se2.json");
+    let se2 = model_of(arch, 10, |_| {});
+    let se3 = model_of(arch, 10, |s| {
+        s.model.kind = crate::job::spec::ModelKind::Se3;
+        let i = s.beam.section.second_moment_m4;
+        (s.beam.section.second_moment_out_m4, s.beam.section.torsion_constant_m4) = (Some(56.25 * i), Some(2.0 * i));
+        s.validate().unwrap();
+    });
+    let (f2, f3) = (crate::modal::linear_modes(se2.as_ref()).unwrap(), crate::modal::linear_modes(se3.as_ref()).unwrap());
+    assert!((f3[0].frequency_hz / f2[0].frequency_hz - 1.0).abs() < 1e-10, "{} against {}", f3[0].frequency_hz, f2[0].frequency_hz);
+    let (a, b) = (backbone(se2.as_ref(), 64, 1.0), backbone(se3.as_ref(), 64, 1.0));
+    let top = b.last().unwrap();
+    eprintln!(
+        "{} SE(2) and {} SE(3) points, to {:.3} thicknesses at {:.4} Hz (linear {:.4})",
+        a.len(),
+        b.len(),
+        top.probes[0][0],
+        top.frequency_hz,
+        f2[0].frequency_hz
+    );
+    assert!(top.probes[0][0] > 1.0 && top.frequency_hz < 0.99 * f2[0].frequency_hz, "the arch softens: {} Hz at {}", top.frequency_hz, top.probes[0][0]);
+    assert_eq!(a.len(), b.len());
+    let (mut same, mut worst) = (0.0f64, 0.0f64);
+    for k in 1..a.len() - 1 {
+        same = same.max((b[k].frequency_hz / a[k].frequency_hz - 1.0).abs());
+        if a[k].iterations.max(a[k + 1].iterations) <= 2 {
+            worst = worst.max((b[k].frequency_hz / quadratic_frequency_at(&a, k, b[k].probes[0][0]) - 1.0).abs());
+        }
+    }
+    let planar = b.iter().map(|p| out_of_plane(&p.checkpoint.q_base)).fold(0.0, f64::max);
+    eprintln!("pointwise {same:e}, at equal amplitude {worst:e}; largest out-of-plane coordinate {planar:e}");
+    assert!(same < 1e-10, "worst relative frequency difference point by point {same:e}");
+    assert!(worst < 1e-10, "worst relative frequency difference at equal amplitude {worst:e}");
+    assert!(planar < 1e-15, "out-of-plane coordinates reach {planar:e}");
+}
+
 /// Cost of SE(3) against SE(2) on the same planar clamped-clamped beam (30 elements, 256
 /// steps, mode 1 at one thickness): one plain period, and one corrector iteration (a period
 /// with the n + 1 sensitivity columns). Prints the best of 3; run by hand with `--ignored`.
