@@ -131,8 +131,9 @@ pub fn resolve(spec: &JobSpec, purpose: Purpose) -> Result<(JobSpec, Choice), Sp
         }
     }
     let reason = format!(
-        "planar: a straight beam in the x-y plane, in-plane supports{}, and {}: SE(2) (its Floquet multipliers leave out \
+        "planar: {} in the x-y plane, in-plane supports{}, and {}: SE(2) (its Floquet multipliers leave out \
          out-of-plane perturbations; model.kind = \"se3\" has them)",
+        if spec.beam.rise_m > 0.0 { "an arch" } else { "a straight beam" },
         if spec.loads.is_empty() { "" } else { " and loads" },
         said.join("; ")
     );
