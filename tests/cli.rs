@@ -291,6 +291,51 @@ fn a_switching_job_starts_from_another_jobs_point() {
     assert!(err.contains("nnm.switch.amplitude_m"), "{err}");
 }
 
+/// `"onto": "whirl"`: a whirl job starts from a point of a planar job traced from rest on the
+/// same square cantilever (6 elements, 32 steps), its first point a whirl (the tip's radius the
+/// planar amplitude, the frequency above the planar one) marked as a switch, and continues; a
+/// source that is itself a whirl (not from rest) fails the job with the field named.
+#[test]
+fn a_whirl_is_switched_onto_from_a_planar_job() {
+    let db = temp_db("whirlswitch");
+    let coarse = |text: &str, points: usize| {
+        let mut spec: serde_json::Value = serde_json::from_str(text).unwrap();
+        spec["beam"]["elements"] = 6.into();
+        spec["integration"]["steps_per_period"] = 32.into();
+        spec["continuation"]["max_points"] = points.into();
+        spec
+    };
+    let mut planar = coarse(include_str!("../jobs/square-cantilever-nnm1-se3.json"), 3);
+    planar["nnm"]["start_amplitude_m"] = 0.02.into();
+    let (code, out, err) = lienm(&["run", "-", "--db", &db, "--json"], Some(&planar.to_string()));
+    assert_eq!(code, 0, "{err}");
+    let source = serde_json::from_str::<serde_json::Value>(&out).unwrap()["job_id"].as_str().unwrap().to_string();
+    let whirl = |job: &str| {
+        let mut spec = coarse(include_str!("../jobs/square-cantilever-whirl-se3.json"), 2);
+        spec["nnm"] = serde_json::json!({ "mode": 2, "switch": { "job": job, "seq": 2, "mode": 1, "onto": "whirl" } });
+        spec.to_string()
+    };
+    let (code, out, err) = lienm(&["run", "-", "--db", &db, "--json"], Some(&whirl(&source)));
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["points"], 2, "{v}");
+    let switched = v["job_id"].as_str().unwrap().to_string();
+    let points = |job: &str| {
+        let (code, out, err) = lienm(&["points", job, "--db", &db, "--json"], None);
+        assert_eq!(code, 0, "{err}");
+        serde_json::from_str::<serde_json::Value>(&out).unwrap()["points"].as_array().unwrap().clone()
+    };
+    let (p, w) = (points(&source), points(&switched));
+    let tip = |x: &serde_json::Value| x["probes"][0]["transverse"].as_f64().unwrap();
+    let hz = |x: &serde_json::Value| x["frequency_hz"].as_f64().unwrap();
+    assert!((tip(&w[0]) / tip(&p[2]) - 1.0).abs() < 1e-2, "radius {} against the planar {}", tip(&w[0]), tip(&p[2]));
+    assert!(hz(&w[0]) > hz(&p[2]), "the whirl {} Hz, the planar orbit {}", hz(&w[0]), hz(&p[2]));
+    assert_eq!(w[0]["fold"], false);
+    let (code, _, err) = lienm(&["run", "-", "--db", &db], Some(&whirl(&switched)));
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("nnm.switch") && err.contains("not traced from rest"), "{err}");
+}
+
 /// `lienm crossings` recomputes a mode's Floquet ratio at every stored point: near rest it is
 /// the mode's frequency as the time step sees it over the orbit's (the trapezoidal rule's
 /// `N f/π atan(π f_k/(N f))`), every pick is sure, and on this short branch no integer is
