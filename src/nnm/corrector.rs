@@ -453,7 +453,7 @@ impl Continuation<'_> {
         // a moving start's orbit leaves out its trivial multipliers, doubled by a symmetry;
         // from rest every multiplier counts, as in the paper's test, unless the model has a
         // symmetry: then the planar orbit's out-of-plane copy adds a second Jordan block at +1,
-        // and round-off splits the four by up to 1e-3 (docs/method.md, "Switching onto the whirl")
+        // and round-off splits the four far beyond the stability tolerance (docs/method.md, "Switching onto the whirl")
         let v_at = if v_base.is_empty() { vec![0.0; self.model.ndof()] } else { v_base.clone() };
         let symmetries = self.model.symmetry_generators(&q_base, &v_at).len();
         let trivial = if self.shooter.moving_start() || symmetries > 0 { 2 + 2 * symmetries } else { 0 };
