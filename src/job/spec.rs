@@ -283,7 +283,9 @@ pub struct NnmSpec {
 
 /// Branch switching from point `seq` of job `job` (same beam, model and integration) onto the
 /// tongue of linear mode `mode`: its first orbit has that mode's modal coordinate
-/// `amplitude_m` above the stored orbit's ([`crate::nnm::Continuation::switch_branch`]).
+/// `amplitude_m` above the stored orbit's ([`crate::nnm::Continuation::switch_branch`]). With
+/// `onto = "whirl"`, from a planar orbit of a job from rest (same beam and model) onto the
+/// whirl, `mode` the planar mode's degenerate twin ([`crate::nnm::Continuation::switch_to_whirl`]).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct SwitchSpec {
@@ -292,6 +294,26 @@ pub struct SwitchSpec {
     pub mode: usize,
     #[serde(default = "default_switch_amplitude")]
     pub amplitude_m: f64,
+    /// which family the switch enters (absent: a tongue)
+    #[serde(default, skip_serializing_if = "SwitchOnto::is_tongue")]
+    pub onto: SwitchOnto,
+}
+
+/// The family a branch switch enters ([`SwitchSpec::onto`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum SwitchOnto {
+    /// the tongue of `mode` at a Floquet crossing (docs/tongues.md)
+    #[default]
+    Tongue,
+    /// the whirl, from a planar NNM of an axially symmetric beam (docs/method.md)
+    Whirl,
+}
+
+impl SwitchOnto {
+    fn is_tongue(&self) -> bool {
+        *self == SwitchOnto::Tongue
+    }
 }
 
 fn default_switch_amplitude() -> f64 {
@@ -638,14 +660,11 @@ impl JobSpec {
                 if self.model.rotary_inertia == Some(false) {
                     return Err(SpecError::new("model.rotary_inertia", "false makes the SE(3) mass matrix singular (massless rotations)"));
                 }
-                if self.beam.rise_m > 0.0 {
-                    let why = if self.model.kind == ModelKind::Auto {
-                        "an arch runs on SE(2) only, and a section with out-of-plane data makes model.kind = \"auto\" an SE(3) spec, \
-                         which runs straight beams and frames only (rise_m = 0)"
-                    } else {
-                        "model.kind = \"se3\" runs straight beams and frames only (rise_m = 0)"
-                    };
-                    return Err(SpecError::new("beam.rise_m", why));
+                if self.beam.rise_m > 0.0 && !self.beam.members.is_empty() {
+                    return Err(SpecError::new(
+                        "beam.rise_m",
+                        "an arch is one curved member in the x-y plane: a frame of beam.members has straight members only",
+                    ));
                 }
                 for (field, s) in [("start", &self.beam.supports.start), ("end", &self.beam.supports.end)] {
                     if !s.fixed().is_subgroup() {
@@ -711,6 +730,23 @@ impl JobSpec {
             }
             within("nnm.switch.mode", w.mode, 1, caps::MAX_MODE)?;
             positive("nnm.switch.amplitude_m", w.amplitude_m)?;
+            let whirl = self.integration.whirl;
+            match w.onto {
+                SwitchOnto::Whirl if !whirl => {
+                    return Err(SpecError::new("nnm.switch.onto", "\"whirl\" needs integration.whirl = true (the whirl's shooting)"));
+                }
+                SwitchOnto::Whirl if w.amplitude_m != default_switch_amplitude() => {
+                    return Err(SpecError::new("nnm.switch.amplitude_m", "not used by onto = \"whirl\" (the whirl keeps the planar orbit's amplitude)"));
+                }
+                SwitchOnto::Whirl if w.mode == self.nnm.mode => {
+                    return Err(SpecError::new("nnm.switch.mode", "onto = \"whirl\": the degenerate twin of nnm.mode, not nnm.mode itself"));
+                }
+                SwitchOnto::Whirl if self.nnm.partner_mode.is_some() => {
+                    return Err(SpecError::new("nnm.partner_mode", "not used with nnm.switch (the whirl's start is the switched planar orbit)"));
+                }
+                SwitchOnto::Tongue if whirl => return Err(SpecError::new("nnm.switch.onto", "a whirl job switches onto the whirl: onto = \"whirl\"")),
+                _ => {}
+            }
         }
         Ok(())
     }
@@ -821,6 +857,34 @@ mod tests {
 
     fn err(text: &str) -> SpecError {
         JobSpec::from_json(text).unwrap_err()
+    }
+
+    /// `nnm.switch.onto`: absent is a tongue and stays out of the stored spec; `"whirl"` needs
+    /// the whirl's shooting and the planar mode's twin, and takes no amplitude or partner.
+    #[test]
+    fn a_switch_onto_the_whirl_is_checked() {
+        let whirl: serde_json::Value = serde_json::from_str(include_str!("../../jobs/square-cantilever-whirl-se3.json")).unwrap();
+        let with = |edit: &dyn Fn(&mut serde_json::Value)| {
+            let mut v = whirl.clone();
+            v["nnm"] = serde_json::json!({ "mode": 2, "switch": { "job": "j", "seq": 3, "mode": 1, "onto": "whirl" } });
+            edit(&mut v);
+            v.to_string()
+        };
+        let ok = JobSpec::from_json(&with(&|_| {})).unwrap();
+        assert_eq!(ok.nnm.switch.as_ref().unwrap().onto, SwitchOnto::Whirl);
+        assert!(serde_json::to_string(&ok).unwrap().contains("\"onto\":\"whirl\""));
+        assert_eq!(err(&with(&|v| v["integration"]["whirl"] = false.into())).field, "nnm.switch.onto");
+        assert_eq!(err(&with(&|v| v["nnm"]["switch"]["amplitude_m"] = 1e-3.into())).field, "nnm.switch.amplitude_m");
+        assert_eq!(err(&with(&|v| v["nnm"]["switch"]["mode"] = 2.into())).field, "nnm.switch.mode");
+        assert_eq!(err(&with(&|v| v["nnm"]["partner_mode"] = 1.into())).field, "nnm.partner_mode");
+        assert_eq!(err(&with(&|v| v["nnm"]["switch"]["onto"] = "tongue".into())).field, "nnm.switch.onto");
+        assert!(err(&with(&|v| v["nnm"]["switch"]["onto"] = "circle".into())).field.starts_with("nnm.switch"));
+        let mut tongue = whirl.clone();
+        tongue["integration"] = serde_json::json!({ "half_period": true });
+        tongue["nnm"] = serde_json::json!({ "mode": 2, "switch": { "job": "j", "seq": 3, "mode": 4 } });
+        let t = JobSpec::from_json(&tongue.to_string()).unwrap();
+        assert_eq!(t.nnm.switch.as_ref().unwrap().onto, SwitchOnto::Tongue);
+        assert!(!serde_json::to_string(&t).unwrap().contains("onto"));
     }
 
     #[test]
