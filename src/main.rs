@@ -8,9 +8,29 @@ use lienm::nnm::SpecialKind;
 use lienm::store::{JobState, Location, Store};
 use serde_json::json;
 use std::io::Read;
+use std::io::Write as _;
 use std::process::ExitCode;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
+
+/// `println!` and `print!` that end the process quietly when stdout is a pipe whose reader has
+/// gone (`lienm points JOB | head`), as Unix tools do, instead of panicking; any other write
+/// error still panics. They shadow the standard macros for this file.
+macro_rules! println {
+    ($($t:tt)*) => { stdout_or_exit(|w| writeln!(w, $($t)*)) };
+}
+macro_rules! print {
+    ($($t:tt)*) => { stdout_or_exit(|w| write!(w, $($t)*)) };
+}
+
+fn stdout_or_exit(f: impl FnOnce(&mut std::io::StdoutLock<'static>) -> std::io::Result<()>) {
+    if let Err(e) = f(&mut std::io::stdout().lock()) {
+        if e.kind() == std::io::ErrorKind::BrokenPipe {
+            std::process::exit(0);
+        }
+        panic!("failed printing to stdout: {e}");
+    }
+}
 
 #[derive(Parser)]
 #[command(

@@ -20,6 +20,24 @@ fn lienm(args: &[&str], stdin: Option<&str>) -> (i32, String, String) {
     (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stdout).into(), String::from_utf8_lossy(&out.stderr).into())
 }
 
+/// A reader that stops early (`lienm modes ... | head -1`) ends the command quietly, not with a
+/// panic over the broken pipe.
+#[test]
+fn a_closed_stdout_pipe_ends_quietly() {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_lienm"))
+        .args(["modes", "jobs/cc-nnm1-se2.json", "--count", "40"])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // closed before the modes are computed, so the first line already meets a broken pipe
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success() && !err.contains("panicked"), "{:?}: {err}", out.status);
+}
+
 #[test]
 fn modes_json_lists_labelled_modes() {
     let (code, out, err) = lienm(&["modes", "jobs/cantilever-nnm1-se2.json", "--count", "8", "--json"], None);
