@@ -104,6 +104,7 @@ fn point(seq: u64, x: f64) -> BranchPoint {
         period_scale_s: 0.02,
         tongue_share: 0.0,
         translations: Default::default(),
+        preconditioner: None,
     };
     BranchPoint {
         seq,

@@ -206,6 +206,7 @@ async fn fenced_point_commits_per_second() {
             period_scale_s: 0.02,
             tongue_share: 0.0,
             translations: Default::default(),
+            preconditioner: None,
         },
     };
     let mut rates = Vec::new();

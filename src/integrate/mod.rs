@@ -214,7 +214,7 @@ pub fn integrate_taped(
     let fail = |step, source| IntegrateError::Step { step, steps, source };
     let mut s = st.initial_state(q0, v0).map_err(|e| fail(0, e))?;
     st.keep_linearisation = true;
-    tape.begin(st, &s, qbar, h, steps).map_err(|e| fail(0, e))?;
+    tape.begin(st, &s, qbar, h).map_err(|e| fail(0, e))?;
     observer.observe(0, 0.0, &s);
     let mut newton = 0;
     for k in 1..=steps {

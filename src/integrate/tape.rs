@@ -23,12 +23,11 @@ struct Start {
     mass: BandLu,
 }
 
-/// The stored linearisations of one integration of `steps` steps of `h`.
+/// The stored linearisations of one integration in steps of `h`.
 pub struct Tape {
     n: usize,
     flat: bool,
     h: f64,
-    steps: usize,
     start: Option<Start>,
     /// a pool: the first `len` hold this integration's steps, the rest are reused next time
     snaps: Vec<Snapshot>,
@@ -37,12 +36,12 @@ pub struct Tape {
 
 impl Tape {
     pub fn new(n: usize, flat: bool) -> Self {
-        Tape { n, flat, h: 0.0, steps: 0, start: None, snaps: Vec::new(), len: 0 }
+        Tape { n, flat, h: 0.0, start: None, snaps: Vec::new(), len: 0 }
     }
 
     /// Starts a recording at the initial state `s0` of `q(0) = q_base exp(q̄)`; the same
     /// assembly as [`super::Sensitivity::start`].
-    pub fn begin(&mut self, st: &mut Stepper, s0: &State, qbar: &[f64], h: f64, steps: usize) -> Result<(), StepError> {
+    pub fn begin(&mut self, st: &mut Stepper, s0: &State, qbar: &[f64], h: f64) -> Result<(), StepError> {
         let model = st.model;
         let mut rjac = model.nodal_layout();
         if !self.flat {
@@ -61,7 +60,7 @@ impl Tape {
             }
         };
         self.start = Some(Start { kt: st.kt.clone(), ct: st.ct.clone(), has_gyroscopic, rjac, mass });
-        (self.h, self.steps, self.len) = (h, steps, 0);
+        (self.h, self.len) = (h, 0);
         Ok(())
     }
 
@@ -84,11 +83,14 @@ impl Tape {
         self.len == 0
     }
 
-    /// `(∂q(T), ∂v(T))`, column-major `n x m`, of the `m` directions `(δq̄, δv(0))` given as
-    /// column-major `dq`, `dv` (`n x m`); lane `per` (if any) also carries the period's
-    /// derivative, as the period column of [`super::Columns`] does (give it zero start
-    /// columns for ∂/∂T alone).
-    pub fn apply(&self, dq: &[f64], dv: &[f64], m: usize, per: Option<usize>) -> (Vec<f64>, Vec<f64>) {
+    /// `(∂q, ∂v)` after the first `span` recorded steps, column-major `n x m`, of the `m`
+    /// directions `(δq̄, δv(0))` given as column-major `dq`, `dv` (`n x m`); lane `per` (if any)
+    /// also carries the derivative by the duration of those steps, as the period column of
+    /// [`super::Columns`] does for an integration of `span` steps (give it zero start columns
+    /// for it alone). A recording of a whole period serves half-period shooting with `span`
+    /// half its steps.
+    pub fn apply(&self, dq: &[f64], dv: &[f64], m: usize, per: Option<usize>, span: usize) -> (Vec<f64>, Vec<f64>) {
+        assert!(span <= self.len, "{span} steps of a recording of {}", self.len);
         let n = self.n;
         let start = self.start.as_ref().expect("a recorded integration");
         // Q_0 = T(q̄) δq̄, V_0 = δv, V̇_0 = A_0 = -M^{-1} (K_t Q_0 + C_t V_0)
@@ -114,8 +116,8 @@ impl Tape {
             })
             .collect();
         let mut work = Work::new(n);
-        for snap in &self.snaps[..self.len] {
-            propagate_chunks(&mut chunks, &mut work, &snap.view(), self.h, self.steps, per);
+        for snap in &self.snaps[..span] {
+            propagate_chunks(&mut chunks, &mut work, &snap.view(), self.h, span, per);
         }
         let (mut qt, mut vt) = (vec![0.0; n * m], vec![0.0; n * m]);
         for ch in &chunks {

@@ -103,6 +103,21 @@ pub fn eigenvalues(a: &[f64], n: usize) -> Result<Vec<(f64, f64)>, DenseError> {
     Ok(ev.into_iter().map(|z| (z.re, z.im)).collect())
 }
 
+/// Eigenvalues `(re, im)` of a general square matrix and its unit eigenvectors, column-major
+/// `n x n` of `(re, im)`.
+#[allow(clippy::type_complexity)]
+pub fn eigen(a: &[f64], n: usize) -> Result<(Vec<(f64, f64)>, Vec<(f64, f64)>), DenseError> {
+    let e = view(a, n, n).eigen().map_err(|_| DenseError::NoConvergence)?;
+    let values = (0..n).map(|i| e.S()[i]).map(|z| (z.re, z.im)).collect();
+    let u = e.U();
+    let mut vectors = Vec::with_capacity(n * n);
+    for j in 0..n {
+        let s = (0..n).map(|i| u[(i, j)].re.powi(2) + u[(i, j)].im.powi(2)).sum::<f64>().sqrt();
+        vectors.extend((0..n).map(|i| (u[(i, j)].re / s, u[(i, j)].im / s)));
+    }
+    Ok((values, vectors))
+}
+
 /// Eigenvalues of the `2n x 2n` matrix `phi` after the similarity `D phi D^{-1}`,
 /// `D = blkdiag(L_aᵀ, L_bᵀ)` with `a = L_a L_aᵀ`, `b = L_b L_bᵀ` (both `n x n`, SPD; `a` is
 /// symmetrised). See `floquet.rs` for why.

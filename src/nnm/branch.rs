@@ -33,6 +33,19 @@ pub struct Checkpoint {
     /// checkpoint written before ([`Checkpoint::adopted`])
     #[serde(default, skip_serializing_if = "Translations::is_current")]
     pub translations: Translations,
+    /// the orbit whose full Jacobian preconditions the matrix-free solver's steps from here
+    /// ([`super::LinearSolver::Krylov`]), when it is not this checkpoint's own orbit; `None`
+    /// for this one, and always for the direct solver
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub preconditioner: Option<PreconditionerBase>,
+}
+
+/// Where a matrix-free preconditioner's Jacobian is evaluated: an earlier point's converged
+/// orbit, from rest ([`Checkpoint::preconditioner`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PreconditionerBase {
+    pub q_base: Vec<f64>,
+    pub period_s: f64,
 }
 
 /// How a checkpoint's configuration holds the nodes' translations.

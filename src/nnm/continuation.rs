@@ -97,24 +97,38 @@ pub struct Continuation<'m> {
     pub(super) krylov: KrylovState,
 }
 
-/// A factored preconditioner and what it was made from: `(q_base, period, border, t_ref, P)`.
+/// A factored preconditioner and what it was made from: `(q_base, period, border, t_ref, P)`
+/// (`q_base`, `period`: the orbit whose Jacobian it is).
 type Factored = (Vec<f64>, f64, Vec<f64>, f64, LeastSquares);
 
-/// The preconditioner of matrix-free shooting: the bordered matrix of a checkpoint's full
-/// Jacobian, factored. It is a function of the checkpoint alone (its base, period, scale and
-/// the attempt's border), recomputed from them when not at hand, so that a resumed branch
-/// is bit-identical to an uninterrupted one.
+/// The preconditioner of matrix-free shooting: the bordered matrix of a full Jacobian, that of
+/// the checkpoint's orbit or of the earlier one it names ([`Checkpoint::preconditioner`]),
+/// factored. It is a function of the checkpoint alone (that orbit, the period scale and the
+/// attempt's border), recomputed from them when not at hand, so that a resumed branch is
+/// bit-identical to an uninterrupted one.
 #[derive(Default)]
 pub struct KrylovState {
-    /// the last finished point's Jacobian `(q_base, period, ∂ψ/∂(q̄, T))`
+    /// the last full Jacobian `(q_base, period, ∂ψ/∂(q̄, T))` and the orbit it is of
     pub(super) last: Option<(Vec<f64>, f64, Vec<f64>)>,
     /// the factored bordered matrix and what it was made from `(q_base, period, border, t_ref)`
-    factored: Option<Factored>,
+    pub(super) factored: Option<Factored>,
+    /// the reference stiffness `K_0` of the energy inner product (matrix-free multipliers)
+    pub(super) stiffness: Option<crate::linalg::BandMatrix>,
     /// GMRES solves and the directions they used
     pub solves: usize,
     pub directions: usize,
+    /// the same, since the current attempt began (they decide a refresh)
+    pub(super) attempt_solves: usize,
+    pub(super) attempt_directions: usize,
     /// Jacobians evaluated only for a preconditioner (a resumed branch's first step)
     pub refreshed: usize,
+    /// points finished matrix-free, and those finished with a full evaluation to refresh the
+    /// preconditioner
+    pub finished: usize,
+    pub renewed: usize,
+    /// directions of the tangents' GMRES solves, and perturbations of the Arnoldi blocks
+    pub tangent_directions: usize,
+    pub arnoldi_perturbations: usize,
 }
 
 impl<'m> Continuation<'m> {
@@ -173,6 +187,12 @@ impl<'m> Continuation<'m> {
         (self.krylov.solves, self.krylov.directions, self.krylov.refreshed)
     }
 
+    /// The matrix-free solver's state and counts (points finished matrix-free or renewed,
+    /// tangent directions, Arnoldi perturbations).
+    pub fn krylov_state(&self) -> &KrylovState {
+        &self.krylov
+    }
+
     /// The shooting problem the branch is traced on.
     pub fn shooter(&self) -> &Shooter<'m> {
         &self.shooter
@@ -206,6 +226,7 @@ impl<'m> Continuation<'m> {
             Err(IntegrateError::Cancelled) => return Ok(Attempt::Cancelled),
             Err(e) => return Err(EngineError::Start(format!("the preconditioner's evaluation at point {} failed: {e}", cp.seq))),
         };
+        (self.krylov.attempt_solves, self.krylov.attempt_directions) = (0, 0);
         let corrected = self.correct(&chart, qbar, period, border, cp.seq + 1, pre.as_ref().map(|p| &p.4), sink);
         if self.shooter.krylov() {
             self.krylov.factored = pre;
@@ -224,9 +245,9 @@ impl<'m> Continuation<'m> {
     }
 
     /// The factored preconditioner for attempts from `cp` bordered by `border`, taken out of
-    /// the cache (the caller puts it back): made from the last finished point's Jacobian when
-    /// that point is `cp`, else from a full evaluation at `cp` (after a resume). `None` for the
-    /// direct solver.
+    /// the cache (the caller puts it back): made from the Jacobian of the orbit `cp` names
+    /// ([`Checkpoint::preconditioner`], else its own) when that is the last one evaluated, else
+    /// from a full evaluation there (after a resume). `None` for the direct solver.
     #[allow(clippy::type_complexity)]
     fn preconditioner(
         &mut self,
@@ -238,16 +259,20 @@ impl<'m> Continuation<'m> {
             return Ok(None);
         }
         let t_ref = cp.period_scale_s;
+        let (q_source, t_source) = match &cp.preconditioner {
+            Some(p) => (&p.q_base, p.period_s),
+            None => (&cp.q_base, cp.period_s),
+        };
         if let Some(f) = self.krylov.factored.take()
-            && f.0 == cp.q_base
-            && f.1.to_bits() == cp.period_s.to_bits()
+            && f.0 == *q_source
+            && f.1.to_bits() == t_source.to_bits()
             && f.2 == border
             && f.3.to_bits() == t_ref.to_bits()
         {
             return Ok(Some(f));
         }
         let jac = match self.krylov.last.take() {
-            Some((q, t, jac)) if q == cp.q_base && t.to_bits() == cp.period_s.to_bits() => {
+            Some((q, t, jac)) if q == *q_source && t.to_bits() == t_source.to_bits() => {
                 let jac_copy = jac.clone();
                 self.krylov.last = Some((q, t, jac));
                 jac_copy
@@ -262,15 +287,15 @@ impl<'m> Continuation<'m> {
                     }
                 }
                 let zero = vec![0.0; self.shooter.unknowns()];
-                let ev = self.shooter.evaluate(&cp.q_base, &cp.v_base, &zero, cp.period_s, Some(Columns::ALL), &mut Quiet(sink))?;
+                let ev = self.shooter.evaluate(q_source, &[], &zero, t_source, Some(Columns::ALL), &mut Quiet(sink))?;
                 self.krylov.refreshed += 1;
                 let jac = ev.jacobian.expect("all columns");
-                self.krylov.last = Some((cp.q_base.clone(), cp.period_s, jac.clone()));
+                self.krylov.last = Some((q_source.clone(), t_source, jac.clone()));
                 jac
             }
         };
         let (a, rows, cols) = self.bordered_matrix(&jac, &[], border, t_ref);
-        Ok(Some((cp.q_base.clone(), cp.period_s, border.to_vec(), t_ref, LeastSquares::new(&a, rows, cols))))
+        Ok(Some((q_source.clone(), t_source, border.to_vec(), t_ref, LeastSquares::new(&a, rows, cols))))
     }
 
     /// The step after one that converged in `iterations`: scaled towards the target count by a

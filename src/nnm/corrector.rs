@@ -24,6 +24,27 @@ const FULL_BELOW: f64 = 3e-4;
 /// Directions one GMRES solve may use before the corrector takes its (inexact) result.
 const MAX_DIRECTIONS: usize = 100;
 
+/// A matrix-free attempt whose GMRES solves took more directions than this on average is
+/// finished with a full evaluation, whose Jacobian then preconditions the next steps (a
+/// preconditioner from the previous point took 3.5-5.5 on the cc NNM1 branch).
+const RENEW_ABOVE: usize = 10;
+
+/// GMRES tolerance of a matrix-free branch tangent (relative residual of the bordered system).
+const TANGENT_TOLERANCE: f64 = 1e-10;
+
+/// Matrix-free multipliers ([`Continuation::arnoldi_multipliers`]): the start block spans the
+/// planes of this many lowest linear modes (2 perturbations each, 3 sweeps of 8 lanes), and
+/// the Krylov space this many blocks (192 vectors). Near +1 (the orbit's own pair, and a K:1
+/// tongue's) the multipliers cluster into a nearly defective block whose Ritz values err by
+/// a root of their residual: in the 5:1 tongue of the 20-element cc NNM1 branch 4 blocks left
+/// that cluster's residuals at 1e-5 and read |μ| = 1.0095 as 1; at 40 elements 8 blocks still
+/// read the tongue's first unstable orbit (|μ| = 1.0017) as stable (docs/method.md).
+const ARNOLDI_MODES: usize = 12;
+const ARNOLDI_BLOCKS: usize = 8;
+
+/// A Ritz value whose residual `|Φ x - μ x|_E` is below this is reported as a multiplier.
+const RITZ_RESIDUAL: f64 = 1e-6;
+
 /// Where a corrector run starts from: the chart's base, the previous branch tangent (which
 /// orients the new one) and the period scale of the unknowns.
 pub(super) struct Chart<'a> {
@@ -234,17 +255,17 @@ impl Continuation<'_> {
         (solved.x, solved.directions)
     }
 
-    /// Integrates one corrector iterate: re-based and in full when `full`, else with the
-    /// corrector's columns only.
+    /// Integrates one corrector iterate: re-based and in full when `full` (taped over the whole
+    /// period when `taped`), else with the corrector's columns only (taped when `taped`).
     fn evaluate_iterate(&mut self, base: &mut Base, x: &mut [f64], period: f64, full: bool, taped: bool, sink: &dyn Sink) -> Result<Evaluated, IntegrateError> {
         if full {
             self.rebase(base, x);
-            return self.evaluate_full(base, period, sink).map(Evaluated::Full);
+            return self.evaluate_finished(base, period, taped, sink).map(Evaluated::Full);
         }
         let mut quiet = Silent;
         let mut obs = Cancellable { sink, inner: &mut quiet };
         if taped {
-            return self.shooter.evaluate_taped(&base.q, x, period, &mut obs).map(Evaluated::Taped);
+            return self.shooter.evaluate_taped(&base.q, x, period, false, &mut obs).map(Evaluated::Taped);
         }
         self.shooter.evaluate(&base.q, &base.v, x, period, Some(Columns::CORRECTOR), &mut obs).map(Evaluated::Corrector)
     }
@@ -254,9 +275,9 @@ impl Continuation<'_> {
     /// a moving start the whole increment on the phase rows of the chart's base. An iterate
     /// expected to converge ([`FULL_BELOW`]) is first re-based (`q_base ← q_base ∘ exp(q̄)`,
     /// `v_base ← v_base + v̄`, `X ← 0`) and integrated in full. With a preconditioner (the
-    /// matrix-free solver, [`super::LinearSolver::Krylov`]) the other iterates are taped and
-    /// their corrections solved by GMRES; a full iterate's is solved directly (its Jacobian
-    /// is at hand).
+    /// matrix-free solver, [`super::LinearSolver::Krylov`]) every iterate is taped (a full one
+    /// over the whole period, for the point's matrix-free finishing) and its correction solved
+    /// by GMRES.
     #[allow(clippy::too_many_arguments)]
     pub(super) fn correct(
         &mut self,
@@ -315,18 +336,20 @@ impl Continuation<'_> {
             }
             let minus_psi: Vec<f64> = ev.psi.iter().map(|v| -v).collect();
             let off: Vec<f64> = phase.iter().map(|r| -r[..k].iter().zip(&total).map(|(a, b)| a * b).sum::<f64>()).collect();
-            let dy = match (&evaluated, pre) {
-                (Evaluated::Taped(ev), Some(pre)) => {
-                    // an inexact Newton step (Eisenstat and Walker) with a forcing term of 1e-2
-                    // of the residual: quadratic convergence, and on the cc NNM1 branch the
-                    // direct solver's iteration counts (a forcing term of the residual itself
-                    // took an extra iteration at some points); 1e-4 cost 15 % more directions
-                    // and left the converged frequencies as far from the direct ones (both
-                    // are within the corrector's tolerance of the orbit, not closer)
-                    let tol = (1e-2 * res).clamp(1e-12, 1e-4);
+            let dy = match pre {
+                Some(pre) if ev.jacobian.is_none() => {
+                    // an inexact Newton step (Eisenstat and Walker) with a forcing term of 1e-4
+                    // of the residual, at most 1e-6: the tolerance is on the preconditioned
+                    // residual, and with an earlier point's Jacobian as preconditioner
+                    // ([`RENEW_ABOVE`]) 1e-2 of the residual, at most 1e-4, left the true one
+                    // large enough for an extra corrector iteration at most points of the cc
+                    // NNM1 branch (10 elements); with this one the direct solver's counts
+                    let tol = (1e-4 * res).clamp(1e-12, 1e-6);
                     let (dy, directions) = self.bordered_krylov(ev, &x[..k], pre, border, &minus_psi, 0.0, chart.t_ref, tol);
                     self.krylov.directions += directions;
                     self.krylov.solves += 1;
+                    self.krylov.attempt_directions += directions;
+                    self.krylov.attempt_solves += 1;
                     dy
                 }
                 _ => self.bordered(ev.jacobian.as_ref().expect("corrector columns"), &phase, &off, border, &minus_psi, 0.0, chart.t_ref),
@@ -360,23 +383,28 @@ impl Continuation<'_> {
     }
 
     /// One period from the base (at rest, or with its start velocity) with all sensitivity
-    /// columns at X = 0, recording the probe maxima and the modal coordinates. The modes must
-    /// be loaded.
-    fn evaluate_full(&mut self, base: &Base, period: f64, sink: &dyn Sink) -> Result<Finished, IntegrateError> {
+    /// columns at X = 0, or taped over the whole period (`taped`, from rest: its Jacobian is
+    /// then `None`), recording the probe maxima and the modal coordinates. The modes must be
+    /// loaded.
+    fn evaluate_finished(&mut self, base: &Base, period: f64, taped: bool, sink: &dyn Sink) -> Result<Finished, IntegrateError> {
         let zero = vec![0.0; self.shooter.unknowns()];
         let mut probes = ProbeRecorder::new(self.model, self.problem.probes.clone());
         let mut modal = ModalRecorder::new(self.model, &self.modes);
         let ev = {
             let mut both = Both(&mut probes, &mut modal);
             let mut obs = Cancellable { sink, inner: &mut both };
-            self.shooter.evaluate(&base.q, &base.v, &zero, period, Some(Columns::ALL), &mut obs)?
+            if taped {
+                self.shooter.evaluate_taped(&base.q, &zero, period, true, &mut obs)?
+            } else {
+                self.shooter.evaluate(&base.q, &base.v, &zero, period, Some(Columns::ALL), &mut obs)?
+            }
         };
         let mut samples = modal.samples;
         if self.shooter.options.whirl {
             // a quarter period's samples: the harmonic analysis of tongues needs the period
             samples.clear();
         }
-        if self.shooter.options.half_period {
+        if self.shooter.options.half_period && !taped {
             // the second half retraces the first backwards: q(T - t) = q(t)
             let half = samples.len() - 1;
             for k in 1..=half {
@@ -389,7 +417,7 @@ impl Continuation<'_> {
 
     /// Unit branch tangent at a re-based point from its full Jacobian (and its phase rows for
     /// a moving start), oriented by the previous tangent ([P] (32)).
-    fn branch_tangent(&self, jac: &[f64], phase: &[Vec<f64>], previous: &[f64], t_ref: f64) -> Vec<f64> {
+    pub(super) fn branch_tangent(&self, jac: &[f64], phase: &[Vec<f64>], previous: &[f64], t_ref: f64) -> Vec<f64> {
         let mut p = self.bordered(jac, phase, &vec![0.0; phase.len()], previous, &vec![0.0; self.shooter.rows()], 1.0, t_ref);
         let s = norm(&p);
         for v in p.iter_mut() {
@@ -413,10 +441,15 @@ impl Continuation<'_> {
         }
     }
 
-    /// Builds the point `seq` of a converged orbit after re-basing on it: its full evaluation
-    /// (all sensitivity columns at q̄ = 0, made by the corrector or here) gives the Jacobian for
-    /// the branch tangent, the monodromy and the probe amplitudes. Its special points are left
-    /// for [`Self::classify`]; `Ok(None)` when cancelled.
+    /// Builds the point `seq` of a converged orbit after re-basing on it. Directly, its full
+    /// evaluation (all sensitivity columns at q̄ = 0, made by the corrector or here) gives the
+    /// Jacobian for the branch tangent, the monodromy and the probe amplitudes. Matrix-free
+    /// (an attempt of the Krylov solver whose GMRES solves kept within [`RENEW_ABOVE`]
+    /// directions), the orbit is taped over the whole period instead: the tangent comes from
+    /// GMRES on the same bordered system, the multipliers from block Arnoldi
+    /// ([`Self::arnoldi_multipliers`]), and the checkpoint names the orbit whose Jacobian
+    /// preconditions the next steps. Its special points are left for [`Self::classify`];
+    /// `Ok(None)` when cancelled.
     pub(super) fn finish_point(
         &mut self,
         seq: u64,
@@ -428,32 +461,56 @@ impl Continuation<'_> {
         self.modes()?;
         let Converged { q_base, v_base, period, iterations, residual, finished } = c;
         let base = Base { q: q_base, v: v_base };
-        let Finished { ev, probes, modal } = match finished {
-            Some(f) => f,
-            None => match self.evaluate_full(&base, period, &*sink) {
-                Ok(f) => f,
-                Err(IntegrateError::Cancelled) => return Ok(None),
-                Err(e) => return Err(EngineError::Start(format!("re-evaluation of a converged orbit failed: {e}"))),
-            },
+        let factored = self.krylov.factored.take();
+        let renew = self.krylov.attempt_directions > RENEW_ABOVE * self.krylov.attempt_solves;
+        let matrix_free = factored.is_some() && !renew;
+        let evaluated = match finished {
+            Some(f) if matrix_free == f.ev.jacobian.is_none() => Ok(f),
+            _ => self.evaluate_finished(&base, period, matrix_free, &*sink),
+        };
+        let Finished { ev, probes, modal } = match evaluated {
+            Ok(f) => f,
+            Err(IntegrateError::Cancelled) => {
+                self.krylov.factored = factored;
+                return Ok(None);
+            }
+            Err(e) => return Err(EngineError::Start(format!("re-evaluation of a converged orbit failed: {e}"))),
         };
         let Base { q: q_base, v: v_base } = base;
-        let jac = ev.jacobian.as_ref().expect("all columns");
-        if self.shooter.krylov() {
-            // the next step's preconditioner ([`Continuation::preconditioner`])
-            self.krylov.last = Some((q_base.clone(), period, jac.clone()));
-        }
         let phase =
             self.scaled_phase_rows(&q_base, &v_base, chart.t_ref).map_err(|e| EngineError::Start(format!("phase condition at a converged orbit: {e}")))?;
-        let mut tangent = self.branch_tangent(jac, &phase, chart.previous_tangent, chart.t_ref);
+        let (mut tangent, mu, stable, full_period_residual, preconditioner) = match (ev.jacobian.as_ref(), &factored) {
+            (Some(jac), _) => {
+                if self.shooter.krylov() {
+                    // the next steps' preconditioner ([`Continuation::preconditioner`])
+                    self.krylov.last = Some((q_base.clone(), period, jac.clone()));
+                    if factored.is_some() {
+                        self.krylov.renewed += 1;
+                    }
+                }
+                let tangent = self.branch_tangent(jac, &phase, chart.previous_tangent, chart.t_ref);
+                let (phi, full_period_residual) = self.shooter.monodromy_and_residual(&ev, period).map_or((None, None), |(phi, r)| (Some(phi), r));
+                let mu = phi.map(|phi| floquet::multipliers(self.model, &phi)).transpose().map_err(|e| EngineError::Modes(e.to_string()))?.unwrap_or_default();
+                // a moving start's orbit leaves out its trivial multipliers, doubled by a symmetry
+                // (from rest every multiplier counts, as the paper's test does)
+                let trivial = if self.shooter.moving_start() { 2 + 2 * self.model.symmetry_generators(&q_base, &v_base).len() } else { 0 };
+                let stable = floquet::stable(&mu, trivial, self.params.stability_tolerance);
+                (tangent, mu, stable, full_period_residual, None)
+            }
+            (None, Some(f)) => {
+                self.krylov.finished += 1;
+                let tangent = self.tangent_krylov(&ev, &f.4, chart.previous_tangent, chart.t_ref);
+                let (mu, stable) = self.arnoldi_multipliers()?;
+                let full_period_residual = self.shooter.options.half_period.then(|| self.shooter.whole_period_residual(&ev, period));
+                let source = self.krylov.last.as_ref().map(|(q, t, _)| super::branch::PreconditionerBase { q_base: q.clone(), period_s: *t });
+                (tangent, mu, stable, full_period_residual, source)
+            }
+            (None, None) => unreachable!("a taped finishing has its preconditioner"),
+        };
+        self.krylov.factored = factored;
         if chart.orient_by_energy {
             self.orient_by_energy(&q_base, &mut tangent);
         }
-        let (phi, full_period_residual) = self.shooter.monodromy_and_residual(&ev, period).map_or((None, None), |(phi, r)| (Some(phi), r));
-        let mu = phi.map(|phi| floquet::multipliers(self.model, &phi)).transpose().map_err(|e| EngineError::Modes(e.to_string()))?.unwrap_or_default();
-        // a moving start's orbit leaves out its trivial multipliers, doubled by a symmetry
-        // (from rest every multiplier counts, as the paper's test does)
-        let trivial = if self.shooter.moving_start() { 2 + 2 * self.model.symmetry_generators(&q_base, &v_base).len() } else { 0 };
-        let stable = floquet::stable(&mu, trivial, self.params.stability_tolerance);
         let l = self.problem.length_scale_m;
         let point = BranchPoint {
             seq,
@@ -478,9 +535,82 @@ impl Continuation<'_> {
                 period_scale_s: chart.t_ref,
                 tongue_share: 0.0,
                 translations: Default::default(),
+                preconditioner,
             },
         };
         self.last_modal = modal;
         Ok(Some(point))
+    }
+
+    /// The unit branch tangent at a re-based orbit taped over its whole period, by GMRES on
+    /// the bordered system of [`Self::branch_tangent`] with the attempt's preconditioner.
+    fn tangent_krylov(&mut self, ev: &Evaluation, pre: &LeastSquares, previous: &[f64], t_ref: f64) -> Vec<f64> {
+        let zero = vec![0.0; self.shooter.unknowns()];
+        let rhs = vec![0.0; self.shooter.rows()];
+        let (mut p, directions) = self.bordered_krylov(ev, &zero, pre, previous, &rhs, 1.0, t_ref, TANGENT_TOLERANCE);
+        self.krylov.tangent_directions += directions;
+        let s = norm(&p);
+        p.iter_mut().for_each(|v| *v /= s);
+        p
+    }
+
+    /// The Floquet multipliers of the orbit last taped over its whole period, matrix-free
+    /// ([`super::arnoldi`]): block Arnoldi on `z ↦ Φ z` from the planes of the lowest
+    /// [`ARNOLDI_MODES`] linear modes, [`ARNOLDI_BLOCKS`] blocks. Returned: the two Ritz
+    /// values nearest +1 (the orbit's own pair) and every other Ritz value whose residual is
+    /// within [`RITZ_RESIDUAL`]. Stable when none lies outside the unit circle by more than the
+    /// stability tolerance, as the direct test has it, except that of the two nearest +1 those
+    /// within the square root of their residual of +1 are left out: the orbit's pair is a
+    /// Jordan block, whose Ritz values split by about that much (the direct eigenvalues split
+    /// by about 1e-8, below the tolerance).
+    fn arnoldi_multipliers(&mut self) -> Result<(Vec<(f64, f64)>, bool), EngineError> {
+        let model = self.model;
+        let n = model.ndof();
+        let k0 = self.krylov.stiffness.get_or_insert_with(|| {
+            let w = model.half_bandwidth();
+            let mut k = crate::linalg::BandMatrix::zeros(n, w, w);
+            let mut g = vec![0.0; n];
+            model.internal(model.reference(), &mut g, Some(&mut k));
+            k
+        });
+        let mass = model.mass();
+        let energy = |z: &[f64]| {
+            let mut out = vec![0.0; 2 * n];
+            k0.mul_vec_add(1.0, &z[..n], &mut out[..n]);
+            mass.mul_vec_add(1.0, &z[n..], &mut out[n..]);
+            out
+        };
+        // (φ/ω, 0) and (0, φ) of M-orthonormal modes are E-orthonormal
+        let mut start = Vec::new();
+        for md in self.modes.iter().take(ARNOLDI_MODES) {
+            start.extend(md.shape.iter().map(|x| x / md.omega));
+            start.extend(std::iter::repeat_n(0.0, n));
+            start.extend(std::iter::repeat_n(0.0, n));
+            start.extend_from_slice(&md.shape);
+        }
+        let shooter = &self.shooter;
+        let mut perturbations = 0;
+        let apply = |z: &[f64], m: usize| {
+            perturbations += m;
+            shooter.monodromy_apply(z, m)
+        };
+        let ritz = super::arnoldi::block_arnoldi(apply, energy, &start, 2 * n, ARNOLDI_BLOCKS).map_err(|e| EngineError::Modes(e.to_string()))?;
+        self.krylov.arnoldi_perturbations += perturbations;
+        let mut by_distance = ritz.clone();
+        by_distance.sort_by(|a, b| (a.mu.0 - 1.0).hypot(a.mu.1).total_cmp(&(b.mu.0 - 1.0).hypot(b.mu.1)));
+        let near = by_distance.len().min(2);
+        // the orbit's own pair is left out of the test where it is the Jordan block's split
+        let trivial = by_distance[..near].iter().take_while(|r| (r.mu.0 - 1.0).hypot(r.mu.1) <= r.residual.sqrt()).count();
+        let mut found: Vec<super::arnoldi::Ritz> = by_distance[near..].iter().copied().filter(|r| r.residual <= RITZ_RESIDUAL).collect();
+        found.sort_by(|a, b| b.mu.0.hypot(b.mu.1).total_cmp(&a.mu.0.hypot(a.mu.1)));
+        tracing::debug!(
+            ritz = ritz.len(),
+            found = found.len(),
+            worst_residual = ritz.iter().map(|r| r.residual).fold(0.0, f64::max),
+            "finish: Arnoldi multipliers"
+        );
+        let mu: Vec<(f64, f64)> = by_distance[..near].iter().chain(&found).map(|r| r.mu).collect();
+        let stable = floquet::stable(&mu, trivial, self.params.stability_tolerance);
+        Ok((mu, stable))
     }
 }

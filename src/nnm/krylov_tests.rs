@@ -35,7 +35,7 @@ fn jacobian_vector_products_match_the_direct_columns() {
             let direct = shooter.evaluate(m.reference(), &[], &qbar, period, Some(Columns::CORRECTOR), &mut Silent).unwrap();
             let jac = direct.jacobian.as_ref().unwrap();
             let rows = direct.psi.len();
-            let taped = shooter.evaluate_taped(m.reference(), &qbar, period, &mut Silent).unwrap();
+            let taped = shooter.evaluate_taped(m.reference(), &qbar, period, false, &mut Silent).unwrap();
             assert_eq!(taped.psi, direct.psi, "the taped residual is the direct one, bit for bit");
             let mut op = shooter.operator(&taped, &qbar);
             let scale = jac.iter().fold(0.0f64, |a, v| a.max(v.abs()));
@@ -134,4 +134,97 @@ fn a_branch_traced_by_either_solver_agrees() {
 #[test]
 fn krylov_resume_is_bit_identical() {
     assert_resume_is_bit_identical(|n| krylov(small_params(n)), 4, 8);
+}
+
+/// A matrix-free point's tangent (GMRES on the bordered system) and multipliers (block
+/// Arnoldi) against those of the direct full evaluation of the same orbit, on a mesh whose
+/// 2n = 114 exceeds the Arnoldi space (96): the tangents agree to the GMRES tolerance's
+/// effect, and every reported multiplier lies within its residual bound of a direct one.
+#[test]
+fn matrix_free_tangent_and_multipliers_match_the_direct_ones() {
+    let m = cc_model(20, "lumped");
+    for half_period in [false, true] {
+        let mut p = krylov(small_params(4));
+        p.integrator.half_period = half_period;
+        let mut c = Continuation::with_params(m.as_ref(), p);
+        let mut sink = Collect { points: vec![] };
+        c.run(None, 0, &mut sink).unwrap();
+        assert_eq!(c.krylov.finished, 3, "points 1-3 are finished matrix-free");
+        for pair in sink.points.windows(2) {
+            let (prev, p) = (&pair[0], &pair[1]);
+            assert!(p.checkpoint.preconditioner.is_some(), "seq {} names its preconditioner", p.seq);
+            let cp = &p.checkpoint;
+            let ev = c.shooter.evaluate(&cp.q_base, &[], &vec![0.0; m.ndof()], cp.period_s, Some(Columns::ALL), &mut Silent).unwrap();
+            let tangent = c.branch_tangent(ev.jacobian.as_ref().unwrap(), &[], &prev.checkpoint.tangent, cp.period_scale_s);
+            let dt = tangent.iter().zip(&cp.tangent).fold(0.0f64, |a, (x, y)| a.max((x - y).abs()));
+            let direct = crate::floquet::multipliers(m.as_ref(), &c.shooter.monodromy(&ev).unwrap()).unwrap();
+            let nearest = |z: &[f64; 2]| direct.iter().map(|d| (d.0 - z[0]).hypot(d.1 - z[1])).fold(f64::INFINITY, f64::min);
+            let worst = p.multipliers[2..].iter().map(nearest).fold(0.0f64, f64::max);
+            let own = p.multipliers[..2].iter().map(nearest).fold(0.0f64, f64::max);
+            eprintln!(
+                "half {half_period} seq {}: tangent within {dt:e}, {} multipliers within {worst:e} of direct ones (the orbit's pair {own:e})",
+                p.seq,
+                p.multipliers.len()
+            );
+            assert!(dt < 1e-7, "seq {}: tangents differ by {dt:e}", p.seq);
+            assert!(p.multipliers.len() >= 20, "seq {}: only {} multipliers found", p.seq, p.multipliers.len());
+            assert!(worst < 1e-6, "seq {}: a multiplier is {worst:e} from the direct ones", p.seq);
+            assert!(own < 1e-3, "seq {}: the pair at +1 is {own:e} from the direct one", p.seq);
+            assert_eq!(p.stable, crate::floquet::stable(&direct, 0, 1e-5), "seq {}", p.seq);
+        }
+    }
+}
+
+/// The clamped-clamped NNM1 branch of 20 elements into its 5:1 tongue with NNM3 traced
+/// matrix-free, and every step taken again by the direct solver from the same checkpoint:
+/// the stability labels agree, unstable points (inside the tongue) included. Here 2n = 114
+/// is below the Arnoldi space (192): the space is exhausted and the Ritz values are the
+/// eigenvalues, so this checks the matrix-free finishing, the renewals and the rule for the
+/// orbit's pair at +1 through a tongue, not Arnoldi's reach on a finer mesh (docs/method.md).
+#[test]
+fn matrix_free_stability_labels_agree_through_a_tongue() {
+    let m = cc_model(20, "lumped");
+    let mut p = krylov(small_params(60));
+    p.continuation.initial_step = 0.2;
+    p.continuation.max_step = 0.2;
+    p.integrator.half_period = true;
+    let mut c = Continuation::with_params(m.as_ref(), p.clone());
+    let mut sink = Collect { points: vec![] };
+    c.run(None, 0, &mut sink).unwrap();
+    p.integrator.linear_solver = LinearSolver::Direct;
+    let mut direct = Continuation::with_params(m.as_ref(), p);
+    let mut scratch = Collect { points: vec![] };
+    let (mut unstable, mut agree) = (0, 0);
+    for pair in sink.points.windows(2) {
+        let d = direct.step_from(&pair[0].checkpoint, &mut scratch).unwrap().point();
+        let k = &pair[1];
+        if !d.stable {
+            unstable += 1;
+            let top = |mu: &[[f64; 2]]| mu.iter().map(|z| z[0].hypot(z[1])).fold(0.0f64, f64::max);
+            let cp = &k.checkpoint;
+            let ev = c.shooter.evaluate(&cp.q_base, &[], &vec![0.0; m.ndof()], cp.period_s, Some(Columns::ALL), &mut Silent).unwrap();
+            let at_k = crate::floquet::multipliers(m.as_ref(), &c.shooter.monodromy(&ev).unwrap()).unwrap();
+            let at_k: Vec<[f64; 2]> = at_k.iter().map(|z| [z.0, z.1]).collect();
+            eprintln!(
+                "seq {}: {:.3} Hz (direct {:.3}, iterations {} {}) unstable, largest |μ| direct {:.6} krylov {:.6}, direct at the krylov orbit {:.6}",
+                k.seq,
+                k.frequency_hz,
+                d.frequency_hz,
+                d.iterations,
+                k.iterations,
+                top(&d.multipliers),
+                top(&k.multipliers),
+                top(&at_k)
+            );
+        }
+        agree += usize::from(d.stable == k.stable);
+        assert_eq!(d.stable, k.stable, "seq {} at {:.3} Hz", k.seq, k.frequency_hz);
+    }
+    eprintln!(
+        "{} points to {:.2} thicknesses, {unstable} unstable, {agree} labels agree; {} renewed",
+        sink.points.len(),
+        sink.points.last().unwrap().probes[0][0],
+        c.krylov.renewed
+    );
+    assert!(unstable >= 2, "the branch met {unstable} unstable points");
 }

@@ -14,6 +14,7 @@
 //! - [`harmonics`]: modal and harmonic content of an orbit
 //! - [`branch`]: the results (points, special points, checkpoints, stop reasons)
 
+mod arnoldi;
 pub mod branch;
 pub mod continuation;
 pub mod corrector;
@@ -23,7 +24,7 @@ pub mod params;
 pub mod shooting;
 pub mod tongues;
 
-pub use branch::{BranchPoint, Checkpoint, SpecialKind, SpecialPoint, Step, StopReason, Translations};
+pub use branch::{BranchPoint, Checkpoint, PreconditionerBase, SpecialKind, SpecialPoint, Step, StopReason, Translations};
 pub use continuation::{Collect, Continuation, EngineError, Sink};
 pub use params::{ContinuationParams, IntegratorOptions, LinearSolver, NnmProblem, ParamError, Params, PhaseCondition, Stops, TONGUE_SHARE, TonguePolicy};
 pub use shooting::Shooter;

@@ -63,6 +63,8 @@ pub struct ShotOperator {
     period_column: Option<Vec<f64>>,
     /// directions propagated so far
     pub directions: usize,
+    /// steps of the shooting span (half the recording of a whole period for half periods)
+    span: usize,
 }
 
 impl<'m> Shooter<'m> {
@@ -83,7 +85,10 @@ impl<'m> Shooter<'m> {
 
     /// [`Self::evaluate`] from rest without sensitivity columns, the steps' linearisations
     /// recorded for [`Self::jvp`] instead; the residual is the direct evaluation's bit for bit.
-    pub fn evaluate_taped(&mut self, q_base: &[f64], x: &[f64], period: f64, observer: &mut dyn Observer) -> Result<Evaluation, IntegrateError> {
+    /// With `whole`, half-period shooting integrates (and records) the whole period all the
+    /// same, for the matrix-free monodromy ([`Self::monodromy_apply`]): its residual is then
+    /// `v` at the half-period step of the same integration (the same steps, the same bits).
+    pub fn evaluate_taped(&mut self, q_base: &[f64], x: &[f64], period: f64, whole: bool, observer: &mut dyn Observer) -> Result<Evaluation, IntegrateError> {
         assert!(!self.moving_start() && !self.options.whirl, "matrix-free shooting starts from rest");
         let model = self.model;
         let n = model.ndof();
@@ -92,9 +97,15 @@ impl<'m> Shooter<'m> {
         model.retract(q_base, qbar, &mut q0);
         let v0 = vec![0.0; n];
         let steps = self.options.steps_per_period;
-        let (duration, steps) = if self.options.half_period { (0.5 * period, steps / 2) } else { (period, steps) };
+        let half = self.options.half_period;
+        if half && whole {
+            let mut at_half = AtStep { step: steps / 2, v: Vec::new(), inner: observer };
+            let orbit = integrate::integrate_taped(&mut self.stepper, &q0, &v0, period, steps, qbar, &mut self.tape, &mut at_half)?;
+            return Ok(Evaluation { q0, v0, psi: at_half.v, jacobian: None, orbit });
+        }
+        let (duration, steps) = if half { (0.5 * period, steps / 2) } else { (period, steps) };
         let orbit = integrate::integrate_taped(&mut self.stepper, &q0, &v0, duration, steps, qbar, &mut self.tape, observer)?;
-        let psi = if self.options.half_period {
+        let psi = if half {
             orbit.end.v.clone()
         } else {
             let mut psi = vec![0.0; 2 * n];
@@ -105,6 +116,37 @@ impl<'m> Shooter<'m> {
             psi
         };
         Ok(Evaluation { q0, v0, psi, jacobian: None, orbit })
+    }
+
+    /// The monodromy `Φ z` of the whole period last taped ([`Self::evaluate_taped`] with
+    /// `whole`, at `q̄ = 0`) for the `m` perturbations `z = [δq; δv]` (column-major `2n x m`,
+    /// right-trivialised at the start, as the columns of [`Self::monodromy`]), by the
+    /// recursion over the recorded steps: one sweep per 8 perturbations.
+    pub fn monodromy_apply(&self, z: &[f64], m: usize) -> Vec<f64> {
+        let n = self.model.ndof();
+        let (mut dq, mut dv) = (vec![0.0; n * m], vec![0.0; n * m]);
+        for j in 0..m {
+            dq[j * n..(j + 1) * n].copy_from_slice(&z[2 * j * n..(2 * j + 1) * n]);
+            dv[j * n..(j + 1) * n].copy_from_slice(&z[(2 * j + 1) * n..(2 * j + 2) * n]);
+        }
+        let (qt, vt) = self.tape.apply(&dq, &dv, m, None, self.tape.len());
+        let mut out = vec![0.0; 2 * n * m];
+        for j in 0..m {
+            out[2 * j * n..(2 * j + 1) * n].copy_from_slice(&qt[j * n..(j + 1) * n]);
+            out[(2 * j + 1) * n..(2 * j + 2) * n].copy_from_slice(&vt[j * n..(j + 1) * n]);
+        }
+        out
+    }
+
+    /// The relative residual of formulation.md §5.4 over the whole period of a taped
+    /// evaluation with `whole` ([`Self::evaluate_taped`]): for half-period shooting the
+    /// full-period residual it implies, here measured on the integrated second half.
+    pub fn whole_period_residual(&self, ev: &Evaluation, period: f64) -> f64 {
+        let n = self.model.ndof();
+        let mut e = vec![0.0; n];
+        self.model.difference(&ev.q0, &ev.orbit.end.q, &mut e);
+        let dv: Vec<f64> = ev.orbit.end.v.iter().zip(&ev.v0).map(|(a, b)| a - b).collect();
+        self.relative(&e, &dv, &ev.q0, period)
     }
 
     /// The Jacobian of the last taped evaluation `ev` (at `q̄ = qbar`) as an operator.
@@ -119,7 +161,8 @@ impl<'m> Shooter<'m> {
             model.nodal(e, NodalOp::RjacInv, &mut ti_e);
             model.nodal(&me, NodalOp::RjacInv, &mut ti_me);
         }
-        ShotOperator { t_qbar, ti_e, ti_me, period_column: None, directions: 0 }
+        let span = if self.options.half_period { self.options.steps_per_period / 2 } else { self.options.steps_per_period };
+        ShotOperator { t_qbar, ti_e, ti_me, period_column: None, directions: 0, span }
     }
 
     /// `∂ψ/∂(q̄, T) [dq; dt]` of the last taped evaluation (module doc): the direction's
@@ -131,7 +174,7 @@ impl<'m> Shooter<'m> {
         let m = if first { 2 } else { 1 };
         let mut q = vec![0.0; n * m];
         q[..n].copy_from_slice(dq);
-        let (qt, vt) = self.tape.apply(&q, &vec![0.0; n * m], m, first.then_some(1));
+        let (qt, vt) = self.tape.apply(&q, &vec![0.0; n * m], m, first.then_some(1), op.span);
         op.directions += 1;
         if first {
             op.period_column = Some(self.psi_column(op, &qt[n..], &vt[n..], None));
@@ -449,6 +492,25 @@ impl<'m> Shooter<'m> {
             y[j * nn + n..(j + 1) * nn].iter_mut().for_each(|x| *x = -*x);
         }
         Some((y, Some(self.relative(&z[..n], &z[n..], &ev.q0, period))))
+    }
+}
+
+/// Passes every step to `inner`, keeping the velocity at step `step`.
+struct AtStep<'a> {
+    step: usize,
+    v: Vec<f64>,
+    inner: &'a mut dyn Observer,
+}
+
+impl Observer for AtStep<'_> {
+    fn observe(&mut self, step: usize, t: f64, s: &integrate::State) {
+        if step == self.step {
+            self.v = s.v.clone();
+        }
+        self.inner.observe(step, t, s);
+    }
+    fn cancelled(&self) -> bool {
+        self.inner.cancelled()
     }
 }
 

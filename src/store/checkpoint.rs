@@ -3,9 +3,12 @@
 
 use crate::nnm::Checkpoint;
 
-use crate::nnm::Translations;
+use crate::nnm::{PreconditionerBase, Translations};
 
 const MAGIC: &[u8; 4] = b"LNC6";
+/// matrix-free checkpoints from rest that name their preconditioner's orbit (`np u32` after
+/// `nt`, its period after the four scalars, its `q_base[np]` last)
+const MAGIC_PRECONDITIONED: &[u8; 4] = b"LNC8";
 /// checkpoints of a moving start: `v_base` follows the tangent (`nv u32` after `nt`)
 const MAGIC_MOVING: &[u8; 4] = b"LNC7";
 /// `LNC6` and `LNC7` before SE(3) configurations held motions from the reference (read as
@@ -34,8 +37,26 @@ pub fn bytes_to_f64s(b: &[u8]) -> Result<Vec<f64>, String> {
 /// tangent[nt]`; a checkpoint with a start velocity is `LNC7, seq, nq, nt, nv u32, the four
 /// scalars, q_base, tangent, v_base[nv]`. `LNC4` and `LNC5` are the same layouts with absolute
 /// SE(3) frames in `q_base`, `LNC2` and `LNC3` with absolute translations too
-/// ([`Translations`]); `LNC1` (still read) is `LNC2` without `tongue_share`.
+/// ([`Translations`]); `LNC1` (still read) is `LNC2` without `tongue_share`. A checkpoint with
+/// a [`Checkpoint::preconditioner`] (from rest, current layout) is `LNC8, seq, nq, nt, np u32,
+/// the four scalars, its period, q_base, tangent, its q_base[np]`.
 pub fn encode(cp: &Checkpoint) -> Vec<u8> {
+    if let Some(p) = &cp.preconditioner {
+        assert!(cp.v_base.is_empty() && cp.translations == Translations::AsModel, "a preconditioned checkpoint is from rest, in the current layout");
+        let mut out = Vec::with_capacity(4 + 20 + 8 * (5 + cp.q_base.len() + cp.tangent.len() + p.q_base.len()));
+        out.extend_from_slice(MAGIC_PRECONDITIONED);
+        out.extend_from_slice(&cp.seq.to_le_bytes());
+        for len in [cp.q_base.len(), cp.tangent.len(), p.q_base.len()] {
+            out.extend_from_slice(&(len as u32).to_le_bytes());
+        }
+        for x in [cp.period_s, cp.step, cp.period_scale_s, cp.tongue_share, p.period_s] {
+            out.extend_from_slice(&x.to_le_bytes());
+        }
+        out.extend(f64s_to_bytes(&cp.q_base));
+        out.extend(f64s_to_bytes(&cp.tangent));
+        out.extend(f64s_to_bytes(&p.q_base));
+        return out;
+    }
     let moving = !cp.v_base.is_empty();
     let mut out = Vec::with_capacity(4 + 20 + 8 * (4 + cp.q_base.len() + cp.tangent.len() + cp.v_base.len()));
     out.extend_from_slice(match (moving, cp.translations) {
@@ -62,6 +83,29 @@ pub fn encode(cp: &Checkpoint) -> Vec<u8> {
 }
 
 pub fn decode(b: &[u8]) -> Result<Checkpoint, String> {
+    if b.len() >= 24 && &b[..4] == MAGIC_PRECONDITIONED {
+        let word = |at: usize| u32::from_le_bytes(b[at..at + 4].try_into().expect("4 bytes")) as usize;
+        let seq = u64::from_le_bytes(b[4..12].try_into().expect("8 bytes"));
+        let (nq, nt, np) = (word(12), word(16), word(20));
+        let f = bytes_to_f64s(&b[24..])?;
+        if f.len() != 5 + nq + nt + np {
+            return Err(format!("checkpoint holds {} numbers, header says {}", f.len(), 5 + nq + nt + np));
+        }
+        let (q_base, rest) = f[5..].split_at(nq);
+        let (tangent, pq) = rest.split_at(nt);
+        return Ok(Checkpoint {
+            seq,
+            period_s: f[0],
+            step: f[1],
+            period_scale_s: f[2],
+            tongue_share: f[3],
+            q_base: q_base.to_vec(),
+            v_base: Vec::new(),
+            tangent: tangent.to_vec(),
+            translations: Translations::AsModel,
+            preconditioner: Some(PreconditionerBase { q_base: pq.to_vec(), period_s: f[4] }),
+        });
+    }
     const LAYOUTS: [(&[u8; 4], bool, Translations); 7] = [
         (MAGIC, false, Translations::AsModel),
         (MAGIC_MOVING, true, Translations::AsModel),
@@ -103,6 +147,7 @@ pub fn decode(b: &[u8]) -> Result<Checkpoint, String> {
         v_base: v_base.to_vec(),
         tangent: tangent.to_vec(),
         translations,
+        preconditioner: None,
     })
 }
 
@@ -124,6 +169,7 @@ mod tests {
             period_scale_s: std::f64::consts::PI,
             tongue_share: 0.012345678901234567,
             translations: Default::default(),
+            preconditioner: None,
         };
         let back = decode(&encode(&cp)).unwrap();
         assert_eq!(back, cp);
@@ -146,6 +192,13 @@ mod tests {
         assert_eq!(back, moving);
         assert!(decode(&bytes[..bytes.len() - 8]).is_err());
         assert!(decode(&bytes[..22]).is_err());
+        // a matrix-free checkpoint's preconditioner base round-trips, bit for bit
+        let pre = Checkpoint { preconditioner: Some(PreconditionerBase { q_base: vec![1e-300, -0.0, 4.5], period_s: 0.0123456789 }), ..cp.clone() };
+        let bytes = encode(&pre);
+        assert_eq!(&bytes[..4], MAGIC_PRECONDITIONED);
+        assert_eq!(decode(&bytes).unwrap(), pre);
+        assert_eq!(decode(&bytes).unwrap().preconditioner.unwrap().q_base[1].to_bits(), (-0.0f64).to_bits());
+        assert!(decode(&bytes[..bytes.len() - 8]).is_err());
         // the older layouts keep their tags both ways
         for c in [cp.clone(), moving] {
             for (layout, tags) in

@@ -729,6 +729,7 @@ mod tests {
             period_scale_s: 0.02,
             tongue_share: 0.0,
             translations: Default::default(),
+            preconditioner: None,
         };
         BranchPoint {
             seq,

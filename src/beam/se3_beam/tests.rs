@@ -419,6 +419,7 @@ fn an_absolute_checkpoint_is_adopted_as_motions() {
         period_scale_s: 0.1,
         tongue_share: 0.0,
         translations: Translations::PlanarFromReference,
+        preconditioner: None,
     };
     let adopted = cp.adopted(&b);
     assert_eq!(adopted.translations, Translations::AsModel);

@@ -1,0 +1,198 @@
+//! Floquet multipliers without the monodromy matrix (matrix-free Newton-Krylov shooting,
+//! docs/method.md): block Arnoldi on the monodromy operator `z ↦ Φ z`, in the energy inner
+//! product of [`crate::floquet`] (`<z, w> = z_qᵀ K_0 w_q + z_vᵀ M w_v`, in which the linearised
+//! conservative flow is orthogonal), started from the planes of the lowest linear modes.
+//!
+//! The basis `V` spans the start block and its images under Φ, `steps` blocks in all; every
+//! basis vector's image `Φ V` is kept, so the Rayleigh-Ritz matrix `H = Vᵀ E Φ V` and each Ritz
+//! pair's residual `|Φ V y - θ V y|_E` (with `|V y|_E = 1`) are exact, not estimated. A block
+//! of up to 8 perturbations costs one sweep of the recursion over the recorded steps.
+
+use crate::linalg::dense;
+
+/// One Ritz value of the monodromy and its residual.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) struct Ritz {
+    /// (re, im)
+    pub mu: (f64, f64),
+    /// `|Φ x - μ x|_E` of its unit Ritz vector `x`: for a normal Φ a multiplier lies within it
+    pub residual: f64,
+}
+
+/// Basis vectors whose E-norm falls below this fraction of what they had before
+/// orthogonalisation are dropped (the space is exhausted in that direction).
+const DEPENDENT: f64 = 1e-10;
+
+/// The Ritz pairs of `apply` (Φ on `m` column-major vectors of length `len`) on the block
+/// Krylov space of the column-major `start` block (`start.len() / len` vectors): `steps`
+/// applications of Φ to a block, fewer when the space is exhausted. `energy(z)` is `E z`.
+pub(super) fn block_arnoldi(
+    mut apply: impl FnMut(&[f64], usize) -> Vec<f64>,
+    energy: impl Fn(&[f64]) -> Vec<f64>,
+    start: &[f64],
+    len: usize,
+    steps: usize,
+) -> Result<Vec<Ritz>, dense::DenseError> {
+    let mut basis: Vec<Vec<f64>> = Vec::new();
+    let mut ebasis: Vec<Vec<f64>> = Vec::new();
+    let mut images: Vec<Vec<f64>> = Vec::new();
+    let mut block = orthonormalise(start.chunks_exact(len), &mut basis, &mut ebasis, &energy);
+    for step in 0..steps {
+        if block == 0 {
+            break;
+        }
+        let first = basis.len() - block;
+        let flat: Vec<f64> = basis[first..].concat();
+        let w = apply(&flat, block);
+        images.extend(w.chunks_exact(len).map(|c| c.to_vec()));
+        if step + 1 == steps {
+            break;
+        }
+        let fresh: Vec<Vec<f64>> = images[first..].to_vec();
+        block = orthonormalise(fresh.iter().map(|v| v.as_slice()), &mut basis, &mut ebasis, &energy);
+    }
+    // (a last block that was never applied has no image: leave it out)
+    let d = images.len();
+    rayleigh_ritz(&basis[..d], &ebasis[..d], &images, &energy)
+}
+
+/// The Ritz pairs of the E-orthonormal `basis` (with `E v` in `ebasis`) whose images are
+/// `images`, with their exact residuals.
+fn rayleigh_ritz(basis: &[Vec<f64>], ebasis: &[Vec<f64>], images: &[Vec<f64>], energy: &impl Fn(&[f64]) -> Vec<f64>) -> Result<Vec<Ritz>, dense::DenseError> {
+    let d = images.len();
+    if d == 0 {
+        return Ok(Vec::new());
+    }
+    let mut h = vec![0.0; d * d];
+    for j in 0..d {
+        for i in 0..d {
+            h[j * d + i] = dot(&ebasis[i], &images[j]);
+        }
+    }
+    // F = Φ V - V H is what V misses of each image; |F y|_E² = y* G y, G = Fᵀ E F
+    let f: Vec<Vec<f64>> = (0..d)
+        .map(|j| {
+            let mut fj = images[j].clone();
+            for (i, v) in basis.iter().enumerate() {
+                let c = h[j * d + i];
+                fj.iter_mut().zip(v).for_each(|(a, b)| *a -= c * b);
+            }
+            fj
+        })
+        .collect();
+    let ef: Vec<Vec<f64>> = f.iter().map(|v| energy(v)).collect();
+    let mut g = vec![0.0; d * d];
+    for j in 0..d {
+        for i in 0..=j {
+            let x = dot(&f[i], &ef[j]);
+            g[j * d + i] = x;
+            g[i * d + j] = x;
+        }
+    }
+    let (values, vectors) = dense::eigen(&h, d)?;
+    Ok(values
+        .iter()
+        .enumerate()
+        .map(|(k, &mu)| {
+            let y = &vectors[k * d..(k + 1) * d];
+            let mut r2 = 0.0;
+            for j in 0..d {
+                for i in 0..d {
+                    r2 += (y[i].0 * y[j].0 + y[i].1 * y[j].1) * g[j * d + i];
+                }
+            }
+            Ritz { mu, residual: r2.max(0.0).sqrt() }
+        })
+        .collect())
+}
+
+/// Appends the E-orthonormalised `candidates` (modified Gram-Schmidt, twice) to `basis` and
+/// their `E v` to `ebasis`, dropping dependent ones; returns how many were appended.
+fn orthonormalise<'a>(
+    candidates: impl Iterator<Item = &'a [f64]>,
+    basis: &mut Vec<Vec<f64>>,
+    ebasis: &mut Vec<Vec<f64>>,
+    energy: &impl Fn(&[f64]) -> Vec<f64>,
+) -> usize {
+    let mut added = 0;
+    for c in candidates {
+        let mut v = c.to_vec();
+        let before = dot(&v, &energy(&v)).sqrt();
+        if !(before > 0.0 && before.is_finite()) {
+            continue;
+        }
+        for _ in 0..2 {
+            for (b, eb) in basis.iter().zip(ebasis.iter()) {
+                let d = dot(&v, eb);
+                v.iter_mut().zip(b).for_each(|(x, y)| *x -= d * y);
+            }
+        }
+        let ev = energy(&v);
+        let after = dot(&v, &ev).sqrt();
+        if !(after > DEPENDENT * before) {
+            continue;
+        }
+        basis.push(v.iter().map(|x| x / after).collect());
+        ebasis.push(ev.iter().map(|x| x / after).collect());
+        added += 1;
+    }
+    added
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+#[cfg(test)]
+mod tests {
+    /// On a 12 x 12 matrix with known eigenvalues (a similarity of a block diagonal one: two
+    /// outside the unit circle, the rest on it) the Ritz values of a space that holds all of it
+    /// are the eigenvalues, with residuals at round-off, in a weighted inner product.
+    #[test]
+    fn ritz_values_of_an_exhausted_space_are_the_eigenvalues() {
+        let n = 12;
+        // block diagonal: rotations by angles k/3 and a real pair 1.3, 1/1.3
+        let mut b = vec![0.0; n * n];
+        for k in 0..5 {
+            let (c, s) = ((k as f64 / 3.0 + 0.2).cos(), (k as f64 / 3.0 + 0.2).sin());
+            let i = 2 * k;
+            b[i * n + i] = c;
+            b[(i + 1) * n + i] = s;
+            b[i * n + i + 1] = -s;
+            b[(i + 1) * n + i + 1] = c;
+        }
+        b[10 * n + 10] = 1.3;
+        b[11 * n + 11] = 1.0 / 1.3;
+        // A = S B S^{-1} with S = I + a strictly lower part (unit triangular, easy inverse)
+        let s: Vec<f64> = (0..n * n)
+            .map(|k| {
+                if k % (n + 1) == 0 {
+                    1.0
+                } else if k / n < k % n {
+                    0.1 * ((k * 13) % 7) as f64 / 7.0
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let mul = |a: &[f64], x: &[f64]| (0..n).map(|i| (0..n).map(|j| a[j * n + i] * x[j]).sum()).collect::<Vec<f64>>();
+        let solve_s = |y: &[f64]| {
+            let mut x = y.to_vec();
+            for i in 0..n {
+                let sum: f64 = (0..i).map(|j| s[j * n + i] * x[j]).sum();
+                x[i] -= sum;
+            }
+            x
+        };
+        let apply = |z: &[f64], m: usize| (0..m).flat_map(|j| mul(&s, &mul(&b, &solve_s(&z[j * n..(j + 1) * n])))).collect::<Vec<f64>>();
+        let energy = |z: &[f64]| z.iter().enumerate().map(|(i, x)| (1.0 + i as f64) * x).collect::<Vec<f64>>();
+        let start: Vec<f64> = (0..3 * n).map(|k| ((k * 7919) % 101) as f64 / 50.0 - 1.0).collect();
+        let ritz = super::block_arnoldi(apply, energy, &start, n, 5).unwrap();
+        assert_eq!(ritz.len(), n, "the space is exhausted at 12 vectors");
+        let mut moduli: Vec<f64> = ritz.iter().map(|r| r.mu.0.hypot(r.mu.1)).collect();
+        moduli.sort_by(f64::total_cmp);
+        assert!((moduli[n - 1] - 1.3).abs() < 1e-12 && (moduli[0] - 1.0 / 1.3).abs() < 1e-12, "{moduli:?}");
+        assert!(moduli[1..n - 1].iter().all(|m| (m - 1.0).abs() < 1e-12), "{moduli:?}");
+        assert!(ritz.iter().all(|r| r.residual < 1e-12), "{ritz:?}");
+    }
+}
