@@ -547,7 +547,21 @@ struct SolverRow {
     directions_per_solve: f64,
     /// relative frequency difference of the two steps' points
     frequency_difference: f64,
+    /// the two steps' stability labels agree
+    labels_agree: bool,
+    /// the next matrix-free points: their mean wall ms, how many were finished with a full
+    /// evaluation (a renewed preconditioner), and per point the tangent's GMRES directions,
+    /// the Arnoldi perturbations and the multipliers found
+    next_krylov_ms: f64,
+    next_points: usize,
+    renewed: usize,
+    tangent_directions: f64,
+    arnoldi_perturbations: f64,
+    multipliers: f64,
 }
+
+/// Matrix-free points after the measured step, for the per-point mean of the Krylov section.
+const NEXT_POINTS: usize = 3;
 
 /// The clamped-clamped NNM1 job (half-period shooting, 256 steps) on `elements`: both solvers
 /// take the same continuation step (the third point, about 0.05 thickness on from the start),
@@ -567,6 +581,10 @@ fn solver_row(spec: &JobSpec, elements: usize) -> Result<SolverRow, String> {
         Step::Stop(s) => return Err(format!("second point: {}", s.as_str())),
     };
     let (s0, d0, _) = krylov.krylov_counts();
+    let (renewed0, tangent0, arnoldi0) = {
+        let k = krylov.krylov_state();
+        (k.renewed, k.tangent_directions, k.arnoldi_perturbations)
+    };
     let t = Instant::now();
     let pk = match krylov.step_from(&p1.checkpoint, &mut sink).map_err(|e| e.to_string())? {
         Step::Point(p) => *p,
@@ -574,6 +592,22 @@ fn solver_row(spec: &JobSpec, elements: usize) -> Result<SolverRow, String> {
     };
     let point_krylov_ms = 1e3 * t.elapsed().as_secs_f64();
     let (s1, d1, _) = krylov.krylov_counts();
+    let (mut cp_next, mut found) = (pk.checkpoint.clone(), pk.multipliers.len());
+    let t = Instant::now();
+    for i in 0..NEXT_POINTS {
+        match krylov.step_from(&cp_next, &mut sink).map_err(|e| e.to_string())? {
+            Step::Point(p) => {
+                found += p.multipliers.len();
+                cp_next = p.checkpoint;
+            }
+            Step::Stop(s) => return Err(format!("point {} (krylov): {}", i + 3, s.as_str())),
+        }
+    }
+    let next_krylov_ms = 1e3 * t.elapsed().as_secs_f64() / NEXT_POINTS as f64;
+    let k = krylov.krylov_state();
+    let per = |x: usize| x as f64 / (NEXT_POINTS + 1) as f64;
+    let (renewed, tangent_directions, arnoldi_perturbations) =
+        (k.renewed - renewed0, per(k.tangent_directions - tangent0), per(k.arnoldi_perturbations - arnoldi0));
     let mut params = build::params(&spec, 1);
     params.integrator.linear_solver = LinearSolver::Direct;
     let mut direct = crate::nnm::Continuation::with_params(m, params.clone());
@@ -601,7 +635,7 @@ fn solver_row(spec: &JobSpec, elements: usize) -> Result<SolverRow, String> {
         });
     let full_ms = 1e3 * best_of(1, || drop(shooter.evaluate(&cp.q_base, &[], &zero, cp.period_s, Some(Columns::ALL), &mut Silent).expect("full evaluation")));
     let mut ev = None;
-    let taped_ms = 1e3 * best_of(reps, || ev = Some(shooter.evaluate_taped(&cp.q_base, &zero, cp.period_s, &mut Silent).expect("taped evaluation")));
+    let taped_ms = 1e3 * best_of(reps, || ev = Some(shooter.evaluate_taped(&cp.q_base, &zero, cp.period_s, false, &mut Silent).expect("taped evaluation")));
     let ev = ev.expect("evaluated");
     let mut op = shooter.operator(&ev, &zero);
     let dir: Vec<f64> = (0..n).map(|i| ((i * 7919) % 1000) as f64 / 500.0 - 1.0).collect();
@@ -625,6 +659,13 @@ fn solver_row(spec: &JobSpec, elements: usize) -> Result<SolverRow, String> {
         iterations: (pd.iterations, pk.iterations),
         directions_per_solve: (d1 - d0) as f64 / (s1 - s0).max(1) as f64,
         frequency_difference: (pk.frequency_hz - pd.frequency_hz).abs() / pd.frequency_hz,
+        labels_agree: pk.stable == pd.stable,
+        next_krylov_ms,
+        next_points: NEXT_POINTS,
+        renewed,
+        tangent_directions,
+        arnoldi_perturbations,
+        multipliers: per(found),
     })
 }
 
@@ -639,13 +680,13 @@ fn krylov_section(md: &mut String, meshes: &[usize], se3_meshes: &[usize], fines
     );
     let _ = writeln!(
         md,
-        "The clamped-clamped NNM1 job (`jobs/cc-nnm1-se2.json`: half-period shooting, 256 steps per period) on          each mesh; one thread. The parts are timed at the second branch point's orbit (best of 1-3): *plain* = one          full period without sensitivities; *direct eval* = the half period with the n + 1 corrector columns;          *dense solve* = the direct solver's SVD of its bordered system; *taped* = the half period with each step's          linearisation recorded; *direction* = one directional derivative over the taped steps. *Krylov          iteration* = taped + directions × direction, with the directions per GMRES solve of the step below;          *direct iteration* = direct eval + dense solve. *Step* = one whole continuation step (corrector, the          full 2n + 1-column evaluation, tangent, multipliers) from the second point's checkpoint, each solver;          iterations direct/Krylov and the relative difference of the two points' frequencies. Ratios are in          plain periods.\n"
+        "The clamped-clamped NNM1 job (`jobs/cc-nnm1-se2.json`: half-period shooting, 256 steps per period) on          each mesh; one thread. The parts are timed at the second branch point's orbit (best of 1-3): *plain* = one          full period without sensitivities; *direct eval* = the half period with the n + 1 corrector columns;          *dense solve* = the direct solver's SVD of its bordered system; *taped* = the half period with each step's          linearisation recorded; *direction* = one directional derivative over the taped steps. *Krylov          iteration* = taped + directions × direction, with the directions per GMRES solve of the step below;          *direct iteration* = direct eval + dense solve. *Step* = one whole continuation step (corrector, tangent,          multipliers; the direct solver's from the full 2n + 1-column evaluation) from the second point's checkpoint, each solver;          iterations direct/Krylov, the relative difference of the two points' frequencies and whether their          stability labels agree. The Krylov step finishes its point matrix-free (tangent by GMRES, multipliers by          block Arnoldi) unless it renews its preconditioner; *next Krylov* = the mean of the {NEXT_POINTS} matrix-free          steps after it, and over those four points: renewed preconditioners, tangent directions, Arnoldi          perturbations and multipliers found per point. Ratios are in plain periods.\n"
     );
     let _ = writeln!(
         md,
-        "| model | elements | n | plain ms | direct eval ms | dense solve ms | full ms | taped ms | direction ms | directions/solve | direct iteration (periods) | Krylov iteration (periods) | step direct ms | step Krylov ms | step Krylov (periods) | iterations | Δf/f |"
+        "| model | elements | n | plain ms | direct eval ms | dense solve ms | full ms | taped ms | direction ms | directions/solve | direct iteration (periods) | Krylov iteration (periods) | step direct ms | step Krylov ms | step Krylov (periods) | iterations | Δf/f | labels | next Krylov (periods) | renewed | tangent directions | Arnoldi perturbations | multipliers |"
     );
-    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     let se3 = se3_twin(&cc);
     for (name, spec, list) in [("SE(2)", &cc, meshes), ("SE(3)", &se3, se3_meshes), ("SE(2)", &cc, finest)] {
         for &ne in list {
@@ -653,7 +694,7 @@ fn krylov_section(md: &mut String, meshes: &[usize], se3_meshes: &[usize], fines
             let krylov_it = r.taped_ms + r.directions_per_solve * r.direction_ms;
             let direct_it = r.direct_eval_ms + r.dense_solve_ms;
             let row = format!(
-                "| {name} | {ne} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.2} | {:.1} | {:.1} | {:.1} | {:.0} | {:.0} | {:.1} | {}/{} | {:.1e} |",
+                "| {name} | {ne} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.2} | {:.1} | {:.1} | {:.1} | {:.0} | {:.0} | {:.1} | {}/{} | {:.1e} | {} | {:.1} | {}/{} | {:.1} | {:.0} | {:.0} |",
                 r.ndof,
                 r.plain_ms,
                 r.direct_eval_ms,
@@ -669,7 +710,14 @@ fn krylov_section(md: &mut String, meshes: &[usize], se3_meshes: &[usize], fines
                 r.point_krylov_ms / r.plain_ms,
                 r.iterations.0,
                 r.iterations.1,
-                r.frequency_difference
+                r.frequency_difference,
+                if r.labels_agree { "agree" } else { "differ" },
+                r.next_krylov_ms / r.plain_ms,
+                r.renewed,
+                r.next_points + 1,
+                r.tangent_directions,
+                r.arnoldi_perturbations,
+                r.multipliers
             );
             // the row as measured: a long run stopped early keeps what it has
             progress(&row);
