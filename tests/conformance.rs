@@ -105,6 +105,7 @@ fn point(seq: u64, x: f64) -> BranchPoint {
         tongue_share: 0.0,
         skipped: None,
         translations: Default::default(),
+        preconditioner: None,
     };
     BranchPoint {
         seq,

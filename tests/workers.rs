@@ -207,6 +207,7 @@ async fn fenced_point_commits_per_second() {
             tongue_share: 0.0,
             skipped: None,
             translations: Default::default(),
+            preconditioner: None,
         },
     };
     let mut rates = Vec::new();

@@ -38,6 +38,19 @@ pub struct Checkpoint {
     /// checkpoint written before ([`Checkpoint::adopted`])
     #[serde(default, skip_serializing_if = "Translations::is_current")]
     pub translations: Translations,
+    /// the orbit whose full Jacobian preconditions the matrix-free solver's steps from here
+    /// ([`super::LinearSolver::Krylov`]), when it is not this checkpoint's own orbit; `None`
+    /// for this one, and always for the direct solver
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub preconditioner: Option<PreconditionerBase>,
+}
+
+/// Where a matrix-free preconditioner's Jacobian is evaluated: an earlier point's converged
+/// orbit, from rest ([`Checkpoint::preconditioner`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PreconditionerBase {
+    pub q_base: Vec<f64>,
+    pub period_s: f64,
 }
 
 /// The skipped tongue an orbit holds ([`Checkpoint::tongue_share`]): an interaction at a
@@ -57,7 +70,7 @@ pub enum SkippedTongue {
 pub enum Translations {
     /// as the model holds them ([`crate::model::Model::reference`]: the SE(2) beam's
     /// translations from each node's reference position, the SE(3) beam's motions from each
-    /// node's reference frame; store encodings `LNC6` to `LNC8`)
+    /// node's reference frame; store encodings `LNC6` to `LNC9`)
     #[default]
     AsModel,
     /// absolute: checkpoints written before the SE(2) beam held translations from the

@@ -15,6 +15,7 @@
 //! - [`harmonics`]: modal and harmonic content of an orbit
 //! - [`branch`]: the results (points, special points, checkpoints, stop reasons)
 
+mod arnoldi;
 pub mod branch;
 pub mod continuation;
 pub mod corrector;
@@ -25,7 +26,7 @@ pub mod shooting;
 pub mod tongues;
 pub mod whirl_switch;
 
-pub use branch::{BranchPoint, Checkpoint, SkippedTongue, SpecialKind, SpecialPoint, Step, StopReason, Translations};
+pub use branch::{BranchPoint, Checkpoint, PreconditionerBase, SkippedTongue, SpecialKind, SpecialPoint, Step, StopReason, Translations};
 pub use continuation::{Collect, Continuation, EngineError, Sink};
 pub use params::{ContinuationParams, IntegratorOptions, LinearSolver, NnmProblem, ParamError, Params, PhaseCondition, Stops, TONGUE_SHARE, TonguePolicy};
 pub use shooting::Shooter;

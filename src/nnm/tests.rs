@@ -450,6 +450,7 @@ fn a_jump_is_tried_on_entering_a_skipped_tongue_from_outside_or_from_another() {
         tongue_share: share,
         skipped,
         translations: Default::default(),
+        preconditioner: None,
     };
     let (four, nine) = (SkippedTongue::Interaction { mode: 3, harmonic: 4 }, SkippedTongue::Interaction { mode: 5, harmonic: 9 });
     let outside = cp(0.0, None);

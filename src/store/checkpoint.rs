@@ -1,10 +1,12 @@
 //! Bit-exact encoding of a continuation checkpoint and of f64 arrays: little-endian IEEE 754
 //! words, so that a resumed branch starts from exactly the stored state.
 
-use crate::nnm::{Checkpoint, SkippedTongue, Translations};
+use crate::nnm::{Checkpoint, PreconditionerBase, SkippedTongue, Translations};
 
 /// the current layout, with a start velocity or without (`nv = 0`) and the skipped tongue
 const MAGIC: &[u8; 4] = b"LNC8";
+/// `LNC8` with the matrix-free solver's preconditioner orbit ([`Checkpoint::preconditioner`])
+const MAGIC_PRECONDITIONED: &[u8; 4] = b"LNC9";
 /// `LNC8` before the skipped tongue was recorded (read as `skipped = None`); `LNC7` is the
 /// layout of a moving start (`nv u32` after `nt`), `LNC6` of one from rest (no `nv`)
 const MAGIC_UNNAMED: &[u8; 4] = b"LNC6";
@@ -38,11 +40,15 @@ pub fn bytes_to_f64s(b: &[u8]) -> Result<Vec<f64>, String> {
 /// tongue words; `LNC4` and `LNC5` are those layouts with absolute SE(3) frames in `q_base`,
 /// `LNC2` and `LNC3` with absolute translations too ([`Translations`]); `LNC1` (still read) is
 /// `LNC2` without `tongue_share`. A checkpoint in an older translation layout is written in it.
+/// A checkpoint that names its preconditioner's orbit is `LNC9`: `LNC8` with `np u32` after
+/// the tongue words, that orbit's period after the four scalars and its `q_base[np]` last.
 pub fn encode(cp: &Checkpoint) -> Vec<u8> {
     let moving = !cp.v_base.is_empty();
     let current = cp.translations == Translations::AsModel;
+    let pre = cp.preconditioner.as_ref().filter(|_| current);
     let mut out = Vec::with_capacity(4 + 36 + 8 * (4 + cp.q_base.len() + cp.tangent.len() + cp.v_base.len()));
     out.extend_from_slice(match (moving, cp.translations) {
+        (_, Translations::AsModel) if pre.is_some() => MAGIC_PRECONDITIONED,
         (_, Translations::AsModel) => MAGIC,
         (false, Translations::PlanarFromReference) => MAGIC_PLANAR,
         (true, Translations::PlanarFromReference) => MAGIC_MOVING_PLANAR,
@@ -65,17 +71,26 @@ pub fn encode(cp: &Checkpoint) -> Vec<u8> {
             out.extend_from_slice(&w.to_le_bytes());
         }
     }
+    if let Some(p) = pre {
+        out.extend_from_slice(&(p.q_base.len() as u32).to_le_bytes());
+    }
     for x in [cp.period_s, cp.step, cp.period_scale_s, cp.tongue_share] {
         out.extend_from_slice(&x.to_le_bytes());
+    }
+    if let Some(p) = pre {
+        out.extend_from_slice(&p.period_s.to_le_bytes());
     }
     out.extend(f64s_to_bytes(&cp.q_base));
     out.extend(f64s_to_bytes(&cp.tangent));
     out.extend(f64s_to_bytes(&cp.v_base));
+    if let Some(p) = pre {
+        out.extend(f64s_to_bytes(&p.q_base));
+    }
     out
 }
 
 pub fn decode(b: &[u8]) -> Result<Checkpoint, String> {
-    if b.len() >= 4 && &b[..4] == MAGIC {
+    if b.len() >= 4 && (&b[..4] == MAGIC || &b[..4] == MAGIC_PRECONDITIONED) {
         return decode_current(b);
     }
     const LAYOUTS: [(&[u8; 4], bool, Translations); 7] = [
@@ -110,10 +125,11 @@ pub fn decode(b: &[u8]) -> Result<Checkpoint, String> {
     Ok(assemble(seq, &f, scalars, tongue_share, (nq, nt), None, translations))
 }
 
-/// An `LNC8` checkpoint.
+/// An `LNC8` or `LNC9` checkpoint.
 fn decode_current(b: &[u8]) -> Result<Checkpoint, String> {
-    const HEADER: usize = 36;
-    if b.len() < HEADER {
+    let preconditioned = &b[..4] == MAGIC_PRECONDITIONED;
+    let header = if preconditioned { 40 } else { 36 };
+    if b.len() < header {
         return Err("not a lienm checkpoint".into());
     }
     let word = |at: usize| u32::from_le_bytes(b[at..at + 4].try_into().expect("4 bytes"));
@@ -125,11 +141,17 @@ fn decode_current(b: &[u8]) -> Result<Checkpoint, String> {
         (2, 0, 0) => Some(SkippedTongue::Unresolved),
         (kind, mode, harmonic) => return Err(format!("checkpoint names no skipped tongue ({kind}, {mode}, {harmonic})")),
     };
-    let f = bytes_to_f64s(&b[HEADER..])?;
-    if f.len() != 4 + nq + nt + nv {
-        return Err(format!("checkpoint holds {} numbers, header says {}", f.len(), 4 + nq + nt + nv));
+    let (np, scalars) = if preconditioned { (word(36) as usize, 5) } else { (0, 4) };
+    let f = bytes_to_f64s(&b[header..])?;
+    if f.len() != scalars + nq + nt + nv + np {
+        return Err(format!("checkpoint holds {} numbers, header says {}", f.len(), scalars + nq + nt + nv + np));
     }
-    Ok(assemble(seq, &f, 4, f[3], (nq, nt), skipped, Translations::AsModel))
+    let (f, pq) = f.split_at(f.len() - np);
+    let mut cp = assemble(seq, f, scalars, f[3], (nq, nt), skipped, Translations::AsModel);
+    if preconditioned {
+        cp.preconditioner = Some(PreconditionerBase { q_base: pq.to_vec(), period_s: f[4] });
+    }
+    Ok(cp)
 }
 
 /// A checkpoint from its decoded numbers: `scalars` scalars, then `q_base[nq]`, `tangent[nt]`
@@ -156,6 +178,7 @@ fn assemble(
         v_base: v_base.to_vec(),
         tangent: tangent.to_vec(),
         translations,
+        preconditioner: None,
     }
 }
 
@@ -178,6 +201,7 @@ mod tests {
             tongue_share: 0.012345678901234567,
             skipped: Some(SkippedTongue::Interaction { mode: 5, harmonic: 9 }),
             translations: Default::default(),
+            preconditioner: None,
         };
         let back = decode(&encode(&cp)).unwrap();
         assert_eq!(back, cp);
@@ -203,6 +227,16 @@ mod tests {
         assert_eq!(back, moving);
         assert!(decode(&bytes[..bytes.len() - 8]).is_err());
         assert!(decode(&bytes[..22]).is_err());
+        // a matrix-free checkpoint's preconditioner orbit round-trips, bit for bit, from rest
+        // and moving
+        for c in [cp.clone(), moving.clone()] {
+            let pre = Checkpoint { preconditioner: Some(PreconditionerBase { q_base: vec![1e-300, -0.0, 4.5], period_s: 0.0123456789 }), ..c };
+            let bytes = encode(&pre);
+            assert_eq!(&bytes[..4], MAGIC_PRECONDITIONED);
+            assert_eq!(decode(&bytes).unwrap(), pre);
+            assert_eq!(decode(&bytes).unwrap().preconditioner.unwrap().q_base[1].to_bits(), (-0.0f64).to_bits());
+            assert!(decode(&bytes[..bytes.len() - 8]).is_err());
+        }
         // checkpoints written before the skipped tongue was recorded still read, without it
         let mut unnamed = encode(&cp);
         unnamed.drain(20..36);

@@ -730,6 +730,7 @@ mod tests {
             tongue_share: 0.0,
             skipped: None,
             translations: Default::default(),
+            preconditioner: None,
         };
         BranchPoint {
             seq,

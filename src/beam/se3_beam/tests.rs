@@ -420,6 +420,7 @@ fn an_absolute_checkpoint_is_adopted_as_motions() {
         tongue_share: 0.0,
         skipped: None,
         translations: Translations::PlanarFromReference,
+        preconditioner: None,
     };
     let adopted = cp.adopted(&b);
     assert_eq!(adopted.translations, Translations::AsModel);
