@@ -2,7 +2,7 @@
 //!
 //! Every field can be legal on its own while their combination is not: a modulus of 2e-139 Pa
 //! with steel's density gives a period of 1e73 s, and the time step's stiffness terms `β' K`
-//! (β' = 1/(β h²)) come out near 1e-288, where the sensitivities' products underflow and
+//! (β' = 1/(β h²)) come out near 1e-285, where the sensitivities' products underflow and
 //! shooting converges onto orbits that do not move. The model is not scaled internally, so
 //! such a spec is refused here, naming the input furthest from ordinary units, before any
 //! model is built. The estimates are orders of magnitude (a beam of `elements` equal elements,
