@@ -43,6 +43,16 @@ pub trait Sink {
     fn progress(&mut self, _seq: u64, _iteration: usize, _residual: f64) {}
 }
 
+/// An observer that records nothing and stops an integration when the sink is cancelled.
+pub(super) struct SinkCancel<'a>(pub &'a dyn Sink);
+
+impl crate::integrate::Observer for SinkCancel<'_> {
+    fn observe(&mut self, _: usize, _: f64, _: &crate::integrate::State) {}
+    fn cancelled(&self) -> bool {
+        self.0.cancelled()
+    }
+}
+
 /// A sink that keeps every point in memory (benchmarks, the reproduction, examples).
 #[derive(Default)]
 pub struct Collect(pub Vec<BranchPoint>);
@@ -298,15 +308,8 @@ impl<'m> Continuation<'m> {
             }
             _ => {
                 // the same evaluation as the finished point's (a fresh integration: same bits)
-                struct Quiet<'a>(&'a dyn Sink);
-                impl crate::integrate::Observer for Quiet<'_> {
-                    fn observe(&mut self, _: usize, _: f64, _: &crate::integrate::State) {}
-                    fn cancelled(&self) -> bool {
-                        self.0.cancelled()
-                    }
-                }
                 let zero = vec![0.0; self.shooter.unknowns()];
-                let ev = self.shooter.evaluate(q_source, &[], &zero, t_source, Some(Columns::ALL), &mut Quiet(sink))?;
+                let ev = self.shooter.evaluate(q_source, &[], &zero, t_source, Some(Columns::ALL), &mut SinkCancel(sink))?;
                 self.krylov.refreshed += 1;
                 let jac = ev.jacobian.expect("all columns");
                 self.krylov.last = Some((q_source.clone(), t_source, jac.clone()));
@@ -315,6 +318,15 @@ impl<'m> Continuation<'m> {
         };
         let (a, rows, cols) = self.bordered_matrix(&jac, &[], border, t_ref);
         Ok(Some((q_source.clone(), t_source, border.to_vec(), t_ref, LeastSquares::new(&a, rows, cols))))
+    }
+
+    /// A whirl goes round an axis of symmetry: refused on a model without one.
+    pub(super) fn require_axial_symmetry(&self) -> Result<(), EngineError> {
+        let model = self.model;
+        if model.symmetry_generators(model.reference(), &vec![0.0; model.ndof()]).is_empty() {
+            return Err(EngineError::Start("a whirl needs a model with an axial symmetry (a straight SE(3) beam whose section bends alike both ways)".into()));
+        }
+        Ok(())
     }
 
     /// The converged point `p` closes over its period ([`CLOSURE_FACTOR`]).
@@ -368,8 +380,8 @@ impl<'m> Continuation<'m> {
     fn start_moving(&mut self, mode: modal::Mode, q_start: Vec<f64>, period: f64, t_lin: f64, sink: &mut dyn Sink) -> Result<Option<BranchPoint>, EngineError> {
         let model = self.model;
         let n = model.ndof();
-        if self.shooter.options.whirl && model.symmetry_generators(model.reference(), &vec![0.0; n]).is_empty() {
-            return Err(EngineError::Start("a whirl needs a model with an axial symmetry (a straight SE(3) beam whose section bends alike both ways)".into()));
+        if self.shooter.options.whirl {
+            self.require_axial_symmetry()?;
         }
         let v_start: Vec<f64> = match self.problem.partner_mode {
             Some(p) => {

@@ -12,22 +12,12 @@
 //! ([`super::Shooter`]) then corrects it onto the circle.
 
 use super::branch::{BranchPoint, Checkpoint, SpecialKind, SpecialPoint};
-use super::continuation::{Attempt, Continuation, EngineError, Sink};
-use crate::integrate::{self, IntegrateError, Observer, State};
+use super::continuation::{Attempt, Continuation, EngineError, Sink, SinkCancel};
+use crate::integrate::{self, IntegrateError};
 
 /// Two linear frequencies count as a degenerate pair within this relative difference (a
 /// square section's pair agrees to round-off: 1e-12 on the 16-element cantilever).
 const DEGENERATE: f64 = 1e-6;
-
-/// The sink's cancellation, for the quarter period integrated before the corrector.
-struct Watch<'a>(&'a dyn Sink);
-
-impl Observer for Watch<'_> {
-    fn observe(&mut self, _: usize, _: f64, _: &State) {}
-    fn cancelled(&self) -> bool {
-        self.0.cancelled()
-    }
-}
 
 impl Continuation<'_> {
     /// The first whirl from point `cp` of a planar branch traced from rest (module doc):
@@ -50,9 +40,7 @@ impl Continuation<'_> {
         if cp.v_base.iter().any(|v| *v != 0.0) {
             return Err(EngineError::Start(format!("point {} is not an orbit from rest: a whirl is switched onto from a planar NNM", cp.seq)));
         }
-        if model.symmetry_generators(model.reference(), &vec![0.0; n]).is_empty() {
-            return Err(EngineError::Start("a whirl needs a model with an axial symmetry (a straight SE(3) beam whose section bends alike both ways)".into()));
-        }
+        self.require_axial_symmetry()?;
         let count = self.modes()?.len();
         if !(1..=count).contains(&partner) {
             return Err(EngineError::NoSuchMode(partner, count));
@@ -63,7 +51,7 @@ impl Continuation<'_> {
         }
         let quarter = self.shooter.options.steps_per_period / 4;
         let rest = vec![0.0; n];
-        let orbit = match integrate::integrate(&mut self.shooter.stepper, &cp.q_base, &rest, 0.25 * cp.period_s, quarter, None, &mut Watch(&*sink)) {
+        let orbit = match integrate::integrate(&mut self.shooter.stepper, &cp.q_base, &rest, 0.25 * cp.period_s, quarter, None, &mut SinkCancel(&*sink)) {
             Ok(o) => o,
             Err(IntegrateError::Cancelled) => return Ok(None),
             Err(e) => return Err(EngineError::Start(format!("the planar orbit of point {} over a quarter period: {e}", cp.seq))),
