@@ -823,10 +823,11 @@ fn jobs(db: &str, state: Option<&str>, as_json: bool) -> Result<(), Failure> {
         print_json(&json!({ "jobs": rows }));
         return Ok(());
     }
-    println!("{:<16} {:<11} {:>6}  {:<24}  name (stop reason or error)", "id", "state", "points", "updated_at");
+    println!("{:<16} {:<11} {:>6}  {:<10} {:<24}  name (stop reason or error)", "id", "state", "points", "model", "updated_at");
     for j in &rows {
         let why = j.stop_reason.as_deref().or(j.error.as_deref()).map(|w| format!(" ({w})")).unwrap_or_default();
-        println!("{:<16} {:<11} {:>6}  {:<24}  {}{why}", j.id, j.state, j.points, j.updated_at, j.name);
+        let model = j.model.as_deref().unwrap_or("-");
+        println!("{:<16} {:<11} {:>6}  {model:<10} {:<24}  {}{why}", j.id, j.state, j.points, j.updated_at, j.name);
     }
     Ok(())
 }

@@ -235,6 +235,7 @@ fn run_points_and_resume_through_a_real_sqlite_file() {
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     assert_eq!(v["jobs"][0]["id"], job.as_str(), "{v}");
     assert_eq!(v["jobs"][0]["state"], "succeeded", "{v}");
+    assert_eq!(v["jobs"][0]["model"], "se2", "{v}");
     let (code, out, _) = lienm(&["jobs", "--db", &db, "--state", "failed"], None);
     assert_eq!((code, out.lines().count()), (0, 1), "{out}");
     let (code, _, err) = lienm(&["jobs", "--db", &db, "--state", "sleeping"], None);

@@ -177,9 +177,12 @@ async fn a_stale_fence_is_rejected(b: Backend) {
     let beat = a.heartbeat(&id, stale, 60_000).await.unwrap();
     assert!(!beat.held);
     assert!(!a.finish(&id, stale, JobState::Succeeded, Some("max_points"), None).await.unwrap());
+    assert!(!a.record_model(&id, stale, "se3", "stale").await.unwrap());
+    assert!(other.record_model(&id, fence, "se2", "why").await.unwrap());
     other.insert_point(&id, fence, &point(1, 0.3)).await.unwrap();
     let row = other.job(&id).await.unwrap();
     assert_eq!((row.points, row.state, row.attempts), (2, JobState::Running, 2));
+    assert_eq!((row.model.as_deref(), row.model_reason.as_deref()), (Some("se2"), Some("why")));
     let cps = other.checkpoints(&id).await.unwrap();
     assert_eq!(lienm::store::checkpoint::decode(&cps[1]).unwrap().q_base[0].to_bits(), 0.3f64.to_bits());
     assert!(other.finish(&id, fence, JobState::Succeeded, Some("max_points"), None).await.unwrap());

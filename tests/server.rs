@@ -918,6 +918,33 @@ async fn progress_names_the_latest_point_each_limit_the_rate_and_the_expected_st
     s.shutdown().await;
 }
 
+/// A job says which model its run chose (`model.kind = "auto"` resolved) and why: null while
+/// no worker has started it, then the run's choice, in the job and in the listing.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_job_says_which_model_its_run_chose() {
+    let db = temp_db("model");
+    let c = reqwest::Client::new();
+    let mut spec = tiny_spec(3);
+    spec["model"]["kind"] = json!("auto");
+    let s = InProcess::start(&db, 0, 3, None).await;
+    let (status, j) = submit(&c, &s, &spec, None).await;
+    assert_eq!(status, 201, "{j}");
+    assert_eq!(j["model"], Value::Null, "{j}");
+    let id = j["id"].as_str().unwrap().to_string();
+    s.shutdown().await;
+    let s = InProcess::start(&db, 1, 3, None).await;
+    let j = wait_for(&c, &s, &id, |j| j["state"] == "succeeded", Duration::from_secs(60)).await;
+    assert_eq!(j["model"]["chosen"], "se2", "{j}");
+    let reason = j["model"]["reason"].as_str().unwrap();
+    assert!(reason.starts_with("planar: the section gives in-plane bending only"), "{reason}");
+    let list: Value = c.get(s.url("/v1/jobs")).send().await.unwrap().json().await.unwrap();
+    assert_eq!(list["jobs"][0]["model"], j["model"], "{list}");
+    // the stored spec keeps `auto`: the choice is the run's, made again on every run
+    let stored: Value = c.get(s.url(&format!("/v1/jobs/{id}/spec"))).send().await.unwrap().json().await.unwrap();
+    assert_eq!(stored["model"]["kind"], "auto", "{stored}");
+    s.shutdown().await;
+}
+
 /// The API surface around a job: its stored spec, newest-first listing, whole-branch exports
 /// by `?format=`, and DELETE of an ended job with its points.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

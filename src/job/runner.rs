@@ -105,7 +105,11 @@ pub fn run_job(
         spec.continuation.max_energy_j = Some(e);
     }
     let (spec, choice) = build::resolve(&spec, build::Purpose::Orbit).map_err(|e| RunError::Spec(e.to_string()))?;
-    tracing::info!(job, model = super::auto::kind_name(choice.kind), reason = %choice.reason, "model chosen");
+    let kind = super::auto::kind_name(choice.kind);
+    tracing::info!(job, model = kind, reason = %choice.reason, "model chosen");
+    // the job view says what this run runs on; a worker that no longer holds the job stops
+    // at its first point, as it would without this
+    rt.block_on(store.record_model(job, fence, kind, &choice.reason))?;
     let model = build::model(&spec).map_err(|e| RunError::Spec(e.to_string()))?;
     let resume = rt.block_on(store.last_checkpoint(job))?;
     let (checkpoint, done) = match resume {

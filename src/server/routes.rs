@@ -5,7 +5,7 @@ use super::admission;
 use super::events::events;
 use super::problem::{Problem, body_problem, spec_problem};
 use super::query::Params;
-use super::schema::{CampaignBody, JobBody, JobsPage, PointsPage, ProblemBody, Progress, ResultsBody};
+use super::schema::{CampaignBody, JobBody, JobsPage, ModelChoice, PointsPage, ProblemBody, Progress, ResultsBody};
 use super::state::AppState;
 use crate::job::JobSpec;
 use crate::job::campaign::CampaignSpec;
@@ -41,6 +41,7 @@ fn job_json(j: &JobRow) -> Value {
     json!({
         "id": j.id, "name": j.name, "state": j.state, "created_at": j.created_at, "updated_at": j.updated_at,
         "stop_reason": j.stop_reason, "error": j.error, "attempts": j.attempts,
+        "model": j.model.as_ref().map(|m| json!({ "chosen": m, "reason": j.model_reason })),
         "progress": { "points": j.points, "max_points": max_points },
     })
 }
@@ -455,7 +456,20 @@ async fn healthz() -> Response {
         title = "lienm",
         description = "Nonlinear normal modes of flexible beams: a batch job service. Every error is application/problem+json (ProblemBody); a route asked with another method answers 405 with Allow."
     ),
-    components(schemas(JobSpec, JobBody, Progress, PointRow, ResumeBody, ProblemBody, JobsPage, PointsPage, CampaignSpec, CampaignBody, ResultsBody)),
+    components(schemas(
+        JobSpec,
+        JobBody,
+        ModelChoice,
+        Progress,
+        PointRow,
+        ResumeBody,
+        ProblemBody,
+        JobsPage,
+        PointsPage,
+        CampaignSpec,
+        CampaignBody,
+        ResultsBody
+    )),
     paths(
         submit,
         list,

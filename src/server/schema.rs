@@ -33,7 +33,18 @@ pub struct JobBody {
     error: Option<String>,
     /// runs started, crashes included
     attempts: i64,
+    /// the model the job's latest run runs on; null until a worker has started it
+    model: Option<ModelChoice>,
     progress: Progress,
+}
+
+/// The model a run chose (`model.kind = "auto"` resolved, docs/spec.md) and why.
+#[derive(ToSchema)]
+#[allow(dead_code)]
+pub struct ModelChoice {
+    /// `se2`, `se3` or `von_karman`
+    chosen: String,
+    reason: String,
 }
 
 /// How far a job has gone. A list (`GET /v1/jobs`) gives `points` and `max_points`; one job

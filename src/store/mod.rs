@@ -193,6 +193,11 @@ impl Store {
         fn heartbeat(&self, job: &str, fence: i64, lease_ms: i64) -> Beat
     );
     dispatch!(
+        /// Records the model the run of a job held with `fence` runs on (`model.kind = "auto"`
+        /// resolved) and why; false when the worker no longer holds the job.
+        fn record_model(&self, job: &str, fence: i64, model: &str, reason: &str) -> bool
+    );
+    dispatch!(
         /// The reaper: jobs whose lease ran out become interrupted (failed past the budget,
         /// cancelled when a cancel was asked); live leases are left alone.
         fn reap(&self, max_attempts: i64) -> u64

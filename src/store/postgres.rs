@@ -105,6 +105,8 @@ fn job_from_row(r: &PgRow) -> Result<JobRow, StoreError> {
         fence: r.try_get("fence")?,
         max_points: r.try_get("max_points")?,
         max_energy_j: r.try_get("max_energy_j")?,
+        model: r.try_get("model")?,
+        model_reason: r.try_get("model_reason")?,
     })
 }
 
@@ -653,6 +655,23 @@ impl PgStore {
                 Some(r) => Beat { held: true, cancelling: state_of(&r)? == JobState::Cancelling },
                 None => Beat { held: false, cancelling: false },
             })
+        })
+        .await
+    }
+
+    /// Records the model the run of a job held with `fence` runs on, and why; false when the
+    /// worker no longer holds the job.
+    pub async fn record_model(&self, job: &str, fence: i64, model: &str, reason: &str) -> Result<bool, StoreError> {
+        retry("record model", |_| async {
+            let done = sqlx::query("UPDATE jobs SET model = $1, model_reason = $2 WHERE id = $3 AND fence = $4 AND state IN ('running', 'cancelling')")
+                .bind(model)
+                .bind(reason)
+                .bind(job)
+                .bind(fence)
+                .execute(&self.pool)
+                .await?
+                .rows_affected();
+            Ok(done == 1)
         })
         .await
     }

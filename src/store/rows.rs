@@ -106,6 +106,11 @@ pub struct JobRow {
     pub fence: i64,
     pub max_points: Option<i64>,
     pub max_energy_j: Option<f64>,
+    /// the model its latest run runs on (`se2`, `se3`, `von_karman`: `model.kind = "auto"`
+    /// resolved), None until a worker has started it
+    pub model: Option<String>,
+    /// why that model
+    pub model_reason: Option<String>,
 }
 
 /// A campaign as stored (its jobs are [`CampaignJob`]s).

@@ -43,6 +43,8 @@ fn job_from_row(r: &sqlx::sqlite::SqliteRow) -> Result<JobRow, sqlx::Error> {
         fence: r.try_get("fence")?,
         max_points: r.try_get("max_points")?,
         max_energy_j: r.try_get("max_energy_j")?,
+        model: r.try_get("model")?,
+        model_reason: r.try_get("model_reason")?,
     })
 }
 
@@ -570,6 +572,24 @@ impl SqliteStore {
             Some(r) => Beat { held: true, cancelling: r.try_get::<JobState, _>("state")? == JobState::Cancelling },
             None => Beat { held: false, cancelling: false },
         })
+    }
+
+    /// Records the model the run of a job held with `fence` runs on, and why; false when the
+    /// worker no longer holds the job.
+    pub async fn record_model(&self, job: &str, fence: i64, model: &str, reason: &str) -> Result<bool, StoreError> {
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let done = sqlx::query("UPDATE jobs SET model = ?, model_reason = ? WHERE id = ? AND fence = ? AND state IN (?, ?)")
+            .bind(model)
+            .bind(reason)
+            .bind(job)
+            .bind(fence)
+            .bind(JobState::Running)
+            .bind(JobState::Cancelling)
+            .execute(&mut *tx)
+            .await?
+            .rows_affected();
+        tx.commit().await?;
+        Ok(done == 1)
     }
 
     /// The reaper: jobs whose lease ran out become interrupted (or failed, past the attempt
