@@ -59,6 +59,17 @@ impl Continuation<'_> {
     pub(super) fn classify(&self, p: &mut BranchPoint, from: &Checkpoint) {
         let k = self.shooter.unknowns();
         let fold = (p.checkpoint.tangent[k] > 0.0) != (from.tangent[k] > 0.0);
+        // the tangents' period components against the step's secant: where the two disagree in
+        // size the tangent's is noise (a near-singular shooting Jacobian) and so may its sign be
+        tracing::debug!(
+            seq = p.seq,
+            from = from.tangent[k],
+            to = p.checkpoint.tangent[k],
+            secant = (p.period_s - from.period_s) / (p.step * from.period_scale_s),
+            step = p.step,
+            residual = p.residual,
+            "fold test"
+        );
         let energies = self.last_energies();
         if fold {
             let steps = self.shooter.options.steps_per_period;
