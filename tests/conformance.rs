@@ -103,6 +103,7 @@ fn point(seq: u64, x: f64) -> BranchPoint {
         step: 0.1,
         period_scale_s: 0.02,
         tongue_share: 0.0,
+        period_trend: 0.0,
         skipped: None,
         translations: Default::default(),
         preconditioner: None,

@@ -205,6 +205,7 @@ async fn fenced_point_commits_per_second() {
             step: 0.1,
             period_scale_s: 0.02,
             tongue_share: 0.0,
+            period_trend: 0.0,
             skipped: None,
             translations: Default::default(),
             preconditioner: None,

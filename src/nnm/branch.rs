@@ -30,6 +30,12 @@ pub struct Checkpoint {
     /// run skips none: a jump is tried when a step crosses from 0 to above, or from one skipped
     /// tongue into another ([`Checkpoint::skipped`])
     pub tongue_share: f64,
+    /// which way the period moves along the branch here: the scaled secant `ΔT / (T_ref Δs)`
+    /// of the last step that changed it, 0 when no step has yet (a branch's first point, and
+    /// checkpoints written before it was recorded). A step that moves the period the other way
+    /// is a fold ([`super::tongues`]).
+    #[serde(default)]
+    pub period_trend: f64,
     /// which skipped tongue that share belongs to; `None` with a share of 0, and in checkpoints
     /// written before it was recorded
     #[serde(default, skip_serializing_if = "Option::is_none")]

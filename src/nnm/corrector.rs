@@ -538,6 +538,7 @@ impl Continuation<'_> {
                 step: 0.0,
                 period_scale_s: chart.t_ref,
                 tongue_share: 0.0,
+                period_trend: 0.0,
                 skipped: None,
                 translations: Default::default(),
                 preconditioner,

@@ -448,6 +448,7 @@ fn a_jump_is_tried_on_entering_a_skipped_tongue_from_outside_or_from_another() {
         step: 0.1,
         period_scale_s: 1.0,
         tongue_share: share,
+        period_trend: 0.0,
         skipped,
         translations: Default::default(),
         preconditioner: None,
@@ -461,6 +462,39 @@ fn a_jump_is_tried_on_entering_a_skipped_tongue_from_outside_or_from_another() {
     assert!(enters_skipped_tongue(&cp(0.05, Some(four)), &cp(0.01, Some(SkippedTongue::Unresolved))), "into unresolved content");
     assert!(!enters_skipped_tongue(&cp(0.05, None), &cp(0.06, Some(nine))), "an older checkpoint names no tongue: the same one");
     assert!(!enters_skipped_tongue(&cp(0.05, Some(four)), &outside), "leaving");
+}
+
+/// A fold is the period turning back between steps, whatever the tangents' period components
+/// say: on a flat branch those are noise (the 10 mm x 5 mm cantilever's: +6.5e-5 then -1.8e-6
+/// against a secant of -3.4e-9, docs/method.md) and their signs flip without a fold.
+#[test]
+fn a_fold_is_where_the_period_turns_back_not_where_the_tangent_flips() {
+    use super::tongues::period_turn;
+    let at = |period_s: f64, trend: f64, lambda: f64| Checkpoint {
+        seq: 0,
+        q_base: vec![],
+        v_base: vec![],
+        period_s,
+        tangent: vec![0.3, lambda],
+        step: 0.1,
+        period_scale_s: 0.25,
+        tongue_share: 0.0,
+        period_trend: trend,
+        skipped: None,
+        translations: Default::default(),
+        preconditioner: None,
+    };
+    // the first step of a branch sets the trend and flags nothing
+    let (fold, trend) = period_turn(&at(0.25, 0.0, 5.3e-4), 0.25 - 1e-9, 0.05);
+    assert!(!fold && (trend / (-1e-9 / (0.05 * 0.25)) - 1.0).abs() < 1e-6, "{trend}");
+    // a noisy tangent that flipped sign, the period still falling: no fold
+    let (fold, trend) = period_turn(&at(0.25, -2e-9, 6.5e-5), 0.25 - 2e-10, 0.075);
+    assert!(!fold && trend < 0.0, "{trend}");
+    // the period rising after it fell: a fold, and the trend turns with it
+    let (fold, trend) = period_turn(&at(0.25, -2e-9, -1e-6), 0.25 + 1e-12, 0.5);
+    assert!(fold && trend > 0.0, "{trend}");
+    // a change within the period's round-off says nothing: the trend carries over
+    assert_eq!(period_turn(&at(0.25, -2e-9, -1e-6), 0.25 + 1e-17, 0.5), (false, -2e-9));
 }
 
 /// A converged orbit that does not close over its full period is not kept: the SE(2) beam of

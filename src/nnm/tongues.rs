@@ -49,27 +49,38 @@ pub(super) struct Skippable {
     pub share: f64,
 }
 
+/// Whether a step of scaled length `step` from `from` to an orbit of period `period_s` turns
+/// the period back (a fold), and the branch's trend after it ([`Checkpoint::period_trend`]).
+/// A fold is where the period, having moved one way, moves the other: the frequency turns back
+/// along the branch between `from` and the new point. The secants of the steps decide it, not
+/// the sign of the tangent's period component: where the frequency barely moves that component
+/// is smaller than its error (a near-singular shooting Jacobian: docs/method.md), while the
+/// converged periods keep their differences. A change within the round-off of the period
+/// itself says nothing: the trend carries over.
+pub(super) fn period_turn(from: &Checkpoint, period_s: f64, step: f64) -> (bool, f64) {
+    let dt = period_s - from.period_s;
+    if !(dt.abs() > 64.0 * f64::EPSILON * from.period_s) || !(step > 0.0) {
+        return (false, from.period_trend);
+    }
+    let fold = from.period_trend != 0.0 && (dt > 0.0) != (from.period_trend > 0.0);
+    (fold, dt / (step * from.period_scale_s))
+}
+
 impl Continuation<'_> {
     /// Classifies the point just finished (its modal samples are in `last_modal`) against the
-    /// checkpoint it was stepped from: a fold when the period component of the branch tangent
-    /// changed sign, with the orbit's strongest interaction ("5:1 with NNM3") when that holds at
-    /// least [`TonguePolicy::share`] (a fold under it is a turning point of the backbone itself,
-    /// not a tongue). Also records the share of what the run skips and which tongue it is
-    /// ([`Checkpoint::tongue_share`], [`Checkpoint::skipped`]).
+    /// checkpoint it was stepped from: a fold when the step moved the period the other way from
+    /// the branch's trend ([`period_turn`]), with the orbit's strongest interaction ("5:1 with
+    /// NNM3") when that holds at least [`TonguePolicy::share`] (a fold under it is a turning
+    /// point of the backbone itself, not a tongue). Also records the period's trend and the
+    /// share of what the run skips and which tongue it is ([`Checkpoint::period_trend`],
+    /// [`Checkpoint::tongue_share`], [`Checkpoint::skipped`]).
     pub(super) fn classify(&self, p: &mut BranchPoint, from: &Checkpoint) {
         let k = self.shooter.unknowns();
-        let fold = (p.checkpoint.tangent[k] > 0.0) != (from.tangent[k] > 0.0);
-        // the tangents' period components against the step's secant: where the two disagree in
-        // size the tangent's is noise (a near-singular shooting Jacobian) and so may its sign be
-        tracing::debug!(
-            seq = p.seq,
-            from = from.tangent[k],
-            to = p.checkpoint.tangent[k],
-            secant = (p.period_s - from.period_s) / (p.step * from.period_scale_s),
-            step = p.step,
-            residual = p.residual,
-            "fold test"
-        );
+        let (fold, trend) = period_turn(from, p.period_s, p.step);
+        p.checkpoint.period_trend = trend;
+        // the tangents' period components beside the secant: on a flat branch they are noise
+        // (docs/method.md, "Folds and labels")
+        tracing::debug!(seq = p.seq, from = from.tangent[k], to = p.checkpoint.tangent[k], trend, step = p.step, fold, "fold test");
         let energies = self.last_energies();
         if fold {
             let steps = self.shooter.options.steps_per_period;
@@ -144,8 +155,9 @@ impl Continuation<'_> {
     pub(super) fn jump(&mut self, cp: &Checkpoint, entered: &BranchPoint, tongue: SpecialPoint, sink: &mut dyn Sink) -> Result<Jump, EngineError> {
         let (n, k) = (self.model.ndof(), self.shooter.unknowns());
         let (l, t_ref) = (self.problem.length_scale_m, cp.period_scale_s);
-        // the direction the branch travels in frequency (dT < 0: rising) and in the main mode
-        let rising = cp.tangent[k] < 0.0;
+        // the direction the branch travels in frequency (dT < 0: rising; the period's trend,
+        // else at a branch's first point the tangent's) and in the main mode
+        let rising = if cp.period_trend != 0.0 { cp.period_trend < 0.0 } else { cp.tangent[k] < 0.0 };
         let mphi = self.mass_times_mode(self.problem.mode);
         // φ_mainᵀ M x: the main mode's coordinate of a displacement, or its growth along a tangent
         let modal = |x: &[f64]| -> f64 { mphi.iter().zip(&x[..n]).map(|(a, b)| a * b).sum() };
@@ -246,7 +258,7 @@ impl Continuation<'_> {
             Attempt::Point(mut p) => {
                 // the first point of a new branch: no fold of its own; the branch goes on up
                 // the tongue, where the switched mode's coordinate grows
-                (p.seq, p.checkpoint.seq, p.checkpoint.step) = (seq, seq, cp.step);
+                (p.seq, p.checkpoint.seq, p.checkpoint.step, p.checkpoint.period_trend) = (seq, seq, cp.step, 0.0);
                 p.special = vec![SpecialPoint { kind: SpecialKind::BranchSwitch, interaction: None, unresolved_above: None }];
                 let growth: f64 = border[..n].iter().zip(&p.checkpoint.tangent[..n]).map(|(a, b)| a * b).sum();
                 if growth < 0.0 {

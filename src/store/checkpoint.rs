@@ -3,10 +3,14 @@
 
 use crate::nnm::{Checkpoint, PreconditionerBase, SkippedTongue, Translations};
 
-/// the current layout, with a start velocity or without (`nv = 0`) and the skipped tongue
-const MAGIC: &[u8; 4] = b"LNC8";
-/// `LNC8` with the matrix-free solver's preconditioner orbit ([`Checkpoint::preconditioner`])
-const MAGIC_PRECONDITIONED: &[u8; 4] = b"LNC9";
+/// the current layout, with a start velocity or without (`nv = 0`), the skipped tongue and
+/// the period's trend
+const MAGIC: &[u8; 4] = b"LNCA";
+/// `LNCA` with the matrix-free solver's preconditioner orbit ([`Checkpoint::preconditioner`])
+const MAGIC_PRECONDITIONED: &[u8; 4] = b"LNCB";
+/// `LNCA` and `LNCB` before the period's trend was recorded (read as `period_trend = 0`)
+const MAGIC_UNTRENDED: &[u8; 4] = b"LNC8";
+const MAGIC_PRECONDITIONED_UNTRENDED: &[u8; 4] = b"LNC9";
 /// `LNC8` before the skipped tongue was recorded (read as `skipped = None`); `LNC7` is the
 /// layout of a moving start (`nv u32` after `nt`), `LNC6` of one from rest (no `nv`)
 const MAGIC_UNNAMED: &[u8; 4] = b"LNC6";
@@ -33,15 +37,16 @@ pub fn bytes_to_f64s(b: &[u8]) -> Result<Vec<f64>, String> {
     Ok(b.chunks_exact(8).map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes"))).collect())
 }
 
-/// `LNC8, seq u64, nq u32, nt u32, nv u32, tongue u32, mode u32, harmonic u32, period, step,
-/// period_scale, tongue_share, q_base[nq], tangent[nt], v_base[nv]`, with `tongue` 0 for none,
-/// 1 for an interaction (`mode`, `harmonic`; else both 0), 2 for unresolved harmonics
-/// ([`SkippedTongue`]). `LNC6` (from rest) and `LNC7` (moving, `nv` after `nt`) lack the three
-/// tongue words; `LNC4` and `LNC5` are those layouts with absolute SE(3) frames in `q_base`,
-/// `LNC2` and `LNC3` with absolute translations too ([`Translations`]); `LNC1` (still read) is
+/// `LNCA, seq u64, nq u32, nt u32, nv u32, tongue u32, mode u32, harmonic u32, period, step,
+/// period_scale, tongue_share, period_trend, q_base[nq], tangent[nt], v_base[nv]`, with
+/// `tongue` 0 for none, 1 for an interaction (`mode`, `harmonic`; else both 0), 2 for
+/// unresolved harmonics ([`SkippedTongue`]). A checkpoint that names its preconditioner's orbit
+/// is `LNCB`: `LNCA` with `np u32` after the tongue words, that orbit's period after the five
+/// scalars and its `q_base[np]` last. Still read: `LNC8` and `LNC9`, the same without
+/// `period_trend`; `LNC6` (from rest) and `LNC7` (moving, `nv` after `nt`), which also lack
+/// the three tongue words; `LNC4` and `LNC5`, those layouts with absolute SE(3) frames in
+/// `q_base`, `LNC2` and `LNC3` with absolute translations too ([`Translations`]); `LNC1`,
 /// `LNC2` without `tongue_share`. A checkpoint in an older translation layout is written in it.
-/// A checkpoint that names its preconditioner's orbit is `LNC9`: `LNC8` with `np u32` after
-/// the tongue words, that orbit's period after the four scalars and its `q_base[np]` last.
 pub fn encode(cp: &Checkpoint) -> Vec<u8> {
     let moving = !cp.v_base.is_empty();
     let current = cp.translations == Translations::AsModel;
@@ -77,6 +82,9 @@ pub fn encode(cp: &Checkpoint) -> Vec<u8> {
     for x in [cp.period_s, cp.step, cp.period_scale_s, cp.tongue_share] {
         out.extend_from_slice(&x.to_le_bytes());
     }
+    if current {
+        out.extend_from_slice(&cp.period_trend.to_le_bytes());
+    }
     if let Some(p) = pre {
         out.extend_from_slice(&p.period_s.to_le_bytes());
     }
@@ -90,7 +98,7 @@ pub fn encode(cp: &Checkpoint) -> Vec<u8> {
 }
 
 pub fn decode(b: &[u8]) -> Result<Checkpoint, String> {
-    if b.len() >= 4 && (&b[..4] == MAGIC || &b[..4] == MAGIC_PRECONDITIONED) {
+    if b.len() >= 4 && [MAGIC, MAGIC_PRECONDITIONED, MAGIC_UNTRENDED, MAGIC_PRECONDITIONED_UNTRENDED].iter().any(|m| &b[..4] == *m) {
         return decode_current(b);
     }
     const LAYOUTS: [(&[u8; 4], bool, Translations); 7] = [
@@ -125,9 +133,10 @@ pub fn decode(b: &[u8]) -> Result<Checkpoint, String> {
     Ok(assemble(seq, &f, scalars, tongue_share, (nq, nt), None, translations))
 }
 
-/// An `LNC8` or `LNC9` checkpoint.
+/// An `LNCA`, `LNCB`, `LNC8` or `LNC9` checkpoint.
 fn decode_current(b: &[u8]) -> Result<Checkpoint, String> {
-    let preconditioned = &b[..4] == MAGIC_PRECONDITIONED;
+    let preconditioned = &b[..4] == MAGIC_PRECONDITIONED || &b[..4] == MAGIC_PRECONDITIONED_UNTRENDED;
+    let trended = &b[..4] == MAGIC || &b[..4] == MAGIC_PRECONDITIONED;
     let header = if preconditioned { 40 } else { 36 };
     if b.len() < header {
         return Err("not a lienm checkpoint".into());
@@ -141,15 +150,19 @@ fn decode_current(b: &[u8]) -> Result<Checkpoint, String> {
         (2, 0, 0) => Some(SkippedTongue::Unresolved),
         (kind, mode, harmonic) => return Err(format!("checkpoint names no skipped tongue ({kind}, {mode}, {harmonic})")),
     };
-    let (np, scalars) = if preconditioned { (word(36) as usize, 5) } else { (0, 4) };
+    let np = if preconditioned { word(36) as usize } else { 0 };
+    let scalars = 4 + usize::from(trended) + usize::from(preconditioned);
     let f = bytes_to_f64s(&b[header..])?;
     if f.len() != scalars + nq + nt + nv + np {
         return Err(format!("checkpoint holds {} numbers, header says {}", f.len(), scalars + nq + nt + nv + np));
     }
     let (f, pq) = f.split_at(f.len() - np);
     let mut cp = assemble(seq, f, scalars, f[3], (nq, nt), skipped, Translations::AsModel);
+    if trended {
+        cp.period_trend = f[4];
+    }
     if preconditioned {
-        cp.preconditioner = Some(PreconditionerBase { q_base: pq.to_vec(), period_s: f[4] });
+        cp.preconditioner = Some(PreconditionerBase { q_base: pq.to_vec(), period_s: f[scalars - 1] });
     }
     Ok(cp)
 }
@@ -173,6 +186,7 @@ fn assemble(
         step: f[1],
         period_scale_s: f[2],
         tongue_share,
+        period_trend: 0.0,
         skipped,
         q_base: q_base.to_vec(),
         v_base: v_base.to_vec(),
@@ -199,6 +213,7 @@ mod tests {
             step: 0.123456789012345678,
             period_scale_s: std::f64::consts::PI,
             tongue_share: 0.012345678901234567,
+            period_trend: -2.2e-7,
             skipped: Some(SkippedTongue::Interaction { mode: 5, harmonic: 9 }),
             translations: Default::default(),
             preconditioner: None,
@@ -237,26 +252,38 @@ mod tests {
             assert_eq!(decode(&bytes).unwrap().preconditioner.unwrap().q_base[1].to_bits(), (-0.0f64).to_bits());
             assert!(decode(&bytes[..bytes.len() - 8]).is_err());
         }
+        // checkpoints written before the period's trend was recorded still read, without it,
+        // with their preconditioner's orbit or not
+        let untrended = |c: &Checkpoint, magic: &[u8; 4], header: usize| {
+            let mut b = encode(c);
+            b.drain(header + 32..header + 40);
+            b[..4].copy_from_slice(magic);
+            b
+        };
+        let flat = Checkpoint { period_trend: 0.0, ..cp.clone() };
+        assert_eq!(decode(&untrended(&cp, MAGIC_UNTRENDED, 36)).unwrap(), flat);
+        let pre = Checkpoint { preconditioner: Some(PreconditionerBase { q_base: vec![2.5], period_s: 0.5 }), ..cp.clone() };
+        assert_eq!(decode(&untrended(&pre, MAGIC_PRECONDITIONED_UNTRENDED, 40)).unwrap(), Checkpoint { period_trend: 0.0, ..pre });
         // checkpoints written before the skipped tongue was recorded still read, without it
-        let mut unnamed = encode(&cp);
+        let mut unnamed = untrended(&cp, MAGIC_UNTRENDED, 36);
         unnamed.drain(20..36);
         unnamed[..4].copy_from_slice(MAGIC_UNNAMED);
-        assert_eq!(decode(&unnamed).unwrap(), Checkpoint { skipped: None, ..cp.clone() });
-        let mut unnamed = encode(&moving);
+        assert_eq!(decode(&unnamed).unwrap(), Checkpoint { skipped: None, ..flat.clone() });
+        let mut unnamed = untrended(&moving, MAGIC_UNTRENDED, 36);
         unnamed.drain(24..36);
         unnamed[..4].copy_from_slice(MAGIC_MOVING_UNNAMED);
-        assert_eq!(decode(&unnamed).unwrap(), Checkpoint { skipped: None, ..moving.clone() });
+        assert_eq!(decode(&unnamed).unwrap(), Checkpoint { skipped: None, period_trend: 0.0, ..moving.clone() });
         // a version-1 checkpoint (no tongue share) still reads
         let mut v1 = encode(&Checkpoint { skipped: None, translations: Translations::Absolute, ..cp.clone() });
         v1[..4].copy_from_slice(MAGIC_V1);
         v1.drain(44..52);
-        assert_eq!(decode(&v1).unwrap(), Checkpoint { tongue_share: 0.0, skipped: None, translations: Translations::Absolute, ..cp.clone() });
+        assert_eq!(decode(&v1).unwrap(), Checkpoint { tongue_share: 0.0, skipped: None, translations: Translations::Absolute, ..flat.clone() });
         // the older translation layouts keep their tags both ways
         for c in [cp.clone(), moving] {
             for (layout, tags) in
                 [(Translations::Absolute, [MAGIC_ABSOLUTE, MAGIC_MOVING_ABSOLUTE]), (Translations::PlanarFromReference, [MAGIC_PLANAR, MAGIC_MOVING_PLANAR])]
             {
-                let old = Checkpoint { translations: layout, skipped: None, ..c.clone() };
+                let old = Checkpoint { translations: layout, skipped: None, period_trend: 0.0, ..c.clone() };
                 let bytes = encode(&old);
                 assert_eq!(&bytes[..4], tags[usize::from(!old.v_base.is_empty())]);
                 assert_eq!(decode(&bytes).unwrap(), old);

@@ -418,6 +418,7 @@ fn an_absolute_checkpoint_is_adopted_as_motions() {
         step: 0.1,
         period_scale_s: 0.1,
         tongue_share: 0.0,
+        period_trend: 0.0,
         skipped: None,
         translations: Translations::PlanarFromReference,
         preconditioner: None,
