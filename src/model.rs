@@ -288,6 +288,17 @@ pub trait Model: Send + Sync {
         self.node_positions(q).iter().map(|p| [p[0], p[1], 0.0]).collect()
     }
 
+    /// The length that turns a rotation into a displacement in the shooting system's scales
+    /// ([`crate::nnm::Shooter::dof_weight`]): a rotation weighs as its angle times this length.
+    /// The reference's arc length (the sum of its node-to-node distances), rounded to a power of
+    /// two: a beam about 1 m long weighs radians as metres, and a beam of 1 µm its rotations
+    /// as µm, instead of a million times its translations (whose residual then goes unmeasured).
+    fn rotation_length(&self) -> f64 {
+        let p = self.node_positions3(self.reference());
+        let arc: f64 = p.windows(2).map(|w| ((w[1][0] - w[0][0]).powi(2) + (w[1][1] - w[0][1]).powi(2) + (w[1][2] - w[0][2]).powi(2)).sqrt()).sum();
+        if arc.is_normal() { arc.log2().round().exp2() } else { 1.0 }
+    }
+
     /// Whether the model moves in 3D (its shapes have a z and its probes an out-of-plane part).
     fn is_spatial(&self) -> bool {
         false

@@ -71,9 +71,9 @@ const FLOOR_FACTOR: f64 = 10.0;
 
 /// A converged orbit whose stored residual (for half-period shooting the full-period one it
 /// implies) exceeds this many tolerances does not close over its period, and is not kept:
-/// measured, every bundled and hard-case branch stores at most 2 tolerances, while the SE(2)
-/// beam of 1 µm (docs/speed.md, "Hard cases") stores 5e4 after its half period converged.
-const CLOSURE_FACTOR: f64 = 1000.0;
+/// measured, every bundled and hard-case branch stores at most 2 tolerances. A guard for a
+/// half period's residual that does not see what keeps the whole from closing.
+pub(super) const CLOSURE_FACTOR: f64 = 1000.0;
 
 /// One corrector run from a checkpoint's chart ([`Continuation::attempt`]).
 pub(super) enum Attempt {
@@ -330,7 +330,7 @@ impl<'m> Continuation<'m> {
     }
 
     /// The converged point `p` closes over its period ([`CLOSURE_FACTOR`]).
-    fn closes(&self, p: &BranchPoint) -> bool {
+    pub(super) fn closes(&self, p: &BranchPoint) -> bool {
         p.residual <= CLOSURE_FACTOR * self.params.tolerance
     }
 
@@ -446,8 +446,8 @@ impl<'m> Continuation<'m> {
                 if !self.closes(&p) {
                     return Err(EngineError::Start(format!(
                         "the half-period corrector from linear mode {} converged, but over its full period the orbit closes only to a \
-                         relative {:.1e} (tolerance {:.0e}): the flow's round-off is too large for this beam; a beam far from 1 m long \
-                         closes better given in units in which its length is of order one (docs/speed.md, \"Hard cases\")",
+                         relative {:.1e} (tolerance {:.0e}): its half period's residual does not see what keeps the whole from \
+                         closing; full-period shooting (integration.half_period = false) measures the closure itself",
                         self.problem.mode, p.residual, self.params.tolerance
                     )));
                 }

@@ -127,14 +127,16 @@ impl Evaluated {
 impl Continuation<'_> {
     /// The scale of unknown `j` in the bordered system: `ℓ` for `q̄`, `2π ℓ / T_ref` for `v̄`
     /// (so that a harmonic motion's displacement and velocity weigh alike in a step), `T_ref`
-    /// for the period (the last).
+    /// for the period (the last); a rotation's divided by its dof weight (radians as lengths,
+    /// [`super::shooting::Shooter::dof_weight`]).
     pub(super) fn unknown_scale(&self, j: usize, t_ref: f64) -> f64 {
         let (n, k) = (self.model.ndof(), self.shooter.unknowns());
         let l = self.problem.length_scale_m;
+        let w = &self.shooter.dof_weight;
         if j < n {
-            l
+            l / w[j]
         } else if j < k {
-            std::f64::consts::TAU * l / t_ref
+            std::f64::consts::TAU * l / t_ref / w[j - n]
         } else {
             t_ref
         }
@@ -177,12 +179,14 @@ impl Continuation<'_> {
         lstsq_min_norm(&a, rows, cols, &b, 1e-13).unwrap_or_else(|_| vec![f64::NAN; cols])
     }
 
-    /// The weight of residual row `i` in the bordered system: `1/ℓ` for ψ_q, `T_ref/ℓ` for ψ_v.
+    /// The weight of residual row `i` in the bordered system: `1/ℓ` for ψ_q, `T_ref/ℓ` for ψ_v,
+    /// times the dof weight (radians as lengths, [`super::shooting::Shooter::dof_weight`]).
     fn row_weight(&self, i: usize, t_ref: f64) -> f64 {
         let (n, m) = (self.model.ndof(), self.shooter.rows());
         let l = self.problem.length_scale_m;
+        let w = &self.shooter.dof_weight;
         // the first m - n rows are ψ_q (none for half periods), the rest ψ_v
-        if i < m - n { 1.0 / l } else { t_ref / l }
+        if i < m - n { w[i] / l } else { w[i - (m - n)] * t_ref / l }
     }
 
     /// The right-hand side `[W rhs; rhs_phase; b]` of [`Self::bordered`].

@@ -51,6 +51,9 @@ pub struct Shooter<'m> {
     pub options: IntegratorOptions,
     /// the steps of the last [`Self::evaluate_taped`] (matrix-free shooting)
     tape: Tape,
+    /// per dof, what turns it into a length: 1 for a translation, [`Model::rotation_length`]
+    /// for a rotation; the residual's norms, the unknowns' scales and the rows' weights use it
+    pub dof_weight: Vec<f64>,
 }
 
 /// The shooting Jacobian of one taped evaluation as an operator ([`Shooter::jvp`]): the
@@ -74,7 +77,9 @@ impl<'m> Shooter<'m> {
         let mut stepper = Stepper::new(model, options.rho_inf);
         stepper.threads = options.threads;
         let tape = Tape::new(model.ndof(), model.is_vector_space());
-        Shooter { model, stepper, options: options.clone(), tape }
+        let rotation = model.rotation_length();
+        let dof_weight = model.dof_roles().iter().map(|r| if r.is_translation() { 1.0 } else { rotation }).collect();
+        Shooter { model, stepper, options: options.clone(), tape, dof_weight }
     }
 
     /// Whether the corrector solves matrix-free ([`super::LinearSolver`]): asked for, and a
@@ -418,12 +423,19 @@ impl<'m> Shooter<'m> {
         self.relative(&ev.psi[..n], &ev.psi[n..], &ev.q0, period)
     }
 
-    /// The measure of formulation.md §5.4 of a residual `[ψ_q; ψ_v]` of the orbit from `q0`.
+    /// The measure of formulation.md §5.4 of a residual `[ψ_q; ψ_v]` of the orbit from `q0`,
+    /// each dof weighed as a length ([`Self::dof_weight`]).
     fn relative(&self, psi_q: &[f64], psi_v: &[f64], q0: &[f64], period: f64) -> f64 {
         let mut abs = vec![0.0; self.model.ndof()];
         self.model.difference(self.model.reference(), q0, &mut abs);
-        let a = norm(&abs).max(1e-300);
-        norm(psi_q) / a + norm(psi_v) * period / a
+        let a = self.length_norm(&abs).max(1e-300);
+        self.length_norm(psi_q) / a + self.length_norm(psi_v) * period / a
+    }
+
+    /// The 2-norm of per-dof quantities `x` weighed as lengths ([`Self::dof_weight`]); the
+    /// plain norm where every weight is 1.
+    pub fn length_norm(&self, x: &[f64]) -> f64 {
+        x.iter().zip(&self.dof_weight).map(|(v, w)| (v * w) * (v * w)).sum::<f64>().sqrt()
     }
 
     /// `[Q; V]` (2n x 2n, column-major): the increment and velocity columns at the end of the

@@ -497,21 +497,43 @@ fn a_fold_is_where_the_period_turns_back_not_where_the_tangent_flips() {
     assert_eq!(period_turn(&at(0.25, -2e-9, -1e-6), 0.25 + 1e-17, 0.5), (false, -2e-9));
 }
 
-/// A converged orbit that does not close over its full period is not kept: the SE(2) beam of
-/// 1 µm (every length of `cc-nnm1-se2` times 1e-6) converges over its half period to 3e-9
-/// but closes over the whole only to 5e-4, and the run stops at its first orbit saying so.
+/// A beam of 1 µm (every length of `cc-nnm1-se2` times 1e-6) has the 1 m beam's first orbit at
+/// a million times its frequency, and it closes over its full period: its rotations weigh as
+/// µm ([`Model::rotation_length`]), not as a million times its translations.
 #[test]
-fn an_orbit_that_does_not_close_over_its_full_period_is_not_kept() {
-    let mut spec = JobSpec::from_json(include_str!("../../jobs/cc-nnm1-se2.json")).unwrap();
-    let (b, k) = (&mut spec.beam, 1e-6);
+fn a_micrometre_beam_has_the_metre_beams_orbit_a_million_times_faster() {
+    let metre = JobSpec::from_json(include_str!("../../jobs/cc-nnm1-se2.json")).unwrap();
+    let mut micro = metre.clone();
+    let (b, k) = (&mut micro.beam, 1e-6);
     b.length_m *= k;
     b.section.area_m2 *= k * k;
     b.section.second_moment_m4 *= k.powi(4);
     b.section.thickness_m *= k;
+    let first = |spec: &JobSpec| {
+        let model = build::model(spec).unwrap();
+        assert_eq!(model.rotation_length(), spec.beam.length_m.log2().round().exp2());
+        let p = build::continuation(spec, model.as_ref(), 1).start(&mut Collect { points: vec![] }).unwrap().unwrap();
+        assert!(p.residual <= spec.continuation.tolerance, "full-period residual {:.1e}", p.residual);
+        p.frequency_hz
+    };
+    let (f_metre, f_micro) = (first(&metre), first(&micro));
+    assert!((f_micro / (f_metre / k) - 1.0).abs() < 1e-9, "{f_micro} Hz against {f_metre} Hz x 1e6");
+}
+
+/// A converged point is kept only when it closes over its period to [`CLOSURE_FACTOR`]
+/// tolerances.
+#[test]
+fn an_orbit_that_does_not_close_over_its_full_period_is_not_kept() {
+    let spec = JobSpec::from_json(include_str!("../../jobs/cc-nnm1-se2.json")).unwrap();
     let model = build::model(&spec).unwrap();
-    let err = build::continuation(&spec, model.as_ref(), 1).start(&mut Collect { points: vec![] }).unwrap_err();
-    let EngineError::Start(msg) = err else { panic!("{err}") };
-    assert!(msg.contains("closes only to") && msg.contains("units"), "{msg}");
+    let mut c = build::continuation(&spec, model.as_ref(), 1);
+    let mut p = c.start(&mut Collect { points: vec![] }).unwrap().unwrap();
+    let tol = spec.continuation.tolerance;
+    assert!(c.closes(&p));
+    p.residual = 999.0 * tol;
+    assert!(c.closes(&p));
+    p.residual = 1001.0 * tol;
+    assert!(!c.closes(&p));
 }
 
 fn model_of(text: &str, ne: usize, edit: impl Fn(&mut JobSpec)) -> Box<dyn Model> {

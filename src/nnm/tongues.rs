@@ -10,7 +10,6 @@ use super::branch::{BranchPoint, Checkpoint, SkippedTongue, SpecialKind, Special
 use super::continuation::{Attempt, Continuation, EngineError, Sink, unit_border};
 use super::harmonics::{harmonic_energies, interaction, octave_ratio, resolved_harmonics, unresolved_share};
 use super::params::TonguePolicy;
-use super::shooting::norm;
 
 /// Share of the modal energy at unresolved harmonics ([`unresolved_share`]) from which an orbit
 /// counts as inside a tongue the time step cannot follow ([`TonguePolicy::skip_unresolved`]).
@@ -180,7 +179,7 @@ impl Continuation<'_> {
                     break;
                 }
                 // the jump's length in the scaled unknowns, recorded as the point's step
-                let zj = (norm(&qbar).powi(2) / (l * l) + ((period - cp.period_s) / t_ref).powi(2)).sqrt();
+                let zj = (self.shooter.length_norm(&qbar).powi(2) / (l * l) + ((period - cp.period_s) / t_ref).powi(2)).sqrt();
                 match self.attempt(cp, qbar, period, &border, zj, sink)? {
                     Attempt::Point(mut p) => {
                         let beyond = (p.frequency_hz > entered.frequency_hz) == rising;
@@ -253,7 +252,7 @@ impl Continuation<'_> {
         let shape = self.modes[mode - 1].shape.clone();
         let border = unit_border(&self.mass_times_mode(mode), k);
         let qbar: Vec<f64> = self.padded(&shape.iter().map(|p| amplitude_m * p).collect::<Vec<f64>>());
-        let z = norm(&qbar) / self.problem.length_scale_m;
+        let z = self.shooter.length_norm(&qbar) / self.problem.length_scale_m;
         match self.attempt(cp, qbar, cp.period_s, &border, z, sink)? {
             Attempt::Point(mut p) => {
                 // the first point of a new branch: no fold of its own; the branch goes on up
