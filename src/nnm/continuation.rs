@@ -418,8 +418,12 @@ impl<'m> Continuation<'m> {
         let mut dir = vec![0.0; k];
         model.difference(model.reference(), q_start, &mut dir[..n]);
         let l = self.problem.length_scale_m;
-        for (d, v) in dir[n..].iter_mut().zip(v_start) {
-            *d = v * t_ref / (std::f64::consts::TAU * l);
+        let w = &self.shooter.dof_weight;
+        for (d, w) in dir[..n].iter_mut().zip(w) {
+            *d *= w;
+        }
+        for ((d, v), w) in dir[n..].iter_mut().zip(v_start).zip(w) {
+            *d = v * t_ref / (std::f64::consts::TAU * l) * w;
         }
         let border = unit_border(&dir, k);
         let chart = Chart { q_base: q_start, v_base: v_start, previous_tangent: &border, t_ref, orient_by_energy: true };
