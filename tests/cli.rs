@@ -376,6 +376,8 @@ fn crossings_gives_each_points_floquet_ratio() {
         let ratio = r["ratio"].as_f64().unwrap();
         assert!((ratio - expected).abs() < 2e-3 * expected, "seq {}: ratio {ratio}, expected {expected}", r["seq"]);
         assert!(r["pick_distance"].as_f64().unwrap() < v["sure_distance"].as_f64().unwrap());
+        // a stable planar orbit: the mode's multiplier on the unit circle
+        assert!((r["modulus"].as_f64().unwrap() - 1.0).abs() < 1e-9, "seq {}: {}", r["seq"], r["modulus"]);
     }
     assert_eq!(v["crossings"].as_array().unwrap().len(), 0, "{v}");
     for bad in ["0", "999"] {

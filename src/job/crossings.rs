@@ -30,6 +30,8 @@ pub struct ModeRatio {
     pub ratio: f64,
     /// distance of the picked multiplier from the block's eigenvalue ([`SURE_DISTANCE`])
     pub pick_distance: f64,
+    /// |μ| of the picked multiplier: above 1 where the orbit loses stability in that mode
+    pub modulus: f64,
 }
 
 /// The ratio passes the integer `harmonic` between points `after_seq` and `before_seq`.
@@ -61,7 +63,14 @@ pub fn mode_ratios(
     let mut out = Vec::with_capacity(points.len());
     for (i, (seq, energy_j, cp)) in points.iter().enumerate() {
         let r = mode_multiplier_at(&mut shooter, md, cp).map_err(|e| format!("point {seq}: {e}"))?;
-        out.push(ModeRatio { seq: *seq, frequency_hz: 1.0 / cp.period_s, energy_j: *energy_j, ratio: r.ratio, pick_distance: r.distance() });
+        out.push(ModeRatio {
+            seq: *seq,
+            frequency_hz: 1.0 / cp.period_s,
+            energy_j: *energy_j,
+            ratio: r.ratio,
+            pick_distance: r.distance(),
+            modulus: r.multiplier.0.hypot(r.multiplier.1),
+        });
         progress(i + 1);
     }
     Ok(out)
@@ -114,7 +123,7 @@ mod tests {
     use super::*;
 
     fn r(seq: u64, f: f64, ratio: f64, d: f64) -> ModeRatio {
-        ModeRatio { seq, frequency_hz: f, energy_j: 0.0, ratio, pick_distance: d }
+        ModeRatio { seq, frequency_hz: f, energy_j: 0.0, ratio, pick_distance: d, modulus: 1.0 }
     }
 
     #[test]
@@ -130,5 +139,51 @@ mod tests {
         // back across the same integer counts again (a fold)
         let back = crossings(11, &[r(0, 51.0, 40.9, 0.0), r(1, 51.1, 41.1, 0.0), r(2, 51.0, 40.9, 0.0)]);
         assert_eq!(back.iter().map(|c| c.harmonic).collect::<Vec<_>>(), [41, 41]);
+    }
+
+    /// The 10 mm x 5 mm cantilever's out-of-plane NNM1 (10 elements, 128 steps, half periods)
+    /// against the in-plane NNM1 at twice its frequency (docs/method.md, "The 1:2 ratio of a
+    /// 10 mm x 5 mm section"): the in-plane mode's Floquet ratio on a small orbit is the
+    /// trapezoidal rule's linear estimate, below 2; as the orbit grows it moves away from 2 as
+    /// the square of the amplitude (the planes couple at cubic order), its multiplier stays on
+    /// the unit circle, and the orbit stays in its plane to round-off.
+    #[test]
+    fn the_in_plane_mode_moves_away_from_its_1_2_resonance_on_the_out_of_plane_nnm1() {
+        let mut spec = JobSpec::from_json(include_str!("../../jobs/rect-cantilever-nnm1-oop-se3.json")).unwrap();
+        (spec.beam.elements, spec.integration.steps_per_period) = (10, 128);
+        let m = super::super::build::model(&spec).unwrap();
+        let modes = crate::modal::linear_modes(m.as_ref()).unwrap();
+        let in_plane = &modes[1];
+        assert!((in_plane.frequency_hz / modes[0].frequency_hz - 2.0).abs() < 2e-3, "{} / {} Hz", in_plane.frequency_hz, modes[0].frequency_hz);
+        let mut shooter = super::super::build::shooter(&spec, m.as_ref(), 1);
+        (spec.continuation.max_step, spec.continuation.max_probe_amplitude) = (3.0, Some(8.0));
+        let mut branch = crate::nnm::Collect(vec![]);
+        super::super::build::continuation(&spec, m.as_ref(), 1).run(None, 0, &mut branch).unwrap();
+        let tip = |p: &crate::nnm::BranchPoint| p.probes[0][0];
+        let middle = branch.0.iter().min_by(|a, b| (tip(a) - 4.0).abs().total_cmp(&(tip(b) - 4.0).abs())).unwrap();
+        let mut at = |p: &crate::nnm::BranchPoint| {
+            let r = mode_multiplier_at(&mut shooter, in_plane, &p.checkpoint).unwrap();
+            let (y, z) = m.node_positions3(&p.checkpoint.q_base).iter().fold((0.0f64, 0.0f64), |(y, z), x| (y.max(x[1].abs()), z.max(x[2].abs())));
+            eprintln!(
+                "{:.3} thicknesses: {} Hz, in-plane ratio {:.9}, |mu| - 1 = {:.1e}, in-plane/out-of-plane {:.1e}",
+                tip(p),
+                p.frequency_hz,
+                r.ratio,
+                r.multiplier.0.hypot(r.multiplier.1) - 1.0,
+                y / z
+            );
+            assert!((r.multiplier.0.hypot(r.multiplier.1) - 1.0).abs() < 1e-9 && r.distance() < 1e-4, "{r:?}");
+            assert!(y <= 1e-14 * z, "in-plane {y:e} m against {z:e} m out of it");
+            (tip(p), p.frequency_hz, r.ratio)
+        };
+        let (a0, f0, r0) = at(&branch.0[0]);
+        let (a1, _, r1) = at(middle);
+        let (a2, _, r2) = at(branch.0.last().unwrap());
+        assert!(a0 < 0.02 && (3.0..5.0).contains(&a1) && a2 >= 8.0, "{a0} {a1} {a2}");
+        let estimate = discrete_frequency(in_plane.frequency_hz, f0, spec.integration.steps_per_period) / f0;
+        assert!((r0 - estimate).abs() < 2e-6 && r0 < 2.0 - 1e-4, "ratio {r0} against {estimate}");
+        // the shift from the small orbit's ratio, per squared tip amplitude
+        let (c1, c2) = ((r1 - r0) / (a1 * a1), (r2 - r0) / (a2 * a2));
+        assert!(c1 < 0.0 && (c2 / c1 - 1.0).abs() < 0.1, "shifts {c1:e} and {c2:e} per squared thickness");
     }
 }
