@@ -20,7 +20,7 @@ impl Sink for Print {
     fn accept(&mut self, p: &BranchPoint) -> Result<(), String> {
         let probe = p.probes.first().copied().unwrap_or([0.0, 0.0]);
         println!(
-            "{} {:.5} Hz  E {:.4e} J  probe {:.3} / {:.3} thick  iterations {}  step {:.2e}  residual {:.1e}{}",
+            "{} {:.5} Hz  E {:.4e} J  probe {:.3} / {:.3} thick  iterations {}  step {:.2e}  residual {:.1e}  max|mu| {:.8}{}{}",
             p.seq,
             p.frequency_hz,
             p.energy_j,
@@ -29,6 +29,8 @@ impl Sink for Print {
             p.iterations,
             p.step,
             p.residual,
+            p.multipliers.iter().map(|z| z[0].hypot(z[1])).fold(0.0f64, f64::max),
+            if p.stable { "" } else { "  unstable" },
             if p.is_fold() { "  fold" } else { "" }
         );
         Ok(())
