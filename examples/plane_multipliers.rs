@@ -13,12 +13,13 @@
 //! cargo run --example plane_multipliers -- runs.db JOB [EVERY]
 //! ```
 
+mod common;
+
 use lienm::integrate::{Columns, Silent};
-use lienm::job::{JobSpec, build};
+use lienm::job::build;
 use lienm::linalg::BandMatrix;
 use lienm::linalg::dense::balanced_eigenvalues;
 use lienm::model::DofRole;
-use lienm::store::{Store, checkpoint};
 
 fn main() -> Result<(), String> {
     let args: Vec<String> = std::env::args().collect();
@@ -27,12 +28,7 @@ fn main() -> Result<(), String> {
         [_, db, job, every] => (db, job, every.parse::<usize>().map_err(|_| "EVERY: a number")?.max(1)),
         _ => return Err("usage: plane_multipliers DB JOB [EVERY]".into()),
     };
-    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().map_err(|e| e.to_string())?;
-    let store = rt.block_on(Store::open(db)).map_err(|e| e.to_string())?;
-    let row = rt.block_on(store.job(job)).map_err(|e| e.to_string())?;
-    let spec = JobSpec::from_json(&row.spec).map_err(|e| e.to_string())?;
-    let points = rt.block_on(store.points(job, -1, i64::MAX)).map_err(|e| e.to_string())?;
-    let blobs = rt.block_on(store.checkpoints(job)).map_err(|e| e.to_string())?;
+    let common::StoredBranch { spec, points, checkpoints } = common::stored_branch(db, job)?;
     let model = build::model(&spec).map_err(|e| e.to_string())?;
     let m = model.as_ref();
     let n = m.ndof();
@@ -59,8 +55,7 @@ fn main() -> Result<(), String> {
     let mut shooter = build::shooter(&spec, m, 1);
     println!("seq frequency_hz tip max|mu| max|mu|_out nearest+1_out(turns) nearest-1_out(turns) coupling");
     let mut out_of_plane: Option<Vec<usize>> = None;
-    for (p, blob) in points.iter().zip(&blobs).step_by(every) {
-        let cp = checkpoint::decode(blob)?;
+    for (p, cp) in points.iter().zip(&checkpoints).step_by(every) {
         let cp = cp.adopted(m).into_owned();
         if out_of_plane.is_none() {
             // the orbit's plane: that of its larger tip translation

@@ -8,10 +8,11 @@
 //! cargo run --release --example tongue_onset -- runs.db JOB 6 5 all # and every point's share
 //! ```
 
+mod common;
+
+use lienm::job::build;
 use lienm::job::history::replay;
-use lienm::job::{JobSpec, build};
 use lienm::nnm::harmonics::{ModalRecorder, harmonic_energies};
-use lienm::store::{Store, checkpoint};
 
 fn main() -> Result<(), String> {
     let args: Vec<String> = std::env::args().collect();
@@ -21,20 +22,14 @@ fn main() -> Result<(), String> {
         _ => return Err("usage: tongue_onset DB JOB MODE HARMONIC [all]".into()),
     };
     let (mode, k): (usize, usize) = (mode.parse().map_err(|_| "MODE: a number")?, harmonic.parse().map_err(|_| "HARMONIC: a number")?);
-    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().map_err(|e| e.to_string())?;
-    let store = rt.block_on(Store::open(db)).map_err(|e| e.to_string())?;
-    let row = rt.block_on(store.job(job)).map_err(|e| e.to_string())?;
-    let spec = JobSpec::from_json(&row.spec).map_err(|e| e.to_string())?;
-    let points = rt.block_on(store.points(job, -1, i64::MAX)).map_err(|e| e.to_string())?;
-    let blobs = rt.block_on(store.checkpoints(job)).map_err(|e| e.to_string())?;
+    let common::StoredBranch { spec, points, checkpoints } = common::stored_branch(db, job)?;
     let model = build::model(&spec).map_err(|e| e.to_string())?;
     let m = model.as_ref();
     let modes = lienm::modal::linear_modes(m).map_err(|e| e.to_string())?;
     let (mut first1, mut first10, mut best) = (None, None, (0.0f64, 0i64, 0.0f64));
-    for (p, blob) in points.iter().zip(&blobs) {
-        let cp = checkpoint::decode(blob)?;
+    for (p, cp) in points.iter().zip(&checkpoints) {
         let mut rec = ModalRecorder::new(m, &modes);
-        replay(m, &spec, &cp, &mut rec)?;
+        replay(m, &spec, cp, &mut rec)?;
         let e = harmonic_energies(&rec.samples, &modes);
         let total: f64 = e.iter().flatten().sum();
         let share = e[mode - 1].get(k).copied().unwrap_or(0.0) / total;
