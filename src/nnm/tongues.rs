@@ -150,7 +150,8 @@ impl Continuation<'_> {
     /// the secondary mode while the main amplitude stalls, so a large enough `a` has no orbit on
     /// the tongue and the corrector finds the backbone beyond it. A landing counts when it is no
     /// fold, lies beyond `entered` in frequency, holds less of the skipped harmonics than
-    /// `entered` (inside, the share only grows) and its tangent still grows the main mode.
+    /// `entered` (inside, the share only grows) and its tangent still grows the main mode and
+    /// still points the way `cp`'s did in the period.
     pub(super) fn jump(&mut self, cp: &Checkpoint, entered: &BranchPoint, tongue: SpecialPoint, sink: &mut dyn Sink) -> Result<Jump, EngineError> {
         let (n, k) = (self.model.ndof(), self.shooter.unknowns());
         let (l, t_ref) = (self.problem.length_scale_m, cp.period_scale_s);
@@ -186,6 +187,9 @@ impl Continuation<'_> {
                         let grows = modal(&p.checkpoint.tangent) * growth > 0.0;
                         let out = p.checkpoint.tongue_share < entered.checkpoint.tongue_share;
                         let fold = p.is_fold();
+                        // the landing's tangent must not point back: the next step would return
+                        // into the tongue
+                        let turned = (p.checkpoint.tangent[k] > 0.0) != (cp.tangent[k] > 0.0);
                         tracing::debug!(
                             seq = p.seq,
                             predictor,
@@ -193,11 +197,12 @@ impl Continuation<'_> {
                             frequency_hz = p.frequency_hz,
                             share = p.checkpoint.tongue_share,
                             fold,
+                            turned,
                             beyond,
                             grows,
                             "tongue jump"
                         );
-                        if !fold && beyond && grows && out {
+                        if !fold && !turned && beyond && grows && out {
                             p.special.push(tongue);
                             p.checkpoint.step = self.next_step(cp.step, p.iterations);
                             return Ok(Jump::Landed(p));
