@@ -154,6 +154,12 @@ pub struct KrylovState {
     /// directions of the tangents' GMRES solves, and perturbations of the Arnoldi blocks
     pub tangent_directions: usize,
     pub arnoldi_perturbations: usize,
+    /// points whose Arnoldi reading left the stability unresolved, finished with a full
+    /// evaluation instead (all 2n multipliers; their Jacobian preconditions the next steps)
+    pub fallbacks: usize,
+    /// Arnoldi blocks in place of the default (8): tests that need a Krylov space smaller than
+    /// the whole on a small mesh
+    pub(super) arnoldi_blocks: Option<usize>,
 }
 
 impl<'m> Continuation<'m> {

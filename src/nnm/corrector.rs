@@ -45,6 +45,14 @@ const ARNOLDI_BLOCKS: usize = 8;
 /// A Ritz value whose residual `|Φ x - μ x|_E` is below this is reported as a multiplier.
 const RITZ_RESIDUAL: f64 = 1e-6;
 
+/// A Ritz vector `x` along which Φ gains more energy than this over a period (`|Φ x|_E - 1`,
+/// `|Φ x|_E² = |μ|² + residual²`) says the Krylov space holds growth its Ritz values have not
+/// resolved: the point's multipliers are then evaluated in full. Measured on the cc NNM1 branch:
+/// at most 1.0e-3 along stable orbits (20 elements with 4 blocks, 40 with 8), 3.7e-3 at the
+/// 20-element orbit whose instability (|μ| = 1.0095) 4 blocks read as a Ritz value of modulus
+/// 0.9989 with residual 0.1 (docs/method.md, "Where Arnoldi may miss a multiplier").
+const GAIN_ABOVE: f64 = 2e-3;
+
 /// Where a corrector run starts from: the chart's base, the previous branch tangent (which
 /// orients the new one) and the period scale of the unknowns.
 pub(super) struct Chart<'a> {
@@ -468,7 +476,7 @@ impl Continuation<'_> {
             Some(f) if matrix_free == f.ev.jacobian.is_none() => Ok(f),
             _ => self.evaluate_finished(&base, period, matrix_free, &*sink),
         };
-        let Finished { ev, probes, modal } = match evaluated {
+        let Finished { mut ev, mut probes, mut modal } = match evaluated {
             Ok(f) => f,
             Err(IntegrateError::Cancelled) => {
                 self.krylov.factored = factored;
@@ -476,15 +484,35 @@ impl Continuation<'_> {
             }
             Err(e) => return Err(EngineError::Start(format!("re-evaluation of a converged orbit failed: {e}"))),
         };
+        // matrix-free: the multipliers by Arnoldi, or, where a stable reading would rest on what
+        // Arnoldi has not resolved, the point finished in full as a renewed one is
+        let mut arnoldi = None;
+        if let (None, Some(f)) = (ev.jacobian.as_ref(), &factored) {
+            match self.arnoldi_multipliers()? {
+                Ok(read) => arnoldi = Some((self.tangent_krylov(&ev, &f.4, chart.previous_tangent, chart.t_ref), read)),
+                Err(why) => {
+                    tracing::debug!(seq, %why, "finish: Arnoldi left the stability unresolved; the multipliers from the full monodromy");
+                    match self.evaluate_finished(&base, period, false, &*sink) {
+                        Ok(f) => (ev, probes, modal) = (f.ev, f.probes, f.modal),
+                        Err(IntegrateError::Cancelled) => {
+                            self.krylov.factored = factored;
+                            return Ok(None);
+                        }
+                        Err(e) => return Err(EngineError::Start(format!("re-evaluation of a converged orbit failed: {e}"))),
+                    }
+                    self.krylov.fallbacks += 1;
+                }
+            }
+        }
         let Base { q: q_base, v: v_base } = base;
         let phase =
             self.scaled_phase_rows(&q_base, &v_base, chart.t_ref).map_err(|e| EngineError::Start(format!("phase condition at a converged orbit: {e}")))?;
-        let (mut tangent, mu, stable, full_period_residual, preconditioner) = match (ev.jacobian.as_ref(), &factored) {
+        let (mut tangent, mu, stable, full_period_residual, preconditioner) = match (ev.jacobian.as_ref(), arnoldi) {
             (Some(jac), _) => {
                 if self.shooter.krylov() {
                     // the next steps' preconditioner ([`Continuation::preconditioner`])
                     self.krylov.last = Some((q_base.clone(), period, jac.clone()));
-                    if factored.is_some() {
+                    if factored.is_some() && renew {
                         self.krylov.renewed += 1;
                     }
                 }
@@ -501,15 +529,13 @@ impl Continuation<'_> {
                 let stable = floquet::stable(&mu, trivial, self.params.stability_tolerance);
                 (tangent, mu, stable, full_period_residual, None)
             }
-            (None, Some(f)) => {
+            (None, Some((tangent, (mu, stable)))) => {
                 self.krylov.finished += 1;
-                let tangent = self.tangent_krylov(&ev, &f.4, chart.previous_tangent, chart.t_ref);
-                let (mu, stable) = self.arnoldi_multipliers()?;
                 let full_period_residual = self.shooter.options.half_period.then(|| self.shooter.whole_period_residual(&ev, period));
                 let source = self.krylov.last.as_ref().map(|(q, t, _)| super::branch::PreconditionerBase { q_base: q.clone(), period_s: *t });
                 (tangent, mu, stable, full_period_residual, source)
             }
-            (None, None) => unreachable!("a taped finishing has its preconditioner"),
+            (None, None) => unreachable!("a taped finishing has its preconditioner and its Arnoldi reading"),
         };
         self.krylov.factored = factored;
         if chart.orient_by_energy {
@@ -562,13 +588,18 @@ impl Continuation<'_> {
     /// The Floquet multipliers of the orbit last taped over its whole period, matrix-free
     /// ([`super::arnoldi`]): block Arnoldi on `z ↦ Φ z` from the planes of the lowest
     /// [`ARNOLDI_MODES`] linear modes, [`ARNOLDI_BLOCKS`] blocks. Returned: the two Ritz
-    /// values nearest +1 (the orbit's own pair) and every other Ritz value whose residual is
-    /// within [`RITZ_RESIDUAL`]. Stable when none lies outside the unit circle by more than the
+    /// values nearest +1 (the orbit's own pair), every other Ritz value whose residual is
+    /// within [`RITZ_RESIDUAL`], and every one outside the unit circle by more than the
+    /// stability tolerance plus its residual (for a normal Φ a multiplier lies within the
+    /// residual of a Ritz value). Stable when none lies outside the unit circle by more than the
     /// stability tolerance, as the direct test has it, except that of the two nearest +1 those
     /// within the square root of their residual of +1 are left out: the orbit's pair is a
     /// Jordan block, whose Ritz values split by about that much (the direct eigenvalues split
     /// by about 1e-8, below the tolerance).
-    fn arnoldi_multipliers(&mut self) -> Result<(Vec<(f64, f64)>, bool), EngineError> {
+    ///
+    /// `None` when a stable reading would rest on what Arnoldi has not resolved
+    /// ([`Unresolved`]): the caller then evaluates the multipliers in full.
+    fn arnoldi_multipliers(&mut self) -> Result<Result<Reading, Unresolved>, EngineError> {
         let model = self.model;
         let n = model.ndof();
         let k0 = self.krylov.stiffness.get_or_insert_with(|| {
@@ -599,23 +630,74 @@ impl Continuation<'_> {
             perturbations += m;
             shooter.monodromy_apply(z, m)
         };
-        let ritz = super::arnoldi::block_arnoldi(apply, energy, &start, 2 * n, ARNOLDI_BLOCKS).map_err(|e| EngineError::Modes(e.to_string()))?;
+        let blocks = self.krylov.arnoldi_blocks.unwrap_or(ARNOLDI_BLOCKS);
+        let ritz = super::arnoldi::block_arnoldi(apply, energy, &start, 2 * n, blocks).map_err(|e| EngineError::Modes(e.to_string()))?;
         self.krylov.arnoldi_perturbations += perturbations;
+        let tol = self.params.stability_tolerance;
         let mut by_distance = ritz.clone();
         by_distance.sort_by(|a, b| (a.mu.0 - 1.0).hypot(a.mu.1).total_cmp(&(b.mu.0 - 1.0).hypot(b.mu.1)));
         let near = by_distance.len().min(2);
+        let (pair, rest) = by_distance.split_at(near);
         // the orbit's own pair is left out of the test where it is the Jordan block's split
-        let trivial = by_distance[..near].iter().take_while(|r| (r.mu.0 - 1.0).hypot(r.mu.1) <= r.residual.sqrt()).count();
-        let mut found: Vec<super::arnoldi::Ritz> = by_distance[near..].iter().copied().filter(|r| r.residual <= RITZ_RESIDUAL).collect();
-        found.sort_by(|a, b| b.mu.0.hypot(b.mu.1).total_cmp(&a.mu.0.hypot(a.mu.1)));
+        let trivial = pair.iter().take_while(|r| (r.mu.0 - 1.0).hypot(r.mu.1) <= r.residual.sqrt()).count();
+        let modulus = |r: &super::arnoldi::Ritz| r.mu.0.hypot(r.mu.1);
+        let outside = |r: &super::arnoldi::Ritz| modulus(r) > 1.0 + tol;
+        let confirmed = |r: &super::arnoldi::Ritz| r.residual <= RITZ_RESIDUAL || modulus(r) - r.residual > 1.0 + tol;
+        let mut found: Vec<super::arnoldi::Ritz> = rest.iter().copied().filter(|r| r.residual <= RITZ_RESIDUAL || (outside(r) && confirmed(r))).collect();
+        found.sort_by(|a, b| modulus(b).total_cmp(&modulus(a)));
+        let mu: Vec<(f64, f64)> = pair.iter().chain(&found).map(|r| r.mu).collect();
+        let stable = floquet::stable(&mu, trivial, tol);
+        // what a stable reading would leave unresolved: a Ritz value outside the circle within
+        // its residual of it, a third value inside the disc in which the orbit's pair splits
+        // (a K:1 tongue's pair at +1), or growth along a Ritz vector
+        let disc = pair.iter().map(|r| r.residual.sqrt()).fold(0.0, f64::max);
+        let gain = rest.iter().map(|r| (modulus(r).powi(2) + r.residual.powi(2)).sqrt() - 1.0).fold(0.0, f64::max);
+        let unresolved = if let Some(r) = rest.iter().find(|r| outside(r) && !confirmed(r)) {
+            Some(Unresolved::Outside { modulus: modulus(r), residual: r.residual })
+        } else if let Some(r) = rest.first().filter(|r| (r.mu.0 - 1.0).hypot(r.mu.1) <= disc) {
+            Some(Unresolved::NearPair { distance: (r.mu.0 - 1.0).hypot(r.mu.1), disc })
+        } else if gain > GAIN_ABOVE {
+            Some(Unresolved::Gain(gain))
+        } else {
+            None
+        };
         tracing::debug!(
             ritz = ritz.len(),
             found = found.len(),
             worst_residual = ritz.iter().map(|r| r.residual).fold(0.0, f64::max),
+            gain,
+            stable,
+            unresolved = unresolved.map(|u| u.to_string()).as_deref().unwrap_or("none"),
             "finish: Arnoldi multipliers"
         );
-        let mu: Vec<(f64, f64)> = by_distance[..near].iter().chain(&found).map(|r| r.mu).collect();
-        let stable = floquet::stable(&mu, trivial, self.params.stability_tolerance);
-        Ok((mu, stable))
+        match unresolved {
+            Some(u) if stable => Ok(Err(u)),
+            _ => Ok(Ok((mu, stable))),
+        }
+    }
+}
+
+/// The multipliers a matrix-free point stores and whether they say it is stable.
+type Reading = (Vec<(f64, f64)>, bool);
+
+/// Why a matrix-free stable reading was not trusted ([`Continuation::arnoldi_multipliers`]).
+#[derive(Clone, Copy, Debug)]
+pub(super) enum Unresolved {
+    /// a Ritz value outside the unit circle by more than the stability tolerance but within its
+    /// residual (plus the tolerance) of it
+    Outside { modulus: f64, residual: f64 },
+    /// a Ritz value besides the orbit's pair within `disc`, the root of the pair's residuals, of +1
+    NearPair { distance: f64, disc: f64 },
+    /// `|Φ x|_E - 1` along a Ritz vector above [`GAIN_ABOVE`]
+    Gain(f64),
+}
+
+impl std::fmt::Display for Unresolved {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Unresolved::Outside { modulus, residual } => write!(f, "a Ritz value of modulus {modulus:.6} with residual {residual:.1e}"),
+            Unresolved::NearPair { distance, disc } => write!(f, "a Ritz value {distance:.1e} from +1, inside the orbit's pair's disc {disc:.1e}"),
+            Unresolved::Gain(g) => write!(f, "a Ritz vector gaining {g:.1e} of its energy norm"),
+        }
     }
 }

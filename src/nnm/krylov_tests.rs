@@ -228,3 +228,43 @@ fn matrix_free_stability_labels_agree_through_a_tongue() {
     );
     assert!(unstable >= 2, "the branch met {unstable} unstable points");
 }
+
+/// An unstable orbit whose multipliers Arnoldi does not resolve reads unstable: the 20-element
+/// cc NNM1 branch into its 5:1 tongue traced matrix-free with 4 Arnoldi blocks (96 vectors of
+/// 2n = 114), where the first unstable orbits' multiplier off the circle (|μ| = 1.0095 to
+/// 1.021) is a Ritz value inside it with a residual of 0.1, or one outside within its residual:
+/// those points are finished with the full monodromy, and every label from seq 40 on is the
+/// direct one at the same orbit (the 8 blocks of the default hold the whole space here:
+/// [`matrix_free_stability_labels_agree_through_a_tongue`]).
+#[test]
+fn an_unstable_orbit_arnoldi_does_not_resolve_reads_unstable() {
+    let m = cc_model(20, "lumped");
+    let mut p = krylov(small_params(50));
+    p.continuation.initial_step = 0.2;
+    p.continuation.max_step = 0.2;
+    p.integrator.half_period = true;
+    let mut c = Continuation::with_params(m.as_ref(), p);
+    c.krylov.arnoldi_blocks = Some(4);
+    let mut sink = Collect { points: vec![] };
+    c.run(None, 0, &mut sink).unwrap();
+    let mut unstable = 0;
+    for k in sink.points.iter().filter(|k| k.seq >= 40) {
+        let cp = &k.checkpoint;
+        let ev = c.shooter.evaluate(&cp.q_base, &[], &vec![0.0; m.ndof()], cp.period_s, Some(Columns::ALL), &mut Silent).unwrap();
+        let direct = crate::floquet::multipliers(m.as_ref(), &c.shooter.monodromy(&ev).unwrap()).unwrap();
+        let stable = crate::floquet::stable(&direct, 0, 1e-5);
+        let top = direct.iter().map(|z| z.0.hypot(z.1)).fold(0.0f64, f64::max);
+        eprintln!(
+            "seq {}: {:.3} Hz, direct largest |μ| {top:.6}, krylov {} ({} multipliers)",
+            k.seq,
+            k.frequency_hz,
+            if k.stable { "stable" } else { "unstable" },
+            k.multipliers.len()
+        );
+        unstable += usize::from(!stable);
+        assert_eq!(k.stable, stable, "seq {}: largest |μ| {top:.6}", k.seq);
+    }
+    eprintln!("{} fallbacks, {} finished matrix-free, {} renewed", c.krylov.fallbacks, c.krylov.finished, c.krylov.renewed);
+    assert!(unstable >= 3, "{unstable} unstable orbits from seq 40");
+    assert!(c.krylov.fallbacks >= 3, "{} fallbacks", c.krylov.fallbacks);
+}
