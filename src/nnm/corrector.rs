@@ -34,11 +34,10 @@ const TANGENT_TOLERANCE: f64 = 1e-10;
 
 /// Matrix-free multipliers ([`Continuation::arnoldi_multipliers`]): the start block spans the
 /// planes of this many lowest linear modes (2 perturbations each, 3 sweeps of 8 lanes), and
-/// the Krylov space this many blocks (192 vectors). Near +1 (the orbit's own pair, and a K:1
-/// tongue's) the multipliers cluster into a nearly defective block whose Ritz values err by
-/// a root of their residual: in the 5:1 tongue of the 20-element cc NNM1 branch 4 blocks left
-/// that cluster's residuals at 1e-5 and read |μ| = 1.0095 as 1; at 40 elements 8 blocks still
-/// read the tongue's first unstable orbit (|μ| = 1.0017) as stable (docs/method.md).
+/// the Krylov space this many blocks (192 vectors). A multiplier off the circle in a Krein
+/// collision is nearly defective: on the 40-element cc NNM1 branch its Ritz value matched the
+/// direct one to 1e-6 with a residual of 5e-6 to 2e-4 (docs/method.md, "Where Arnoldi may
+/// miss a multiplier").
 const ARNOLDI_MODES: usize = 12;
 const ARNOLDI_BLOCKS: usize = 8;
 
