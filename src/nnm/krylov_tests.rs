@@ -235,7 +235,8 @@ fn matrix_free_stability_labels_agree_through_a_tongue() {
 /// 1.021) is a Ritz value inside it with a residual of 0.1, or one outside within its residual:
 /// those points are finished with the full monodromy, and every label from seq 40 on is the
 /// direct one at the same orbit (the 8 blocks of the default hold the whole space here:
-/// [`matrix_free_stability_labels_agree_through_a_tongue`]).
+/// [`matrix_free_stability_labels_agree_through_a_tongue`]). Resumed from a stored checkpoint
+/// before them, the branch through the fallbacks is the same bits.
 #[test]
 fn an_unstable_orbit_arnoldi_does_not_resolve_reads_unstable() {
     let m = cc_model(20, "lumped");
@@ -243,7 +244,7 @@ fn an_unstable_orbit_arnoldi_does_not_resolve_reads_unstable() {
     p.continuation.initial_step = 0.2;
     p.continuation.max_step = 0.2;
     p.integrator.half_period = true;
-    let mut c = Continuation::with_params(m.as_ref(), p);
+    let mut c = Continuation::with_params(m.as_ref(), p.clone());
     c.krylov.arnoldi_blocks = Some(4);
     let mut sink = Collect { points: vec![] };
     c.run(None, 0, &mut sink).unwrap();
@@ -267,4 +268,16 @@ fn an_unstable_orbit_arnoldi_does_not_resolve_reads_unstable() {
     eprintln!("{} fallbacks, {} finished matrix-free, {} renewed", c.krylov.fallbacks, c.krylov.finished, c.krylov.renewed);
     assert!(unstable >= 3, "{unstable} unstable orbits from seq 40");
     assert!(c.krylov.fallbacks >= 3, "{} fallbacks", c.krylov.fallbacks);
+    let split = 45;
+    let cp = crate::store::checkpoint::decode(&crate::store::checkpoint::encode(&sink.points[split - 1].checkpoint)).unwrap();
+    let mut resumed = Continuation::with_params(m.as_ref(), p);
+    resumed.krylov.arnoldi_blocks = Some(4);
+    let mut rest = Collect { points: vec![] };
+    resumed.run(Some(cp), split, &mut rest).unwrap();
+    assert!(resumed.krylov.fallbacks >= 3, "{} fallbacks after the resume", resumed.krylov.fallbacks);
+    assert_eq!(rest.points.len(), sink.points.len() - split);
+    for (a, b) in rest.points.iter().zip(&sink.points[split..]) {
+        assert_eq!(crate::store::checkpoint::encode(&a.checkpoint), crate::store::checkpoint::encode(&b.checkpoint), "seq {}", a.seq);
+        assert_eq!(a, b, "seq {}", a.seq);
+    }
 }
