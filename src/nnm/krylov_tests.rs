@@ -175,6 +175,16 @@ fn matrix_free_tangent_and_multipliers_match_the_direct_ones() {
     }
 }
 
+/// The matrix-free parameters of the 20-element branches through the 5:1 tongue: `points`
+/// points in steps of 0.2, half periods.
+fn through_the_tongue(points: usize) -> Params {
+    let mut p = krylov(small_params(points));
+    p.continuation.initial_step = 0.2;
+    p.continuation.max_step = 0.2;
+    p.integrator.half_period = true;
+    p
+}
+
 /// The clamped-clamped NNM1 branch of 20 elements into its 5:1 tongue with NNM3 traced
 /// matrix-free, and every step taken again by the direct solver from the same checkpoint:
 /// the stability labels agree, unstable points (inside the tongue) included. Here 2n = 114
@@ -184,10 +194,7 @@ fn matrix_free_tangent_and_multipliers_match_the_direct_ones() {
 #[test]
 fn matrix_free_stability_labels_agree_through_a_tongue() {
     let m = cc_model(20, "lumped");
-    let mut p = krylov(small_params(60));
-    p.continuation.initial_step = 0.2;
-    p.continuation.max_step = 0.2;
-    p.integrator.half_period = true;
+    let mut p = through_the_tongue(60);
     let mut c = Continuation::with_params(m.as_ref(), p.clone());
     let mut sink = Collect { points: vec![] };
     c.run(None, 0, &mut sink).unwrap();
@@ -240,10 +247,7 @@ fn matrix_free_stability_labels_agree_through_a_tongue() {
 #[test]
 fn an_unstable_orbit_arnoldi_does_not_resolve_reads_unstable() {
     let m = cc_model(20, "lumped");
-    let mut p = krylov(small_params(50));
-    p.continuation.initial_step = 0.2;
-    p.continuation.max_step = 0.2;
-    p.integrator.half_period = true;
+    let p = through_the_tongue(50);
     let mut c = Continuation::with_params(m.as_ref(), p.clone());
     c.krylov.arnoldi_blocks = Some(4);
     let mut sink = Collect { points: vec![] };
