@@ -3,7 +3,7 @@
 //! parallelism is chosen by the caller, never by a global default).
 
 use faer::linalg::triangular_solve::solve_lower_triangular_in_place;
-use faer::{Mat, MatRef, Par, Side};
+use faer::{Mat, MatMut, MatRef, Par, Side};
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum DenseError {
@@ -144,6 +144,26 @@ pub fn balanced_eigenvalues(phi: &[f64], n: usize, a: &[f64], b: &[f64]) -> Resu
     c.as_mut().subrows_mut(n, n).copy_from(&bot);
     let ev = c.eigenvalues().map_err(|_| DenseError::NoConvergence)?;
     Ok(ev.into_iter().map(|z| (z.re, z.im)).collect())
+}
+
+/// `Aᵀ B` (`ka x kb`, column-major) of the column-major `len x ka` and `len x kb` matrices.
+pub fn transpose_times(a: &[f64], b: &[f64], len: usize, ka: usize, kb: usize) -> Vec<f64> {
+    let mut out = vec![0.0; ka * kb];
+    faer::linalg::matmul::matmul(
+        MatMut::from_column_major_slice_mut(&mut out, ka, kb),
+        faer::Accum::Replace,
+        view(a, len, ka).transpose(),
+        view(b, len, kb),
+        1.0,
+        Par::Seq,
+    );
+    out
+}
+
+/// `C -= A B` in place: `C` is `len x m`, `A` `len x k`, `B` `k x m`, all column-major.
+pub fn subtract_product(c: &mut [f64], a: &[f64], b: &[f64], len: usize, k: usize, m: usize) {
+    assert_eq!(c.len(), len * m, "slice length does not match {len}x{m}");
+    faer::linalg::matmul::matmul(MatMut::from_column_major_slice_mut(c, len, m), faer::Accum::Add, view(a, len, k), view(b, k, m), -1.0, Par::Seq);
 }
 
 /// `A B` of two `n x n` column-major matrices.

@@ -19,6 +19,17 @@ pub(super) struct Ritz {
     pub residual: f64,
 }
 
+impl Ritz {
+    /// The Ritz value `ν²` of `A²` from that of `A` with the same vector `x`: `A² x - ν² x = (A +
+    /// ν) f` for `f = A x - ν x`, whose E-norm is at most `(|ν| + 1) |f|_E` for an `A` that
+    /// keeps the energy norm (the linearised conservative flow, to the gains that stability
+    /// is about).
+    pub fn squared(self) -> Ritz {
+        let (re, im) = self.mu;
+        Ritz { mu: (re * re - im * im, 2.0 * re * im), residual: (re.hypot(im) + 1.0) * self.residual }
+    }
+}
+
 /// Basis vectors whose E-norm falls below this fraction of what they had before
 /// orthogonalisation are dropped (the space is exhausted in that direction).
 const DEPENDENT: f64 = 1e-10;
@@ -26,6 +37,8 @@ const DEPENDENT: f64 = 1e-10;
 /// The Ritz pairs of `apply` (Φ on `m` column-major vectors of length `len`) on the block
 /// Krylov space of the column-major `start` block (`start.len() / len` vectors): `steps`
 /// applications of Φ to a block, fewer when the space is exhausted. `energy(z)` is `E z`.
+/// The basis, its `E V` and the images are kept column-major, so that the orthogonalisation
+/// and the Rayleigh-Ritz matrices are matrix products.
 pub(super) fn block_arnoldi(
     mut apply: impl FnMut(&[f64], usize) -> Vec<f64>,
     energy: impl Fn(&[f64]) -> Vec<f64>,
@@ -33,58 +46,41 @@ pub(super) fn block_arnoldi(
     len: usize,
     steps: usize,
 ) -> Result<Vec<Ritz>, dense::DenseError> {
-    let mut basis: Vec<Vec<f64>> = Vec::new();
-    let mut ebasis: Vec<Vec<f64>> = Vec::new();
-    let mut images: Vec<Vec<f64>> = Vec::new();
-    let mut block = orthonormalise(start.chunks_exact(len), &mut basis, &mut ebasis, &energy);
+    let (mut basis, mut ebasis, mut images) = (Vec::new(), Vec::new(), Vec::new());
+    let mut block = orthonormalise(start, len, &mut basis, &mut ebasis, &energy);
     for step in 0..steps {
         if block == 0 {
             break;
         }
-        let first = basis.len() - block;
-        let flat: Vec<f64> = basis[first..].concat();
-        let w = apply(&flat, block);
-        images.extend(w.chunks_exact(len).map(|c| c.to_vec()));
+        let first = basis.len() - block * len;
+        let w = apply(&basis[first..], block);
+        images.extend_from_slice(&w);
         if step + 1 == steps {
             break;
         }
-        let fresh: Vec<Vec<f64>> = images[first..].to_vec();
-        block = orthonormalise(fresh.iter().map(|v| v.as_slice()), &mut basis, &mut ebasis, &energy);
+        block = orthonormalise(&w, len, &mut basis, &mut ebasis, &energy);
     }
     // (a last block that was never applied has no image: leave it out)
     let d = images.len();
-    rayleigh_ritz(&basis[..d], &ebasis[..d], &images, &energy)
+    rayleigh_ritz(&basis[..d], &ebasis[..d], &images, len, &energy)
 }
 
-/// The Ritz pairs of the E-orthonormal `basis` (with `E v` in `ebasis`) whose images are
-/// `images`, with their exact residuals.
-fn rayleigh_ritz(basis: &[Vec<f64>], ebasis: &[Vec<f64>], images: &[Vec<f64>], energy: &impl Fn(&[f64]) -> Vec<f64>) -> Result<Vec<Ritz>, dense::DenseError> {
-    let d = images.len();
+/// The Ritz pairs of the E-orthonormal `basis` (column-major, `E V` in `ebasis`) whose images
+/// are `images`, with their exact residuals.
+fn rayleigh_ritz(basis: &[f64], ebasis: &[f64], images: &[f64], len: usize, energy: &impl Fn(&[f64]) -> Vec<f64>) -> Result<Vec<Ritz>, dense::DenseError> {
+    let d = images.len() / len;
     if d == 0 {
         return Ok(Vec::new());
     }
-    let mut h = vec![0.0; d * d];
-    for j in 0..d {
-        for i in 0..d {
-            h[j * d + i] = dot(&ebasis[i], &images[j]);
-        }
-    }
+    let h = dense::transpose_times(ebasis, images, len, d, d);
     // F = Φ V - V H is what V misses of each image; |F y|_E² = y* G y, G = Fᵀ E F
-    let f: Vec<Vec<f64>> = (0..d)
-        .map(|j| {
-            let mut fj = images[j].clone();
-            for (i, v) in basis.iter().enumerate() {
-                let c = h[j * d + i];
-                fj.iter_mut().zip(v).for_each(|(a, b)| *a -= c * b);
-            }
-            fj
-        })
-        .collect();
-    let ef: Vec<Vec<f64>> = f.iter().map(|v| energy(v)).collect();
-    let mut g = vec![0.0; d * d];
+    let mut f = images.to_vec();
+    dense::subtract_product(&mut f, basis, &h, len, d, d);
+    let ef: Vec<f64> = f.chunks_exact(len).flat_map(energy).collect();
+    let mut g = dense::transpose_times(&f, &ef, len, d, d);
     for j in 0..d {
-        for i in 0..=j {
-            let x = dot(&f[i], &ef[j]);
+        for i in 0..j {
+            let x = 0.5 * (g[j * d + i] + g[i * d + j]);
             g[j * d + i] = x;
             g[i * d + j] = x;
         }
@@ -97,43 +93,51 @@ fn rayleigh_ritz(basis: &[Vec<f64>], ebasis: &[Vec<f64>], images: &[Vec<f64>], e
             let y = &vectors[k * d..(k + 1) * d];
             let mut r2 = 0.0;
             for j in 0..d {
-                for i in 0..d {
-                    r2 += (y[i].0 * y[j].0 + y[i].1 * y[j].1) * g[j * d + i];
-                }
+                let (gy_re, gy_im) = (0..d).fold((0.0, 0.0), |(re, im), i| (re + g[j * d + i] * y[i].0, im + g[j * d + i] * y[i].1));
+                r2 += y[j].0 * gy_re + y[j].1 * gy_im;
             }
             Ritz { mu, residual: r2.max(0.0).sqrt() }
         })
         .collect())
 }
 
-/// Appends the E-orthonormalised `candidates` (modified Gram-Schmidt, twice) to `basis` and
-/// their `E v` to `ebasis`, dropping dependent ones; returns how many were appended.
-fn orthonormalise<'a>(
-    candidates: impl Iterator<Item = &'a [f64]>,
-    basis: &mut Vec<Vec<f64>>,
-    ebasis: &mut Vec<Vec<f64>>,
-    energy: &impl Fn(&[f64]) -> Vec<f64>,
-) -> usize {
+/// Appends the E-orthonormalised columns of `candidates` (column-major, length `len`) to
+/// `basis` and their `E v` to `ebasis`, dropping dependent ones; returns how many were
+/// appended. Against the basis: block classical Gram-Schmidt, twice (two products); within
+/// the block: modified Gram-Schmidt, twice.
+fn orthonormalise(candidates: &[f64], len: usize, basis: &mut Vec<f64>, ebasis: &mut Vec<f64>, energy: &impl Fn(&[f64]) -> Vec<f64>) -> usize {
+    let (m, d) = (candidates.len() / len, basis.len() / len);
+    let before: Vec<f64> = candidates.chunks_exact(len).map(|c| dot(c, &energy(c)).sqrt()).collect();
+    let mut x = candidates.to_vec();
+    if d > 0 {
+        for _ in 0..2 {
+            let c = dense::transpose_times(ebasis, &x, len, d, m);
+            dense::subtract_product(&mut x, basis, &c, len, d, m);
+        }
+    }
     let mut added = 0;
-    for c in candidates {
-        let mut v = c.to_vec();
-        let before = dot(&v, &energy(&v)).sqrt();
+    for (v, before) in x.chunks_exact_mut(len).zip(before) {
+        // a basis of the whole space is complete: what is left of a candidate is round-off,
+        // which the energy norm's spread (K_0 against M) can lift above the dependence test
+        if d + added == len {
+            break;
+        }
         if !(before > 0.0 && before.is_finite()) {
             continue;
         }
         for _ in 0..2 {
-            for (b, eb) in basis.iter().zip(ebasis.iter()) {
-                let d = dot(&v, eb);
-                v.iter_mut().zip(b).for_each(|(x, y)| *x -= d * y);
+            for k in d..d + added {
+                let c = dot(v, &ebasis[k * len..(k + 1) * len]);
+                v.iter_mut().zip(&basis[k * len..(k + 1) * len]).for_each(|(x, y)| *x -= c * y);
             }
         }
-        let ev = energy(&v);
-        let after = dot(&v, &ev).sqrt();
+        let ev = energy(v);
+        let after = dot(v, &ev).sqrt();
         if !(after > DEPENDENT * before) {
             continue;
         }
-        basis.push(v.iter().map(|x| x / after).collect());
-        ebasis.push(ev.iter().map(|x| x / after).collect());
+        basis.extend(v.iter().map(|x| x / after));
+        ebasis.extend(ev.iter().map(|x| x / after));
         added += 1;
     }
     added
