@@ -30,7 +30,7 @@ fn main() -> Result<(), String> {
     for (p, cp) in points.iter().zip(&checkpoints) {
         let mut rec = ModalRecorder::new(m, &modes);
         replay(m, &spec, cp, &mut rec)?;
-        let e = harmonic_energies(&rec.samples, &modes);
+        let e = harmonic_energies(&rec.samples(), &modes);
         let total: f64 = e.iter().flatten().sum();
         let share = e[mode - 1].get(k).copied().unwrap_or(0.0) / total;
         if all {

@@ -12,35 +12,46 @@ use serde::{Deserialize, Serialize};
 /// Records the modal coordinates of every step of one period (N_s x modes numbers).
 pub struct ModalRecorder<'a> {
     model: &'a dyn Model,
-    /// `M φ_k` for the recorded modes
-    mphi: Vec<Vec<f64>>,
-    d: Vec<f64>,
-    /// per step, the modal coordinates
-    pub samples: Vec<Vec<f64>>,
+    /// `M φ_k` for the recorded modes, column-major `n x modes`
+    mphi: Vec<f64>,
+    modes: usize,
+    /// per step, the displacement `log(q_ref⁻¹ q)`, column-major `n x steps`
+    displacements: Vec<f64>,
 }
 
 impl<'a> ModalRecorder<'a> {
     pub fn new(model: &'a dyn Model, modes: &[Mode]) -> Self {
         let n = model.ndof();
-        let mphi = modes
-            .iter()
-            .map(|m| {
-                let mut v = vec![0.0; n];
-                model.mass().mul_t_vec_add(1.0, &m.shape, &mut v);
-                v
-            })
-            .collect();
-        ModalRecorder { model, mphi, d: vec![0.0; n], samples: Vec::new() }
+        let mut mphi = vec![0.0; n * modes.len()];
+        for (m, out) in modes.iter().zip(mphi.chunks_exact_mut(n.max(1))) {
+            model.mass().mul_t_vec_add(1.0, &m.shape, out);
+        }
+        ModalRecorder { model, mphi, modes: modes.len(), displacements: Vec::new() }
+    }
+
+    /// Per step observed, the modal coordinates `φ_kᵀ M d`: one matrix product over the
+    /// period instead of one per step (at 240 elements the 717 modes' projections of every step
+    /// were an eighth of a matrix-free point).
+    pub fn samples(&self) -> Vec<Vec<f64>> {
+        let n = self.model.ndof();
+        let steps = self.displacements.len() / n.max(1);
+        if n == 0 || steps == 0 || self.modes == 0 {
+            return vec![Vec::new(); steps];
+        }
+        let c = crate::linalg::dense::transpose_times(&self.mphi, &self.displacements, n, self.modes, steps);
+        c.chunks_exact(self.modes).map(<[f64]>::to_vec).collect()
     }
 }
 
 impl Observer for ModalRecorder<'_> {
     fn observe(&mut self, step: usize, _t: f64, s: &State) {
         if step == 0 {
-            self.samples.clear();
+            self.displacements.clear();
         }
-        self.model.difference(self.model.reference(), &s.q, &mut self.d);
-        self.samples.push(self.mphi.iter().map(|m| m.iter().zip(&self.d).map(|(a, b)| a * b).sum()).collect());
+        let n = self.model.ndof();
+        let at = self.displacements.len();
+        self.displacements.resize(at + n, 0.0);
+        self.model.difference(self.model.reference(), &s.q, &mut self.displacements[at..]);
     }
 }
 

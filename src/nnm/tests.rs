@@ -536,7 +536,7 @@ fn an_orbit_that_does_not_close_over_its_full_period_is_not_kept() {
     assert!(!c.closes(&p));
 }
 
-fn model_of(text: &str, ne: usize, edit: impl Fn(&mut JobSpec)) -> Box<dyn Model> {
+pub(super) fn model_of(text: &str, ne: usize, edit: impl Fn(&mut JobSpec)) -> Box<dyn Model> {
     let mut spec = JobSpec::from_json(text).unwrap();
     spec.beam.elements = ne;
     edit(&mut spec);
@@ -775,7 +775,7 @@ fn branch_switching_at_a_floquet_crossing_enters_the_41_1_tongue() {
     let share = |cp: &Checkpoint| {
         let mut rec = super::harmonics::ModalRecorder::new(m, &modes);
         crate::job::history::replay(m, &spec, cp, &mut rec).unwrap();
-        let e = super::harmonics::harmonic_energies(&rec.samples, &modes);
+        let e = super::harmonics::harmonic_energies(&rec.samples(), &modes);
         e[10][41] / e.iter().flatten().sum::<f64>()
     };
     let mut c = Continuation::with_params(

@@ -138,7 +138,7 @@ pub fn measure(run: &PaperRun, progress: &(dyn Fn(&str) + Sync)) -> Result<RunFa
         let mut rec = ModalRecorder::new(m, &modes);
         for p in &points {
             replay(m, spec, &p.checkpoint, &mut rec).map_err(|e| format!("{}: point {}: {e}", run.name, p.seq))?;
-            let e = harmonic_energies(&rec.samples, &modes);
+            let e = harmonic_energies(&rec.samples(), &modes);
             let total: f64 = e.iter().flatten().sum();
             for (q, out) in &mut shares {
                 let at = |k: usize| e.get(k).and_then(|row| row.get(q.harmonic)).copied().unwrap_or(0.0) / total;
