@@ -5,8 +5,13 @@
 //! of points the matrix-free solver finished in full because Arnoldi left their stability
 //! unresolved (fallbacks).
 //!
+//! With `own`, each matrix-free point is compared with the direct multipliers of its own orbit
+//! (the full monodromy at its checkpoint) instead: on fine meshes a direct re-stepping costs
+//! far more than the branch.
+//!
 //! ```sh
-//! cargo run --example krylov_labels -- 40 250     # elements, points
+//! cargo run --example krylov_labels -- 40 250        # elements, points
+//! cargo run --example krylov_labels -- 120 200 own   # against each orbit's own monodromy
 //! ```
 
 use lienm::job::{JobSpec, build};
@@ -30,7 +35,11 @@ fn label(stable: bool) -> &'static str {
 
 fn main() -> Result<(), String> {
     let args: Vec<String> = std::env::args().collect();
-    let [_, elements, points] = &args[..] else { return Err("usage: krylov_labels ELEMENTS POINTS".into()) };
+    let (elements, points, own) = match &args[..] {
+        [_, e, p] => (e, p, false),
+        [_, e, p, o] if o == "own" => (e, p, true),
+        _ => return Err("usage: krylov_labels ELEMENTS POINTS [own]".into()),
+    };
     let (elements, points): (usize, usize) = (elements.parse().map_err(|_| "ELEMENTS: a number")?, points.parse().map_err(|_| "POINTS: a number")?);
     let mut spec = JobSpec::from_json(include_str!("../jobs/cc-nnm1-se2.json")).map_err(|e| e.to_string())?;
     spec.beam.elements = elements;
@@ -43,14 +52,18 @@ fn main() -> Result<(), String> {
     let wall = t.elapsed().as_secs_f64();
     let k = krylov.krylov_state();
     println!(
-        "{elements} elements (n = {}): {} points ({}) in {wall:.1} s matrix-free: {} finished matrix-free, {} renewed, {} fallbacks",
+        "{elements} elements (n = {}): {} points ({}) in {wall:.1} s matrix-free: {} finished matrix-free ({} by the half-period map), {} renewed, {} fallbacks",
         m.ndof(),
         branch.0.len(),
         stop.as_str(),
         k.finished,
+        k.half_maps,
         k.renewed,
         k.fallbacks
     );
+    if own {
+        return against_own_monodromy(m, &branch.0);
+    }
     let mut direct = Continuation::with_params(m, params(points, LinearSolver::Direct));
     let mut scratch = Collect(Vec::new());
     let (mut differ, mut unstable) = (0, 0);
@@ -81,5 +94,45 @@ fn main() -> Result<(), String> {
         }
     }
     println!("\n{} steps compared: {unstable} unstable by the direct solver, {differ} labels differ", branch.0.len() - 1);
+    Ok(())
+}
+
+/// Each point's label against the direct multipliers of its own orbit: all 2n + 1 columns at
+/// its checkpoint, the full monodromy and its eigenvalues, the direct solver's test.
+fn against_own_monodromy(m: &dyn lienm::model::Model, points: &[lienm::nnm::BranchPoint]) -> Result<(), String> {
+    let p = params(points.len(), LinearSolver::Direct);
+    let tolerance = p.continuation.stability_tolerance;
+    let mut shooter = lienm::nnm::Shooter::new(m, &p.integrator);
+    let zero = vec![0.0; shooter.unknowns()];
+    let top = |mu: &[(f64, f64)]| mu.iter().map(|z| z.0.hypot(z.1)).fold(0.0, f64::max);
+    let (mut differ, mut unstable) = (0, 0);
+    println!("\n| seq | f (Hz) | amplitude | krylov | direct | largest |μ| krylov | largest |μ| direct |");
+    println!("|---|---|---|---|---|---|---|");
+    for k in points {
+        let cp = &k.checkpoint;
+        let ev = shooter
+            .evaluate(&cp.q_base, &cp.v_base, &zero, cp.period_s, Some(lienm::integrate::Columns::ALL), &mut lienm::integrate::Silent)
+            .map_err(|e| format!("seq {}: {e}", k.seq))?;
+        let phi = shooter.monodromy(&ev).ok_or("a monodromy")?;
+        let mu = lienm::floquet::multipliers(m, &phi).map_err(|e| e.to_string())?;
+        let stable = lienm::floquet::stable(&mu, 0, tolerance);
+        unstable += usize::from(!stable);
+        differ += usize::from(stable != k.stable);
+        if !stable || !k.stable {
+            let km: Vec<(f64, f64)> = k.multipliers.iter().map(|z| (z[0], z[1])).collect();
+            println!(
+                "| {} | {:.3} | {:.3} | {} | {} | {:.6} | {:.6} |{}",
+                k.seq,
+                k.frequency_hz,
+                k.probes[0][0],
+                label(k.stable),
+                label(stable),
+                top(&km),
+                top(&mu),
+                if stable != k.stable { " differ" } else { "" }
+            );
+        }
+    }
+    println!("\n{} points compared: {unstable} unstable by the direct monodromy, {differ} labels differ", points.len());
     Ok(())
 }

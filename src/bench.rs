@@ -557,6 +557,8 @@ struct SolverRow {
     renewed: usize,
     /// points whose Arnoldi reading was left unresolved and finished in full
     fallbacks: usize,
+    /// points whose Arnoldi ran on the half-period map (orbits that are their own half turn)
+    half_maps: usize,
     tangent_directions: f64,
     arnoldi_perturbations: f64,
     multipliers: f64,
@@ -583,9 +585,9 @@ fn solver_row(spec: &JobSpec, elements: usize) -> Result<SolverRow, String> {
         Step::Stop(s) => return Err(format!("second point: {}", s.as_str())),
     };
     let (s0, d0, _) = krylov.krylov_counts();
-    let (renewed0, fallbacks0, tangent0, arnoldi0) = {
+    let (renewed0, fallbacks0, tangent0, arnoldi0, half0) = {
         let k = krylov.krylov_state();
-        (k.renewed, k.fallbacks, k.tangent_directions, k.arnoldi_perturbations)
+        (k.renewed, k.fallbacks, k.tangent_directions, k.arnoldi_perturbations, k.half_maps)
     };
     let t = Instant::now();
     let pk = match krylov.step_from(&p1.checkpoint, &mut sink).map_err(|e| e.to_string())? {
@@ -608,8 +610,8 @@ fn solver_row(spec: &JobSpec, elements: usize) -> Result<SolverRow, String> {
     let next_krylov_ms = 1e3 * t.elapsed().as_secs_f64() / NEXT_POINTS as f64;
     let k = krylov.krylov_state();
     let per = |x: usize| x as f64 / (NEXT_POINTS + 1) as f64;
-    let (renewed, fallbacks, tangent_directions, arnoldi_perturbations) =
-        (k.renewed - renewed0, k.fallbacks - fallbacks0, per(k.tangent_directions - tangent0), per(k.arnoldi_perturbations - arnoldi0));
+    let (renewed, fallbacks, tangent_directions, arnoldi_perturbations, half_maps) =
+        (k.renewed - renewed0, k.fallbacks - fallbacks0, per(k.tangent_directions - tangent0), per(k.arnoldi_perturbations - arnoldi0), k.half_maps - half0);
     let mut params = build::params(&spec, 1);
     params.integrator.linear_solver = LinearSolver::Direct;
     let mut direct = crate::nnm::Continuation::with_params(m, params.clone());
@@ -666,6 +668,7 @@ fn solver_row(spec: &JobSpec, elements: usize) -> Result<SolverRow, String> {
         next_points: NEXT_POINTS,
         renewed,
         fallbacks,
+        half_maps,
         tangent_directions,
         arnoldi_perturbations,
         multipliers: per(found),
@@ -683,13 +686,13 @@ fn krylov_section(md: &mut String, meshes: &[usize], se3_meshes: &[usize], fines
     );
     let _ = writeln!(
         md,
-        "The clamped-clamped NNM1 job (`jobs/cc-nnm1-se2.json`: half-period shooting, 256 steps per period) on          each mesh; one thread. The parts are timed at the second branch point's orbit (best of 1-3): *plain* = one          full period without sensitivities; *direct eval* = the half period with the n + 1 corrector columns;          *dense solve* = the direct solver's SVD of its bordered system; *taped* = the half period with each step's          linearisation recorded; *direction* = one directional derivative over the taped steps. *Krylov          iteration* = taped + directions × direction, with the directions per GMRES solve of the step below;          *direct iteration* = direct eval + dense solve. *Step* = one whole continuation step (corrector, tangent,          multipliers; the direct solver's from the full 2n + 1-column evaluation) from the second point's checkpoint, each solver;          iterations direct/Krylov, the relative difference of the two points' frequencies and whether their          stability labels agree. The Krylov step finishes its point matrix-free (tangent by GMRES, multipliers by          block Arnoldi) unless it renews its preconditioner; *next Krylov* = the mean of the {NEXT_POINTS} matrix-free          steps after it, and over those four points: renewed preconditioners, fallbacks (points whose Arnoldi          reading left the stability unresolved, finished with the full evaluation), tangent directions, Arnoldi          perturbations and multipliers found per point. Ratios are in plain periods.\n"
+        "The clamped-clamped NNM1 job (`jobs/cc-nnm1-se2.json`: half-period shooting, 256 steps per period) on          each mesh; one thread. The parts are timed at the second branch point's orbit (best of 1-3): *plain* = one          full period without sensitivities; *direct eval* = the half period with the n + 1 corrector columns;          *dense solve* = the direct solver's SVD of its bordered system; *taped* = the half period with each step's          linearisation recorded; *direction* = one directional derivative over the taped steps. *Krylov          iteration* = taped + directions × direction, with the directions per GMRES solve of the step below;          *direct iteration* = direct eval + dense solve. *Step* = one whole continuation step (corrector, tangent,          multipliers; the direct solver's from the full 2n + 1-column evaluation) from the second point's checkpoint, each solver;          iterations direct/Krylov, the relative difference of the two points' frequencies and whether their          stability labels agree. The Krylov step finishes its point matrix-free (tangent by GMRES, multipliers by          block Arnoldi) unless it renews its preconditioner; *next Krylov* = the mean of the {NEXT_POINTS} matrix-free          steps after it, and over those four points: renewed preconditioners, fallbacks (points whose Arnoldi          reading left the stability unresolved, finished with the full evaluation), points whose Arnoldi ran on          the half-period map (an orbit that is its own half turn at T/2: each perturbation half a period), tangent          directions, Arnoldi perturbations and multipliers found per point. Ratios are in plain periods.\n"
     );
     let _ = writeln!(
         md,
-        "| model | elements | n | plain ms | direct eval ms | dense solve ms | full ms | taped ms | direction ms | directions/solve | direct iteration (periods) | Krylov iteration (periods) | step direct ms | step Krylov ms | step Krylov (periods) | iterations | Δf/f | labels | next Krylov (periods) | renewed | fallbacks | tangent directions | Arnoldi perturbations | multipliers |"
+        "| model | elements | n | plain ms | direct eval ms | dense solve ms | full ms | taped ms | direction ms | directions/solve | direct iteration (periods) | Krylov iteration (periods) | step direct ms | step Krylov ms | step Krylov (periods) | iterations | Δf/f | labels | next Krylov (periods) | renewed | fallbacks | half maps | tangent directions | Arnoldi perturbations | multipliers |"
     );
-    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     let se3 = se3_twin(&cc);
     for (name, spec, list) in [("SE(2)", &cc, meshes), ("SE(3)", &se3, se3_meshes), ("SE(2)", &cc, finest)] {
         for &ne in list {
@@ -697,7 +700,7 @@ fn krylov_section(md: &mut String, meshes: &[usize], se3_meshes: &[usize], fines
             let krylov_it = r.taped_ms + r.directions_per_solve * r.direction_ms;
             let direct_it = r.direct_eval_ms + r.dense_solve_ms;
             let row = format!(
-                "| {name} | {ne} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.2} | {:.1} | {:.1} | {:.1} | {:.0} | {:.0} | {:.1} | {}/{} | {:.1e} | {} | {:.1} | {}/{} | {}/{} | {:.1} | {:.0} | {:.0} |",
+                "| {name} | {ne} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.2} | {:.1} | {:.1} | {:.1} | {:.0} | {:.0} | {:.1} | {}/{} | {:.1e} | {} | {:.1} | {}/{} | {}/{} | {}/{} | {:.1} | {:.0} | {:.0} |",
                 r.ndof,
                 r.plain_ms,
                 r.direct_eval_ms,
@@ -719,6 +722,8 @@ fn krylov_section(md: &mut String, meshes: &[usize], se3_meshes: &[usize], fines
                 r.renewed,
                 r.next_points + 1,
                 r.fallbacks,
+                r.next_points + 1,
+                r.half_maps,
                 r.next_points + 1,
                 r.tangent_directions,
                 r.arnoldi_perturbations,

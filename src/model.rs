@@ -340,11 +340,43 @@ pub trait Model: Send + Sync {
         out.copy_from_slice(x);
     }
 
+    /// The half turn about the axis of a straight reference, when it maps the model onto itself:
+    /// as signs on the free dofs, `S(q_ref ∘ exp(d)) = q_ref ∘ exp(s ⊙ d)`, `s` = +1 along the
+    /// axis (axial translation, twist) and -1 across it ([`half_turn_signs`]); body velocities
+    /// and increments turn alike. On a planar model it is the reflection across the axis. It
+    /// fixes the straight reference, turns every strain and body velocity by `Ad` of the half
+    /// turn, which a section's principal stiffness and inertia do not see, and maps every support
+    /// onto itself (each fixes components, which only change sign). An orbit that is its own
+    /// half turn half a period on (an NNM of a straight beam) has the monodromy `(S Φ_{T/2})²`
+    /// ([`crate::nnm::Shooter::half_map_apply`]). `None` by default (a curved reference).
+    fn half_turn(&self) -> Option<Vec<f64>> {
+        None
+    }
+
     /// Configuration reached from the reference by a small displacement `amplitude * φ` of a
     /// mode shape φ (free dofs, local components), by an additive retraction on positions and
     /// angles: applying `exp(aφ)` nodewise would create spurious O(a²) axial strains
     /// (formulation.md §5.2).
     fn displaced(&self, phi: &[f64], amplitude: f64) -> Vec<f64>;
+}
+
+/// The signs of the half turn about a straight reference's axis ([`Model::half_turn`]) on dofs
+/// of these roles: +1 for the axial translation and the twist, -1 for the translations and
+/// rotations across the axis.
+pub fn half_turn_signs(roles: &[DofRole]) -> Vec<f64> {
+    roles.iter().map(|r| if matches!(r, DofRole::Axial | DofRole::Twist) { 1.0 } else { -1.0 }).collect()
+}
+
+/// `S q = q_ref ∘ exp(s ⊙ log(q_ref⁻¹ q))` of the model's half turn ([`Model::half_turn`]);
+/// `None` without one.
+pub fn half_turned(model: &dyn Model, q: &[f64]) -> Option<Vec<f64>> {
+    let s = model.half_turn()?;
+    let mut d = vec![0.0; model.ndof()];
+    model.difference(model.reference(), q, &mut d);
+    d.iter_mut().zip(&s).for_each(|(x, s)| *x *= s);
+    let mut out = vec![0.0; model.config_len()];
+    model.retract(model.reference(), &d, &mut out);
+    Some(out)
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

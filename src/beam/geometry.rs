@@ -48,6 +48,19 @@ impl Geometry {
         Geometry { nodes, radius_m: Some(r) }
     }
 
+    /// Every node on the line through the first along its frame's axis 1, every frame alike
+    /// (to 1e-12 of the length): the reference the half turn about that axis maps onto itself
+    /// ([`crate::model::Model::half_turn`]).
+    pub fn is_straight(&self) -> bool {
+        let (first, last) = (&self.nodes[0], &self.nodes[self.nodes.len() - 1]);
+        let scale = (last.translation() - first.translation()).norm().max(f64::MIN_POSITIVE);
+        let axis = first.rotation().column(0).into_owned();
+        self.nodes.iter().all(|h| {
+            let off = h.translation() - first.translation();
+            (h.rotation() - first.rotation()).abs().max() <= 1e-12 && (off - off.dot(&axis) * axis).norm() <= 1e-12 * scale
+        })
+    }
+
     pub fn elements(&self) -> usize {
         self.nodes.len() - 1
     }

@@ -225,7 +225,7 @@ pub struct Se3Beam {
     pub stiffness: SectionStiffness3,
     pub section_inertia: SectionInertia3,
     /// per element, the start offset `C_A` and `Ad_{C_A^{-1}}` (`δh_e = Ad_{C^{-1}} δh_A`)
-    offsets: Vec<Option<(Se3, Mat6)>>,
+    pub(super) offsets: Vec<Option<(Se3, Mat6)>>,
     inertia: Vec<Se3Inertia>,
     mass: BandMatrix,
     /// all zeros: every node at rest in its reference frame
@@ -784,6 +784,10 @@ impl Model for Se3Beam {
 
     /// Local components `[u1, u2, u3, ω1, ω2, ω3]`: axial, in-plane and out-of-plane
     /// translation (the section's axes 2 and 3), twist, two bending rotations.
+    fn half_turn(&self) -> Option<Vec<f64>> {
+        self.is_straight().then(|| crate::model::half_turn_signs(&self.dof_roles()))
+    }
+
     fn dof_roles(&self) -> Vec<DofRole> {
         const ROLES: [DofRole; 6] = [DofRole::Axial, DofRole::Transverse, DofRole::Lateral, DofRole::Twist, DofRole::Rotation, DofRole::Rotation];
         self.dofs.node_dofs.iter().flat_map(|d| d.iter().zip(ROLES).filter(|(i, _)| i.is_some()).map(|(_, r)| r)).collect()

@@ -43,19 +43,29 @@ impl Se3Beam {
         if ends.iter().any(|d| d[1].is_some() != d[2].is_some() || d[4].is_some() != d[5].is_some()) {
             return None;
         }
+        if !self.is_straight() {
+            return None;
+        }
         let h0 = self.reference_frame(0);
         let d = h0.r.column(0).into_owned();
-        let scale = (self.reference_frame(self.nodes() - 1).x - h0.x).norm().max(f64::MIN_POSITIVE);
-        for j in 1..self.nodes() {
-            let h = self.reference_frame(j);
-            let off = h.x - h0.x;
-            if (h.r - h0.r).abs().max() > SAME.sqrt() || (off - off.dot(&d) * d).norm() > SAME.sqrt() * scale {
-                return None;
-            }
-        }
         let p = h0.x;
         let twist = p.cross(&d);
         Some(Vec6::new(twist.x, twist.y, twist.z, d.x, d.y, d.z))
+    }
+
+    /// Every reference frame alike and on the line through the first along its axis 1 (to
+    /// 1e-6 of the length), with no element offsets: the reference that turns about that axis
+    /// into itself.
+    pub fn is_straight(&self) -> bool {
+        let h0 = self.reference_frame(0);
+        let d = h0.r.column(0).into_owned();
+        let scale = (self.reference_frame(self.nodes() - 1).x - h0.x).norm().max(f64::MIN_POSITIVE);
+        self.offsets.iter().all(Option::is_none)
+            && (1..self.nodes()).all(|j| {
+                let h = self.reference_frame(j);
+                let off = h.x - h0.x;
+                (h.r - h0.r).abs().max() <= SAME.sqrt() && (off - off.dot(&d) * d).norm() <= SAME.sqrt() * scale
+            })
     }
 
     /// The symmetry's generator at `(q, v)` over the free dofs, `[δq; δv]` (module doc);

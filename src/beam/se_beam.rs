@@ -351,6 +351,10 @@ impl Model for SeBeam {
         self.elements.iter().enumerate().map(|(i, e)| e.energy_of_change(&self.stiffness, &self.element_change(q, i).1)).sum()
     }
 
+    fn half_turn(&self) -> Option<Vec<f64>> {
+        self.geometry.is_straight().then(|| crate::model::half_turn_signs(&self.dof_roles()))
+    }
+
     fn dof_roles(&self) -> Vec<DofRole> {
         self.dofs
             .owners()

@@ -325,6 +325,10 @@ impl Model for VkBeam {
         self.elements.iter().map(|e| self.element(e.l, &(rotation(e) * self.global(q, e)), None).1).sum()
     }
 
+    fn half_turn(&self) -> Option<Vec<f64>> {
+        self.geometry.is_straight().then(|| crate::model::half_turn_signs(&self.dof_roles()))
+    }
+
     fn dof_roles(&self) -> Vec<DofRole> {
         self.dofs.owners().into_iter().map(|(_, c)| [DofRole::Axial, DofRole::Transverse, DofRole::Rotation][c]).collect()
     }

@@ -157,9 +157,15 @@ pub struct KrylovState {
     /// points whose Arnoldi reading left the stability unresolved, finished with a full
     /// evaluation instead (all 2n multipliers; their Jacobian preconditions the next steps)
     pub fallbacks: usize,
+    /// matrix-free points whose multipliers came from the half-period map (orbits that are
+    /// their own half turn at T/2, [`super::Shooter::mirrored`])
+    pub half_maps: usize,
     /// Arnoldi blocks in place of the default (8): tests that need a Krylov space smaller than
     /// the whole on a small mesh
     pub(super) arnoldi_blocks: Option<usize>,
+    /// Arnoldi on the whole period's Φ even where the half-period map applies: tests of the
+    /// fallbacks on Φ's Krylov space
+    pub(super) whole_period_arnoldi: bool,
 }
 
 impl<'m> Continuation<'m> {

@@ -41,6 +41,10 @@ const TANGENT_TOLERANCE: f64 = 1e-10;
 const ARNOLDI_MODES: usize = 12;
 const ARNOLDI_BLOCKS: usize = 8;
 
+/// Blocks of Arnoldi on the half-period map `S Φ_{T/2}` of an orbit that is its own half turn
+/// ([`super::Shooter::half_map_apply`]): each costs half a block on Φ.
+const ARNOLDI_HALF_BLOCKS: usize = 8;
+
 /// A Ritz value whose residual `|Φ x - μ x|_E` is below this is reported as a multiplier.
 const RITZ_RESIDUAL: f64 = 1e-6;
 
@@ -410,7 +414,7 @@ impl Continuation<'_> {
                 self.shooter.evaluate(&base.q, &base.v, &zero, period, Some(Columns::ALL), &mut obs)?
             }
         };
-        let mut samples = modal.samples;
+        let mut samples = modal.samples();
         if self.shooter.options.whirl {
             // a quarter period's samples: the harmonic analysis of tongues needs the period
             samples.clear();
@@ -479,13 +483,9 @@ impl Continuation<'_> {
             Some(f) if matrix_free == f.ev.jacobian.is_none() => Ok(f),
             _ => self.evaluate_finished(&base, period, matrix_free, &*sink),
         };
-        let Finished { mut ev, mut probes, mut modal } = match evaluated {
-            Ok(f) => f,
-            Err(IntegrateError::Cancelled) => {
-                self.krylov.factored = factored;
-                return Ok(None);
-            }
-            Err(e) => return Err(EngineError::Start(format!("re-evaluation of a converged orbit failed: {e}"))),
+        let Some(Finished { mut ev, mut probes, mut modal }) = finished_or_cancelled(evaluated)? else {
+            self.krylov.factored = factored;
+            return Ok(None);
         };
         // matrix-free: the multipliers by Arnoldi, or, where a stable reading would rest on what
         // Arnoldi has not resolved, the point finished in full as a renewed one is
@@ -495,14 +495,11 @@ impl Continuation<'_> {
                 Ok(read) => arnoldi = Some((self.tangent_krylov(&ev, &f.4, chart.previous_tangent, chart.t_ref), read)),
                 Err(why) => {
                     tracing::debug!(seq, %why, "finish: Arnoldi left the stability unresolved; the multipliers from the full monodromy");
-                    match self.evaluate_finished(&base, period, false, &*sink) {
-                        Ok(f) => (ev, probes, modal) = (f.ev, f.probes, f.modal),
-                        Err(IntegrateError::Cancelled) => {
-                            self.krylov.factored = factored;
-                            return Ok(None);
-                        }
-                        Err(e) => return Err(EngineError::Start(format!("re-evaluation of a converged orbit failed: {e}"))),
-                    }
+                    let Some(f) = finished_or_cancelled(self.evaluate_finished(&base, period, false, &*sink))? else {
+                        self.krylov.factored = factored;
+                        return Ok(None);
+                    };
+                    (ev, probes, modal) = (f.ev, f.probes, f.modal);
                     self.krylov.fallbacks += 1;
                 }
             }
@@ -629,21 +626,44 @@ impl Continuation<'_> {
             start.extend_from_slice(&md.shape);
         }
         let shooter = &self.shooter;
+        // an orbit that is its own half turn at T/2: Arnoldi on the half-period map S Φ_{T/2},
+        // whose eigenvalues' squares are the multipliers, at half the cost per block
+        let half = shooter.mirrored() && !self.krylov.whole_period_arnoldi;
         let mut perturbations = 0;
         let apply = |z: &[f64], m: usize| {
             perturbations += m;
-            shooter.monodromy_apply(z, m)
+            if half { shooter.half_map_apply(z, m) } else { shooter.monodromy_apply(z, m) }
         };
-        let blocks = self.krylov.arnoldi_blocks.unwrap_or(ARNOLDI_BLOCKS);
+        let blocks = self.krylov.arnoldi_blocks.unwrap_or(if half { ARNOLDI_HALF_BLOCKS } else { ARNOLDI_BLOCKS });
         let ritz = super::arnoldi::block_arnoldi(apply, energy, &start, 2 * n, blocks).map_err(|e| EngineError::Modes(e.to_string()))?;
         self.krylov.arnoldi_perturbations += perturbations;
+        if half {
+            self.krylov.half_maps += 1;
+        }
         let tol = self.params.stability_tolerance;
+        let from_one = |r: &super::arnoldi::Ritz| (r.mu.0 - 1.0).hypot(r.mu.1);
         let mut by_distance = ritz.clone();
-        by_distance.sort_by(|a, b| (a.mu.0 - 1.0).hypot(a.mu.1).total_cmp(&(b.mu.0 - 1.0).hypot(b.mu.1)));
+        by_distance.sort_by(|a, b| from_one(a).total_cmp(&from_one(b)));
         let near = by_distance.len().min(2);
+        // the orbit's own pair is the two nearest +1 of the map Arnoldi ran on (the half map's
+        // pair is at +1 too: S Φ_{T/2} keeps the flow's direction), and is left out of the test
+        // where it is the Jordan block's split, whose disc is the root of its residuals
+        let trivial = by_distance[..near].iter().take_while(|r| from_one(r) <= r.residual.sqrt()).count();
+        let disc = by_distance[..near].iter().map(|r| r.residual.sqrt()).fold(0.0, f64::max);
+        // |A x|_E - 1 along the Ritz vectors, `|A x|_E² = |ν|² + residual²` (the residual is
+        // E-orthogonal to x); a gain g of the half map is (1 + g)² - 1 over the period
+        let gain = by_distance[near..].iter().map(|r| (r.mu.0.hypot(r.mu.1).powi(2) + r.residual.powi(2)).sqrt() - 1.0).fold(0.0, f64::max);
+        let gain = if half { (1.0 + gain).powi(2) - 1.0 } else { gain };
+        let (ritz, disc) = if half {
+            // the multipliers: a pair split by δ about +1 splits by 2δ once squared
+            let mut squared: Vec<_> = by_distance.iter().map(|r| r.squared()).collect();
+            squared[near..].sort_by(|a, b| from_one(a).total_cmp(&from_one(b)));
+            by_distance = squared.clone();
+            (squared, 2.0 * disc)
+        } else {
+            (ritz, disc)
+        };
         let (pair, rest) = by_distance.split_at(near);
-        // the orbit's own pair is left out of the test where it is the Jordan block's split
-        let trivial = pair.iter().take_while(|r| (r.mu.0 - 1.0).hypot(r.mu.1) <= r.residual.sqrt()).count();
         let modulus = |r: &super::arnoldi::Ritz| r.mu.0.hypot(r.mu.1);
         let outside = |r: &super::arnoldi::Ritz| modulus(r) > 1.0 + tol;
         let confirmed = |r: &super::arnoldi::Ritz| r.residual <= RITZ_RESIDUAL || modulus(r) - r.residual > 1.0 + tol;
@@ -654,8 +674,6 @@ impl Continuation<'_> {
         // what a stable reading would leave unresolved: a Ritz value outside the circle within
         // its residual of it, a third value inside the disc in which the orbit's pair splits
         // (a K:1 tongue's pair at +1), or growth along a Ritz vector
-        let disc = pair.iter().map(|r| r.residual.sqrt()).fold(0.0, f64::max);
-        let gain = rest.iter().map(|r| (modulus(r).powi(2) + r.residual.powi(2)).sqrt() - 1.0).fold(0.0, f64::max);
         let unresolved = if let Some(r) = rest.iter().find(|r| outside(r) && !confirmed(r)) {
             Some(Unresolved::Outside { modulus: modulus(r), residual: r.residual })
         } else if let Some(r) = rest.first().filter(|r| (r.mu.0 - 1.0).hypot(r.mu.1) <= disc) {
@@ -678,6 +696,16 @@ impl Continuation<'_> {
             Some(u) if stable => Ok(Err(u)),
             _ => Ok(Ok((mu, stable))),
         }
+    }
+}
+
+/// A converged orbit's evaluation for [`Continuation::finish_point`]: `None` when cancelled (the
+/// caller keeps its preconditioner and stops), an error when the integration failed.
+fn finished_or_cancelled(evaluated: Result<Finished, IntegrateError>) -> Result<Option<Finished>, EngineError> {
+    match evaluated {
+        Ok(f) => Ok(Some(f)),
+        Err(IntegrateError::Cancelled) => Ok(None),
+        Err(e) => Err(EngineError::Start(format!("re-evaluation of a converged orbit failed: {e}"))),
     }
 }
 

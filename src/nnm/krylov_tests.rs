@@ -177,7 +177,7 @@ fn matrix_free_tangent_and_multipliers_match_the_direct_ones() {
 
 /// The matrix-free parameters of the 20-element branches through the 5:1 tongue: `points`
 /// points in steps of 0.2, half periods.
-fn through_the_tongue(points: usize) -> Params {
+pub(super) fn through_the_tongue(points: usize) -> Params {
     let mut p = krylov(small_params(points));
     p.continuation.initial_step = 0.2;
     p.continuation.max_step = 0.2;
@@ -237,19 +237,34 @@ fn matrix_free_stability_labels_agree_through_a_tongue() {
 }
 
 /// An unstable orbit whose multipliers Arnoldi does not resolve reads unstable: the 20-element
-/// cc NNM1 branch into its 5:1 tongue traced matrix-free with 4 Arnoldi blocks (96 vectors of
-/// 2n = 114), where the first unstable orbits' multiplier off the circle (|μ| = 1.0095 to
-/// 1.021) is a Ritz value inside it with a residual of 0.1, or one outside within its residual:
-/// those points are finished with the full monodromy, and every label from seq 40 on is the
-/// direct one at the same orbit (the 8 blocks of the default hold the whole space here:
-/// [`matrix_free_stability_labels_agree_through_a_tongue`]). Resumed from a stored checkpoint
-/// before them, the branch through the fallbacks is the same bits.
+/// cc NNM1 branch into its 5:1 tongue traced matrix-free with 4 Arnoldi blocks on the whole
+/// period's Φ (96 vectors of 2n = 114), where the first unstable orbits' multiplier off the
+/// circle (|μ| = 1.0095 to 1.021) is a Ritz value inside it with a residual of 0.1, or one
+/// outside within its residual: those points are finished with the full monodromy, and every
+/// label from seq 40 on is the direct one at the same orbit (the 8 blocks of the default hold
+/// the whole space here: [`matrix_free_stability_labels_agree_through_a_tongue`]). Resumed
+/// from a stored checkpoint before them, the branch through the fallbacks is the same bits.
 #[test]
 fn an_unstable_orbit_arnoldi_does_not_resolve_reads_unstable() {
+    unresolved_orbits_read_unstable(4, true);
+}
+
+/// The same on the half-period map (these orbits are their own half turn at T/2) with 3
+/// blocks, 72 vectors: the unresolved readings fall back and every label from seq 40 on is the
+/// direct one. (With 4 blocks, 96 vectors, the half map's space misses the instability at
+/// seq 46, |μ| = 1.0095, without a sign: docs/method.md, "Where Arnoldi may miss a
+/// multiplier"; from 5 blocks it holds the whole space.)
+#[test]
+fn an_unstable_orbit_the_half_period_map_does_not_resolve_reads_unstable() {
+    unresolved_orbits_read_unstable(3, false);
+}
+
+fn unresolved_orbits_read_unstable(blocks: usize, whole_period: bool) {
     let m = cc_model(20, "lumped");
     let p = through_the_tongue(50);
     let mut c = Continuation::with_params(m.as_ref(), p.clone());
-    c.krylov.arnoldi_blocks = Some(4);
+    c.krylov.arnoldi_blocks = Some(blocks);
+    c.krylov.whole_period_arnoldi = whole_period;
     let mut sink = Collect { points: vec![] };
     c.run(None, 0, &mut sink).unwrap();
     let mut unstable = 0;
@@ -274,8 +289,10 @@ fn an_unstable_orbit_arnoldi_does_not_resolve_reads_unstable() {
     assert!(c.krylov.fallbacks >= 3, "{} fallbacks", c.krylov.fallbacks);
     let split = 45;
     let cp = crate::store::checkpoint::decode(&crate::store::checkpoint::encode(&sink.points[split - 1].checkpoint)).unwrap();
+    assert_eq!(c.krylov.half_maps > 0, !whole_period, "{} points by the half-period map", c.krylov.half_maps);
     let mut resumed = Continuation::with_params(m.as_ref(), p);
-    resumed.krylov.arnoldi_blocks = Some(4);
+    resumed.krylov.arnoldi_blocks = Some(blocks);
+    resumed.krylov.whole_period_arnoldi = whole_period;
     let mut rest = Collect { points: vec![] };
     resumed.run(Some(cp), split, &mut rest).unwrap();
     assert!(resumed.krylov.fallbacks >= 3, "{} fallbacks after the resume", resumed.krylov.fallbacks);

@@ -32,6 +32,8 @@ pub use params::{ContinuationParams, IntegratorOptions, LinearSolver, NnmProblem
 pub use shooting::Shooter;
 
 #[cfg(test)]
+mod half_map_tests;
+#[cfg(test)]
 mod krylov_tests;
 #[cfg(test)]
 mod moving_start_tests;

@@ -54,7 +54,18 @@ pub struct Shooter<'m> {
     /// per dof, what turns it into a length: 1 for a translation, [`Model::rotation_length`]
     /// for a rotation; the residual's norms, the unknowns' scales and the rows' weights use it
     pub dof_weight: Vec<f64>,
+    /// the signs of the model's half turn ([`Model::half_turn`]) for half-period shooting
+    half_turn: Option<Vec<f64>>,
+    /// the orbit last taped over its whole period is its own half turn at T/2
+    /// ([`Self::half_map_apply`])
+    mirrored: bool,
 }
+
+/// An orbit is its own half turn half a period on when `q(T/2)` and `S q(0)` differ by at most
+/// this fraction of `q(0)`'s distance from the reference (rotations weighed as lengths). The
+/// corrector leaves a gap of the order of its tolerance (1e-8); an orbit off the symmetry (past a
+/// bifurcation that breaks it) is off by the size of its asymmetric part.
+const MIRROR_GAP: f64 = 1e-6;
 
 /// The shooting Jacobian of one taped evaluation as an operator ([`Shooter::jvp`]): the
 /// nodal maps of its start `q̄` and end `e`, and `∂ψ/∂T` once propagated.
@@ -79,7 +90,8 @@ impl<'m> Shooter<'m> {
         let tape = Tape::new(model.ndof(), model.is_vector_space());
         let rotation = model.rotation_length();
         let dof_weight = model.dof_roles().iter().map(|r| if r.is_translation() { 1.0 } else { rotation }).collect();
-        Shooter { model, stepper, options: options.clone(), tape, dof_weight }
+        let half_turn = if options.half_period { model.half_turn() } else { None };
+        Shooter { model, stepper, options: options.clone(), tape, dof_weight, half_turn, mirrored: false }
     }
 
     /// Whether the corrector solves matrix-free ([`super::LinearSolver`]): asked for, and a
@@ -103,9 +115,11 @@ impl<'m> Shooter<'m> {
         let v0 = vec![0.0; n];
         let steps = self.options.steps_per_period;
         let half = self.options.half_period;
+        self.mirrored = false;
         if half && whole {
-            let mut at_half = AtStep { step: steps / 2, v: Vec::new(), inner: observer };
+            let mut at_half = AtStep { step: steps / 2, q: Vec::new(), v: Vec::new(), inner: observer };
             let orbit = integrate::integrate_taped(&mut self.stepper, &q0, &v0, period, steps, qbar, &mut self.tape, &mut at_half)?;
+            self.mirrored = self.is_mirrored(&q0, &at_half.q);
             return Ok(Evaluation { q0, v0, psi: at_half.v, jacobian: None, orbit });
         }
         let (duration, steps) = if half { (0.5 * period, steps / 2) } else { (period, steps) };
@@ -139,6 +153,52 @@ impl<'m> Shooter<'m> {
         for j in 0..m {
             out[2 * j * n..(2 * j + 1) * n].copy_from_slice(&qt[j * n..(j + 1) * n]);
             out[(2 * j + 1) * n..(2 * j + 2) * n].copy_from_slice(&vt[j * n..(j + 1) * n]);
+        }
+        out
+    }
+
+    /// Whether the orbit last taped over its whole period ([`Self::evaluate_taped`] with
+    /// `whole`, from rest) is its own half turn half a period on, `q(T/2) = S q(0)`
+    /// ([`MIRROR_GAP`]): then [`Self::half_map_apply`] gives its monodromy's square root.
+    pub fn mirrored(&self) -> bool {
+        self.mirrored
+    }
+
+    fn is_mirrored(&self, q0: &[f64], q_half: &[f64]) -> bool {
+        let Some(s) = &self.half_turn else { return false };
+        let model = self.model;
+        let n = model.ndof();
+        let (mut d0, mut dh) = (vec![0.0; n], vec![0.0; n]);
+        model.difference(model.reference(), q0, &mut d0);
+        model.difference(model.reference(), q_half, &mut dh);
+        let gap: Vec<f64> = dh.iter().zip(&d0).zip(s).map(|((h, d), s)| h - s * d).collect();
+        let (gap, size) = (self.length_norm(&gap), self.length_norm(&d0));
+        tracing::trace!(gap, size, "half turn at T/2");
+        gap <= MIRROR_GAP * size
+    }
+
+    /// `S Φ_{T/2} z` for the `m` perturbations `z = [δq; δv]` (column-major `2n x m`, as
+    /// [`Self::monodromy_apply`]) of the orbit last taped over its whole period, when it is its
+    /// own half turn half a period on ([`Self::mirrored`]): the derivative of the half-period
+    /// flow, turned back to the start by the model's half turn ([`Model::half_turn`]). The flow
+    /// commutes with `S` and `x(T/2) = S x(0)`, so the second half's derivative is `S Φ_{T/2} S`
+    /// and the monodromy `(S Φ_{T/2})²`: its multipliers are the squares of this map's
+    /// eigenvalues, at half the recursion's cost per perturbation.
+    pub fn half_map_apply(&self, z: &[f64], m: usize) -> Vec<f64> {
+        let s = self.half_turn.as_ref().filter(|_| self.mirrored).expect("an orbit taped over its whole period that is its own half turn");
+        let n = self.model.ndof();
+        let (mut dq, mut dv) = (vec![0.0; n * m], vec![0.0; n * m]);
+        for j in 0..m {
+            dq[j * n..(j + 1) * n].copy_from_slice(&z[2 * j * n..(2 * j + 1) * n]);
+            dv[j * n..(j + 1) * n].copy_from_slice(&z[(2 * j + 1) * n..(2 * j + 2) * n]);
+        }
+        let (qt, vt) = self.tape.apply(&dq, &dv, m, None, self.options.steps_per_period / 2);
+        let mut out = vec![0.0; 2 * n * m];
+        for j in 0..m {
+            for i in 0..n {
+                out[2 * j * n + i] = s[i] * qt[j * n + i];
+                out[(2 * j + 1) * n + i] = s[i] * vt[j * n + i];
+            }
         }
         out
     }
@@ -507,9 +567,10 @@ impl<'m> Shooter<'m> {
     }
 }
 
-/// Passes every step to `inner`, keeping the velocity at step `step`.
+/// Passes every step to `inner`, keeping the state at step `step`.
 struct AtStep<'a> {
     step: usize,
+    q: Vec<f64>,
     v: Vec<f64>,
     inner: &'a mut dyn Observer,
 }
@@ -517,6 +578,7 @@ struct AtStep<'a> {
 impl Observer for AtStep<'_> {
     fn observe(&mut self, step: usize, t: f64, s: &integrate::State) {
         if step == self.step {
+            self.q = s.q.clone();
             self.v = s.v.clone();
         }
         self.inner.observe(step, t, s);
