@@ -141,18 +141,18 @@ impl NodalBlocks {
         }
     }
 
-    /// `y = B x` (`add`: `y += B x`) for one chunk of [`crate::linalg::band::LANES`] columns.
+    /// `y = B x` (`add`: `y += B x`) for one chunk of `L` columns
+    /// ([`crate::linalg::band::LANES`], or 1 for a single direction).
     #[inline(always)]
-    pub fn apply_lanes(&self, x: &[crate::linalg::band::Lanes], y: &mut [crate::linalg::band::Lanes], add: bool) {
-        use crate::linalg::band::LANES;
+    pub fn apply_lanes<const L: usize>(&self, x: &[[f64; L]], y: &mut [[f64; L]], add: bool) {
         let nb = self.block;
         for ((start, k, comps), b) in self.nodes_iter() {
             for r in 0..*k {
-                let mut acc = if add { y[start + r] } else { [0.0; LANES] };
+                let mut acc = if add { y[start + r] } else { [0.0; L] };
                 for c in 0..*k {
                     let f = b[comps[r] + nb * comps[c]];
                     let xc = &x[start + c];
-                    for l in 0..LANES {
+                    for l in 0..L {
                         acc[l] += f * xc[l];
                     }
                 }

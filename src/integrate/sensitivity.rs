@@ -15,7 +15,7 @@
 use super::gen_alpha::{GenAlpha, State, StepError, Stepper};
 use crate::linalg::BandLu;
 use crate::linalg::BandMatrix;
-use crate::linalg::band::{LANES, Lanes};
+use crate::linalg::band::LANES;
 use crate::model::NodalBlocks;
 use crate::model::NodalOp;
 
@@ -79,21 +79,23 @@ pub struct Sensitivity {
     work: Work,
 }
 
-/// `Q, V, V̇, A` for one chunk of [`LANES`] columns (`n` rows each).
+/// `Q, V, V̇, A` for one chunk of `L` columns (`n` rows each): [`LANES`], or 1 for the single
+/// direction of a matrix-free Jacobian-vector product ([`super::Tape::apply`]), whose 8-lane
+/// sweep would carry seven idle lanes.
 #[derive(Clone, Debug)]
-pub(crate) struct Chunk {
+pub(crate) struct Chunk<const L: usize = LANES> {
     /// first column of the chunk
     pub(super) first: usize,
-    pub(super) q: Vec<Lanes>,
-    pub(super) v: Vec<Lanes>,
-    pub(super) vdot: Vec<Lanes>,
-    pub(super) a: Vec<Lanes>,
+    pub(super) q: Vec<[f64; L]>,
+    pub(super) v: Vec<[f64; L]>,
+    pub(super) vdot: Vec<[f64; L]>,
+    pub(super) a: Vec<[f64; L]>,
 }
 
-/// Column-major `n x m` into chunks of [`LANES`] columns (padded with zero columns).
-pub(super) fn to_lanes(src: &[f64], n: usize, first: usize, m: usize) -> Vec<Lanes> {
-    let mut out = vec![[0.0; LANES]; n];
-    for l in 0..LANES {
+/// Column-major `n x m` into chunks of `L` columns (padded with zero columns).
+pub(super) fn to_lanes<const L: usize>(src: &[f64], n: usize, first: usize, m: usize) -> Vec<[f64; L]> {
+    let mut out = vec![[0.0; L]; n];
+    for l in 0..L {
         let j = first + l;
         if j < m {
             for (i, row) in out.iter_mut().enumerate() {
@@ -302,7 +304,7 @@ impl Snapshot {
 /// step), and its stages (right-hand side, banded solve, group updates) work on the same
 /// chunk while it is in L1; split into calls over whole columns each stage would stream the
 /// chunks through memory again.
-pub(crate) fn propagate_chunks(chunks: &mut [Chunk], work: &mut Work, lin: &Linearisation<'_>, h: f64, steps: usize, per: Option<usize>) {
+pub(crate) fn propagate_chunks<const L: usize>(chunks: &mut [Chunk<L>], work: &mut Work<L>, lin: &Linearisation<'_>, h: f64, steps: usize, per: Option<usize>) {
     // (an AVX2 + FMA build of this function, chosen at run time, measured no faster: the
     // recursion is bound by moving the chunks through L1, not by arithmetic)
     let n = lin.x.len();
@@ -329,7 +331,7 @@ pub(crate) fn propagate_chunks(chunks: &mut [Chunk], work: &mut Work, lin: &Line
             // relation then gives r_a = 0, A_{n+1} = Y = V̇_{n+1}), bit for bit: `a` is
             // neither read nor written, and the results equal the general branch's
             for (((xpi, vpi), vi), vdi) in xp.iter_mut().zip(vp.iter_mut()).zip(v.iter()).zip(vd.iter()) {
-                for l in 0..LANES {
+                for l in 0..L {
                     xpi[l] = cx_v * vi[l] + cx_a * vdi[l];
                     vpi[l] = vi[l] + cv_a * vdi[l];
                 }
@@ -337,7 +339,7 @@ pub(crate) fn propagate_chunks(chunks: &mut [Chunk], work: &mut Work, lin: &Line
         } else {
             // r_a = (α_f V̇ - α_m A)/(1-α_m) is kept in `a` (A_n is not needed after x_p, v_p)
             for ((((xpi, vpi), ai), vi), vdi) in xp.iter_mut().zip(vp.iter_mut()).zip(a.iter_mut()).zip(v.iter()).zip(vd.iter()) {
-                for l in 0..LANES {
+                for l in 0..L {
                     let ra = c_ra_vd * vdi[l] + c_ra_a * ai[l];
                     xpi[l] = cx_v * vi[l] + cx_a * ai[l] + cx_r * ra;
                     vpi[l] = vi[l] + cv_a * ai[l] + cv_r * ra;
@@ -345,7 +347,7 @@ pub(crate) fn propagate_chunks(chunks: &mut [Chunk], work: &mut Work, lin: &Line
                 }
             }
         }
-        if let Some(p) = per.filter(|p| (first..first + LANES).contains(p)) {
+        if let Some(p) = per.filter(|p| (first..first + L).contains(p)) {
             // ∂x/∂h = x/h + h(½-β) a_n + hβ a_{n+1};  ∂v/∂h = (1-γ) a_n + γ a_{n+1}
             let l = p - first;
             for i in 0..n {
@@ -357,7 +359,7 @@ pub(crate) fn propagate_chunks(chunks: &mut [Chunk], work: &mut Work, lin: &Line
         // w = Ad_{exp(-x)} Q_n + T(x) x_p
         if flat {
             for ((wi, qi), xpi) in w.iter_mut().zip(q.iter()).zip(xp.iter()) {
-                for l in 0..LANES {
+                for l in 0..L {
                     wi[l] = qi[l] + xpi[l];
                 }
             }
@@ -366,7 +368,7 @@ pub(crate) fn propagate_chunks(chunks: &mut [Chunk], work: &mut Work, lin: &Line
             lin.rjac.apply_lanes(xp, w, true);
         }
         // S_t Y = -β' (C_t v_p + K_t w)
-        y.fill([0.0; LANES]);
+        y.fill([0.0; L]);
         lin.kt.mul_lanes_add(-bp, w, y);
         if lin.has_gyroscopic {
             lin.ct.mul_lanes_add(-bp, vp, y);
@@ -374,7 +376,7 @@ pub(crate) fn propagate_chunks(chunks: &mut [Chunk], work: &mut Work, lin: &Line
         lin.lu.solve_lanes_in_place(y);
         if trapezoidal {
             for ((((yi, vdi), vi), xpi), vpi) in y.iter().zip(vd.iter_mut()).zip(v.iter_mut()).zip(xp.iter_mut()).zip(vp.iter()) {
-                for l in 0..LANES {
+                for l in 0..L {
                     let yk = yi[l];
                     vdi[l] = yk;
                     vi[l] = c_v * yk + vpi[l];
@@ -383,7 +385,7 @@ pub(crate) fn propagate_chunks(chunks: &mut [Chunk], work: &mut Work, lin: &Line
             }
         } else {
             for (((((yi, vdi), vi), ai), xpi), vpi) in y.iter().zip(vd.iter_mut()).zip(v.iter_mut()).zip(a.iter_mut()).zip(xp.iter_mut()).zip(vp.iter()) {
-                for l in 0..LANES {
+                for l in 0..L {
                     let yk = yi[l];
                     vdi[l] = yk;
                     vi[l] = c_v * yk + vpi[l];
@@ -396,7 +398,7 @@ pub(crate) fn propagate_chunks(chunks: &mut [Chunk], work: &mut Work, lin: &Line
         // Q_{n+1} = w + T(x) Y/β'
         if flat {
             for ((qi, wi), xpi) in q.iter_mut().zip(w.iter()).zip(xp.iter()) {
-                for l in 0..LANES {
+                for l in 0..L {
                     qi[l] = wi[l] + xpi[l];
                 }
             }
@@ -407,18 +409,18 @@ pub(crate) fn propagate_chunks(chunks: &mut [Chunk], work: &mut Work, lin: &Line
     }
 }
 
-/// Scratch of the recursion for one chunk, allocated once (one per thread).
+/// Scratch of the recursion for one chunk of `L` columns, allocated once (one per thread).
 #[derive(Clone, Debug)]
-pub(crate) struct Work {
-    xp: Vec<Lanes>,
-    vp: Vec<Lanes>,
-    w: Vec<Lanes>,
-    y: Vec<Lanes>,
+pub(crate) struct Work<const L: usize = LANES> {
+    xp: Vec<[f64; L]>,
+    vp: Vec<[f64; L]>,
+    w: Vec<[f64; L]>,
+    y: Vec<[f64; L]>,
 }
 
-impl Work {
+impl<const L: usize> Work<L> {
     pub(super) fn new(n: usize) -> Self {
-        let z = vec![[0.0; LANES]; n];
+        let z = vec![[0.0; L]; n];
         Work { xp: z.clone(), vp: z.clone(), w: z.clone(), y: z }
     }
 }

@@ -108,20 +108,33 @@ impl Tape {
             }
         }
         start.mass.solve_many_in_place(&mut vdot, m);
-        let mut chunks: Vec<Chunk> = (0..m.div_ceil(LANES))
+        // a GMRES direction is one column (two with the period's): chunks of its width, not of
+        // 8 lanes with the rest idle (the same arithmetic per column, about a third of the time)
+        match m {
+            1 => self.sweep::<1>(&q, dv, &vdot, m, per, span),
+            2 => self.sweep::<2>(&q, dv, &vdot, m, per, span),
+            _ => self.sweep::<LANES>(&q, dv, &vdot, m, per, span),
+        }
+    }
+
+    /// The recursion over the first `span` steps for the start columns `(q, dv, vdot)`
+    /// (column-major `n x m`) in chunks of `L` columns.
+    fn sweep<const L: usize>(&self, q: &[f64], dv: &[f64], vdot: &[f64], m: usize, per: Option<usize>, span: usize) -> (Vec<f64>, Vec<f64>) {
+        let n = self.n;
+        let mut chunks: Vec<Chunk<L>> = (0..m.div_ceil(L))
             .map(|c| {
-                let first = c * LANES;
-                let vd = to_lanes(&vdot, n, first, m);
-                Chunk { first, q: to_lanes(&q, n, first, m), v: to_lanes(dv, n, first, m), a: vd.clone(), vdot: vd }
+                let first = c * L;
+                let vd = to_lanes(vdot, n, first, m);
+                Chunk { first, q: to_lanes(q, n, first, m), v: to_lanes(dv, n, first, m), a: vd.clone(), vdot: vd }
             })
             .collect();
-        let mut work = Work::new(n);
+        let mut work = Work::<L>::new(n);
         for snap in &self.snaps[..span] {
             propagate_chunks(&mut chunks, &mut work, &snap.view(), self.h, span, per);
         }
         let (mut qt, mut vt) = (vec![0.0; n * m], vec![0.0; n * m]);
         for ch in &chunks {
-            for l in 0..LANES.min(m - ch.first) {
+            for l in 0..L.min(m - ch.first) {
                 let j = ch.first + l;
                 for i in 0..n {
                     qt[j * n + i] = ch.q[i][l];

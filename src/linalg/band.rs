@@ -120,17 +120,18 @@ impl BandMatrix {
         }
     }
 
-    /// `y += alpha * A x` for one chunk of [`LANES`] columns: `x[i]` holds row i of the chunk.
-    /// Each row is accumulated in registers and stored once.
+    /// `y += alpha * A x` for one chunk of `L` columns ([`LANES`], or 1 for a single
+    /// direction): `x[i]` holds row i of the chunk. Each row is accumulated in registers and
+    /// stored once.
     #[inline(always)]
     #[track_caller]
-    pub fn mul_lanes_add(&self, alpha: f64, x: &[Lanes], y: &mut [Lanes]) {
+    pub fn mul_lanes_add<const L: usize>(&self, alpha: f64, x: &[[f64; L]], y: &mut [[f64; L]]) {
         assert!(x.len() == self.n && y.len() == self.n);
         let ld = self.ld();
         for (i, yi) in y.iter_mut().enumerate() {
             let k0 = i.saturating_sub(self.kl);
             let k1 = (i + self.ku).min(self.n - 1);
-            let mut acc = [0.0; LANES];
+            let mut acc = [0.0; L];
             for (k, xk) in x.iter().enumerate().take(k1 + 1).skip(k0) {
                 let a = self.data[k * ld + self.ku + i - k];
                 // structural zeros of the band (C_t of a lumped mass is block diagonal, K_t
@@ -138,11 +139,11 @@ impl BandMatrix {
                 if a == 0.0 {
                     continue;
                 }
-                for l in 0..LANES {
+                for l in 0..L {
                     acc[l] += a * xk[l];
                 }
             }
-            for l in 0..LANES {
+            for l in 0..L {
                 yi[l] += alpha * acc[l];
             }
         }
@@ -306,10 +307,10 @@ impl BandLu {
         self.ab.iter().filter(|v| **v != 0.0).count()
     }
 
-    /// Solves `A X = B` in place for one chunk of [`LANES`] columns (`b[i]`: row i).
+    /// Solves `A X = B` in place for one chunk of `L` columns (`b[i]`: row i).
     #[inline(always)]
     #[track_caller]
-    pub fn solve_lanes_in_place(&self, b: &mut [Lanes]) {
+    pub fn solve_lanes_in_place<const L: usize>(&self, b: &mut [[f64; L]]) {
         assert!(b.len() == self.n);
         let (n, kl) = (self.n, self.kl);
         let kv = kl + self.ku;
@@ -328,7 +329,7 @@ impl BandLu {
                     continue;
                 }
                 let br = &mut b[j + r];
-                for c in 0..LANES {
+                for c in 0..L {
                     br[c] -= f * bj[c];
                 }
             }

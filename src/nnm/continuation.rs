@@ -319,9 +319,10 @@ impl<'m> Continuation<'m> {
                 jac_copy
             }
             _ => {
-                // the same evaluation as the finished point's (a fresh integration: same bits)
+                // the columns of the finished point's evaluation (a fresh integration: the same
+                // bits, every column's arithmetic being its own whatever the others)
                 let zero = vec![0.0; self.shooter.unknowns()];
-                let ev = self.shooter.evaluate(q_source, &[], &zero, t_source, Some(Columns::ALL), &mut SinkCancel(sink))?;
+                let ev = self.shooter.evaluate(q_source, &[], &zero, t_source, Some(Columns::CORRECTOR), &mut SinkCancel(sink))?;
                 self.krylov.refreshed += 1;
                 let jac = ev.jacobian.expect("all columns");
                 self.krylov.last = Some((q_source.clone(), t_source, jac.clone()));

@@ -24,10 +24,13 @@ const FULL_BELOW: f64 = 3e-4;
 /// Directions one GMRES solve may use before the corrector takes its (inexact) result.
 const MAX_DIRECTIONS: usize = 100;
 
-/// A matrix-free attempt whose GMRES solves took more directions than this on average is
-/// finished with a full evaluation, whose Jacobian then preconditions the next steps (a
-/// preconditioner from the previous point took 3.5-5.5 on the cc NNM1 branch).
-const RENEW_ABOVE: usize = 10;
+/// A matrix-free attempt whose GMRES solves took more directions than this on average renews
+/// the preconditioner: the converged orbit's own Jacobian (its n + 1 corrector columns)
+/// preconditions its tangent and the next steps. A renewal costs as much as about 150
+/// single-column directions at 120 and 240 elements; measured on the cc NNM1 job (256 steps,
+/// 25 points at 240 elements, 40 at 120), 20 against 10 took 896 against 1090 ms per point at
+/// 240 elements and 491 against 525 at 120 (40: 980 at 240).
+const RENEW_ABOVE: usize = 20;
 
 /// GMRES tolerance of a matrix-free branch tangent (relative residual of the bordered system).
 const TANGENT_TOLERANCE: f64 = 1e-10;
@@ -459,12 +462,13 @@ impl Continuation<'_> {
     /// Builds the point `seq` of a converged orbit after re-basing on it. Directly, its full
     /// evaluation (all sensitivity columns at q̄ = 0, made by the corrector or here) gives the
     /// Jacobian for the branch tangent, the monodromy and the probe amplitudes. Matrix-free
-    /// (an attempt of the Krylov solver whose GMRES solves kept within [`RENEW_ABOVE`]
-    /// directions), the orbit is taped over the whole period instead: the tangent comes from
-    /// GMRES on the same bordered system, the multipliers from block Arnoldi
+    /// (the Krylov solver), the orbit is taped over the whole period instead: the tangent
+    /// comes from GMRES on the same bordered system, the multipliers from block Arnoldi
     /// ([`Self::arnoldi_multipliers`]), and the checkpoint names the orbit whose Jacobian
-    /// preconditions the next steps. Its special points are left for [`Self::classify`];
-    /// `Ok(None)` when cancelled.
+    /// preconditions the next steps: an earlier one, or this one when the attempt's GMRES
+    /// solves went past [`RENEW_ABOVE`] directions (then its n + 1 corrector columns are
+    /// evaluated first). Its special points are left for [`Self::classify`]; `Ok(None)` when
+    /// cancelled.
     pub(super) fn finish_point(
         &mut self,
         seq: u64,
@@ -476,9 +480,27 @@ impl Continuation<'_> {
         self.modes()?;
         let Converged { q_base, v_base, period, iterations, residual, finished } = c;
         let base = Base { q: q_base, v: v_base };
-        let factored = self.krylov.factored.take();
-        let renew = self.krylov.attempt_directions > RENEW_ABOVE * self.krylov.attempt_solves;
-        let matrix_free = factored.is_some() && !renew;
+        let mut factored = self.krylov.factored.take();
+        if factored.is_some() && self.krylov.attempt_directions > RENEW_ABOVE * self.krylov.attempt_solves {
+            // renewed: this orbit's own Jacobian (the n + 1 corrector columns) preconditions its
+            // tangent and the steps after it; the point is still finished matrix-free
+            let zero = vec![0.0; self.shooter.unknowns()];
+            let mut quiet = Silent;
+            let mut obs = Cancellable { sink: &*sink, inner: &mut quiet };
+            let jac = match self.shooter.evaluate(&base.q, &base.v, &zero, period, Some(Columns::CORRECTOR), &mut obs) {
+                Ok(ev) => ev.jacobian.expect("the corrector columns"),
+                Err(IntegrateError::Cancelled) => {
+                    self.krylov.factored = factored;
+                    return Ok(None);
+                }
+                Err(e) => return Err(EngineError::Start(format!("the Jacobian of a converged orbit failed: {e}"))),
+            };
+            let (a, rows, cols) = self.bordered_matrix(&jac, &[], chart.previous_tangent, chart.t_ref);
+            factored = Some((base.q.clone(), period, chart.previous_tangent.to_vec(), chart.t_ref, LeastSquares::new(&a, rows, cols)));
+            self.krylov.last = Some((base.q.clone(), period, jac));
+            self.krylov.renewed += 1;
+        }
+        let matrix_free = factored.is_some();
         let evaluated = match finished {
             Some(f) if matrix_free == f.ev.jacobian.is_none() => Ok(f),
             _ => self.evaluate_finished(&base, period, matrix_free, &*sink),
@@ -512,9 +534,6 @@ impl Continuation<'_> {
                 if self.shooter.krylov() {
                     // the next steps' preconditioner ([`Continuation::preconditioner`])
                     self.krylov.last = Some((q_base.clone(), period, jac.clone()));
-                    if factored.is_some() && renew {
-                        self.krylov.renewed += 1;
-                    }
                 }
                 let tangent = self.branch_tangent(jac, &phase, chart.previous_tangent, chart.t_ref);
                 let (phi, full_period_residual) = self.shooter.monodromy_and_residual(&ev, period).map_or((None, None), |(phi, r)| (Some(phi), r));

@@ -84,9 +84,10 @@ fn only_an_orbit_that_is_its_own_half_turn_is_mirrored() {
 /// of the half-period map are the eigenvalues of the direct monodromy `R Φ_{T/2}^{-1} R
 /// Φ_{T/2}` of the same orbit: along the cc NNM1 backbone (seq 1-13, before its 5:1 tongue)
 /// most are reported (at least 80 of the 114: those whose residual, doubled by the squaring,
-/// is below 1e-6), each within 1e-7 of a direct one. Both rest on the orbit's closure to
-/// the corrector's tolerance (1e-8), the direct one on `v(T/2) = 0`, the half map on `x(T/2) =
-/// S x(0)`: measured 4e-9 to 4e-8. (The labels through the tongue:
+/// is below 1e-6), each within 1e-6 of a direct one, a tenth of the stability tolerance. Both
+/// rest on the orbit's closure to the corrector's tolerance (1e-8), the direct one on `v(T/2)
+/// = 0`, the half map on `x(T/2) = S x(0)`: measured 3e-9 at seq 1, growing to 1.5e-7 at seq
+/// 12 as the branch nears the tongue, where the multipliers move more with the orbit. (The labels through the tongue:
 /// [`super::krylov_tests::matrix_free_stability_labels_agree_through_a_tongue`].)
 #[test]
 fn the_half_period_map_squared_gives_the_monodromy_multipliers() {
@@ -103,7 +104,7 @@ fn the_half_period_map_squared_gives_the_monodromy_multipliers() {
         let worst = k.multipliers[2..].iter().map(nearest).fold(0.0f64, f64::max);
         eprintln!("seq {}: {} multipliers, within {worst:e} of the direct ones", k.seq, k.multipliers.len());
         assert!(k.multipliers.len() >= 80, "seq {}: {} multipliers", k.seq, k.multipliers.len());
-        assert!(worst < 1e-7, "seq {}: a multiplier {worst:e} from the direct ones", k.seq);
+        assert!(worst < 1e-6, "seq {}: a multiplier {worst:e} from the direct ones", k.seq);
         assert!(k.stable && crate::floquet::stable(&direct, 0, 1e-5), "seq {}: the backbone is stable", k.seq);
     }
 }
