@@ -107,6 +107,34 @@ pub fn inverted_eigen(k: &[f64], m: &[f64], n: usize) -> Result<(Vec<f64>, Vec<f
     Ok((vals, shapes))
 }
 
+/// The direct solve of `K φ = λ M φ` resolves eigenvalues to about `n ε` of the largest. A fine
+/// mesh widens the spectrum (the top grows as the element length to the -2, with a lumped
+/// rotary inertia far below the translational one), and from about 240 SE(2) elements of the
+/// paper's beam the lowest modes come out wrong (52.08 Hz for 53.13 at 240, 0 Hz at 400):
+/// when any of the lowest [`LOW_MODES`] has a relative residual `|K φ - λ M φ| / |K φ|` above
+/// this, the modes come from the inverted problem ([`inverted_eigen`]) instead.
+const LOW_MODE_RESIDUAL: f64 = 1e-6;
+
+/// The modes whose residual decides the solve: those the continuation uses most (its start
+/// mode, the Arnoldi start block, the labels of the low tongues).
+const LOW_MODES: usize = 12;
+
+/// The largest relative residual `|K φ - λ M φ| / |K φ|` of the lowest [`LOW_MODES`] eigenpairs.
+fn low_mode_residual(k: &BandMatrix, m: &BandMatrix, vals: &[f64], vecs: &[f64], n: usize) -> f64 {
+    let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+    (0..LOW_MODES.min(vals.len()))
+        .map(|j| {
+            let phi = &vecs[j * n..(j + 1) * n];
+            let (mut kp, mut r) = (vec![0.0; n], vec![0.0; n]);
+            k.mul_vec_add(1.0, phi, &mut kp);
+            m.mul_vec_add(-vals[j], phi, &mut r);
+            r.iter_mut().zip(&kp).for_each(|(r, k)| *r += k);
+            let scale = norm(&kp);
+            if scale > 0.0 { norm(&r) / scale } else { f64::INFINITY }
+        })
+        .fold(0.0, f64::max)
+}
+
 /// All linear modes, lowest first.
 pub fn linear_modes(model: &dyn Model) -> Result<Vec<Mode>, DenseError> {
     let n = model.ndof();
@@ -114,8 +142,15 @@ pub fn linear_modes(model: &dyn Model) -> Result<Vec<Mode>, DenseError> {
     let mut k = BandMatrix::zeros(n, w, w);
     let mut g = vec![0.0; n];
     model.internal(model.reference(), &mut g, Some(&mut k));
-    let (k, m) = (k.to_dense(), model.mass().to_dense());
-    let (vals, vecs) = if model.inverted_modal_problem() { inverted_eigen(&k, &m, n)? } else { generalized_symmetric_eigen(&k, &m, n)? };
+    let (kd, md) = (k.to_dense(), model.mass().to_dense());
+    let (vals, vecs) = if model.inverted_modal_problem() {
+        inverted_eigen(&kd, &md, n)?
+    } else {
+        let (vals, vecs) = generalized_symmetric_eigen(&kd, &md, n)?;
+        let worst = low_mode_residual(&k, model.mass(), &vals, &vecs, n);
+        tracing::debug!(n, worst, "linear modes: residual of the lowest by the direct solve");
+        if worst > LOW_MODE_RESIDUAL { inverted_eigen(&kd, &md, n)? } else { (vals, vecs) }
+    };
     let roles = model.dof_roles();
     Ok(vals
         .iter()
