@@ -10,6 +10,8 @@
 //! RUST_LOG=lienm=debug cargo run --release --example continue_with_steps -- runs.db JOB 1149 256 3
 //! ```
 
+mod common;
+
 use lienm::job::{JobSpec, build};
 use lienm::nnm::{BranchPoint, Continuation, Sink};
 use lienm::store::{Store, checkpoint};
@@ -38,10 +40,7 @@ impl Sink for Print {
 }
 
 fn main() -> Result<(), String> {
-    tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
-        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")))
-        .init();
+    common::init_tracing();
     let args: Vec<String> = std::env::args().collect();
     let [_, db, job, seq, steps, points] = &args[..] else {
         return Err("usage: continue_with_steps DB JOB SEQ STEPS POINTS".into());

@@ -8,15 +8,15 @@
 //! cargo run --release --example krylov_point -- 240 4           # elements, points (krylov)
 //! cargo run --release --example krylov_point -- 240 4 direct    # the direct solver
 //! ```
+
+mod common;
+
 use lienm::job::{JobSpec, build};
 use lienm::nnm::{Collect, Continuation, LinearSolver, Step};
 use std::time::Instant;
 
 fn main() -> Result<(), String> {
-    tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
-        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")))
-        .init();
+    common::init_tracing();
     let args: Vec<String> = std::env::args().collect();
     let usage = "usage: krylov_point ELEMENTS POINTS [direct]";
     let elements: usize = args.get(1).and_then(|a| a.parse().ok()).ok_or(usage)?;

@@ -1,4 +1,6 @@
-//! What the examples share: a stored branch read back from a database.
+//! What the examples share: a stored branch read back from a database, and their log output.
+//! (Each example uses a part of it.)
+#![allow(dead_code)]
 
 use lienm::job::JobSpec;
 use lienm::nnm::Checkpoint;
@@ -21,4 +23,12 @@ pub fn stored_branch(db: &str, job: &str) -> Result<StoredBranch, String> {
     let blobs = rt.block_on(store.checkpoints(job)).map_err(|e| e.to_string())?;
     let checkpoints = blobs.iter().map(|b| checkpoint::decode(b)).collect::<Result<_, _>>()?;
     Ok(StoredBranch { spec, points, checkpoints })
+}
+
+/// Log lines on stderr, filtered by `RUST_LOG` (warnings by default).
+pub fn init_tracing() {
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")))
+        .init();
 }
