@@ -142,17 +142,29 @@ impl<'m> Shooter<'m> {
     /// right-trivialised at the start, as the columns of [`Self::monodromy`]), by the
     /// recursion over the recorded steps: one sweep per 8 perturbations.
     pub fn monodromy_apply(&self, z: &[f64], m: usize) -> Vec<f64> {
+        self.states_apply(z, m, self.tape.len(), None)
+    }
+
+    /// The derivatives of the state after the first `span` taped steps for the `m` start
+    /// perturbations `z = [δq; δv]` (column-major `2n x m`, the same layout out), each
+    /// component times `signs` when given (the half turn of [`Self::half_map_apply`]).
+    fn states_apply(&self, z: &[f64], m: usize, span: usize, signs: Option<&[f64]>) -> Vec<f64> {
         let n = self.model.ndof();
         let (mut dq, mut dv) = (vec![0.0; n * m], vec![0.0; n * m]);
         for j in 0..m {
             dq[j * n..(j + 1) * n].copy_from_slice(&z[2 * j * n..(2 * j + 1) * n]);
             dv[j * n..(j + 1) * n].copy_from_slice(&z[(2 * j + 1) * n..(2 * j + 2) * n]);
         }
-        let (qt, vt) = self.tape.apply(&dq, &dv, m, None, self.tape.len());
+        let (qt, vt) = self.tape.apply(&dq, &dv, m, None, span);
         let mut out = vec![0.0; 2 * n * m];
         for j in 0..m {
             out[2 * j * n..(2 * j + 1) * n].copy_from_slice(&qt[j * n..(j + 1) * n]);
             out[(2 * j + 1) * n..(2 * j + 2) * n].copy_from_slice(&vt[j * n..(j + 1) * n]);
+        }
+        if let Some(s) = signs {
+            for col in out.chunks_exact_mut(n) {
+                col.iter_mut().zip(s).for_each(|(x, s)| *x *= s);
+            }
         }
         out
     }
@@ -186,21 +198,7 @@ impl<'m> Shooter<'m> {
     /// eigenvalues, at half the recursion's cost per perturbation.
     pub fn half_map_apply(&self, z: &[f64], m: usize) -> Vec<f64> {
         let s = self.half_turn.as_ref().filter(|_| self.mirrored).expect("an orbit taped over its whole period that is its own half turn");
-        let n = self.model.ndof();
-        let (mut dq, mut dv) = (vec![0.0; n * m], vec![0.0; n * m]);
-        for j in 0..m {
-            dq[j * n..(j + 1) * n].copy_from_slice(&z[2 * j * n..(2 * j + 1) * n]);
-            dv[j * n..(j + 1) * n].copy_from_slice(&z[(2 * j + 1) * n..(2 * j + 2) * n]);
-        }
-        let (qt, vt) = self.tape.apply(&dq, &dv, m, None, self.options.steps_per_period / 2);
-        let mut out = vec![0.0; 2 * n * m];
-        for j in 0..m {
-            for i in 0..n {
-                out[2 * j * n + i] = s[i] * qt[j * n + i];
-                out[(2 * j + 1) * n + i] = s[i] * vt[j * n + i];
-            }
-        }
-        out
+        self.states_apply(z, m, self.options.steps_per_period / 2, Some(s))
     }
 
     /// The relative residual of formulation.md §5.4 over the whole period of a taped
