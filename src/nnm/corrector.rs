@@ -661,27 +661,24 @@ impl Continuation<'_> {
         }
         let tol = self.params.stability_tolerance;
         let from_one = |r: &super::arnoldi::Ritz| (r.mu.0 - 1.0).hypot(r.mu.1);
-        let mut by_distance = ritz.clone();
+        let mut by_distance = ritz;
         by_distance.sort_by(|a, b| from_one(a).total_cmp(&from_one(b)));
         let near = by_distance.len().min(2);
         // the orbit's own pair is the two nearest +1 of the map Arnoldi ran on (the half map's
         // pair is at +1 too: S Φ_{T/2} keeps the flow's direction), and is left out of the test
         // where it is the Jordan block's split, whose disc is the root of its residuals
         let trivial = by_distance[..near].iter().take_while(|r| from_one(r) <= r.residual.sqrt()).count();
-        let disc = by_distance[..near].iter().map(|r| r.residual.sqrt()).fold(0.0, f64::max);
+        let mut disc = by_distance[..near].iter().map(|r| r.residual.sqrt()).fold(0.0, f64::max);
         // |A x|_E - 1 along the Ritz vectors, `|A x|_E² = |ν|² + residual²` (the residual is
         // E-orthogonal to x); a gain g of the half map is (1 + g)² - 1 over the period
         let gain = by_distance[near..].iter().map(|r| (r.mu.0.hypot(r.mu.1).powi(2) + r.residual.powi(2)).sqrt() - 1.0).fold(0.0, f64::max);
         let gain = if half { (1.0 + gain).powi(2) - 1.0 } else { gain };
-        let (ritz, disc) = if half {
+        if half {
             // the multipliers: a pair split by δ about +1 splits by 2δ once squared
-            let mut squared: Vec<_> = by_distance.iter().map(|r| r.squared()).collect();
-            squared[near..].sort_by(|a, b| from_one(a).total_cmp(&from_one(b)));
-            by_distance = squared.clone();
-            (squared, 2.0 * disc)
-        } else {
-            (ritz, disc)
-        };
+            by_distance = by_distance.iter().map(|r| r.squared()).collect();
+            by_distance[near..].sort_by(|a, b| from_one(a).total_cmp(&from_one(b)));
+            disc *= 2.0;
+        }
         let (pair, rest) = by_distance.split_at(near);
         let modulus = |r: &super::arnoldi::Ritz| r.mu.0.hypot(r.mu.1);
         let outside = |r: &super::arnoldi::Ritz| modulus(r) > 1.0 + tol;
@@ -695,17 +692,17 @@ impl Continuation<'_> {
         // (a K:1 tongue's pair at +1), or growth along a Ritz vector
         let unresolved = if let Some(r) = rest.iter().find(|r| outside(r) && !confirmed(r)) {
             Some(Unresolved::Outside { modulus: modulus(r), residual: r.residual })
-        } else if let Some(r) = rest.first().filter(|r| (r.mu.0 - 1.0).hypot(r.mu.1) <= disc) {
-            Some(Unresolved::NearPair { distance: (r.mu.0 - 1.0).hypot(r.mu.1), disc })
+        } else if let Some(r) = rest.first().filter(|r| from_one(r) <= disc) {
+            Some(Unresolved::NearPair { distance: from_one(r), disc })
         } else if gain > GAIN_ABOVE {
             Some(Unresolved::Gain(gain))
         } else {
             None
         };
         tracing::debug!(
-            ritz = ritz.len(),
+            ritz = by_distance.len(),
             found = found.len(),
-            worst_residual = ritz.iter().map(|r| r.residual).fold(0.0, f64::max),
+            worst_residual = by_distance.iter().map(|r| r.residual).fold(0.0, f64::max),
             gain,
             stable,
             unresolved = unresolved.map(|u| u.to_string()).as_deref().unwrap_or("none"),
