@@ -2,10 +2,10 @@
 //! [`super::Shooter::half_map_apply`]): the models it holds for, the orbits it is used on, and
 //! the multipliers it gives.
 
-use super::krylov_tests::through_the_tongue;
+use super::krylov_tests::{direct_multipliers, through_the_tongue};
 use super::tests::{Collect, cc_model, model_of};
 use super::*;
-use crate::integrate::{Columns, Silent};
+use crate::integrate::Silent;
 use crate::model::half_turned;
 
 /// `max |a - b| / max |b|` over two slices of equal length.
@@ -98,8 +98,7 @@ fn the_half_period_map_squared_gives_the_monodromy_multipliers() {
     assert!(c.krylov.half_maps >= 10, "{} of {} points by the half-period map", c.krylov.half_maps, sink.points.len());
     for k in sink.points.iter().skip(1) {
         let cp = &k.checkpoint;
-        let ev = c.shooter.evaluate(&cp.q_base, &[], &vec![0.0; m.ndof()], cp.period_s, Some(Columns::ALL), &mut Silent).unwrap();
-        let direct = crate::floquet::multipliers(m.as_ref(), &c.shooter.monodromy(&ev).unwrap()).unwrap();
+        let direct = direct_multipliers(&mut c.shooter, m.as_ref(), cp);
         let nearest = |z: &[f64; 2]| direct.iter().map(|d| (d.0 - z[0]).hypot(d.1 - z[1])).fold(f64::INFINITY, f64::min);
         let worst = k.multipliers[2..].iter().map(nearest).fold(0.0f64, f64::max);
         eprintln!("seq {}: {} multipliers, within {worst:e} of the direct ones", k.seq, k.multipliers.len());

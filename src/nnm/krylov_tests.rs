@@ -6,6 +6,13 @@ use super::*;
 use crate::integrate::{Columns, Silent};
 use crate::model::Model;
 
+/// All 2n multipliers of the orbit of checkpoint `cp` (from rest) by the direct solver: its
+/// full evaluation's monodromy and the eigenvalues of that.
+pub(super) fn direct_multipliers(shooter: &mut Shooter<'_>, m: &dyn Model, cp: &Checkpoint) -> Vec<(f64, f64)> {
+    let ev = shooter.evaluate(&cp.q_base, &[], &vec![0.0; m.ndof()], cp.period_s, Some(Columns::ALL), &mut Silent).unwrap();
+    crate::floquet::multipliers(m, &shooter.monodromy(&ev).unwrap()).unwrap()
+}
+
 /// A start `q̄` away from any orbit: bending mode 1 at `a` thicknesses plus, on SE(3), the
 /// first out-of-plane mode at a third of it.
 fn displaced(m: &dyn Model, a: f64) -> Vec<f64> {
@@ -209,8 +216,7 @@ fn matrix_free_stability_labels_agree_through_a_tongue() {
             unstable += 1;
             let top = |mu: &[[f64; 2]]| mu.iter().map(|z| z[0].hypot(z[1])).fold(0.0f64, f64::max);
             let cp = &k.checkpoint;
-            let ev = c.shooter.evaluate(&cp.q_base, &[], &vec![0.0; m.ndof()], cp.period_s, Some(Columns::ALL), &mut Silent).unwrap();
-            let at_k = crate::floquet::multipliers(m.as_ref(), &c.shooter.monodromy(&ev).unwrap()).unwrap();
+            let at_k = direct_multipliers(&mut c.shooter, m.as_ref(), cp);
             let at_k: Vec<[f64; 2]> = at_k.iter().map(|z| [z.0, z.1]).collect();
             eprintln!(
                 "seq {}: {:.3} Hz (direct {:.3}, iterations {} {}) unstable, largest |μ| direct {:.6} krylov {:.6}, direct at the krylov orbit {:.6}",
@@ -270,8 +276,7 @@ fn unresolved_orbits_read_unstable(blocks: usize, whole_period: bool) {
     let mut unstable = 0;
     for k in sink.points.iter().filter(|k| k.seq >= 40) {
         let cp = &k.checkpoint;
-        let ev = c.shooter.evaluate(&cp.q_base, &[], &vec![0.0; m.ndof()], cp.period_s, Some(Columns::ALL), &mut Silent).unwrap();
-        let direct = crate::floquet::multipliers(m.as_ref(), &c.shooter.monodromy(&ev).unwrap()).unwrap();
+        let direct = direct_multipliers(&mut c.shooter, m.as_ref(), cp);
         let stable = crate::floquet::stable(&direct, 0, 1e-5);
         let top = direct.iter().map(|z| z.0.hypot(z.1)).fold(0.0f64, f64::max);
         eprintln!(
