@@ -720,6 +720,36 @@ fn a_tongue_the_time_step_cannot_resolve_is_jumped() {
     assert!(jumped.frequency_hz < 47.6 && !jumped.is_fold() && jumped.residual < 1e-8, "{:.4} Hz, fold {}", jumped.frequency_hz, jumped.is_fold());
 }
 
+/// A jump from a checkpoint whose tangent already runs up the tongue: clamped-clamped NNM1 at
+/// 120 elements (`jobs/cc-nnm1-se2.json` with 120 elements, the direct solver; its stored point
+/// 498 at 132.617 Hz and 2.93 thicknesses, in the neck of the 11:1 tongue with NNM7, where the
+/// frequency has crept up by 0.2 Hz over 12 points). There the tangent shrinks the main
+/// amplitude, so its slope gives the wrong sign of the period's guess and its orientation points
+/// the landing back into the tongue. The jump lands beyond the tongue (134.96 Hz, measured),
+/// as no fold, labelled, with its tangent turned to grow the main amplitude and raise the
+/// frequency; the next step goes on up the backbone.
+#[test]
+fn a_jump_from_inside_a_tongues_neck_lands_beyond_it_facing_up_the_backbone() {
+    let mut spec = JobSpec::from_json(include_str!("../../jobs/cc-nnm1-se2.json")).unwrap();
+    spec.beam.elements = 120;
+    let model = build::model(&spec).unwrap();
+    let m = model.as_ref();
+    let cp = crate::store::checkpoint::decode(include_bytes!("../../tests/data/cc-nnm1-se2-120-point-498.lnc")).unwrap();
+    let params = with(build::params(&spec, 1), |p| {
+        p.integrator.linear_solver = super::LinearSolver::Direct;
+    });
+    let mut c = Continuation::with_params(m, params);
+    let k = c.shooter.unknowns();
+    let landed = c.step_from(&cp, &mut Collect { points: vec![] }).unwrap().point();
+    eprintln!("from {:.4} Hz: {:.4} Hz, {:?}, tangent dT {:e}", 1.0 / cp.period_s, landed.frequency_hz, landed.jump_label(), landed.checkpoint.tangent[k]);
+    assert_eq!(landed.jump_label().as_deref(), Some("11:1 with NNM7"));
+    assert!(landed.frequency_hz > 134.0 && !landed.is_fold() && landed.residual < 1e-8, "{:.4} Hz", landed.frequency_hz);
+    assert!(landed.checkpoint.tangent[k] < 0.0, "the landing's tangent lowers the period");
+    let next = c.step_from(&landed.checkpoint, &mut Collect { points: vec![] }).unwrap().point();
+    eprintln!("next: {:.4} Hz, probe {:.4} thicknesses (landing {:.4})", next.frequency_hz, next.probes[0][0], landed.probes[0][0]);
+    assert!(next.frequency_hz > landed.frequency_hz && next.probes[0][0] > landed.probes[0][0] && !next.is_fold());
+}
+
 /// `floquet::mode_multiplier` at low amplitude, where the orbit's modes are the linear ones:
 /// each mode's ratio is its frequency as the time step sees it over the orbit's
 /// (`harmonics::discrete_frequency`), and the pick is sure. Clamped-clamped NNM1 at 0.01

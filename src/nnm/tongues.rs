@@ -33,6 +33,9 @@ pub const UNRESOLVED_RATIO: f64 = 0.25;
 /// A tongue jump tries these relative increases of the main mode's amplitude, in order.
 const AMPLITUDE_JUMPS: [f64; 8] = [0.02, 0.03, 0.045, 0.07, 0.1, 0.15, 0.22, 0.33];
 
+/// The name of the jump predictor along the main mode's shape (the other is "tangent").
+const MODE_SHAPE: &str = "mode shape";
+
 /// The end of a tongue jump.
 pub(super) enum Jump {
     Landed(Box<BranchPoint>),
@@ -150,8 +153,8 @@ impl Continuation<'_> {
     /// the secondary mode while the main amplitude stalls, so a large enough `a` has no orbit on
     /// the tongue and the corrector finds the backbone beyond it. A landing counts when it is no
     /// fold, lies beyond `entered` in frequency, holds less of the skipped harmonics than
-    /// `entered` (inside, the share only grows) and its tangent still grows the main mode and
-    /// still points the way `cp`'s did in the period.
+    /// `entered` (inside, the share only grows) and its tangent, turned to grow the main mode,
+    /// moves the frequency the way the branch travels (docs/tongues.md).
     pub(super) fn jump(&mut self, cp: &Checkpoint, entered: &BranchPoint, tongue: SpecialPoint, sink: &mut dyn Sink) -> Result<Jump, EngineError> {
         let (n, k) = (self.model.ndof(), self.shooter.unknowns());
         let (l, t_ref) = (self.problem.length_scale_m, cp.period_scale_s);
@@ -167,6 +170,18 @@ impl Continuation<'_> {
         let a_cp = modal(&d);
         // dT/da along the tangent (a = l φᵀM u_q per unit of s)
         let dt_da = if growth.abs() > 1e-12 { t_ref * cp.tangent[k] / (l * growth) } else { 0.0 };
+        // The mode shape's period guess: along the tangent when it grows the main amplitude |a|.
+        // Where it does not, the step from `cp` started up the tongue and the tangent's slope is
+        // the tongue's (clamped-clamped NNM1 at 120 elements, 11:1 with NNM7 at 132.6 Hz: the
+        // wrong sign); the backbone's secant from rest in (a², f²) is used instead,
+        // f² = f₀² + (f_cp² - f₀²)(a/a_cp)², which holds for a Duffing-like backbone and gives
+        // the sign of a softening one. Held at the tongue's frequency, the guesses of that case
+        // all failed.
+        let tangent_guess = growth * a_cp > 0.0;
+        let (f0, f_cp) = (self.modes[self.problem.mode - 1].frequency_hz, 1.0 / cp.period_s);
+        let mode_shape_period = |fraction: f64| {
+            if tangent_guess { cp.period_s + fraction * a_cp * dt_da } else { 1.0 / (f0 * f0 + (f_cp * f_cp - f0 * f0) * (1.0 + fraction).powi(2)).sqrt() }
+        };
         let border = unit_border(&mphi, k);
         for (predictor, along) in self.jump_predictors(cp, growth) {
             for fraction in AMPLITUDE_JUMPS {
@@ -175,7 +190,7 @@ impl Continuation<'_> {
                 }
                 let da = fraction * a_cp;
                 let qbar: Vec<f64> = self.padded(&along.iter().map(|p| da * p).collect::<Vec<f64>>());
-                let period = cp.period_s + da * dt_da;
+                let period = if predictor == MODE_SHAPE { mode_shape_period(fraction) } else { cp.period_s + da * dt_da };
                 if !(period > 0.0) {
                     break;
                 }
@@ -184,12 +199,19 @@ impl Continuation<'_> {
                 match self.attempt(cp, qbar, period, &border, zj, sink)? {
                     Attempt::Point(mut p) => {
                         let beyond = (p.frequency_hz > entered.frequency_hz) == rising;
-                        let grows = modal(&p.checkpoint.tangent) * growth > 0.0;
+                        // The landing's tangent is oriented as cp's was (the corrector's
+                        // chart), which in a neck may already run up the tongue, against the
+                        // main amplitude. Beyond the tongue the branch goes on where |a| grows:
+                        // that orientation is the jump's.
+                        if modal(&p.checkpoint.tangent) * a_cp < 0.0 {
+                            p.checkpoint.tangent.iter_mut().for_each(|v| *v = -*v);
+                        }
                         let out = p.checkpoint.tongue_share < entered.checkpoint.tongue_share;
                         let fold = p.is_fold();
-                        // the landing's tangent must not point back: the next step would return
-                        // into the tongue
-                        let turned = (p.checkpoint.tangent[k] > 0.0) != (cp.tangent[k] > 0.0);
+                        // growing |a|, the landing's frequency must move the way the branch
+                        // travels (the secants' trend: in a neck the sign of cp's tangent
+                        // component is noise), else the next step returns into the tongue
+                        let turned = (p.checkpoint.tangent[k] < 0.0) != rising;
                         tracing::debug!(
                             seq = p.seq,
                             predictor,
@@ -199,17 +221,16 @@ impl Continuation<'_> {
                             fold,
                             turned,
                             beyond,
-                            grows,
                             "tongue jump"
                         );
-                        if !fold && !turned && beyond && grows && out {
+                        if !fold && !turned && beyond && out {
                             p.special.push(tongue);
                             p.checkpoint.step = self.next_step(cp.step, p.iterations);
                             return Ok(Jump::Landed(p));
                         }
                     }
                     Attempt::Cancelled => return Ok(Jump::Cancelled),
-                    Attempt::Failed => tracing::debug!(seq = cp.seq + 1, predictor, fraction, "tongue jump: corrector failed"),
+                    Attempt::Failed => tracing::debug!(seq = cp.seq + 1, predictor, fraction, period, "tongue jump: corrector failed"),
                 }
             }
         }
@@ -224,7 +245,7 @@ impl Continuation<'_> {
     /// tongue (clamped-clamped NNM1, 7:1 at 117 Hz), and φ is what lands.
     fn jump_predictors(&self, cp: &Checkpoint, growth: f64) -> Vec<(&'static str, Vec<f64>)> {
         let n = self.model.ndof();
-        let mut predictors = vec![("mode shape", self.modes[self.problem.mode - 1].shape.clone())];
+        let mut predictors = vec![(MODE_SHAPE, self.modes[self.problem.mode - 1].shape.clone())];
         if growth.abs() > 1e-12 {
             predictors.push(("tangent", cp.tangent[..n].iter().map(|u| u / growth).collect()));
         }
