@@ -145,8 +145,14 @@ pub struct KrylovState {
     /// the same, since the current attempt began (they decide a refresh)
     pub(super) attempt_solves: usize,
     pub(super) attempt_directions: usize,
+    /// whether the current attempt's corrector replaced its preconditioner: a GMRES solve
+    /// stopped short of its tolerance (then the converged orbit's own Jacobian is renewed)
+    pub(super) attempt_replaced: bool,
     /// Jacobians evaluated only for a preconditioner (a resumed branch's first step)
     pub refreshed: usize,
+    /// corrector iterates whose own Jacobian replaced the preconditioner when GMRES stopped
+    /// short of its tolerance (far from the preconditioner's orbit: tongue jumps)
+    pub replaced: usize,
     /// points finished matrix-free, and those finished with a full evaluation to refresh the
     /// preconditioner
     pub finished: usize,
@@ -263,7 +269,7 @@ impl<'m> Continuation<'m> {
             Err(IntegrateError::Cancelled) => return Ok(Attempt::Cancelled),
             Err(e) => return Err(EngineError::Start(format!("the preconditioner's evaluation at point {} failed: {e}", cp.seq))),
         };
-        (self.krylov.attempt_solves, self.krylov.attempt_directions) = (0, 0);
+        (self.krylov.attempt_solves, self.krylov.attempt_directions, self.krylov.attempt_replaced) = (0, 0, false);
         let corrected = self.correct(&chart, qbar, period, border, cp.seq + 1, pre.as_ref().map(|p| &p.4), sink);
         if self.shooter.krylov() {
             self.krylov.factored = pre;

@@ -239,7 +239,8 @@ impl Continuation<'_> {
     /// The bordered system of [`Self::bordered`] (from rest: no phase rows) for the taped
     /// evaluation `ev` at `q̄ = qbar`, solved matrix-free: GMRES on `P⁺ A Δy = P⁺ b`, `P` the
     /// factored bordered matrix of the previous point ([`super::continuation::Preconditioner`]),
-    /// to a relative residual `tol`. Returns Δy and the solve's directions.
+    /// to a relative residual `tol`. Returns Δy, the solve's directions and whether it reached
+    /// `tol` within [`MAX_DIRECTIONS`].
     #[allow(clippy::too_many_arguments)]
     fn bordered_krylov(
         &self,
@@ -251,7 +252,7 @@ impl Continuation<'_> {
         rhs_border: f64,
         t_ref: f64,
         tol: f64,
-    ) -> (Vec<f64>, usize) {
+    ) -> (Vec<f64>, usize, bool) {
         let (n, k, m) = (self.model.ndof(), self.shooter.unknowns(), self.shooter.rows());
         let scale: Vec<f64> = (0..=k).map(|j| self.unknown_scale(j, t_ref)).collect();
         let weight: Vec<f64> = (0..m).map(|i| self.row_weight(i, t_ref)).collect();
@@ -267,10 +268,11 @@ impl Continuation<'_> {
         let c = pre.solve(&self.bordered_rhs(0, &[], rhs, rhs_border, t_ref));
         let solved = super::krylov::gmres(apply, &c, tol, MAX_DIRECTIONS);
         tracing::debug!(directions = solved.directions, residual = solved.residual, tol, "corrector: GMRES");
-        if solved.residual > tol {
+        let reached = solved.residual <= tol;
+        if !reached {
             tracing::debug!(directions = solved.directions, residual = solved.residual, tol, "corrector: GMRES stopped short of its tolerance");
         }
-        (solved.x, solved.directions)
+        (solved.x, solved.directions, reached)
     }
 
     /// Integrates one corrector iterate: re-based and in full when `full` (taped over the whole
@@ -320,9 +322,17 @@ impl Continuation<'_> {
         // section (the predictor starts on it) across re-basing
         let mut total: Vec<f64> = (0..k).map(|j| x[j] / self.unknown_scale(j, chart.t_ref)).collect();
         let mut previous = f64::INFINITY;
+        // Matrix-free: a GMRES solve that stops short of its tolerance says the preconditioner's
+        // orbit is too far from this one (a tongue jump's 2 % of amplitude: 65-100 directions
+        // a solve, then stalled Newton steps). The next iterate is then evaluated with its
+        // corrector columns, stepped directly, and its own Jacobian preconditions the rest of
+        // the attempt.
+        let mut own: Option<LeastSquares> = None;
+        let mut replace = false;
         for it in 0..=self.params.max_iterations {
-            let full = previous < FULL_BELOW;
-            let evaluated = match self.evaluate_iterate(&mut base, &mut x, period, full, pre.is_some(), &*sink) {
+            let full = previous < FULL_BELOW && !replace;
+            let pre_now = own.as_ref().or(pre);
+            let evaluated = match self.evaluate_iterate(&mut base, &mut x, period, full, pre_now.is_some() && !replace, &*sink) {
                 Ok(e) => e,
                 Err(IntegrateError::Cancelled) => return Corrected::Cancelled,
                 Err(e) => {
@@ -354,7 +364,7 @@ impl Continuation<'_> {
             }
             let minus_psi: Vec<f64> = ev.psi.iter().map(|v| -v).collect();
             let off: Vec<f64> = phase.iter().map(|r| -r[..k].iter().zip(&total).map(|(a, b)| a * b).sum::<f64>()).collect();
-            let dy = match pre {
+            let dy = match pre_now {
                 Some(pre) if ev.jacobian.is_none() => {
                     // an inexact Newton step (Eisenstat and Walker) with a forcing term of 1e-4
                     // of the residual, at most 1e-6: the tolerance is on the preconditioned
@@ -363,14 +373,25 @@ impl Continuation<'_> {
                     // large enough for an extra corrector iteration at most points of the cc
                     // NNM1 branch (10 elements); with this one the direct solver's counts
                     let tol = (1e-4 * res).clamp(1e-12, 1e-6);
-                    let (dy, directions) = self.bordered_krylov(ev, &x[..k], pre, border, &minus_psi, 0.0, chart.t_ref, tol);
+                    let (dy, directions, reached) = self.bordered_krylov(ev, &x[..k], pre, border, &minus_psi, 0.0, chart.t_ref, tol);
                     self.krylov.directions += directions;
                     self.krylov.solves += 1;
                     self.krylov.attempt_directions += directions;
                     self.krylov.attempt_solves += 1;
+                    replace = !reached;
                     dy
                 }
-                _ => self.bordered(ev.jacobian.as_ref().expect("corrector columns"), &phase, &off, border, &minus_psi, 0.0, chart.t_ref),
+                _ => {
+                    let jac = ev.jacobian.as_ref().expect("corrector columns");
+                    if replace {
+                        let (a, rows, cols) = self.bordered_matrix(jac, &[], border, chart.t_ref);
+                        own = Some(LeastSquares::new(&a, rows, cols));
+                        (replace, self.krylov.attempt_replaced) = (false, true);
+                        self.krylov.replaced += 1;
+                        tracing::debug!(seq, iteration = it, "corrector: the iterate's own Jacobian replaces the preconditioner");
+                    }
+                    self.bordered(jac, &phase, &off, border, &minus_psi, 0.0, chart.t_ref)
+                }
             };
             if dy.iter().any(|v| !v.is_finite()) {
                 return Corrected::Failed;
@@ -481,7 +502,7 @@ impl Continuation<'_> {
         let Converged { q_base, v_base, period, iterations, residual, finished } = c;
         let base = Base { q: q_base, v: v_base };
         let mut factored = self.krylov.factored.take();
-        if factored.is_some() && self.krylov.attempt_directions > RENEW_ABOVE * self.krylov.attempt_solves {
+        if factored.is_some() && (self.krylov.attempt_replaced || self.krylov.attempt_directions > RENEW_ABOVE * self.krylov.attempt_solves) {
             // renewed: this orbit's own Jacobian (the n + 1 corrector columns) preconditions its
             // tangent and the steps after it; the point is still finished matrix-free
             let zero = vec![0.0; self.shooter.unknowns()];
@@ -598,7 +619,7 @@ impl Continuation<'_> {
     fn tangent_krylov(&mut self, ev: &Evaluation, pre: &LeastSquares, previous: &[f64], t_ref: f64) -> Vec<f64> {
         let zero = vec![0.0; self.shooter.unknowns()];
         let rhs = vec![0.0; self.shooter.rows()];
-        let (mut p, directions) = self.bordered_krylov(ev, &zero, pre, previous, &rhs, 1.0, t_ref, TANGENT_TOLERANCE);
+        let (mut p, directions, _) = self.bordered_krylov(ev, &zero, pre, previous, &rhs, 1.0, t_ref, TANGENT_TOLERANCE);
         self.krylov.tangent_directions += directions;
         let s = norm(&p);
         p.iter_mut().for_each(|v| *v /= s);
