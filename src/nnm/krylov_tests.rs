@@ -307,3 +307,28 @@ fn unresolved_orbits_read_unstable(blocks: usize, whole_period: bool) {
         assert_eq!(a, b, "seq {}", a.seq);
     }
 }
+
+/// A tongue jump matrix-free: clamped-clamped NNM1 at 120 elements (`jobs/cc-nnm1-se2.json`
+/// with 120 elements), from the direct run's stored point 430 at 114.97 Hz, whose step enters
+/// the 7:1 tongue with NNM5. The jump's first guess (+2 % of the main amplitude, 1.7 Hz on) is
+/// far from the orbit whose Jacobian preconditions GMRES: its solves stall at 100 directions
+/// (measured), and the corrector replaces the preconditioner by an iterate's own Jacobian.
+/// It lands where the direct solver does, at 116.6531 Hz (measured, 4 iterations).
+#[test]
+fn a_matrix_free_tongue_jump_lands_where_the_direct_one_does() {
+    let mut spec = crate::job::JobSpec::from_json(include_str!("../../jobs/cc-nnm1-se2.json")).unwrap();
+    spec.beam.elements = 120;
+    let model = crate::job::build::model(&spec).unwrap();
+    let cp = crate::store::checkpoint::decode(include_bytes!("../../tests/data/cc-nnm1-se2-120-point-430.lnc")).unwrap();
+    let mut params = crate::job::build::params(&spec, 1);
+    params.integrator.linear_solver = LinearSolver::Krylov;
+    let mut c = Continuation::with_params(model.as_ref(), params);
+    let landed = match c.step_from(&cp, &mut Collect { points: vec![] }).unwrap() {
+        Step::Point(p) => *p,
+        Step::Stop(stop) => panic!("the step stopped: {stop:?}"),
+    };
+    eprintln!("{:.10} Hz, {:?}, {} replaced, {} renewed", landed.frequency_hz, landed.jump_label(), c.krylov.replaced, c.krylov.renewed);
+    assert_eq!(landed.jump_label().as_deref(), Some("7:1 with NNM5"));
+    assert!((landed.frequency_hz / 116.65312663365 - 1.0).abs() < 1e-9, "{} Hz", landed.frequency_hz);
+    assert!(c.krylov.replaced >= 1 && c.krylov.renewed >= 1, "{} replaced, {} renewed", c.krylov.replaced, c.krylov.renewed);
+}
