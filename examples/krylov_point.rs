@@ -40,7 +40,7 @@ fn main() -> Result<(), String> {
             Step::Point(p) => {
                 let k = c.krylov_state();
                 println!(
-                    "seq {}: {:.0} ms, {} iterations, {:.6} Hz, {}, {} multipliers; so far {} renewed, {} fallbacks, {} tangent directions, {} Arnoldi perturbations, {} half-period maps",
+                    "seq {}: {:.0} ms, {} iterations, {:.6} Hz, {}, {} multipliers; so far {} renewed, {} replaced, {} fallbacks, {} tangent directions, {} Arnoldi perturbations, {} half-period maps",
                     p.seq,
                     1e3 * t.elapsed().as_secs_f64(),
                     p.iterations,
@@ -48,6 +48,7 @@ fn main() -> Result<(), String> {
                     if p.stable { "stable" } else { "unstable" },
                     p.multipliers.len(),
                     k.renewed,
+                    k.replaced,
                     k.fallbacks,
                     k.tangent_directions,
                     k.arnoldi_perturbations,

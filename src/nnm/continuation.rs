@@ -146,12 +146,12 @@ pub struct KrylovState {
     pub(super) attempt_solves: usize,
     pub(super) attempt_directions: usize,
     /// whether the current attempt's corrector replaced its preconditioner: a GMRES solve
-    /// stopped short of its tolerance (then the converged orbit's own Jacobian is renewed)
+    /// stalled far above its tolerance (then the converged orbit's own Jacobian is renewed)
     pub(super) attempt_replaced: bool,
     /// Jacobians evaluated only for a preconditioner (a resumed branch's first step)
     pub refreshed: usize,
-    /// corrector iterates whose own Jacobian replaced the preconditioner when GMRES stopped
-    /// short of its tolerance (far from the preconditioner's orbit: tongue jumps)
+    /// corrector iterates whose own Jacobian replaced the preconditioner when GMRES stalled far
+    /// above its tolerance (far from the preconditioner's orbit: tongue jumps)
     pub replaced: usize,
     /// points finished matrix-free, and those finished with a full evaluation to refresh the
     /// preconditioner

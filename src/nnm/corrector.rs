@@ -24,6 +24,12 @@ const FULL_BELOW: f64 = 3e-4;
 /// Directions one GMRES solve may use before the corrector takes its (inexact) result.
 const MAX_DIRECTIONS: usize = 100;
 
+/// A GMRES solve of the corrector that ends at [`MAX_DIRECTIONS`] more than this many times above
+/// its tolerance replaces the attempt's preconditioner ([`super::continuation::KrylovState::replaced`]).
+/// Measured at 120 elements on the cc NNM1 branch: 2.7 times on one ordinary step (the next
+/// iterate converged), 800 and 2000 times at the first guesses of the two tongue jumps.
+const REPLACE_ABOVE: f64 = 10.0;
+
 /// A matrix-free attempt whose GMRES solves took more directions than this on average renews
 /// the preconditioner: the converged orbit's own Jacobian (its n + 1 corrector columns)
 /// preconditions its tangent and the next steps. A renewal costs as much as about 150
@@ -239,8 +245,8 @@ impl Continuation<'_> {
     /// The bordered system of [`Self::bordered`] (from rest: no phase rows) for the taped
     /// evaluation `ev` at `q̄ = qbar`, solved matrix-free: GMRES on `P⁺ A Δy = P⁺ b`, `P` the
     /// factored bordered matrix of the previous point ([`super::continuation::Preconditioner`]),
-    /// to a relative residual `tol`. Returns Δy, the solve's directions and whether it reached
-    /// `tol` within [`MAX_DIRECTIONS`].
+    /// to a relative residual `tol`. Returns Δy, the solve's directions and its final residual
+    /// over `tol` (above 1: stopped at [`MAX_DIRECTIONS`]).
     #[allow(clippy::too_many_arguments)]
     fn bordered_krylov(
         &self,
@@ -252,7 +258,7 @@ impl Continuation<'_> {
         rhs_border: f64,
         t_ref: f64,
         tol: f64,
-    ) -> (Vec<f64>, usize, bool) {
+    ) -> (Vec<f64>, usize, f64) {
         let (n, k, m) = (self.model.ndof(), self.shooter.unknowns(), self.shooter.rows());
         let scale: Vec<f64> = (0..=k).map(|j| self.unknown_scale(j, t_ref)).collect();
         let weight: Vec<f64> = (0..m).map(|i| self.row_weight(i, t_ref)).collect();
@@ -268,11 +274,10 @@ impl Continuation<'_> {
         let c = pre.solve(&self.bordered_rhs(0, &[], rhs, rhs_border, t_ref));
         let solved = super::krylov::gmres(apply, &c, tol, MAX_DIRECTIONS);
         tracing::debug!(directions = solved.directions, residual = solved.residual, tol, "corrector: GMRES");
-        let reached = solved.residual <= tol;
-        if !reached {
+        if solved.residual > tol {
             tracing::debug!(directions = solved.directions, residual = solved.residual, tol, "corrector: GMRES stopped short of its tolerance");
         }
-        (solved.x, solved.directions, reached)
+        (solved.x, solved.directions, solved.residual / tol)
     }
 
     /// Integrates one corrector iterate: re-based and in full when `full` (taped over the whole
@@ -322,11 +327,11 @@ impl Continuation<'_> {
         // section (the predictor starts on it) across re-basing
         let mut total: Vec<f64> = (0..k).map(|j| x[j] / self.unknown_scale(j, chart.t_ref)).collect();
         let mut previous = f64::INFINITY;
-        // Matrix-free: a GMRES solve that stops short of its tolerance says the preconditioner's
-        // orbit is too far from this one (a tongue jump's 2 % of amplitude: 65-100 directions
-        // a solve, then stalled Newton steps). The next iterate is then evaluated with its
-        // corrector columns, stepped directly, and its own Jacobian preconditions the rest of
-        // the attempt.
+        // Matrix-free: a GMRES solve that stalls far above its tolerance ([`REPLACE_ABOVE`])
+        // says the preconditioner's orbit is too far from this one (a tongue jump's 2 % of
+        // amplitude: 65-100 directions a solve, then stalled Newton steps). The next iterate is
+        // then evaluated with its corrector columns, stepped directly, and its own Jacobian
+        // preconditions the rest of the attempt.
         let mut own: Option<LeastSquares> = None;
         let mut replace = false;
         for it in 0..=self.params.max_iterations {
@@ -373,12 +378,12 @@ impl Continuation<'_> {
                     // large enough for an extra corrector iteration at most points of the cc
                     // NNM1 branch (10 elements); with this one the direct solver's counts
                     let tol = (1e-4 * res).clamp(1e-12, 1e-6);
-                    let (dy, directions, reached) = self.bordered_krylov(ev, &x[..k], pre, border, &minus_psi, 0.0, chart.t_ref, tol);
+                    let (dy, directions, above) = self.bordered_krylov(ev, &x[..k], pre, border, &minus_psi, 0.0, chart.t_ref, tol);
                     self.krylov.directions += directions;
                     self.krylov.solves += 1;
                     self.krylov.attempt_directions += directions;
                     self.krylov.attempt_solves += 1;
-                    replace = !reached;
+                    replace = above > REPLACE_ABOVE;
                     dy
                 }
                 _ => {
