@@ -302,7 +302,8 @@ impl Continuation<'_> {
     /// `v_base ← v_base + v̄`, `X ← 0`) and integrated in full. With a preconditioner (the
     /// matrix-free solver, [`super::LinearSolver::Krylov`]) every iterate is taped (a full one
     /// over the whole period, for the point's matrix-free finishing) and its correction solved
-    /// by GMRES.
+    /// by GMRES, except after a solve that stalled ([`REPLACE_ABOVE`]): that iterate is stepped
+    /// directly and its Jacobian preconditions the rest of the run.
     #[allow(clippy::too_many_arguments)]
     pub(super) fn correct(
         &mut self,
