@@ -723,7 +723,7 @@ fn a_tongue_the_time_step_cannot_resolve_is_jumped() {
 /// A jump from a checkpoint whose tangent already runs up the tongue: clamped-clamped NNM1 at
 /// 120 elements (`jobs/cc-nnm1-se2.json` with 120 elements, the direct solver; its stored point
 /// 498 at 132.617 Hz and 2.93 thicknesses, in the neck of the 11:1 tongue with NNM7, where the
-/// frequency has crept up by 0.2 Hz over 12 points). There the tangent shrinks the main
+/// frequency has crept up by 0.26 Hz over 12 points). There the tangent shrinks the main
 /// amplitude, so its slope gives the wrong sign of the period's guess and its orientation points
 /// the landing back into the tongue. The jump lands beyond the tongue (134.96 Hz, measured),
 /// as no fold, labelled, with its tangent turned to grow the main amplitude and raise the
