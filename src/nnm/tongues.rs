@@ -33,8 +33,23 @@ pub const UNRESOLVED_RATIO: f64 = 0.25;
 /// A tongue jump tries these relative increases of the main mode's amplitude, in order.
 const AMPLITUDE_JUMPS: [f64; 8] = [0.02, 0.03, 0.045, 0.07, 0.1, 0.15, 0.22, 0.33];
 
-/// The name of the jump predictor along the main mode's shape (the other is "tangent").
-const MODE_SHAPE: &str = "mode shape";
+/// A tongue jump's predictor direction ([`Continuation::jump_predictors`]).
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum JumpPredictor {
+    /// the main mode's shape φ, with its own period guess
+    ModeShape,
+    /// along the last tangent, its period with it
+    Tangent,
+}
+
+impl JumpPredictor {
+    fn name(self) -> &'static str {
+        match self {
+            JumpPredictor::ModeShape => "mode shape",
+            JumpPredictor::Tangent => "tangent",
+        }
+    }
+}
 
 /// The end of a tongue jump.
 pub(super) enum Jump {
@@ -190,7 +205,10 @@ impl Continuation<'_> {
                 }
                 let da = fraction * a_cp;
                 let qbar: Vec<f64> = self.padded(&along.iter().map(|p| da * p).collect::<Vec<f64>>());
-                let period = if predictor == MODE_SHAPE { mode_shape_period(fraction) } else { cp.period_s + da * dt_da };
+                let period = match predictor {
+                    JumpPredictor::ModeShape => mode_shape_period(fraction),
+                    JumpPredictor::Tangent => cp.period_s + da * dt_da,
+                };
                 if !(period > 0.0) {
                     break;
                 }
@@ -214,7 +232,7 @@ impl Continuation<'_> {
                         let turned = (p.checkpoint.tangent[k] < 0.0) != rising;
                         tracing::debug!(
                             seq = p.seq,
-                            predictor,
+                            predictor = predictor.name(),
                             fraction,
                             frequency_hz = p.frequency_hz,
                             share = p.checkpoint.tongue_share,
@@ -230,7 +248,7 @@ impl Continuation<'_> {
                         }
                     }
                     Attempt::Cancelled => return Ok(Jump::Cancelled),
-                    Attempt::Failed => tracing::debug!(seq = cp.seq + 1, predictor, fraction, period, "tongue jump: corrector failed"),
+                    Attempt::Failed => tracing::debug!(seq = cp.seq + 1, predictor = predictor.name(), fraction, period, "tongue jump: corrector failed"),
                 }
             }
         }
@@ -243,11 +261,11 @@ impl Continuation<'_> {
     /// cantilever's NNM2 at 10 thicknesses every φ guess fails and the tangent's lands. But where
     /// the step that entered the tongue started inside its neck the tangent already points up the
     /// tongue (clamped-clamped NNM1, 7:1 at 117 Hz), and φ is what lands.
-    fn jump_predictors(&self, cp: &Checkpoint, growth: f64) -> Vec<(&'static str, Vec<f64>)> {
+    fn jump_predictors(&self, cp: &Checkpoint, growth: f64) -> Vec<(JumpPredictor, Vec<f64>)> {
         let n = self.model.ndof();
-        let mut predictors = vec![(MODE_SHAPE, self.modes[self.problem.mode - 1].shape.clone())];
+        let mut predictors = vec![(JumpPredictor::ModeShape, self.modes[self.problem.mode - 1].shape.clone())];
         if growth.abs() > 1e-12 {
-            predictors.push(("tangent", cp.tangent[..n].iter().map(|u| u / growth).collect()));
+            predictors.push((JumpPredictor::Tangent, cp.tangent[..n].iter().map(|u| u / growth).collect()));
         }
         predictors
     }
