@@ -295,13 +295,7 @@ impl<'m> Continuation<'m> {
     /// the cache (the caller puts it back): made from the Jacobian of the orbit `cp` names
     /// ([`Checkpoint::preconditioner`], else its own) when that is the last one evaluated, else
     /// from a full evaluation there (after a resume). `None` for the direct solver.
-    #[allow(clippy::type_complexity)]
-    fn preconditioner(
-        &mut self,
-        cp: &Checkpoint,
-        border: &[f64],
-        sink: &dyn Sink,
-    ) -> Result<Option<(Vec<f64>, f64, Vec<f64>, f64, LeastSquares)>, IntegrateError> {
+    fn preconditioner(&mut self, cp: &Checkpoint, border: &[f64], sink: &dyn Sink) -> Result<Option<Factored>, IntegrateError> {
         if !self.shooter.krylov() {
             return Ok(None);
         }
@@ -335,8 +329,8 @@ impl<'m> Continuation<'m> {
                 jac
             }
         };
-        let (a, rows, cols) = self.bordered_matrix(&jac, &[], border, t_ref);
-        Ok(Some((q_source.clone(), t_source, border.to_vec(), t_ref, LeastSquares::new(&a, rows, cols))))
+        let pre = self.factored_bordered(&jac, border, t_ref);
+        Ok(Some((q_source.clone(), t_source, border.to_vec(), t_ref, pre)))
     }
 
     /// A whirl goes round an axis of symmetry: refused on a model without one.

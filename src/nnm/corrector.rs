@@ -222,8 +222,15 @@ impl Continuation<'_> {
         b
     }
 
+    /// The matrix-free solver's preconditioner from a Jacobian `jac` (its corrector columns):
+    /// the bordered matrix of [`Self::bordered_matrix`] from rest (no phase rows), factored.
+    pub(super) fn factored_bordered(&self, jac: &[f64], border: &[f64], t_ref: f64) -> LeastSquares {
+        let (a, rows, cols) = self.bordered_matrix(jac, &[], border, t_ref);
+        LeastSquares::new(&a, rows, cols)
+    }
+
     /// The matrix `[W J D; P; border]` of [`Self::bordered`], column-major, with its shape.
-    pub(super) fn bordered_matrix(&self, jac: &[f64], phase: &[Vec<f64>], border: &[f64], t_ref: f64) -> (Vec<f64>, usize, usize) {
+    fn bordered_matrix(&self, jac: &[f64], phase: &[Vec<f64>], border: &[f64], t_ref: f64) -> (Vec<f64>, usize, usize) {
         let m = self.shooter.rows();
         let cols = self.shooter.unknowns() + 1;
         let rows = m + phase.len() + 1;
@@ -390,8 +397,7 @@ impl Continuation<'_> {
                 _ => {
                     let jac = ev.jacobian.as_ref().expect("corrector columns");
                     if replace {
-                        let (a, rows, cols) = self.bordered_matrix(jac, &[], border, chart.t_ref);
-                        own = Some(LeastSquares::new(&a, rows, cols));
+                        own = Some(self.factored_bordered(jac, border, chart.t_ref));
                         (replace, self.krylov.attempt_replaced) = (false, true);
                         self.krylov.replaced += 1;
                         tracing::debug!(seq, iteration = it, "corrector: the iterate's own Jacobian replaces the preconditioner");
@@ -522,8 +528,8 @@ impl Continuation<'_> {
                 }
                 Err(e) => return Err(EngineError::Start(format!("the Jacobian of a converged orbit failed: {e}"))),
             };
-            let (a, rows, cols) = self.bordered_matrix(&jac, &[], chart.previous_tangent, chart.t_ref);
-            factored = Some((base.q.clone(), period, chart.previous_tangent.to_vec(), chart.t_ref, LeastSquares::new(&a, rows, cols)));
+            let pre = self.factored_bordered(&jac, chart.previous_tangent, chart.t_ref);
+            factored = Some((base.q.clone(), period, chart.previous_tangent.to_vec(), chart.t_ref, pre));
             self.krylov.last = Some((base.q.clone(), period, jac));
             self.krylov.renewed += 1;
         }
