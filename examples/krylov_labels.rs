@@ -98,12 +98,14 @@ fn main() -> Result<(), String> {
 }
 
 /// Each point's label against the direct multipliers of its own orbit: all 2n + 1 columns at
-/// its checkpoint, the full monodromy and its eigenvalues, the direct solver's test.
+/// its checkpoint, the full monodromy and its eigenvalues, the direct solver's test
+/// (`floquet::label`: the multipliers the time step resolves).
 fn against_own_monodromy(m: &dyn lienm::model::Model, points: &[lienm::nnm::BranchPoint]) -> Result<(), String> {
     let p = params(points.len(), LinearSolver::Direct);
     let tolerance = p.continuation.stability_tolerance;
     let mut shooter = lienm::nnm::Shooter::new(m, &p.integrator);
     let zero = vec![0.0; shooter.unknowns()];
+    let modes = lienm::modal::linear_modes(m).map_err(|e| e.to_string())?;
     let top = |mu: &[(f64, f64)]| mu.iter().map(|z| z.0.hypot(z.1)).fold(0.0, f64::max);
     let (mut differ, mut unstable) = (0, 0);
     println!("\n| seq | f (Hz) | amplitude | krylov | direct | largest |μ| krylov | largest |μ| direct |");
@@ -114,8 +116,8 @@ fn against_own_monodromy(m: &dyn lienm::model::Model, points: &[lienm::nnm::Bran
             .evaluate(&cp.q_base, &cp.v_base, &zero, cp.period_s, Some(lienm::integrate::Columns::ALL), &mut lienm::integrate::Silent)
             .map_err(|e| format!("seq {}: {e}", k.seq))?;
         let phi = shooter.monodromy(&ev).ok_or("a monodromy")?;
-        let mu = lienm::floquet::multipliers(m, &phi).map_err(|e| e.to_string())?;
-        let stable = lienm::floquet::stable(&mu, 0, tolerance);
+        let resolved = lienm::floquet::ResolvedModes::new(&modes, m.mass(), cp.period_s, p.integrator.steps_per_period);
+        let (mu, stable) = lienm::floquet::label(m, &phi, &resolved, 0, tolerance).map_err(|e| e.to_string())?;
         unstable += usize::from(!stable);
         differ += usize::from(stable != k.stable);
         if !stable || !k.stable {

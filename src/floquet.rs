@@ -9,17 +9,110 @@
 //! unchanged and makes them well conditioned.
 
 use crate::linalg::BandMatrix;
-use crate::linalg::dense::{DenseError, balanced_eigenvalues};
+use crate::linalg::dense::{DenseError, balanced_eigen, balanced_eigenvalues};
+use crate::modal::Mode;
 use crate::model::Model;
 
-/// Multipliers `(re, im)` of the `2n x 2n` column-major monodromy `phi`.
-pub fn multipliers(model: &dyn Model, phi: &[f64]) -> Result<Vec<(f64, f64)>, DenseError> {
+/// A linear mode is resolved by the time step when it has at least this many steps per own
+/// (linear) period: `f_k ≤ N f / RESOLVED_STEPS` for `N` steps per period of an orbit of
+/// frequency `f`. Beyond it the step's discrete frequency `2 atan(h ω / 2) / h` is no longer
+/// the mode's: the trapezoidal rule folds every such mode onto the Nyquist band, and their
+/// multipliers are the scheme's, not the beam's.
+pub const RESOLVED_STEPS: f64 = 2.0;
+
+/// A multiplier decides stability when at least this share of its Floquet vector's energy
+/// lies in resolved modes ([`RESOLVED_STEPS`]). Measured on the 120-element cc NNM1 branch
+/// (256 steps per period, the 156 orbits of its first 512 the full monodromy reads unstable,
+/// 18 260 multipliers outside the circle): the shares are below 10 % or above 96 %, nothing
+/// between; the resolved ones are carried by NNM1-3 (ratios to the orbit's frequency up to
+/// 4.9), the others by modes of ratio 823 and more, a third of a step per own period or less
+/// (docs/method.md, "Floquet stability").
+pub const RESOLVED_SHARE: f64 = 0.5;
+
+/// The planes of the linear modes a time step resolves on an orbit, as the columns `E b` of
+/// the energy-norm basis `b = (φ/ω, 0)`, `(0, φ)` (`E = blkdiag(K_0, M)`, `E b = (ω Mφ, 0)`,
+/// `(0, Mφ)`): for a unit vector `x` of the energy norm, `|Cᵀ x|²` is the share of its energy
+/// in those modes.
+pub struct ResolvedModes {
+    len: usize,
+    columns: Vec<f64>,
+}
+
+impl ResolvedModes {
+    /// The modes among `modes` (M-orthonormal) resolved by `steps_per_period` steps on an
+    /// orbit of period `period_s`.
+    pub fn new(modes: &[Mode], mass: &BandMatrix, period_s: f64, steps_per_period: usize) -> Self {
+        let n = mass.n();
+        let cutoff = steps_per_period as f64 / (RESOLVED_STEPS * period_s);
+        let mut columns = Vec::new();
+        for md in modes.iter().filter(|md| md.frequency_hz <= cutoff) {
+            let mut mphi = vec![0.0; n];
+            mass.mul_t_vec_add(1.0, &md.shape, &mut mphi);
+            columns.extend(mphi.iter().map(|x| md.omega * x));
+            columns.extend(std::iter::repeat_n(0.0, n));
+            columns.extend(std::iter::repeat_n(0.0, n));
+            columns.extend_from_slice(&mphi);
+        }
+        ResolvedModes { len: 2 * n, columns }
+    }
+
+    /// `C`, column-major `2n x 2r` for `r` resolved modes.
+    pub fn columns(&self) -> &[f64] {
+        &self.columns
+    }
+
+    /// The share of the energy of the complex vector `x` (unit in the energy norm) in the
+    /// resolved modes.
+    pub fn share(&self, x: &[(f64, f64)]) -> f64 {
+        self.columns
+            .chunks_exact(self.len)
+            .map(|c| {
+                let (re, im) = c.iter().zip(x).fold((0.0, 0.0), |(re, im), (c, z)| (re + c * z.0, im + c * z.1));
+                re * re + im * im
+            })
+            .sum()
+    }
+}
+
+/// The multipliers `(re, im)` of the `2n x 2n` monodromy `phi` ([`multipliers`]) and whether
+/// they say the orbit is stable ([`stable`] on the multipliers the time step resolves,
+/// [`RESOLVED_SHARE`]). The Floquet vectors are computed only when a multiplier lies outside
+/// the unit circle by more than `tolerance`; the test then runs on that decomposition's
+/// eigenvalues, and the multipliers returned are still those of [`multipliers`].
+pub fn label(model: &dyn Model, phi: &[f64], resolved: &ResolvedModes, trivial: usize, tolerance: f64) -> Result<(Vec<(f64, f64)>, bool), DenseError> {
+    let mu = multipliers(model, phi)?;
+    if stable(&mu, 0, tolerance) {
+        return Ok((mu, true));
+    }
+    let n = model.ndof();
+    let (values, vectors) = floquet_vectors(model, phi)?;
+    let counted: Vec<(f64, f64)> = values.iter().zip(vectors.chunks_exact(2 * n)).filter(|(_, x)| resolved.share(x) >= RESOLVED_SHARE).map(|(z, _)| *z).collect();
+    let stable = stable(&counted, trivial, tolerance);
+    Ok((mu, stable))
+}
+
+/// The multipliers of the `2n x 2n` monodromy `phi` with their Floquet vectors (column-major `2n
+/// x 2n` of `(re, im)`), each a unit vector of the energy norm.
+#[allow(clippy::type_complexity)]
+pub fn floquet_vectors(model: &dyn Model, phi: &[f64]) -> Result<(Vec<(f64, f64)>, Vec<(f64, f64)>), DenseError> {
+    let (k, m) = energy_matrices(model);
+    balanced_eigen(phi, model.ndof(), &k.to_dense(), &m.to_dense())
+}
+
+/// `K_0` (the stiffness at the reference) and `M` of the energy norm.
+fn energy_matrices(model: &dyn Model) -> (BandMatrix, &BandMatrix) {
     let n = model.ndof();
     let w = model.half_bandwidth();
     let mut k = BandMatrix::zeros(n, w, w);
     let mut g = vec![0.0; n];
     model.internal(model.reference(), &mut g, Some(&mut k));
-    balanced_eigenvalues(phi, n, &k.to_dense(), &model.mass().to_dense())
+    (k, model.mass())
+}
+
+/// Multipliers `(re, im)` of the `2n x 2n` column-major monodromy `phi`.
+pub fn multipliers(model: &dyn Model, phi: &[f64]) -> Result<Vec<(f64, f64)>, DenseError> {
+    let (k, m) = energy_matrices(model);
+    balanced_eigenvalues(phi, model.ndof(), &k.to_dense(), &m.to_dense())
 }
 
 /// Largest `||μ| - 1|`.

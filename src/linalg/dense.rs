@@ -122,6 +122,38 @@ pub fn eigen(a: &[f64], n: usize) -> Result<(Vec<(f64, f64)>, Vec<(f64, f64)>), 
 /// `D = blkdiag(L_aᵀ, L_bᵀ)` with `a = L_a L_aᵀ`, `b = L_b L_bᵀ` (both `n x n`, SPD; `a` is
 /// symmetrised). See `floquet.rs` for why.
 pub fn balanced_eigenvalues(phi: &[f64], n: usize, a: &[f64], b: &[f64]) -> Result<Vec<(f64, f64)>, DenseError> {
+    let (c, _, _) = balanced(phi, n, a, b)?;
+    let ev = c.eigenvalues().map_err(|_| DenseError::NoConvergence)?;
+    Ok(ev.into_iter().map(|z| (z.re, z.im)).collect())
+}
+
+/// [`balanced_eigenvalues`] with the eigenvectors of `phi` (column-major `2n x 2n` of `(re,
+/// im)`), each of unit `D`-norm: `|D x| = 1`, i.e. unit in the inner product `zᵀ blkdiag(a, b) z`.
+#[allow(clippy::type_complexity)]
+pub fn balanced_eigen(phi: &[f64], n: usize, a: &[f64], b: &[f64]) -> Result<(Vec<(f64, f64)>, Vec<(f64, f64)>), DenseError> {
+    let (c, la, lb) = balanced(phi, n, a, b)?;
+    let nn = 2 * n;
+    let e = c.eigen().map_err(|_| DenseError::NoConvergence)?;
+    let values = (0..nn).map(|i| e.S()[i]).map(|z| (z.re, z.im)).collect();
+    // x = D^{-1} y for unit y: the real and imaginary parts as 2 right-hand sides per vector
+    let u = e.U();
+    let norms: Vec<f64> = (0..nn).map(|j| (0..nn).map(|k| u[(k, j)].re.powi(2) + u[(k, j)].im.powi(2)).sum::<f64>().sqrt()).collect();
+    let mut y = Mat::<f64>::from_fn(nn, 2 * nn, |i, j| {
+        let z = u[(i, j / 2)];
+        if j % 2 == 0 { z.re / norms[j / 2] } else { z.im / norms[j / 2] }
+    });
+    {
+        let (top, bot) = y.as_mut().split_at_row_mut(n);
+        faer::linalg::triangular_solve::solve_upper_triangular_in_place(la.transpose(), top, Par::Seq);
+        faer::linalg::triangular_solve::solve_upper_triangular_in_place(lb.transpose(), bot, Par::Seq);
+    }
+    let vectors = (0..nn).flat_map(|j| (0..nn).map(move |i| (i, j))).map(|(i, j)| (y[(i, 2 * j)], y[(i, 2 * j + 1)])).collect();
+    Ok((values, vectors))
+}
+
+/// `D phi D^{-1}` of [`balanced_eigenvalues`], with the Cholesky factors `L_a`, `L_b`.
+#[allow(clippy::type_complexity)]
+fn balanced(phi: &[f64], n: usize, a: &[f64], b: &[f64]) -> Result<(Mat<f64>, Mat<f64>, Mat<f64>), DenseError> {
     let sym = |m: &[f64]| Mat::from_fn(n, n, |i, j| 0.5 * (m[j * n + i] + m[i * n + j]));
     let la = sym(a).llt(Side::Lower).map_err(|_| DenseError::NotPositiveDefinite)?.L().to_owned();
     let lb = sym(b).llt(Side::Lower).map_err(|_| DenseError::NotPositiveDefinite)?.L().to_owned();
@@ -142,8 +174,7 @@ pub fn balanced_eigenvalues(phi: &[f64], n: usize, a: &[f64], b: &[f64]) -> Resu
     let mut c = Mat::<f64>::zeros(nn, nn);
     c.as_mut().subrows_mut(0, n).copy_from(&top);
     c.as_mut().subrows_mut(n, n).copy_from(&bot);
-    let ev = c.eigenvalues().map_err(|_| DenseError::NoConvergence)?;
-    Ok(ev.into_iter().map(|z| (z.re, z.im)).collect())
+    Ok((c, la, lb))
 }
 
 /// `Aᵀ B` (`ka x kb`, column-major) of the column-major `len x ka` and `len x kb` matrices.

@@ -17,6 +17,10 @@ pub(super) struct Ritz {
     pub mu: (f64, f64),
     /// `|Φ x - μ x|_E` of its unit Ritz vector `x`: for a normal Φ a multiplier lies within it
     pub residual: f64,
+    /// `|Cᵀ x|²` for the columns `C` given to [`block_arnoldi`]: with those of
+    /// [`crate::floquet::ResolvedModes`], the share of `x`'s energy in the modes the time step
+    /// resolves
+    pub resolved: f64,
 }
 
 impl Ritz {
@@ -26,7 +30,7 @@ impl Ritz {
     /// is about).
     pub fn squared(self) -> Ritz {
         let (re, im) = self.mu;
-        Ritz { mu: (re * re - im * im, 2.0 * re * im), residual: (re.hypot(im) + 1.0) * self.residual }
+        Ritz { mu: (re * re - im * im, 2.0 * re * im), residual: (re.hypot(im) + 1.0) * self.residual, resolved: self.resolved }
     }
 }
 
@@ -38,13 +42,15 @@ const DEPENDENT: f64 = 1e-10;
 /// Krylov space of the column-major `start` block (`start.len() / len` vectors): `steps`
 /// applications of Φ to a block, fewer when the space is exhausted. `energy(z)` is `E z`.
 /// The basis, its `E V` and the images are kept column-major, so that the orthogonalisation
-/// and the Rayleigh-Ritz matrices are matrix products.
+/// and the Rayleigh-Ritz matrices are matrix products. `columns` (column-major, length `len`
+/// each) give each Ritz vector's [`Ritz::resolved`].
 pub(super) fn block_arnoldi(
     mut apply: impl FnMut(&[f64], usize) -> Vec<f64>,
     energy: impl Fn(&[f64]) -> Vec<f64>,
     start: &[f64],
     len: usize,
     steps: usize,
+    columns: &[f64],
 ) -> Result<Vec<Ritz>, dense::DenseError> {
     let (mut basis, mut ebasis, mut images) = (Vec::new(), Vec::new(), Vec::new());
     let mut block = orthonormalise(start, len, &mut basis, &mut ebasis, &energy);
@@ -62,12 +68,19 @@ pub(super) fn block_arnoldi(
     }
     // (a last block that was never applied has no image: leave it out)
     let d = images.len();
-    rayleigh_ritz(&basis[..d], &ebasis[..d], &images, len, &energy)
+    rayleigh_ritz(&basis[..d], &ebasis[..d], &images, len, &energy, columns)
 }
 
 /// The Ritz pairs of the E-orthonormal `basis` (column-major, `E V` in `ebasis`) whose images
-/// are `images`, with their exact residuals.
-fn rayleigh_ritz(basis: &[f64], ebasis: &[f64], images: &[f64], len: usize, energy: &impl Fn(&[f64]) -> Vec<f64>) -> Result<Vec<Ritz>, dense::DenseError> {
+/// are `images`, with their exact residuals and their `|Cᵀ x|²` for the `columns` `C`.
+fn rayleigh_ritz(
+    basis: &[f64],
+    ebasis: &[f64],
+    images: &[f64],
+    len: usize,
+    energy: &impl Fn(&[f64]) -> Vec<f64>,
+    columns: &[f64],
+) -> Result<Vec<Ritz>, dense::DenseError> {
     let d = images.len() / len;
     if d == 0 {
         return Ok(Vec::new());
@@ -86,6 +99,9 @@ fn rayleigh_ritz(basis: &[f64], ebasis: &[f64], images: &[f64], len: usize, ener
         }
     }
     let (values, vectors) = dense::eigen(&h, d)?;
+    // Cᵀ x = (Cᵀ V) y
+    let r = columns.len() / len;
+    let cv = dense::transpose_times(columns, basis, len, r, d);
     Ok(values
         .iter()
         .enumerate()
@@ -96,7 +112,13 @@ fn rayleigh_ritz(basis: &[f64], ebasis: &[f64], images: &[f64], len: usize, ener
                 let (gy_re, gy_im) = (0..d).fold((0.0, 0.0), |(re, im), i| (re + g[j * d + i] * y[i].0, im + g[j * d + i] * y[i].1));
                 r2 += y[j].0 * gy_re + y[j].1 * gy_im;
             }
-            Ritz { mu, residual: r2.max(0.0).sqrt() }
+            let resolved = (0..r)
+                .map(|i| {
+                    let (re, im) = (0..d).fold((0.0, 0.0), |(re, im), j| (re + cv[j * r + i] * y[j].0, im + cv[j * r + i] * y[j].1));
+                    re * re + im * im
+                })
+                .sum();
+            Ritz { mu, residual: r2.max(0.0).sqrt(), resolved }
         })
         .collect())
 }
@@ -191,7 +213,7 @@ mod tests {
         let apply = |z: &[f64], m: usize| (0..m).flat_map(|j| mul(&s, &mul(&b, &solve_s(&z[j * n..(j + 1) * n])))).collect::<Vec<f64>>();
         let energy = |z: &[f64]| z.iter().enumerate().map(|(i, x)| (1.0 + i as f64) * x).collect::<Vec<f64>>();
         let start: Vec<f64> = (0..3 * n).map(|k| ((k * 7919) % 101) as f64 / 50.0 - 1.0).collect();
-        let ritz = super::block_arnoldi(apply, energy, &start, n, 5).unwrap();
+        let ritz = super::block_arnoldi(apply, energy, &start, n, 5, &[]).unwrap();
         assert_eq!(ritz.len(), n, "the space is exhausted at 12 vectors");
         let mut moduli: Vec<f64> = ritz.iter().map(|r| r.mu.0.hypot(r.mu.1)).collect();
         moduli.sort_by(f64::total_cmp);

@@ -546,7 +546,7 @@ impl Continuation<'_> {
         // Arnoldi has not resolved, the point finished in full as a renewed one is
         let mut arnoldi = None;
         if let (None, Some(f)) = (ev.jacobian.as_ref(), &factored) {
-            match self.arnoldi_multipliers()? {
+            match self.arnoldi_multipliers(period)? {
                 Ok(read) => arnoldi = Some((self.tangent_krylov(&ev, &f.4, chart.previous_tangent, chart.t_ref), read)),
                 Err(why) => {
                     tracing::debug!(seq, %why, "finish: Arnoldi left the stability unresolved; the multipliers from the full monodromy");
@@ -570,7 +570,6 @@ impl Continuation<'_> {
                 }
                 let tangent = self.branch_tangent(jac, &phase, chart.previous_tangent, chart.t_ref);
                 let (phi, full_period_residual) = self.shooter.monodromy_and_residual(&ev, period).map_or((None, None), |(phi, r)| (Some(phi), r));
-                let mu = phi.map(|phi| floquet::multipliers(self.model, &phi)).transpose().map_err(|e| EngineError::Modes(e.to_string()))?.unwrap_or_default();
                 // a moving start's orbit leaves out its trivial multipliers, doubled by a symmetry;
                 // from rest every multiplier counts, as in the paper's test, unless the model has a
                 // symmetry: then the planar orbit's out-of-plane copy adds a second Jordan block at +1,
@@ -578,7 +577,13 @@ impl Continuation<'_> {
                 let v_at = if v_base.is_empty() { vec![0.0; self.model.ndof()] } else { v_base.clone() };
                 let symmetries = self.model.symmetry_generators(&q_base, &v_at).len();
                 let trivial = if self.shooter.moving_start() || symmetries > 0 { 2 + 2 * symmetries } else { 0 };
-                let stable = floquet::stable(&mu, trivial, self.params.stability_tolerance);
+                let resolved = floquet::ResolvedModes::new(&self.modes, self.model.mass(), period, self.shooter.options.steps_per_period);
+                let (mu, stable) = match phi {
+                    Some(phi) => {
+                        floquet::label(self.model, &phi, &resolved, trivial, self.params.stability_tolerance).map_err(|e| EngineError::Modes(e.to_string()))?
+                    }
+                    None => (Vec::new(), true),
+                };
                 (tangent, mu, stable, full_period_residual, None)
             }
             (None, Some((tangent, (mu, stable)))) => {
@@ -652,7 +657,7 @@ impl Continuation<'_> {
     ///
     /// `None` when a stable reading would rest on what Arnoldi has not resolved
     /// ([`Unresolved`]): the caller then evaluates the multipliers in full.
-    fn arnoldi_multipliers(&mut self) -> Result<Result<Reading, Unresolved>, EngineError> {
+    fn arnoldi_multipliers(&mut self, period: f64) -> Result<Result<Reading, Unresolved>, EngineError> {
         let model = self.model;
         let n = model.ndof();
         let k0 = self.krylov.stiffness.get_or_insert_with(|| {
@@ -677,6 +682,7 @@ impl Continuation<'_> {
             start.extend(std::iter::repeat_n(0.0, n));
             start.extend_from_slice(&md.shape);
         }
+        let resolved = floquet::ResolvedModes::new(&self.modes, mass, period, self.shooter.options.steps_per_period);
         let shooter = &self.shooter;
         // an orbit that is its own half turn at T/2: Arnoldi on the half-period map S Φ_{T/2},
         // whose eigenvalues' squares are the multipliers, at half the cost per block
@@ -687,14 +693,17 @@ impl Continuation<'_> {
             if half { shooter.half_map_apply(z, m) } else { shooter.monodromy_apply(z, m) }
         };
         let blocks = self.krylov.arnoldi_blocks.unwrap_or(if half { ARNOLDI_HALF_BLOCKS } else { ARNOLDI_BLOCKS });
-        let ritz = super::arnoldi::block_arnoldi(apply, energy, &start, 2 * n, blocks).map_err(|e| EngineError::Modes(e.to_string()))?;
+        let ritz = super::arnoldi::block_arnoldi(apply, energy, &start, 2 * n, blocks, resolved.columns()).map_err(|e| EngineError::Modes(e.to_string()))?;
         self.krylov.arnoldi_perturbations += perturbations;
         if half {
             self.krylov.half_maps += 1;
         }
         let tol = self.params.stability_tolerance;
         let from_one = |r: &super::arnoldi::Ritz| (r.mu.0 - 1.0).hypot(r.mu.1);
-        let mut by_distance = ritz;
+        // only Ritz vectors the time step resolves decide stability (floquet::RESOLVED_SHARE);
+        // the others are stored as multipliers but say nothing of the beam
+        let counts = |r: &super::arnoldi::Ritz| r.resolved >= floquet::RESOLVED_SHARE;
+        let (mut by_distance, mut others): (Vec<_>, Vec<_>) = ritz.into_iter().partition(counts);
         by_distance.sort_by(|a, b| from_one(a).total_cmp(&from_one(b)));
         let near = by_distance.len().min(2);
         // the orbit's own pair is the two nearest +1 of the map Arnoldi ran on (the half map's
@@ -704,22 +713,25 @@ impl Continuation<'_> {
         let mut disc = by_distance[..near].iter().map(|r| r.residual.sqrt()).fold(0.0, f64::max);
         // |A x|_E - 1 along the Ritz vectors, `|A x|_E² = |ν|² + residual²` (the residual is
         // E-orthogonal to x); a gain g of the half map is (1 + g)² - 1 over the period
-        let gain = by_distance[near..].iter().map(|r| (r.mu.0.hypot(r.mu.1).powi(2) + r.residual.powi(2)).sqrt() - 1.0).fold(0.0, f64::max);
+        let gain = by_distance[near..].iter().chain(&others).map(|r| (r.mu.0.hypot(r.mu.1).powi(2) + r.residual.powi(2)).sqrt() - 1.0).fold(0.0, f64::max);
         let gain = if half { (1.0 + gain).powi(2) - 1.0 } else { gain };
         if half {
             // the multipliers: a pair split by δ about +1 splits by 2δ once squared
             by_distance = by_distance.iter().map(|r| r.squared()).collect();
             by_distance[near..].sort_by(|a, b| from_one(a).total_cmp(&from_one(b)));
+            others = others.iter().map(|r| r.squared()).collect();
             disc *= 2.0;
         }
         let (pair, rest) = by_distance.split_at(near);
         let modulus = |r: &super::arnoldi::Ritz| r.mu.0.hypot(r.mu.1);
         let outside = |r: &super::arnoldi::Ritz| modulus(r) > 1.0 + tol;
         let confirmed = |r: &super::arnoldi::Ritz| r.residual <= RITZ_RESIDUAL || modulus(r) - r.residual > 1.0 + tol;
-        let mut found: Vec<super::arnoldi::Ritz> = rest.iter().copied().filter(|r| r.residual <= RITZ_RESIDUAL || (outside(r) && confirmed(r))).collect();
+        let mut found: Vec<super::arnoldi::Ritz> =
+            rest.iter().chain(&others).copied().filter(|r| r.residual <= RITZ_RESIDUAL || (outside(r) && confirmed(r))).collect();
         found.sort_by(|a, b| modulus(b).total_cmp(&modulus(a)));
         let mu: Vec<(f64, f64)> = pair.iter().chain(&found).map(|r| r.mu).collect();
-        let stable = floquet::stable(&mu, trivial, tol);
+        let counted: Vec<(f64, f64)> = pair.iter().chain(found.iter().filter(|r| counts(r))).map(|r| r.mu).collect();
+        let stable = floquet::stable(&counted, trivial, tol);
         // what a stable reading would leave unresolved: a Ritz value outside the circle within
         // its residual of it, a third value inside the disc in which the orbit's pair splits
         // (a K:1 tongue's pair at +1), or growth along a Ritz vector
@@ -733,9 +745,10 @@ impl Continuation<'_> {
             None
         };
         tracing::debug!(
-            ritz = by_distance.len(),
+            ritz = by_distance.len() + others.len(),
+            unresolved_modes = others.len(),
             found = found.len(),
-            worst_residual = by_distance.iter().map(|r| r.residual).fold(0.0, f64::max),
+            worst_residual = by_distance.iter().chain(&others).map(|r| r.residual).fold(0.0, f64::max),
             gain,
             stable,
             unresolved = unresolved.map(|u| u.to_string()).as_deref().unwrap_or("none"),

@@ -13,6 +13,16 @@ pub(super) fn direct_multipliers(shooter: &mut Shooter<'_>, m: &dyn Model, cp: &
     crate::floquet::multipliers(m, &shooter.monodromy(&ev).unwrap()).unwrap()
 }
 
+/// The direct solver's stability label of the orbit of checkpoint `cp` (from rest):
+/// [`crate::floquet::label`] of its full monodromy, counting the multipliers the time step
+/// resolves.
+pub(super) fn direct_stable(shooter: &mut Shooter<'_>, m: &dyn Model, cp: &Checkpoint) -> bool {
+    let ev = shooter.evaluate(&cp.q_base, &[], &vec![0.0; m.ndof()], cp.period_s, Some(Columns::ALL), &mut Silent).unwrap();
+    let modes = crate::modal::linear_modes(m).unwrap();
+    let resolved = crate::floquet::ResolvedModes::new(&modes, m.mass(), cp.period_s, shooter.options.steps_per_period);
+    crate::floquet::label(m, &shooter.monodromy(&ev).unwrap(), &resolved, 0, 1e-5).unwrap().1
+}
+
 /// A start `q̄` away from any orbit: bending mode 1 at `a` thicknesses plus, on SE(3), the
 /// first out-of-plane mode at a third of it.
 fn displaced(m: &dyn Model, a: f64) -> Vec<f64> {
@@ -177,10 +187,16 @@ fn matrix_free_tangent_and_multipliers_match_the_direct_ones() {
             assert!(p.multipliers.len() >= 20, "seq {}: only {} multipliers found", p.seq, p.multipliers.len());
             assert!(worst < 1e-6, "seq {}: a multiplier is {worst:e} from the direct ones", p.seq);
             assert!(own < 1e-3, "seq {}: the pair at +1 is {own:e} from the direct one", p.seq);
-            assert_eq!(p.stable, crate::floquet::stable(&direct, 0, 1e-5), "seq {}", p.seq);
+            assert_eq!(p.stable, direct_stable(&mut c.shooter, m.as_ref(), cp), "seq {}", p.seq);
         }
     }
 }
+
+/// Points of the 20-element branches into the 5:1 tongue with NNM3 ([`through_the_tongue`]),
+/// and the first seq compared: the direct solver reads the orbits from seq 81 to 142 unstable,
+/// NNM3's pair off +1 (at 64 steps per period, 12.8 steps per NNM3 period).
+const TONGUE_POINTS: usize = 100;
+const TONGUE_FROM: u64 = 76;
 
 /// The matrix-free parameters of the 20-element branches through the 5:1 tongue: `points`
 /// points in steps of 0.2, half periods.
@@ -194,21 +210,24 @@ pub(super) fn through_the_tongue(points: usize) -> Params {
 
 /// The clamped-clamped NNM1 branch of 20 elements into its 5:1 tongue with NNM3 traced
 /// matrix-free, and every step taken again by the direct solver from the same checkpoint:
-/// the stability labels agree, unstable points (inside the tongue) included. Here 2n = 114
+/// the stability labels agree, the unstable orbits inside the tongue included (NNM3's pair
+/// off +1 from seq 81), and so do the orbits from seq 46 whose monodromy has a Krein collision
+/// of NNM15 with NNM35 (|μ| up to 1.035), modes of fewer than one time step per own period:
+/// the scheme's multipliers, which do not count ([`crate::floquet::label`]). Here 2n = 114
 /// is below the Arnoldi space (192): the space is exhausted and the Ritz values are the
 /// eigenvalues, so this checks the matrix-free finishing, the renewals and the rule for the
 /// orbit's pair at +1 through a tongue, not Arnoldi's reach on a finer mesh (docs/method.md).
 #[test]
 fn matrix_free_stability_labels_agree_through_a_tongue() {
     let m = cc_model(20, "lumped");
-    let mut p = through_the_tongue(60);
+    let mut p = through_the_tongue(TONGUE_POINTS);
     let mut c = Continuation::with_params(m.as_ref(), p.clone());
     let mut sink = Collect { points: vec![] };
     c.run(None, 0, &mut sink).unwrap();
     p.integrator.linear_solver = LinearSolver::Direct;
     let mut direct = Continuation::with_params(m.as_ref(), p);
     let mut scratch = Collect { points: vec![] };
-    let (mut unstable, mut agree) = (0, 0);
+    let (mut unstable, mut agree, mut scheme_only) = (0, 0, 0);
     for pair in sink.points.windows(2) {
         let d = direct.step_from(&pair[0].checkpoint, &mut scratch).unwrap().point();
         let k = &pair[1];
@@ -230,36 +249,37 @@ fn matrix_free_stability_labels_agree_through_a_tongue() {
                 top(&at_k)
             );
         }
+        let top = d.multipliers.iter().map(|z| z[0].hypot(z[1])).fold(0.0f64, f64::max);
+        scheme_only += usize::from(d.stable && top > 1.01);
         agree += usize::from(d.stable == k.stable);
         assert_eq!(d.stable, k.stable, "seq {} at {:.3} Hz", k.seq, k.frequency_hz);
     }
     eprintln!(
-        "{} points to {:.2} thicknesses, {unstable} unstable, {agree} labels agree; {} renewed",
+        "{} points to {:.2} thicknesses, {unstable} unstable, {scheme_only} stable with a multiplier of the scheme above 1.01, {agree} labels agree; {} renewed",
         sink.points.len(),
         sink.points.last().unwrap().probes[0][0],
         c.krylov.renewed
     );
-    assert!(unstable >= 2, "the branch met {unstable} unstable points");
+    assert!(unstable >= 10, "the branch met {unstable} unstable points");
+    assert!(scheme_only >= 5, "{scheme_only} orbits stable by the resolved multipliers alone");
 }
 
 /// An unstable orbit whose multipliers Arnoldi does not resolve reads unstable: the 20-element
 /// cc NNM1 branch into its 5:1 tongue traced matrix-free with 4 Arnoldi blocks on the whole
-/// period's Φ (96 vectors of 2n = 114), where the first unstable orbits' multiplier off the
-/// circle (|μ| = 1.0095 to 1.021) is a Ritz value inside it with a residual of 0.1, or one
-/// outside within its residual: those points are finished with the full monodromy, and every
-/// label from seq 40 on is the direct one at the same orbit (the 8 blocks of the default hold
-/// the whole space here: [`matrix_free_stability_labels_agree_through_a_tongue`]). Resumed
-/// from a stored checkpoint before them, the branch through the fallbacks is the same bits.
+/// period's Φ (96 vectors of 2n = 114). Where a stable reading would rest on what the space has
+/// not resolved, the point is finished with the full monodromy, and every label from seq 76
+/// on, the unstable orbits of the tongue included, is the direct one at the same orbit (the 8
+/// blocks of the default hold the whole space here:
+/// [`matrix_free_stability_labels_agree_through_a_tongue`]). Resumed from a stored checkpoint
+/// before them, the branch through the fallbacks is the same bits.
 #[test]
 fn an_unstable_orbit_arnoldi_does_not_resolve_reads_unstable() {
     unresolved_orbits_read_unstable(4, true);
 }
 
 /// The same on the half-period map (these orbits are their own half turn at T/2) with 3
-/// blocks, 72 vectors: the unresolved readings fall back and every label from seq 40 on is the
-/// direct one. (With 4 blocks, 96 vectors, the half map's space misses the instability at
-/// seq 46, |μ| = 1.0095, without a sign: docs/method.md, "Where Arnoldi may miss a
-/// multiplier"; from 5 blocks it holds the whole space.)
+/// blocks, 72 vectors: the unresolved readings fall back and every label from seq 76 on is the
+/// direct one.
 #[test]
 fn an_unstable_orbit_the_half_period_map_does_not_resolve_reads_unstable() {
     unresolved_orbits_read_unstable(3, false);
@@ -267,17 +287,17 @@ fn an_unstable_orbit_the_half_period_map_does_not_resolve_reads_unstable() {
 
 fn unresolved_orbits_read_unstable(blocks: usize, whole_period: bool) {
     let m = cc_model(20, "lumped");
-    let p = through_the_tongue(50);
+    let p = through_the_tongue(TONGUE_POINTS);
     let mut c = Continuation::with_params(m.as_ref(), p.clone());
     c.krylov.arnoldi_blocks = Some(blocks);
     c.krylov.whole_period_arnoldi = whole_period;
     let mut sink = Collect { points: vec![] };
     c.run(None, 0, &mut sink).unwrap();
     let mut unstable = 0;
-    for k in sink.points.iter().filter(|k| k.seq >= 40) {
+    for k in sink.points.iter().filter(|k| k.seq >= TONGUE_FROM) {
         let cp = &k.checkpoint;
         let direct = direct_multipliers(&mut c.shooter, m.as_ref(), cp);
-        let stable = crate::floquet::stable(&direct, 0, 1e-5);
+        let stable = direct_stable(&mut c.shooter, m.as_ref(), cp);
         let top = direct.iter().map(|z| z.0.hypot(z.1)).fold(0.0f64, f64::max);
         eprintln!(
             "seq {}: {:.3} Hz, direct largest |μ| {top:.6}, krylov {} ({} multipliers)",
@@ -290,9 +310,9 @@ fn unresolved_orbits_read_unstable(blocks: usize, whole_period: bool) {
         assert_eq!(k.stable, stable, "seq {}: largest |μ| {top:.6}", k.seq);
     }
     eprintln!("{} fallbacks, {} finished matrix-free, {} renewed", c.krylov.fallbacks, c.krylov.finished, c.krylov.renewed);
-    assert!(unstable >= 3, "{unstable} unstable orbits from seq 40");
+    assert!(unstable >= 10, "{unstable} unstable orbits from seq {TONGUE_FROM}");
     assert!(c.krylov.fallbacks >= 3, "{} fallbacks", c.krylov.fallbacks);
-    let split = 45;
+    let split = TONGUE_FROM as usize;
     let cp = crate::store::checkpoint::decode(&crate::store::checkpoint::encode(&sink.points[split - 1].checkpoint)).unwrap();
     assert_eq!(c.krylov.half_maps > 0, !whole_period, "{} points by the half-period map", c.krylov.half_maps);
     let mut resumed = Continuation::with_params(m.as_ref(), p);

@@ -38,4 +38,6 @@ mod krylov_tests;
 #[cfg(test)]
 mod moving_start_tests;
 #[cfg(test)]
+mod stability_tests;
+#[cfg(test)]
 mod tests;
