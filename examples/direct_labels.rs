@@ -42,7 +42,7 @@ fn main() -> Result<(), String> {
             .map_err(|e| e.to_string())?;
         let phi = shooter.monodromy(&ev).ok_or("no monodromy")?;
         let resolved = ResolvedModes::new(&modes, m.mass(), cp.period_s, steps);
-        let (mu, direct) = label(m, &phi, &resolved, 0, tol).map_err(|e| e.to_string())?;
+        let (mu, direct) = label(m, &phi, &resolved, lienm::floquet::trivial_multipliers(0), tol).map_err(|e| e.to_string())?;
         let top = mu.iter().map(|z| z.0.hypot(z.1)).fold(0.0, f64::max);
         println!("{} {:.6} {} {} {} {top:.6}", p.seq, p.frequency_hz, name(p.stable), name(direct), name(stable(&mu, 0, tol)));
     }

@@ -81,12 +81,14 @@ impl ResolvedModes {
 /// eigenvalues, and the multipliers returned are still those of [`multipliers`].
 pub fn label(model: &dyn Model, phi: &[f64], resolved: &ResolvedModes, trivial: usize, tolerance: f64) -> Result<(Vec<(f64, f64)>, bool), DenseError> {
     let mu = multipliers(model, phi)?;
-    if stable(&mu, 0, tolerance) {
+    // (what this passes, the resolved test below passes: it tests a subset of these)
+    if stable(&mu, trivial, tolerance) {
         return Ok((mu, true));
     }
     let n = model.ndof();
     let (values, vectors) = floquet_vectors(model, phi)?;
-    let counted: Vec<(f64, f64)> = values.iter().zip(vectors.chunks_exact(2 * n)).filter(|(_, x)| resolved.share(x) >= RESOLVED_SHARE).map(|(z, _)| *z).collect();
+    let counted: Vec<(f64, f64)> =
+        values.iter().zip(vectors.chunks_exact(2 * n)).filter(|(_, x)| resolved.share(x) >= RESOLVED_SHARE).map(|(z, _)| *z).collect();
     let stable = stable(&counted, trivial, tolerance);
     Ok((mu, stable))
 }
@@ -113,6 +115,16 @@ fn energy_matrices(model: &dyn Model) -> (BandMatrix, &BandMatrix) {
 pub fn multipliers(model: &dyn Model, phi: &[f64]) -> Result<Vec<(f64, f64)>, DenseError> {
     let (k, m) = energy_matrices(model);
     balanced_eigenvalues(phi, model.ndof(), &k.to_dense(), &m.to_dense())
+}
+
+/// The multipliers at +1 that an orbit of a conservative autonomous system has by its
+/// structure, left out of the stability test: its own pair (time shift and energy) and, for
+/// each of `symmetries` continuous symmetries, the generator's and its momentum's. Each pair is
+/// a Jordan block, which round-off splits by about the square root of its error: 1 ± 1e-8 on
+/// the 30-element clamped-clamped beam, 1 ± 1.1e-5 at 240 elements, 1 ± 5e-4 on a whirl, where
+/// a test that counted them would read noise as instability.
+pub fn trivial_multipliers(symmetries: usize) -> usize {
+    2 + 2 * symmetries
 }
 
 /// Largest `||μ| - 1|`.

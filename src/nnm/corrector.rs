@@ -61,8 +61,10 @@ const RITZ_RESIDUAL: f64 = 1e-6;
 /// `|Φ x|_E² = |μ|² + residual²`) says the Krylov space holds growth its Ritz values have not
 /// resolved: the point's multipliers are then evaluated in full. Measured on the cc NNM1 branch:
 /// at most 1.0e-3 along stable orbits (20 elements with 4 blocks, 40 with 8), 3.7e-3 at the
-/// 20-element orbit whose instability (|μ| = 1.0095) 4 blocks read as a Ritz value of modulus
-/// 0.9989 with residual 0.1 (docs/method.md, "Where Arnoldi may miss a multiplier").
+/// 20-element orbit whose multiplier |μ| = 1.0095 (NNM15 with NNM35, modes the step does not
+/// resolve) 4 blocks read as a Ritz value of modulus 0.9989 with residual 0.1. The test looks
+/// along every Ritz vector, resolved or not (docs/method.md, "Where Arnoldi may miss a
+/// multiplier").
 const GAIN_ABOVE: f64 = 2e-3;
 
 /// Where a corrector run starts from: the chart's base, the previous branch tangent (which
@@ -570,13 +572,11 @@ impl Continuation<'_> {
                 }
                 let tangent = self.branch_tangent(jac, &phase, chart.previous_tangent, chart.t_ref);
                 let (phi, full_period_residual) = self.shooter.monodromy_and_residual(&ev, period).map_or((None, None), |(phi, r)| (Some(phi), r));
-                // a moving start's orbit leaves out its trivial multipliers, doubled by a symmetry;
-                // from rest every multiplier counts, as in the paper's test, unless the model has a
-                // symmetry: then the planar orbit's out-of-plane copy adds a second Jordan block at +1,
-                // and round-off splits the four far beyond the stability tolerance (docs/method.md, "Switching onto the whirl")
+                // the orbit's own pair at +1 and each symmetry's are left out
+                // (floquet::trivial_multipliers: round-off splits their Jordan blocks beyond the
+                // stability tolerance on fine meshes; docs/method.md, "Floquet stability")
                 let v_at = if v_base.is_empty() { vec![0.0; self.model.ndof()] } else { v_base.clone() };
-                let symmetries = self.model.symmetry_generators(&q_base, &v_at).len();
-                let trivial = if self.shooter.moving_start() || symmetries > 0 { 2 + 2 * symmetries } else { 0 };
+                let trivial = floquet::trivial_multipliers(self.model.symmetry_generators(&q_base, &v_at).len());
                 let resolved = floquet::ResolvedModes::new(&self.modes, self.model.mass(), period, self.shooter.options.steps_per_period);
                 let (mu, stable) = match phi {
                     Some(phi) => {

@@ -52,7 +52,7 @@ fn only_multipliers_the_time_step_resolves_decide_stability() {
         assert!(!stable(&mu, 0, 1e-5), "every multiplier counted, the orbit reads unstable");
         // no Floquet vector is split between resolved and unresolved modes
         assert!(shares.iter().all(|&s| !(0.1..=0.9).contains(&s)), "{shares:?}");
-        let (_, read) = label(m, &phi, &resolved, 0, 1e-5).unwrap();
+        let (_, read) = label(m, &phi, &resolved, crate::floquet::trivial_multipliers(0), 1e-5).unwrap();
         assert_eq!(read, expected, "{:.4} Hz", 1.0 / cp.period_s);
         if expected {
             assert!(modulus(top) > 1.003 && resolved.share(x(top)) < 0.1, "|μ| = {:.6}", modulus(top));
@@ -63,4 +63,66 @@ fn only_multipliers_the_time_step_resolves_decide_stability() {
             assert!(weakest < 1.001, "a weaker instability than point 104's decides: |μ| = {weakest:.6}");
         }
     }
+}
+
+/// The orbit's own pair at +1 is left out of the test: at 240 elements round-off splits its
+/// Jordan block beyond the stability tolerance. Point 53 of the clamped-clamped NNM1 branch at
+/// 240 elements and 64 steps per period (54.43 Hz, traced matrix-free): its two multipliers
+/// nearest +1 are NNM1's, at 1 ± 1.1e-5 (measured), and nothing else it resolves lies outside
+/// the circle.
+#[test]
+fn the_orbits_own_pair_at_plus_one_is_left_out_on_a_fine_mesh() {
+    let mut spec = JobSpec::from_json(include_str!("../../jobs/cc-nnm1-se2.json")).unwrap();
+    spec.beam.elements = 240;
+    spec.integration.steps_per_period = 64;
+    let model = build::model(&spec).unwrap();
+    let m = model.as_ref();
+    let n = m.ndof();
+    let mut shooter = build::shooter(&spec, m, 1);
+    let modes = crate::modal::linear_modes(m).unwrap();
+    let cp = crate::store::checkpoint::decode(include_bytes!("../../tests/data/cc-nnm1-se2-240-64-steps-point-53.lnc")).unwrap();
+    let ev = shooter.evaluate(&cp.q_base, &[], &vec![0.0; n], cp.period_s, Some(Columns::ALL), &mut Silent).unwrap();
+    let phi = shooter.monodromy(&ev).unwrap();
+    let resolved = ResolvedModes::new(&modes, m.mass(), cp.period_s, 64);
+    let (mu, vectors) = floquet_vectors(m, &phi).unwrap();
+    let counted: Vec<(f64, f64)> =
+        mu.iter().zip(vectors.chunks_exact(2 * n)).filter(|(_, x)| resolved.share(x) >= crate::floquet::RESOLVED_SHARE).map(|(z, _)| *z).collect();
+    let mut by_distance = counted.clone();
+    by_distance.sort_by(|a, b| (a.0 - 1.0).hypot(a.1).total_cmp(&(b.0 - 1.0).hypot(b.1)));
+    let split = by_distance[..2].iter().map(|z| z.0.hypot(z.1)).fold(0.0f64, f64::max);
+    eprintln!("the pair nearest +1: {:?}, {:?}", by_distance[0], by_distance[1]);
+    assert!(split > 1.0 + 1e-5 && split < 1.0 + 1e-4, "the pair's larger modulus {split}");
+    assert!(!stable(&counted, 0, 1e-5), "counted, the pair reads as an instability");
+    assert!(stable(&counted, crate::floquet::trivial_multipliers(0), 1e-5));
+    assert!(label(m, &phi, &resolved, crate::floquet::trivial_multipliers(0), 1e-5).unwrap().1);
+}
+
+/// [`ResolvedModes::share`] on the planes of the linear modes of the 10-element clamped-clamped
+/// beam (128 steps per period at its NNM1 frequency): 1 on a mode of at least 2 steps per own
+/// period, 0 above, a half on an equal mix, whatever the phase.
+#[test]
+fn a_modes_plane_is_resolved_by_its_steps_per_period() {
+    let mut spec = JobSpec::from_json(include_str!("../../jobs/cc-nnm1-se2.json")).unwrap();
+    spec.beam.elements = 10;
+    let model = build::model(&spec).unwrap();
+    let m = model.as_ref();
+    let n = m.ndof();
+    let modes = crate::modal::linear_modes(m).unwrap();
+    let period = 1.0 / modes[0].frequency_hz;
+    let resolved = ResolvedModes::new(&modes, m.mass(), period, 128);
+    // (φ/ω, 0) and (0, φ) are unit vectors of the energy norm
+    let plane = |k: usize, (a, b): (f64, f64)| -> Vec<(f64, f64)> {
+        let md = &modes[k];
+        md.shape.iter().map(|x| (a * x / md.omega, 0.0)).chain(md.shape.iter().map(|x| (0.0, b * x))).collect()
+    };
+    let inside = modes.iter().rposition(|md| md.frequency_hz <= 64.0 / period).unwrap();
+    assert!(inside >= 3 && inside + 1 < n, "modes 1-{} of {n} resolved", inside + 1);
+    let (c, s) = (0.3f64.cos(), 0.3f64.sin());
+    for k in [0, inside] {
+        assert!((resolved.share(&plane(k, (c, s))) - 1.0).abs() < 1e-9, "mode {}", k + 1);
+    }
+    assert!(resolved.share(&plane(inside + 1, (c, s))).abs() < 1e-9, "mode {}", inside + 2);
+    let half = std::f64::consts::FRAC_1_SQRT_2;
+    let mix: Vec<(f64, f64)> = plane(1, (half, 0.0)).iter().zip(plane(n - 1, (0.0, half))).map(|(a, b)| (a.0 + b.0, a.1 + b.1)).collect();
+    assert!((resolved.share(&mix) - 0.5).abs() < 1e-9, "{}", resolved.share(&mix));
 }
