@@ -41,8 +41,9 @@ fn main() -> Result<(), String> {
             .evaluate(&cp.q_base, &cp.v_base, &vec![0.0; shooter.unknowns()], cp.period_s, Some(Columns::ALL), &mut Silent)
             .map_err(|e| e.to_string())?;
         let phi = shooter.monodromy(&ev).ok_or("no monodromy")?;
+        let flow = lienm::floquet::flow_direction(m, &cp.q_base, &vec![0.0; m.ndof()]).map_err(|e| e.to_string())?;
         let resolved = ResolvedModes::new(&modes, m.mass(), cp.period_s, steps);
-        let (mu, direct) = label(m, &phi, &resolved, lienm::floquet::trivial_multipliers(0), tol).map_err(|e| e.to_string())?;
+        let (mu, direct) = label(m, &phi, &resolved, &flow, 0, tol).map_err(|e| e.to_string())?;
         let top = mu.iter().map(|z| z.0.hypot(z.1)).fold(0.0, f64::max);
         println!("{} {:.6} {} {} {} {top:.6}", p.seq, p.frequency_hz, name(p.stable), name(direct), name(stable(&mu, 0, tol)));
     }

@@ -116,8 +116,9 @@ fn against_own_monodromy(m: &dyn lienm::model::Model, points: &[lienm::nnm::Bran
             .evaluate(&cp.q_base, &cp.v_base, &zero, cp.period_s, Some(lienm::integrate::Columns::ALL), &mut lienm::integrate::Silent)
             .map_err(|e| format!("seq {}: {e}", k.seq))?;
         let phi = shooter.monodromy(&ev).ok_or("a monodromy")?;
+        let flow = lienm::floquet::flow_direction(m, &cp.q_base, &vec![0.0; m.ndof()]).map_err(|e| e.to_string())?;
         let resolved = lienm::floquet::ResolvedModes::new(&modes, m.mass(), cp.period_s, p.integrator.steps_per_period);
-        let (mu, stable) = lienm::floquet::label(m, &phi, &resolved, lienm::floquet::trivial_multipliers(0), tolerance).map_err(|e| e.to_string())?;
+        let (mu, stable) = lienm::floquet::label(m, &phi, &resolved, &flow, 0, tolerance).map_err(|e| e.to_string())?;
         unstable += usize::from(!stable);
         differ += usize::from(stable != k.stable);
         if !stable || !k.stable {

@@ -75,22 +75,55 @@ impl ResolvedModes {
 }
 
 /// The multipliers `(re, im)` of the `2n x 2n` monodromy `phi` ([`multipliers`]) and whether
-/// they say the orbit is stable ([`stable`] on the multipliers the time step resolves,
-/// [`RESOLVED_SHARE`]). The Floquet vectors are computed only when a multiplier lies outside
-/// the unit circle by more than `tolerance`; the test then runs on that decomposition's
-/// eigenvalues, and the multipliers returned are still those of [`multipliers`].
-pub fn label(model: &dyn Model, phi: &[f64], resolved: &ResolvedModes, trivial: usize, tolerance: f64) -> Result<(Vec<(f64, f64)>, bool), DenseError> {
+/// they say the orbit is stable: [`stable`] on the multipliers the time step resolves
+/// ([`RESOLVED_SHARE`]), leaving out the orbit's own pair at +1 and, for each of `symmetries`
+/// continuous symmetries, two more of those nearest +1. The orbit's own pair is the two whose
+/// Floquet vectors lie nearest the flow direction `flow` ([`flow_direction`]): the time shift
+/// is its eigenvector, so a split Jordan block's two vectors both lie along it, where a K:1
+/// tongue's pair arriving at +1 may lie nearer +1 than that split. The Floquet vectors are
+/// computed only when a multiplier lies outside the unit circle by more than `tolerance`; the
+/// multipliers returned are those of [`multipliers`] either way.
+pub fn label(
+    model: &dyn Model,
+    phi: &[f64],
+    resolved: &ResolvedModes,
+    flow: &[f64],
+    symmetries: usize,
+    tolerance: f64,
+) -> Result<(Vec<(f64, f64)>, bool), DenseError> {
     let mu = multipliers(model, phi)?;
-    // (what this passes, the resolved test below passes: it tests a subset of these)
-    if stable(&mu, trivial, tolerance) {
+    if stable(&mu, 0, tolerance) {
         return Ok((mu, true));
     }
     let n = model.ndof();
+    let (k, m) = energy_matrices(model);
+    // E e / |e|_E for the flow direction e
+    let mut ef = vec![0.0; 2 * n];
+    k.mul_vec_add(1.0, &flow[..n], &mut ef[..n]);
+    m.mul_vec_add(1.0, &flow[n..], &mut ef[n..]);
+    let scale = flow.iter().zip(&ef).map(|(a, b)| a * b).sum::<f64>().sqrt();
+    ef.iter_mut().for_each(|v| *v /= scale);
     let (values, vectors) = floquet_vectors(model, phi)?;
-    let counted: Vec<(f64, f64)> =
-        values.iter().zip(vectors.chunks_exact(2 * n)).filter(|(_, x)| resolved.share(x) >= RESOLVED_SHARE).map(|(z, _)| *z).collect();
-    let stable = stable(&counted, trivial, tolerance);
-    Ok((mu, stable))
+    let mut counted: Vec<((f64, f64), f64)> = values
+        .iter()
+        .zip(vectors.chunks_exact(2 * n))
+        .filter(|(_, x)| resolved.share(x) >= RESOLVED_SHARE)
+        .map(|(z, x)| {
+            let (re, im) = ef.iter().zip(x).fold((0.0, 0.0), |(re, im), (e, x)| (re + e * x.0, im + e * x.1));
+            (*z, re * re + im * im)
+        })
+        .collect();
+    counted.sort_by(|a, b| b.1.total_cmp(&a.1));
+    let rest: Vec<(f64, f64)> = counted.iter().skip(2).map(|(z, _)| *z).collect();
+    Ok((mu, stable(&rest, 2 * symmetries, tolerance)))
+}
+
+/// The direction of the flow at the start of an orbit, `(v(0), v̇(0))` in the right-trivialised
+/// perturbations of the monodromy: the time shift, the eigenvector of the orbit's own
+/// multiplier +1 ([`label`]).
+pub fn flow_direction(model: &dyn Model, q0: &[f64], v0: &[f64]) -> Result<Vec<f64>, crate::integrate::StepError> {
+    let s = crate::integrate::Stepper::new(model, 1.0).initial_state(q0, v0)?;
+    Ok(s.v.iter().chain(&s.vdot).copied().collect())
 }
 
 /// The multipliers of the `2n x 2n` monodromy `phi` with their Floquet vectors (column-major `2n
@@ -115,16 +148,6 @@ fn energy_matrices(model: &dyn Model) -> (BandMatrix, &BandMatrix) {
 pub fn multipliers(model: &dyn Model, phi: &[f64]) -> Result<Vec<(f64, f64)>, DenseError> {
     let (k, m) = energy_matrices(model);
     balanced_eigenvalues(phi, model.ndof(), &k.to_dense(), &m.to_dense())
-}
-
-/// The multipliers at +1 that an orbit of a conservative autonomous system has by its
-/// structure, left out of the stability test: its own pair (time shift and energy) and, for
-/// each of `symmetries` continuous symmetries, the generator's and its momentum's. Each pair is
-/// a Jordan block, which round-off splits by about the square root of its error: 1 ± 1e-8 on
-/// the 30-element clamped-clamped beam, 1 ± 1.1e-5 at 240 elements, 1 ± 5e-4 on a whirl, where
-/// a test that counted them would read noise as instability.
-pub fn trivial_multipliers(symmetries: usize) -> usize {
-    2 + 2 * symmetries
 }
 
 /// Largest `||μ| - 1|`.

@@ -572,16 +572,17 @@ impl Continuation<'_> {
                 }
                 let tangent = self.branch_tangent(jac, &phase, chart.previous_tangent, chart.t_ref);
                 let (phi, full_period_residual) = self.shooter.monodromy_and_residual(&ev, period).map_or((None, None), |(phi, r)| (Some(phi), r));
-                // the orbit's own pair at +1 and each symmetry's are left out
-                // (floquet::trivial_multipliers: round-off splits their Jordan blocks beyond the
-                // stability tolerance on fine meshes; docs/method.md, "Floquet stability")
+                // the orbit's own pair at +1 and each symmetry's are left out (floquet::label:
+                // round-off splits their Jordan blocks beyond the stability tolerance on fine
+                // meshes; docs/method.md, "Floquet stability")
                 let v_at = if v_base.is_empty() { vec![0.0; self.model.ndof()] } else { v_base.clone() };
-                let trivial = floquet::trivial_multipliers(self.model.symmetry_generators(&q_base, &v_at).len());
+                let symmetries = self.model.symmetry_generators(&q_base, &v_at).len();
+                let flow =
+                    floquet::flow_direction(self.model, &q_base, &v_at).map_err(|e| EngineError::Start(format!("the flow at a converged orbit: {e}")))?;
                 let resolved = floquet::ResolvedModes::new(&self.modes, self.model.mass(), period, self.shooter.options.steps_per_period);
                 let (mu, stable) = match phi {
-                    Some(phi) => {
-                        floquet::label(self.model, &phi, &resolved, trivial, self.params.stability_tolerance).map_err(|e| EngineError::Modes(e.to_string()))?
-                    }
+                    Some(phi) => floquet::label(self.model, &phi, &resolved, &flow, symmetries, self.params.stability_tolerance)
+                        .map_err(|e| EngineError::Modes(e.to_string()))?,
                     None => (Vec::new(), true),
                 };
                 (tangent, mu, stable, full_period_residual, None)

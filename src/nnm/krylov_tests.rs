@@ -20,7 +20,8 @@ pub(super) fn direct_stable(shooter: &mut Shooter<'_>, m: &dyn Model, cp: &Check
     let ev = shooter.evaluate(&cp.q_base, &[], &vec![0.0; m.ndof()], cp.period_s, Some(Columns::ALL), &mut Silent).unwrap();
     let modes = crate::modal::linear_modes(m).unwrap();
     let resolved = crate::floquet::ResolvedModes::new(&modes, m.mass(), cp.period_s, shooter.options.steps_per_period);
-    crate::floquet::label(m, &shooter.monodromy(&ev).unwrap(), &resolved, crate::floquet::trivial_multipliers(0), 1e-5).unwrap().1
+    let flow = crate::floquet::flow_direction(m, &cp.q_base, &vec![0.0; m.ndof()]).unwrap();
+    crate::floquet::label(m, &shooter.monodromy(&ev).unwrap(), &resolved, &flow, 0, 1e-5).unwrap().1
 }
 
 /// A start `q̄` away from any orbit: bending mode 1 at `a` thicknesses plus, on SE(3), the

@@ -52,7 +52,8 @@ fn only_multipliers_the_time_step_resolves_decide_stability() {
         assert!(!stable(&mu, 0, 1e-5), "every multiplier counted, the orbit reads unstable");
         // no Floquet vector is split between resolved and unresolved modes
         assert!(shares.iter().all(|&s| !(0.1..=0.9).contains(&s)), "{shares:?}");
-        let (_, read) = label(m, &phi, &resolved, crate::floquet::trivial_multipliers(0), 1e-5).unwrap();
+        let flow = crate::floquet::flow_direction(m, &cp.q_base, &vec![0.0; n]).unwrap();
+        let (_, read) = label(m, &phi, &resolved, &flow, 0, 1e-5).unwrap();
         assert_eq!(read, expected, "{:.4} Hz", 1.0 / cp.period_s);
         if expected {
             assert!(modulus(top) > 1.003 && resolved.share(x(top)) < 0.1, "|μ| = {:.6}", modulus(top));
@@ -93,8 +94,9 @@ fn the_orbits_own_pair_at_plus_one_is_left_out_on_a_fine_mesh() {
     eprintln!("the pair nearest +1: {:?}, {:?}", by_distance[0], by_distance[1]);
     assert!(split > 1.0 + 1e-5 && split < 1.0 + 1e-4, "the pair's larger modulus {split}");
     assert!(!stable(&counted, 0, 1e-5), "counted, the pair reads as an instability");
-    assert!(stable(&counted, crate::floquet::trivial_multipliers(0), 1e-5));
-    assert!(label(m, &phi, &resolved, crate::floquet::trivial_multipliers(0), 1e-5).unwrap().1);
+    assert!(stable(&counted, 2, 1e-5));
+    let flow = crate::floquet::flow_direction(m, &cp.q_base, &vec![0.0; n]).unwrap();
+    assert!(label(m, &phi, &resolved, &flow, 0, 1e-5).unwrap().1);
 }
 
 /// [`ResolvedModes::share`] on the planes of the linear modes of the 10-element clamped-clamped
