@@ -647,14 +647,14 @@ impl Continuation<'_> {
     /// The Floquet multipliers of the orbit last taped over its whole period, matrix-free
     /// ([`super::arnoldi`]): block Arnoldi on `z ↦ Φ z` from the planes of the lowest
     /// [`ARNOLDI_MODES`] linear modes, [`ARNOLDI_BLOCKS`] blocks. Returned: the two Ritz
-    /// values nearest +1 (the orbit's own pair), every other Ritz value whose residual is
-    /// within [`RITZ_RESIDUAL`], and every one outside the unit circle by more than the
-    /// stability tolerance plus its residual (for a normal Φ a multiplier lies within the
-    /// residual of a Ritz value). Stable when none lies outside the unit circle by more than the
-    /// stability tolerance, as the direct test has it, except that of the two nearest +1 those
-    /// within the square root of their residual of +1 are left out: the orbit's pair is a
-    /// Jordan block, whose Ritz values split by about that much (the direct eigenvalues split
-    /// by about 1e-8, below the tolerance).
+    /// values nearest +1 among those the time step resolves (the orbit's own pair), every other
+    /// Ritz value whose residual is within [`RITZ_RESIDUAL`], and every one outside the unit
+    /// circle by more than the stability tolerance plus its residual (for a normal Φ a
+    /// multiplier lies within the residual of a Ritz value). Stable when none whose Ritz vector
+    /// the step resolves ([`floquet::RESOLVED_SHARE`]) lies outside the unit circle by more
+    /// than the stability tolerance, as the direct test has it ([`floquet::label`]), except
+    /// that of the orbit's pair those within the square root of their residual of +1 are left
+    /// out: the pair is a Jordan block, whose Ritz values split by about that much.
     ///
     /// `None` when a stable reading would rest on what Arnoldi has not resolved
     /// ([`Unresolved`]): the caller then evaluates the multipliers in full.
