@@ -11,8 +11,7 @@
 
 mod common;
 
-use lienm::floquet::{ResolvedModes, label, stable};
-use lienm::integrate::{Columns, Silent};
+use lienm::floquet::stable;
 use lienm::job::build;
 
 fn main() -> Result<(), String> {
@@ -33,17 +32,10 @@ fn main() -> Result<(), String> {
         return Err("a branch from rest only (a moving start's trivial multipliers are not counted here)".into());
     }
     let modes = lienm::modal::linear_modes(m).map_err(|e| e.to_string())?;
-    let steps = shooter.options.steps_per_period;
     let tol = build::params(&branch.spec, 1).continuation.stability_tolerance;
     let name = |s: bool| if s { "stable" } else { "unstable" };
     for (p, cp) in branch.points.iter().zip(&branch.checkpoints).filter(|(p, _)| (first..=last).contains(&(p.seq as usize))) {
-        let ev = shooter
-            .evaluate(&cp.q_base, &cp.v_base, &vec![0.0; shooter.unknowns()], cp.period_s, Some(Columns::ALL), &mut Silent)
-            .map_err(|e| e.to_string())?;
-        let phi = shooter.monodromy(&ev).ok_or("no monodromy")?;
-        let flow = lienm::floquet::flow_direction(m, &cp.q_base, &vec![0.0; m.ndof()]).map_err(|e| e.to_string())?;
-        let resolved = ResolvedModes::new(&modes, m.mass(), cp.period_s, steps);
-        let (mu, direct) = label(m, &phi, &resolved, &flow, 0, tol).map_err(|e| e.to_string())?;
+        let (mu, direct) = common::own_label(&mut shooter, &modes, cp, tol).map_err(|e| format!("point {}: {e}", p.seq))?;
         let top = mu.iter().map(|z| z.0.hypot(z.1)).fold(0.0, f64::max);
         println!("{} {:.6} {} {} {} {top:.6}", p.seq, p.frequency_hz, name(p.stable), name(direct), name(stable(&mu, 0, tol)));
     }

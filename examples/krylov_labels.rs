@@ -14,6 +14,8 @@
 //! cargo run --example krylov_labels -- 120 200 own   # against each orbit's own monodromy
 //! ```
 
+mod common;
+
 use lienm::job::{JobSpec, build};
 use lienm::nnm::{Collect, Continuation, LinearSolver, Params, Step};
 use std::time::Instant;
@@ -104,21 +106,13 @@ fn against_own_monodromy(m: &dyn lienm::model::Model, points: &[lienm::nnm::Bran
     let p = params(points.len(), LinearSolver::Direct);
     let tolerance = p.continuation.stability_tolerance;
     let mut shooter = lienm::nnm::Shooter::new(m, &p.integrator);
-    let zero = vec![0.0; shooter.unknowns()];
     let modes = lienm::modal::linear_modes(m).map_err(|e| e.to_string())?;
     let top = |mu: &[(f64, f64)]| mu.iter().map(|z| z.0.hypot(z.1)).fold(0.0, f64::max);
     let (mut differ, mut unstable) = (0, 0);
     println!("\n| seq | f (Hz) | amplitude | krylov | direct | largest |μ| krylov | largest |μ| direct |");
     println!("|---|---|---|---|---|---|---|");
     for k in points {
-        let cp = &k.checkpoint;
-        let ev = shooter
-            .evaluate(&cp.q_base, &cp.v_base, &zero, cp.period_s, Some(lienm::integrate::Columns::ALL), &mut lienm::integrate::Silent)
-            .map_err(|e| format!("seq {}: {e}", k.seq))?;
-        let phi = shooter.monodromy(&ev).ok_or("a monodromy")?;
-        let flow = lienm::floquet::flow_direction(m, &cp.q_base, &vec![0.0; m.ndof()]).map_err(|e| e.to_string())?;
-        let resolved = lienm::floquet::ResolvedModes::new(&modes, m.mass(), cp.period_s, p.integrator.steps_per_period);
-        let (mu, stable) = lienm::floquet::label(m, &phi, &resolved, &flow, 0, tolerance).map_err(|e| e.to_string())?;
+        let (mu, stable) = common::own_label(&mut shooter, &modes, &k.checkpoint, tolerance).map_err(|e| format!("seq {}: {e}", k.seq))?;
         unstable += usize::from(!stable);
         differ += usize::from(stable != k.stable);
         if !stable || !k.stable {

@@ -64,14 +64,14 @@ impl ResolvedModes {
     /// The share of the energy of the complex vector `x` (unit in the energy norm) in the
     /// resolved modes.
     pub fn share(&self, x: &[(f64, f64)]) -> f64 {
-        self.columns
-            .chunks_exact(self.len)
-            .map(|c| {
-                let (re, im) = c.iter().zip(x).fold((0.0, 0.0), |(re, im), (c, z)| (re + c * z.0, im + c * z.1));
-                re * re + im * im
-            })
-            .sum()
+        self.columns.chunks_exact(self.len).map(|c| projected(c, x)).sum()
     }
+}
+
+/// `|cᵀ x|²` of a real column `c` and a complex vector `x`.
+fn projected(c: &[f64], x: &[(f64, f64)]) -> f64 {
+    let (re, im) = c.iter().zip(x).fold((0.0, 0.0), |(re, im), (c, z)| (re + c * z.0, im + c * z.1));
+    re * re + im * im
 }
 
 /// The multipliers `(re, im)` of the `2n x 2n` monodromy `phi` ([`multipliers`]) and whether
@@ -91,28 +91,22 @@ pub fn label(
     symmetries: usize,
     tolerance: f64,
 ) -> Result<(Vec<(f64, f64)>, bool), DenseError> {
-    let mu = multipliers(model, phi)?;
+    let n = model.ndof();
+    let (k, m) = energy_matrices(model);
+    let (kd, md) = (k.to_dense(), m.to_dense());
+    let mu = balanced_eigenvalues(phi, n, &kd, &md)?;
     if stable(&mu, 0, tolerance) {
         return Ok((mu, true));
     }
-    let n = model.ndof();
-    let (k, m) = energy_matrices(model);
     // E e / |e|_E for the flow direction e
     let mut ef = vec![0.0; 2 * n];
     k.mul_vec_add(1.0, &flow[..n], &mut ef[..n]);
     m.mul_vec_add(1.0, &flow[n..], &mut ef[n..]);
     let scale = flow.iter().zip(&ef).map(|(a, b)| a * b).sum::<f64>().sqrt();
     ef.iter_mut().for_each(|v| *v /= scale);
-    let (values, vectors) = floquet_vectors(model, phi)?;
-    let mut counted: Vec<((f64, f64), f64)> = values
-        .iter()
-        .zip(vectors.chunks_exact(2 * n))
-        .filter(|(_, x)| resolved.share(x) >= RESOLVED_SHARE)
-        .map(|(z, x)| {
-            let (re, im) = ef.iter().zip(x).fold((0.0, 0.0), |(re, im), (e, x)| (re + e * x.0, im + e * x.1));
-            (*z, re * re + im * im)
-        })
-        .collect();
+    let (values, vectors) = balanced_eigen(phi, n, &kd, &md)?;
+    let mut counted: Vec<((f64, f64), f64)> =
+        values.iter().zip(vectors.chunks_exact(2 * n)).filter(|(_, x)| resolved.share(x) >= RESOLVED_SHARE).map(|(z, x)| (*z, projected(&ef, x))).collect();
     counted.sort_by(|a, b| b.1.total_cmp(&a.1));
     let rest: Vec<(f64, f64)> = counted.iter().skip(2).map(|(z, _)| *z).collect();
     Ok((mu, stable(&rest, 2 * symmetries, tolerance)))

@@ -32,3 +32,18 @@ pub fn init_tracing() {
         .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")))
         .init();
 }
+
+/// The direct solver's label of the orbit of checkpoint `cp` (from rest): the full monodromy of
+/// one period from it (all 2n + 1 columns) and `floquet::label` (the multipliers the time step
+/// resolves, the orbit's pair at +1 left out). Returns the multipliers and whether stable.
+pub fn own_label(shooter: &mut lienm::nnm::Shooter, modes: &[lienm::modal::Mode], cp: &Checkpoint, tolerance: f64) -> Result<(Vec<(f64, f64)>, bool), String> {
+    let m = shooter.model;
+    let zero = vec![0.0; shooter.unknowns()];
+    let ev = shooter
+        .evaluate(&cp.q_base, &cp.v_base, &zero, cp.period_s, Some(lienm::integrate::Columns::ALL), &mut lienm::integrate::Silent)
+        .map_err(|e| e.to_string())?;
+    let phi = shooter.monodromy(&ev).ok_or("no monodromy")?;
+    let flow = lienm::floquet::flow_direction(m, &cp.q_base, &vec![0.0; m.ndof()]).map_err(|e| e.to_string())?;
+    let resolved = lienm::floquet::ResolvedModes::new(modes, m.mass(), cp.period_s, shooter.options.steps_per_period);
+    lienm::floquet::label(m, &phi, &resolved, &flow, 0, tolerance).map_err(|e| e.to_string())
+}
