@@ -145,8 +145,34 @@ impl NodalBlocks {
     /// ([`crate::linalg::band::LANES`], or 1 for a single direction).
     #[inline(always)]
     pub fn apply_lanes<const L: usize>(&self, x: &[[f64; L]], y: &mut [[f64; L]], add: bool) {
+        match self.block {
+            3 => self.apply_lanes_of::<3, L>(x, y, add),
+            6 => self.apply_lanes_of::<6, L>(x, y, add),
+            _ => self.apply_lanes_of::<0, L>(x, y, add),
+        }
+    }
+
+    /// [`Self::apply_lanes`] for blocks of `NB` components (0: any): a node whose components
+    /// are all free (all but the supports') takes loops of fixed length over a fixed window,
+    /// the same sums in the same order as the general loop.
+    #[inline(always)]
+    fn apply_lanes_of<const NB: usize, const L: usize>(&self, x: &[[f64; L]], y: &mut [[f64; L]], add: bool) {
         let nb = self.block;
         for ((start, k, comps), b) in self.nodes_iter() {
+            if NB > 0 && *k == NB {
+                let (xs, ys, b) = (&x[*start..*start + NB], &mut y[*start..*start + NB], &b[..NB * NB]);
+                for (r, yr) in ys.iter_mut().enumerate() {
+                    let mut acc = if add { *yr } else { [0.0; L] };
+                    for (c, xc) in xs.iter().enumerate() {
+                        let f = b[r + NB * c];
+                        for l in 0..L {
+                            acc[l] += f * xc[l];
+                        }
+                    }
+                    *yr = acc;
+                }
+                continue;
+            }
             for r in 0..*k {
                 let mut acc = if add { y[start + r] } else { [0.0; L] };
                 for c in 0..*k {

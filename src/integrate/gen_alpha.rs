@@ -113,6 +113,10 @@ pub struct Stepper<'m> {
     n: usize,
     pub(crate) kt: BandMatrix,
     pub(crate) ct: BandMatrix,
+    /// [`BandMatrix::row_ranges`] of `kt` and `ct` at the converged state (with
+    /// `keep_linearisation`)
+    pub(crate) kt_rows: Vec<(usize, usize)>,
+    pub(crate) ct_rows: Vec<(usize, usize)>,
     pub(crate) st: BandMatrix,
     kt_t: BandMatrix,
     pub(crate) lu: BandLu,
@@ -153,6 +157,8 @@ impl<'m> Stepper<'m> {
             n,
             kt: band(),
             ct: band(),
+            kt_rows: vec![(0, 0); n],
+            ct_rows: vec![(0, 0); n],
             st: band(),
             kt_t: band(),
             lu: BandLu::new(n, w, w),
@@ -383,6 +389,10 @@ impl<'m> Stepper<'m> {
         if self.keep_linearisation {
             // K_t, C_t and the factored S_t at the converged state, for the sensitivities
             self.factor_iteration_matrix(h, bp, gp)?;
+            self.kt.row_ranges(&mut self.kt_rows);
+            if self.has_gyroscopic {
+                self.ct.row_ranges(&mut self.ct_rows);
+            }
             if !model.is_vector_space() {
                 model.nodal(&self.x, NodalOp::AdjExpNeg, &mut self.adj);
             }

@@ -208,6 +208,8 @@ pub(crate) struct Linearisation<'a> {
     pub has_gyroscopic: bool,
     pub kt: &'a BandMatrix,
     pub ct: &'a BandMatrix,
+    pub kt_rows: &'a [(usize, usize)],
+    pub ct_rows: &'a [(usize, usize)],
     pub lu: &'a BandLu,
     pub rjac: &'a NodalBlocks,
     pub adj: &'a NodalBlocks,
@@ -224,6 +226,8 @@ impl<'a> Linearisation<'a> {
             has_gyroscopic: st.has_gyroscopic,
             kt: &st.kt,
             ct: &st.ct,
+            kt_rows: &st.kt_rows,
+            ct_rows: &st.ct_rows,
             lu: &st.lu,
             rjac: &st.rjac,
             adj: &st.adj,
@@ -242,6 +246,8 @@ pub(crate) struct Snapshot {
     has_gyroscopic: bool,
     kt: BandMatrix,
     ct: BandMatrix,
+    kt_rows: Vec<(usize, usize)>,
+    ct_rows: Vec<(usize, usize)>,
     lu: BandLu,
     rjac: NodalBlocks,
     adj: NodalBlocks,
@@ -259,6 +265,8 @@ impl Snapshot {
             has_gyroscopic: l.has_gyroscopic,
             kt: l.kt.clone(),
             ct: l.ct.clone(),
+            kt_rows: l.kt_rows.to_vec(),
+            ct_rows: l.ct_rows.to_vec(),
             lu: l.lu.clone(),
             rjac: l.rjac.clone(),
             adj: l.adj.clone(),
@@ -273,6 +281,8 @@ impl Snapshot {
         (self.scheme, self.flat, self.has_gyroscopic) = (l.scheme, l.flat, l.has_gyroscopic);
         self.kt.copy_from(l.kt);
         self.ct.copy_from(l.ct);
+        self.kt_rows.copy_from_slice(l.kt_rows);
+        self.ct_rows.copy_from_slice(l.ct_rows);
         self.lu.copy_from(l.lu);
         self.rjac.copy_from(l.rjac);
         self.adj.copy_from(l.adj);
@@ -288,6 +298,8 @@ impl Snapshot {
             has_gyroscopic: self.has_gyroscopic,
             kt: &self.kt,
             ct: &self.ct,
+            kt_rows: &self.kt_rows,
+            ct_rows: &self.ct_rows,
             lu: &self.lu,
             rjac: &self.rjac,
             adj: &self.adj,
@@ -305,8 +317,26 @@ impl Snapshot {
 /// chunk while it is in L1; split into calls over whole columns each stage would stream the
 /// chunks through memory again.
 pub(crate) fn propagate_chunks<const L: usize>(chunks: &mut [Chunk<L>], work: &mut Work<L>, lin: &Linearisation<'_>, h: f64, steps: usize, per: Option<usize>) {
-    // (an AVX2 + FMA build of this function, chosen at run time, measured no faster: the
-    // recursion is bound by moving the chunks through L1, not by arithmetic)
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2 (checked just above)
+        unsafe { propagate_chunks_avx2(chunks, work, lin, h, steps, per) };
+        return;
+    }
+    propagate_chunks_in(chunks, work, lin, h, steps, per);
+}
+
+/// [`propagate_chunks`] compiled for AVX2: four lanes per instruction instead of SSE2's two.
+/// Without FMA, so that every product and sum is rounded as in the SSE2 build: the same bits on
+/// every x86-64 machine, which exact resume across hosts needs.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn propagate_chunks_avx2<const L: usize>(chunks: &mut [Chunk<L>], work: &mut Work<L>, lin: &Linearisation<'_>, h: f64, steps: usize, per: Option<usize>) {
+    propagate_chunks_in(chunks, work, lin, h, steps, per);
+}
+
+#[inline(always)]
+fn propagate_chunks_in<const L: usize>(chunks: &mut [Chunk<L>], work: &mut Work<L>, lin: &Linearisation<'_>, h: f64, steps: usize, per: Option<usize>) {
     let n = lin.x.len();
     let sc = lin.scheme;
     let (am, af, gamma, beta) = (sc.alpha_m, sc.alpha_f, sc.gamma, sc.beta);
@@ -369,9 +399,9 @@ pub(crate) fn propagate_chunks<const L: usize>(chunks: &mut [Chunk<L>], work: &m
         }
         // S_t Y = -β' (C_t v_p + K_t w)
         y.fill([0.0; L]);
-        lin.kt.mul_lanes_add(-bp, w, y);
+        lin.kt.mul_lanes_add(-bp, w, y, lin.kt_rows);
         if lin.has_gyroscopic {
-            lin.ct.mul_lanes_add(-bp, vp, y);
+            lin.ct.mul_lanes_add(-bp, vp, y, lin.ct_rows);
         }
         lin.lu.solve_lanes_in_place(y);
         if trapezoidal {
