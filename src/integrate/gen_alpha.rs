@@ -30,7 +30,7 @@
 //! diverges half-way through the orbit: without the fallback the branch stops there at
 //! `min_step`.
 
-use crate::linalg::{BandLu, BandMatrix};
+use crate::linalg::{BandLu, BandMatrix, PackedLu, PackedRows};
 use crate::model::{Model, NodalBlocks, NodalOp};
 
 /// Parameters of the scheme from the spectral radius at infinite frequency ρ∞ (Chung-Hulbert
@@ -113,10 +113,11 @@ pub struct Stepper<'m> {
     n: usize,
     pub(crate) kt: BandMatrix,
     pub(crate) ct: BandMatrix,
-    /// [`BandMatrix::row_ranges`] of `kt` and `ct` at the converged state (with
-    /// `keep_linearisation`)
-    pub(crate) kt_rows: Vec<(usize, usize)>,
-    pub(crate) ct_rows: Vec<(usize, usize)>,
+    /// `kt`, `ct` and the factors `lu` at the converged state, packed for the sensitivity
+    /// recursion (with `keep_linearisation`)
+    pub(crate) kt_packed: PackedRows,
+    pub(crate) ct_packed: PackedRows,
+    pub(crate) lu_packed: PackedLu,
     pub(crate) st: BandMatrix,
     kt_t: BandMatrix,
     pub(crate) lu: BandLu,
@@ -157,8 +158,9 @@ impl<'m> Stepper<'m> {
             n,
             kt: band(),
             ct: band(),
-            kt_rows: vec![(0, 0); n],
-            ct_rows: vec![(0, 0); n],
+            kt_packed: PackedRows::default(),
+            ct_packed: PackedRows::default(),
+            lu_packed: PackedLu::default(),
             st: band(),
             kt_t: band(),
             lu: BandLu::new(n, w, w),
@@ -389,10 +391,11 @@ impl<'m> Stepper<'m> {
         if self.keep_linearisation {
             // K_t, C_t and the factored S_t at the converged state, for the sensitivities
             self.factor_iteration_matrix(h, bp, gp)?;
-            self.kt.row_ranges(&mut self.kt_rows);
+            self.kt_packed.pack(&self.kt);
             if self.has_gyroscopic {
-                self.ct.row_ranges(&mut self.ct_rows);
+                self.ct_packed.pack(&self.ct);
             }
+            self.lu_packed.pack(&self.lu);
             if !model.is_vector_space() {
                 model.nodal(&self.x, NodalOp::AdjExpNeg, &mut self.adj);
             }

@@ -14,8 +14,8 @@
 
 use super::gen_alpha::{GenAlpha, State, StepError, Stepper};
 use crate::linalg::BandLu;
-use crate::linalg::BandMatrix;
 use crate::linalg::band::LANES;
+use crate::linalg::{PackedLu, PackedRows};
 use crate::model::NodalBlocks;
 use crate::model::NodalOp;
 
@@ -206,11 +206,9 @@ pub(crate) struct Linearisation<'a> {
     pub scheme: GenAlpha,
     pub flat: bool,
     pub has_gyroscopic: bool,
-    pub kt: &'a BandMatrix,
-    pub ct: &'a BandMatrix,
-    pub kt_rows: &'a [(usize, usize)],
-    pub ct_rows: &'a [(usize, usize)],
-    pub lu: &'a BandLu,
+    pub kt: &'a PackedRows,
+    pub ct: &'a PackedRows,
+    pub lu: &'a PackedLu,
     pub rjac: &'a NodalBlocks,
     pub adj: &'a NodalBlocks,
     pub x: &'a [f64],
@@ -224,11 +222,9 @@ impl<'a> Linearisation<'a> {
             scheme: st.scheme,
             flat: st.model.is_vector_space(),
             has_gyroscopic: st.has_gyroscopic,
-            kt: &st.kt,
-            ct: &st.ct,
-            kt_rows: &st.kt_rows,
-            ct_rows: &st.ct_rows,
-            lu: &st.lu,
+            kt: &st.kt_packed,
+            ct: &st.ct_packed,
+            lu: &st.lu_packed,
             rjac: &st.rjac,
             adj: &st.adj,
             x: &st.x,
@@ -244,11 +240,9 @@ pub(crate) struct Snapshot {
     scheme: GenAlpha,
     flat: bool,
     has_gyroscopic: bool,
-    kt: BandMatrix,
-    ct: BandMatrix,
-    kt_rows: Vec<(usize, usize)>,
-    ct_rows: Vec<(usize, usize)>,
-    lu: BandLu,
+    kt: PackedRows,
+    ct: PackedRows,
+    lu: PackedLu,
     rjac: NodalBlocks,
     adj: NodalBlocks,
     x: Vec<f64>,
@@ -265,8 +259,6 @@ impl Snapshot {
             has_gyroscopic: l.has_gyroscopic,
             kt: l.kt.clone(),
             ct: l.ct.clone(),
-            kt_rows: l.kt_rows.to_vec(),
-            ct_rows: l.ct_rows.to_vec(),
             lu: l.lu.clone(),
             rjac: l.rjac.clone(),
             adj: l.adj.clone(),
@@ -281,8 +273,6 @@ impl Snapshot {
         (self.scheme, self.flat, self.has_gyroscopic) = (l.scheme, l.flat, l.has_gyroscopic);
         self.kt.copy_from(l.kt);
         self.ct.copy_from(l.ct);
-        self.kt_rows.copy_from_slice(l.kt_rows);
-        self.ct_rows.copy_from_slice(l.ct_rows);
         self.lu.copy_from(l.lu);
         self.rjac.copy_from(l.rjac);
         self.adj.copy_from(l.adj);
@@ -298,8 +288,6 @@ impl Snapshot {
             has_gyroscopic: self.has_gyroscopic,
             kt: &self.kt,
             ct: &self.ct,
-            kt_rows: &self.kt_rows,
-            ct_rows: &self.ct_rows,
             lu: &self.lu,
             rjac: &self.rjac,
             adj: &self.adj,
@@ -399,9 +387,9 @@ fn propagate_chunks_in<const L: usize>(chunks: &mut [Chunk<L>], work: &mut Work<
         }
         // S_t Y = -β' (C_t v_p + K_t w)
         y.fill([0.0; L]);
-        lin.kt.mul_lanes_add(-bp, w, y, lin.kt_rows);
+        lin.kt.mul_lanes_add(-bp, w, y);
         if lin.has_gyroscopic {
-            lin.ct.mul_lanes_add(-bp, vp, y, lin.ct_rows);
+            lin.ct.mul_lanes_add(-bp, vp, y);
         }
         lin.lu.solve_lanes_in_place(y);
         if trapezoidal {

@@ -109,8 +109,8 @@ impl Tape {
         }
         start.mass.solve_many_in_place(&mut vdot, m);
         // a GMRES direction is one column (two with the period's): chunks of its width, not of
-        // 8 lanes with the rest idle (the same arithmetic per column: 6.9 ms against 9.0 per
-        // direction at 240 elements)
+        // 8 lanes with the rest idle (the same arithmetic per column: 8.3 ms against 13.4 per
+        // direction over a period at 240 elements, examples/sweep_timing)
         match m {
             1 => self.sweep::<1>(&q, dv, &vdot, m, per, span),
             2 => self.sweep::<2>(&q, dv, &vdot, m, per, span),

@@ -40,6 +40,12 @@ impl BandMatrix {
         self.kl + self.ku + 1
     }
 
+    /// The band storage and its leading dimension: `A(i, j)` at `j * ld + ku + i - j`.
+    #[inline]
+    pub(crate) fn storage(&self) -> (&[f64], usize) {
+        (&self.data, self.ld())
+    }
+
     #[inline]
     pub fn in_band(&self, i: usize, j: usize) -> bool {
         i + self.ku >= j && i <= j + self.kl
@@ -120,42 +126,25 @@ impl BandMatrix {
         }
     }
 
-    /// The columns `first..end` of each row between its first and last entry that is not
-    /// zero (`(i, i)` for a row of zeros), for [`Self::mul_lanes_add`]: the band's structural
-    /// zeros at a row's ends (two of the eleven of a block tridiagonal `K_t` with 3 dofs per
-    /// node, six of `C_t`'s) are then not visited.
-    pub fn row_ranges(&self, ranges: &mut [(usize, usize)]) {
-        assert!(ranges.len() == self.n);
-        let ld = self.ld();
-        for (i, r) in ranges.iter_mut().enumerate() {
-            let k0 = i.saturating_sub(self.kl);
-            let k1 = (i + self.ku).min(self.n - 1);
-            let at = |k: usize| self.data[k * ld + self.ku + i - k];
-            *r = match (k0..=k1).find(|&k| at(k) != 0.0) {
-                Some(first) => (first, (first..=k1).rev().find(|&k| at(k) != 0.0).unwrap_or(first) + 1),
-                None => (i, i),
-            };
-        }
-    }
-
     /// `y += alpha * A x` for one chunk of `L` columns ([`LANES`], or 1 for a single
     /// direction): `x[i]` holds row i of the chunk. Each row is accumulated in registers and
-    /// stored once, over the columns `ranges[i]` of [`Self::row_ranges`] of this matrix. The
-    /// zeros inside a range are multiplied rather than tested: the sums take the same bits
-    /// (each starts from +0, which adding ±0 leaves +0) and a branch per entry cost more.
+    /// stored once.
     #[inline(always)]
     #[track_caller]
-    pub fn mul_lanes_add<const L: usize>(&self, alpha: f64, x: &[[f64; L]], y: &mut [[f64; L]], ranges: &[(usize, usize)]) {
-        assert!(x.len() == self.n && y.len() == self.n && ranges.len() == self.n);
-        // A(i, k) lies at k (ld - 1) + ku + i: along a row, a stride of ld - 1
-        let (stride, ku) = (self.ld() - 1, self.ku);
-        for ((i, yi), &(k0, k1)) in y.iter_mut().enumerate().zip(ranges) {
-            if k0 == k1 {
-                continue;
-            }
-            let row = self.data[k0 * stride + ku + i..].iter().step_by(stride);
+    pub fn mul_lanes_add<const L: usize>(&self, alpha: f64, x: &[[f64; L]], y: &mut [[f64; L]]) {
+        assert!(x.len() == self.n && y.len() == self.n);
+        let ld = self.ld();
+        for (i, yi) in y.iter_mut().enumerate() {
+            let k0 = i.saturating_sub(self.kl);
+            let k1 = (i + self.ku).min(self.n - 1);
             let mut acc = [0.0; L];
-            for (a, xk) in row.zip(&x[k0..k1]) {
+            for (k, xk) in x.iter().enumerate().take(k1 + 1).skip(k0) {
+                let a = self.data[k * ld + self.ku + i - k];
+                // structural zeros of the band (C_t of a lumped mass is block diagonal, K_t
+                // block tridiagonal): the same pattern in every chunk, so the branch predicts
+                if a == 0.0 {
+                    continue;
+                }
                 for l in 0..L {
                     acc[l] += a * xk[l];
                 }
@@ -207,20 +196,43 @@ pub struct BandLu {
     ku: usize,
     ab: Vec<f64>,
     ipiv: Vec<usize>,
-    /// per column j, the last row offset r ≤ kl with `L(j + r, j) ≠ 0`, and the last column
-    /// offset d ≤ kl + ku with `U(j, j + d) ≠ 0` (0 if none): the solves stop there. Without
-    /// pivoting U keeps A's upper band, half of the kl + ku its storage allows for pivoting.
-    reach: Vec<(usize, usize)>,
 }
 
 impl BandLu {
     pub fn new(n: usize, kl: usize, ku: usize) -> Self {
-        BandLu { n, kl, ku, ab: vec![0.0; n * (2 * kl + ku + 1)], ipiv: vec![0; n], reach: vec![(0, 0); n] }
+        BandLu { n, kl, ku, ab: vec![0.0; n * (2 * kl + ku + 1)], ipiv: vec![0; n] }
     }
 
     #[inline]
     fn ld(&self) -> usize {
         2 * self.kl + self.ku + 1
+    }
+
+    pub fn n(&self) -> usize {
+        self.n
+    }
+
+    pub fn kl(&self) -> usize {
+        self.kl
+    }
+
+    pub fn ku(&self) -> usize {
+        self.ku
+    }
+
+    /// The row interchanged with row `j` at elimination step `j`.
+    pub fn pivot(&self, j: usize) -> usize {
+        self.ipiv[j]
+    }
+
+    /// `L(j + r, j)`, `1 ≤ r ≤ kl`.
+    pub fn lower(&self, j: usize, r: usize) -> f64 {
+        self.ab[j * self.ld() + self.kl + self.ku + r]
+    }
+
+    /// `U(j, j + d)`, `0 ≤ d ≤ kl + ku`.
+    pub fn upper(&self, j: usize, d: usize) -> f64 {
+        self.ab[(j + d) * self.ld() + self.kl + self.ku - d]
     }
 
     /// Factors `a` (same shape as this workspace) in place of the previous factors.
@@ -277,11 +289,6 @@ impl BandLu {
                 }
             }
         }
-        for j in 0..n {
-            let below = (1..=kl.min(n - 1 - j)).rev().find(|&r| ab[idx(j + r, j)] != 0.0).unwrap_or(0);
-            let right = (1..=kv.min(n - 1 - j)).rev().find(|&d| ab[idx(j, j + d)] != 0.0).unwrap_or(0);
-            self.reach[j] = (below, right);
-        }
         Ok(())
     }
 
@@ -326,7 +333,6 @@ impl BandLu {
         assert!(self.n == other.n && self.kl == other.kl && self.ku == other.ku);
         self.ab.copy_from_slice(&other.ab);
         self.ipiv.copy_from_slice(&other.ipiv);
-        self.reach.copy_from_slice(&other.reach);
     }
 
     /// Entries of L (below the diagonal) and U that are not zero: what a solve applies.
@@ -349,7 +355,8 @@ impl BandLu {
                 b.swap(l, j);
             }
             let bj = b[j];
-            for r in 1..=self.reach[j].0 {
+            let km = kl.min(n - 1 - j);
+            for r in 1..=km {
                 let f = ab[j * ld + kv + r];
                 if f == 0.0 {
                     continue;
@@ -364,8 +371,11 @@ impl BandLu {
             let col = &ab[j * ld..(j + 1) * ld];
             // b[j] = (b[j] - Σ_{i>j} U(j,i) b[i]) / U(j,j): row-oriented, accumulated in registers
             let mut acc = b[j];
-            for i in (j + 1)..=j + self.reach[j].1 {
+            for i in (j + 1)..=(j + kv).min(n - 1) {
                 let u = ab[i * ld + kv + j - i];
+                if u == 0.0 {
+                    continue;
+                }
                 for (a, x) in acc.iter_mut().zip(&b[i]) {
                     *a -= u * x;
                 }
@@ -451,9 +461,7 @@ mod tests {
         let x: Vec<f64> = (0..n * LANES).map(|_| lcg(&mut seed)).collect();
         let chunk: Vec<Lanes> = (0..n).map(|i| std::array::from_fn(|l| x[l * n + i])).collect();
         let mut y = chunk.clone();
-        let mut ranges = vec![(0, 0); n];
-        a.row_ranges(&mut ranges);
-        a.mul_lanes_add(0.7, &chunk, &mut y, &ranges);
+        a.mul_lanes_add(0.7, &chunk, &mut y);
         lu.solve_lanes_in_place(&mut y);
         for l in 0..LANES {
             let mut col = x[l * n..(l + 1) * n].to_vec();
@@ -461,56 +469,6 @@ mod tests {
             lu.solve_in_place(&mut col);
             for i in 0..n {
                 assert!((col[i] - y[i][l]).abs() < 1e-12 * (1.0 + col[i].abs()));
-            }
-        }
-    }
-
-    /// With zeros at the ends of the band's rows (a block tridiagonal matrix of 3 x 3 blocks in
-    /// a band of 5, and a row of zeros in the product's matrix) the ranges trim exactly those,
-    /// the factors' reach is shorter than their storage, and the chunk kernels still equal the
-    /// column versions.
-    #[test]
-    fn row_ranges_and_the_factors_reach_skip_only_zeros() {
-        let mut seed = 5;
-        let (n, kl, ku) = (30, 5, 5);
-        let mut a = BandMatrix::zeros(n, kl, ku);
-        for j in 0..n {
-            for i in j.saturating_sub(ku)..=(j + kl).min(n - 1) {
-                if (i / 3).abs_diff(j / 3) <= 1 {
-                    a.add(i, j, lcg(&mut seed) + if i == j { 3.0 } else { 0.0 });
-                }
-            }
-        }
-        let mut ranges = vec![(0, 0); n];
-        a.row_ranges(&mut ranges);
-        for (i, &(k0, k1)) in ranges.iter().enumerate() {
-            let node = i / 3;
-            assert_eq!((k0, k1), (3 * node.saturating_sub(1), (3 * node + 6).min(n)), "row {i}");
-        }
-        let mut b = a.clone();
-        for j in 0..n {
-            if b.in_band(7, j) {
-                let at = j * b.ld() + b.ku + 7 - j;
-                b.data[at] = 0.0;
-            }
-        }
-        let mut ranges_b = vec![(0, 0); n];
-        b.row_ranges(&mut ranges_b);
-        assert_eq!(ranges_b[7], (7, 7));
-        let mut lu = BandLu::new(n, kl, ku);
-        lu.factor(&a).unwrap();
-        assert!(lu.reach.iter().any(|&(below, right)| below < kl || right < kl + ku), "{:?}", lu.reach);
-        let x: Vec<f64> = (0..n * LANES).map(|_| lcg(&mut seed)).collect();
-        let chunk: Vec<Lanes> = (0..n).map(|i| std::array::from_fn(|l| x[l * n + i])).collect();
-        let mut y = chunk.clone();
-        b.mul_lanes_add(0.7, &chunk, &mut y, &ranges_b);
-        lu.solve_lanes_in_place(&mut y);
-        for l in 0..LANES {
-            let mut col = x[l * n..(l + 1) * n].to_vec();
-            b.mul_vec_add(0.7, &x[l * n..(l + 1) * n], &mut col);
-            lu.solve_in_place(&mut col);
-            for i in 0..n {
-                assert!((col[i] - y[i][l]).abs() < 1e-12 * (1.0 + col[i].abs()), "row {i} lane {l}");
             }
         }
     }
