@@ -220,6 +220,13 @@ impl BandLu {
         self.ku
     }
 
+    /// The factors' band storage and its leading dimension: `L(j + r, j)` at `j * ld + kl + ku
+    /// + r`, `U(j, j + d)` at `(j + d) * ld + kl + ku - d`.
+    #[inline]
+    pub(crate) fn storage(&self) -> (&[f64], usize) {
+        (&self.ab, self.ld())
+    }
+
     /// The row interchanged with row `j` at elimination step `j`.
     pub fn pivot(&self, j: usize) -> usize {
         self.ipiv[j]

@@ -29,37 +29,48 @@ impl PackedRows {
     /// same shape).
     pub fn pack(&mut self, a: &BandMatrix) {
         let (n, kl, ku) = (a.n(), a.kl(), a.ku());
-        self.first.clear();
-        self.start.clear();
-        self.values.clear();
-        self.values.reserve(n * (kl + ku + 1));
         let (data, ld) = a.storage();
-        // A(i, k) at k (ld - 1) + ku + i: along a row, a stride of ld - 1
-        let at = |i: usize, k: usize| data[k * (ld - 1) + ku + i];
+        // `values` keeps the band's size, so that packing writes in place; `start[n]` ends it
+        self.first.resize(n, 0);
+        self.start.resize(n + 1, 0);
+        self.values.resize(n * ld, 0.0);
+        let mut end = 0;
+        let stride = ld - 1;
         for i in 0..n {
-            let (mut lo, mut hi) = (i.saturating_sub(kl), (i + ku).min(n - 1));
-            self.start.push(self.values.len() as u32);
-            while lo <= hi && at(i, lo) == 0.0 {
+            let (k0, k1) = (i.saturating_sub(kl), (i + ku).min(n - 1));
+            // A(i, k) at k (ld - 1) + ku + i: along a row, a stride of ld - 1
+            let at = |k: usize| data[k * stride + ku + i];
+            self.start[i] = end as u32;
+            let mut lo = k0;
+            while lo <= k1 && at(lo) == 0.0 {
                 lo += 1;
             }
-            if lo > hi {
-                self.first.push(i as u32);
+            if lo > k1 {
+                self.first[i] = i as u32;
                 continue;
             }
-            while at(i, hi) == 0.0 {
+            let mut hi = k1;
+            while at(hi) == 0.0 {
                 hi -= 1;
             }
-            self.first.push(lo as u32);
-            self.values.extend((lo..=hi).map(|k| at(i, k)));
+            self.first[i] = lo as u32;
+            let (mut p, out) = (lo * stride + ku + i, &mut self.values[end..end + hi - lo + 1]);
+            for v in out {
+                *v = data[p];
+                p += stride;
+            }
+            end += hi - lo + 1;
         }
-        self.start.push(self.values.len() as u32);
+        self.start[n] = end as u32;
     }
 
     /// `self = other` (no allocation once the storage is as large).
     pub fn copy_from(&mut self, other: &PackedRows) {
         self.first.clone_from(&other.first);
         self.start.clone_from(&other.start);
-        self.values.clone_from(&other.values);
+        let used = other.start.last().map_or(0, |e| *e as usize);
+        self.values.resize(other.values.len(), 0.0);
+        self.values[..used].copy_from_slice(&other.values[..used]);
     }
 
     /// `y += alpha * A x` for one chunk of `L` columns (`x[i]`: row i of the chunk), each row
@@ -106,36 +117,53 @@ pub struct PackedLu {
 impl PackedLu {
     /// Packs the factors of `lu`, reusing the storage of an earlier packing.
     pub fn pack(&mut self, lu: &BandLu) {
-        let n = lu.n();
-        let kv = lu.kl() + lu.ku();
-        self.ipiv.clear();
-        self.lower.clear();
-        self.lower_start.clear();
-        self.upper.clear();
-        self.upper_start.clear();
-        self.inv_diag.clear();
+        let (n, kl) = (lu.n(), lu.kl());
+        let kv = kl + lu.ku();
+        let (ab, ld) = lu.storage();
+        // the entries keep the storage's size, so that packing writes in place; the last start
+        // ends them
+        self.ipiv.resize(n, 0);
+        self.lower.resize(n * kl, 0.0);
+        self.lower_start.resize(n + 1, 0);
+        self.upper.resize(n * kv, 0.0);
+        self.upper_start.resize(n + 1, 0);
+        self.inv_diag.resize(n, 0.0);
+        let nonzero = |entries: &[f64]| entries.len() - entries.iter().rev().take_while(|v| **v == 0.0).count();
+        let (mut lower_end, mut upper_end) = (0, 0);
         for j in 0..n {
-            self.ipiv.push(lu.pivot(j) as u32);
-            let below = (1..=lu.kl().min(n - 1 - j)).rev().find(|&r| lu.lower(j, r) != 0.0).unwrap_or(0);
-            self.lower_start.push(self.lower.len() as u32);
-            self.lower.extend((1..=below).map(|r| lu.lower(j, r)));
-            let right = (1..=kv.min(n - 1 - j)).rev().find(|&d| lu.upper(j, d) != 0.0).unwrap_or(0);
-            self.upper_start.push(self.upper.len() as u32);
-            self.upper.extend((1..=right).map(|d| lu.upper(j, d)));
-            self.inv_diag.push(1.0 / lu.upper(j, 0));
+            self.ipiv[j] = lu.pivot(j) as u32;
+            let diag = j * ld + kv;
+            let column = &ab[diag + 1..diag + 1 + kl.min(n - 1 - j)];
+            let below = nonzero(column);
+            self.lower_start[j] = lower_end as u32;
+            self.lower[lower_end..lower_end + below].copy_from_slice(&column[..below]);
+            lower_end += below;
+            // U(j, j + d) at diag + d (ld - 1)
+            let at = |d: usize| ab[diag + d * (ld - 1)];
+            let right = (1..=kv.min(n - 1 - j)).rev().find(|&d| at(d) != 0.0).unwrap_or(0);
+            self.upper_start[j] = upper_end as u32;
+            for (d, u) in self.upper[upper_end..upper_end + right].iter_mut().enumerate() {
+                *u = at(d + 1);
+            }
+            upper_end += right;
+            self.inv_diag[j] = 1.0 / ab[diag];
         }
-        self.lower_start.push(self.lower.len() as u32);
-        self.upper_start.push(self.upper.len() as u32);
+        self.lower_start[n] = lower_end as u32;
+        self.upper_start[n] = upper_end as u32;
     }
 
     /// `self = other` (no allocation once the storage is as large).
     pub fn copy_from(&mut self, other: &PackedLu) {
+        let used = |starts: &[u32]| starts.last().map_or(0, |e| *e as usize);
         self.ipiv.clone_from(&other.ipiv);
-        self.lower.clone_from(&other.lower);
         self.lower_start.clone_from(&other.lower_start);
-        self.upper.clone_from(&other.upper);
         self.upper_start.clone_from(&other.upper_start);
         self.inv_diag.clone_from(&other.inv_diag);
+        self.lower.resize(other.lower.len(), 0.0);
+        self.upper.resize(other.upper.len(), 0.0);
+        let (lo, up) = (used(&other.lower_start), used(&other.upper_start));
+        self.lower[..lo].copy_from_slice(&other.lower[..lo]);
+        self.upper[..up].copy_from_slice(&other.upper[..up]);
     }
 
     /// Solves `A X = B` in place for one chunk of `L` columns (`b[i]`: row i), as
@@ -244,7 +272,8 @@ mod tests {
             }
             let upper_full = (0..n).map(|j| (5 + 5).min(n - 1 - j)).sum::<usize>();
             if blocks && diag > 1.0 {
-                assert!(plu.upper.len() * 2 <= upper_full + n, "{} of {upper_full}", plu.upper.len());
+                let kept = plu.upper_start[n] as usize;
+                assert!(kept * 2 <= upper_full + n, "{kept} of {upper_full}");
             }
         }
     }
@@ -259,6 +288,7 @@ mod tests {
         used.pack(&b);
         let mut fresh = PackedRows::default();
         fresh.pack(&b);
-        assert_eq!((used.first.clone(), used.start.clone(), used.values.clone()), (fresh.first, fresh.start, fresh.values));
+        let end = fresh.start[20] as usize;
+        assert_eq!((&used.first, &used.start, &used.values[..end]), (&fresh.first, &fresh.start, &fresh.values[..end]));
     }
 }
