@@ -1,8 +1,9 @@
 //! The wall time of each continuation step of the clamped-clamped NNM1 job
 //! (`jobs/cc-nnm1-se2.json`: half periods, 256 steps) on a given mesh, with the matrix-free
 //! solver's counts after it (renewed preconditioners, fallbacks, tangent directions, Arnoldi
-//! perturbations, points whose multipliers came from the half-period map). One thread: pin it
-//! to a core to compare with `lienm bench`'s plain period.
+//! perturbations, points whose multipliers came from the half-period map), and at the end the
+//! mean per point against one plain period (no sensitivities) of the first orbit, timed in the
+//! same run. One thread: pin it to a core.
 //!
 //! ```sh
 //! cargo run --release --example krylov_point -- 240 4           # elements, points (krylov)
@@ -11,8 +12,9 @@
 
 mod common;
 
+use lienm::integrate::Silent;
 use lienm::job::{JobSpec, build};
-use lienm::nnm::{Collect, Continuation, LinearSolver, Step};
+use lienm::nnm::{Collect, Continuation, IntegratorOptions, LinearSolver, Shooter, Step};
 use std::time::Instant;
 
 fn main() -> Result<(), String> {
@@ -33,7 +35,18 @@ fn main() -> Result<(), String> {
     let t = Instant::now();
     let p0 = c.start(&mut sink).map_err(|e| e.to_string())?.ok_or("cancelled")?;
     println!("{elements} elements (n = {}): first point in {:.0} ms", m.ndof(), 1e3 * t.elapsed().as_secs_f64());
+    // the yardstick: one plain period of the first orbit (the whole period, best of 5)
+    let options = IntegratorOptions { steps_per_period: spec.integration.steps_per_period, ..Default::default() };
+    let mut plain = Shooter::new(m, &options);
+    let zero = vec![0.0; m.ndof()];
+    let mut plain_s = f64::INFINITY;
+    for _ in 0..5 {
+        let t = Instant::now();
+        plain.evaluate(&p0.checkpoint.q_base, &[], &zero, p0.period_s, None, &mut Silent).map_err(|e| e.to_string())?;
+        plain_s = plain_s.min(t.elapsed().as_secs_f64());
+    }
     let mut cp = p0.checkpoint.clone();
+    let mut total_s = 0.0;
     for _ in 0..points {
         let t = Instant::now();
         match c.step_from(&cp, &mut sink).map_err(|e| e.to_string())? {
@@ -55,9 +68,12 @@ fn main() -> Result<(), String> {
                     k.half_maps
                 );
                 cp = p.checkpoint;
+                total_s += t.elapsed().as_secs_f64();
             }
             Step::Stop(s) => return Err(s.as_str().into()),
         }
     }
+    let mean = total_s / points.max(1) as f64;
+    println!("mean {:.0} ms per point = {:.1} plain periods of {:.1} ms", 1e3 * mean, mean / plain_s, 1e3 * plain_s);
     Ok(())
 }
