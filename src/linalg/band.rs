@@ -232,16 +232,6 @@ impl BandLu {
         self.ipiv[j]
     }
 
-    /// `L(j + r, j)`, `1 ≤ r ≤ kl`.
-    pub fn lower(&self, j: usize, r: usize) -> f64 {
-        self.ab[j * self.ld() + self.kl + self.ku + r]
-    }
-
-    /// `U(j, j + d)`, `0 ≤ d ≤ kl + ku`.
-    pub fn upper(&self, j: usize, d: usize) -> f64 {
-        self.ab[(j + d) * self.ld() + self.kl + self.ku - d]
-    }
-
     /// Factors `a` (same shape as this workspace) in place of the previous factors.
     #[track_caller]
     pub fn factor(&mut self, a: &BandMatrix) -> Result<(), SingularMatrix> {

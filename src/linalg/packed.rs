@@ -7,10 +7,11 @@
 //! `K_t` with 3 dofs per node leaves 2 of the 11 of each row zero, a lumped `C_t` 8, and the
 //! factors of a matrix that needed no row interchange keep `A`'s upper band, half of what the
 //! storage allows. Packed, each row (or column of `L`) holds its entries from its first to its
-//! last nonzero, contiguously: no zero is tested for in the loops, nothing outside the ranges
-//! is read, and a step's linearisation takes about a third less memory (the matrix-free
-//! directions stream it from memory at every step). The products and sums are those of the
-//! band kernels, in the same order, so every result has the same bits.
+//! last nonzero, contiguously: no zero is tested for in the loops, and nothing outside the
+//! ranges is read, about a quarter less of each step's linearisation (which the matrix-free
+//! directions stream from memory at every step; the storage keeps the band's size, so that
+//! packing writes in place). The products and sums are those of the band kernels, in the same
+//! order, so every result has the same bits.
 
 use super::band::{BandLu, BandMatrix};
 
