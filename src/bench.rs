@@ -744,8 +744,9 @@ fn lu_section(md: &mut String, sc: &Scenes, progress: &mut dyn FnMut(&str)) -> R
     let _ = writeln!(
         md,
         "One step's work on S_t at a converged state of the clamped-clamped beam (one thickness): factor it \
-         and solve for n + 1 columns. *Band* is lienm's banded LU (kl = ku = 5, partial pivoting) with the \
-         chunked 8-column solve the recursion uses; *dense* is faer's partial-pivoting LU with blocked \
+         and solve for n + 1 columns. *Band* is lienm's banded LU (kl = ku = 5, partial pivoting) with its \
+         chunked 8-column solve (the recursion solves with the same factors packed to their nonzeros, \
+         `linalg/packed.rs`, with the same bits); *dense* is faer's partial-pivoting LU with blocked \
          (BLAS-3) solves on the same matrix. Best of {reps}, one thread.\n"
     );
     let _ = writeln!(md, "| elements | n | band µs | dense µs | dense / band | max difference |");

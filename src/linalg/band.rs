@@ -128,10 +128,11 @@ impl BandMatrix {
 
     /// `y += alpha * A x` for one chunk of `L` columns ([`LANES`], or 1 for a single
     /// direction): `x[i]` holds row i of the chunk. Each row is accumulated in registers and
-    /// stored once.
-    #[inline(always)]
+    /// stored once. The sensitivity recursion multiplies the packed rows instead
+    /// ([`super::PackedRows::mul_lanes_add`]); this is the reference its tests compare with.
+    #[cfg(test)]
     #[track_caller]
-    pub fn mul_lanes_add<const L: usize>(&self, alpha: f64, x: &[[f64; L]], y: &mut [[f64; L]]) {
+    pub(crate) fn mul_lanes_add<const L: usize>(&self, alpha: f64, x: &[[f64; L]], y: &mut [[f64; L]]) {
         assert!(x.len() == self.n && y.len() == self.n);
         let ld = self.ld();
         for (i, yi) in y.iter_mut().enumerate() {
