@@ -3,7 +3,8 @@
 //! solver's counts after it (renewed preconditioners, fallbacks, tangent directions, Arnoldi
 //! perturbations, points whose multipliers came from the half-period map), and at the end the
 //! mean per point against one plain period (no sensitivities) of the first orbit, timed in the
-//! same run. One thread: pin it to a core.
+//! same run: the best of 5 at the start, and one after each point (the ratio of the sums, which
+//! follows a machine whose speed drifts during the run). One thread: pin it to a core.
 //!
 //! ```sh
 //! cargo run --release --example krylov_point -- 240 4           # elements, points (krylov)
@@ -39,12 +40,16 @@ fn main() -> Result<(), String> {
     let options = IntegratorOptions { steps_per_period: spec.integration.steps_per_period, ..Default::default() };
     let mut plain = Shooter::new(m, &options);
     let zero = vec![0.0; m.ndof()];
-    let mut plain_s = f64::INFINITY;
-    for _ in 0..5 {
+    let mut plain_period = || -> Result<f64, String> {
         let t = Instant::now();
         plain.evaluate(&p0.checkpoint.q_base, &[], &zero, p0.period_s, None, &mut Silent).map_err(|e| e.to_string())?;
-        plain_s = plain_s.min(t.elapsed().as_secs_f64());
+        Ok(t.elapsed().as_secs_f64())
+    };
+    let mut plain_s = f64::INFINITY;
+    for _ in 0..5 {
+        plain_s = plain_s.min(plain_period()?);
     }
+    let mut interleaved_s = 0.0;
     let mut cp = p0.checkpoint.clone();
     let mut total_s = 0.0;
     for _ in 0..points {
@@ -69,11 +74,19 @@ fn main() -> Result<(), String> {
                 );
                 cp = p.checkpoint;
                 total_s += t.elapsed().as_secs_f64();
+                interleaved_s += plain_period()?;
             }
             Step::Stop(s) => return Err(s.as_str().into()),
         }
     }
     let mean = total_s / points.max(1) as f64;
-    println!("mean {:.0} ms per point = {:.1} plain periods of {:.1} ms", 1e3 * mean, mean / plain_s, 1e3 * plain_s);
+    println!(
+        "mean {:.0} ms per point = {:.1} plain periods of {:.1} ms (best of 5 at the start) = {:.1} of those timed after each point (mean {:.1} ms)",
+        1e3 * mean,
+        mean / plain_s,
+        1e3 * plain_s,
+        total_s / interleaved_s,
+        1e3 * interleaved_s / points.max(1) as f64
+    );
     Ok(())
 }

@@ -166,6 +166,8 @@ pub struct KrylovState {
     /// matrix-free points whose multipliers came from the half-period map (orbits that are
     /// their own half turn at T/2, [`super::Shooter::mirrored`])
     pub half_maps: usize,
+    /// Directions per GMRES solve in place of the default (100): tests that make a solve stall
+    pub(super) max_directions: Option<usize>,
     /// Arnoldi blocks in place of the default (8): tests that need a Krylov space smaller than
     /// the whole on a small mesh
     pub(super) arnoldi_blocks: Option<usize>,

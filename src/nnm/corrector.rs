@@ -5,6 +5,7 @@
 use super::branch::{BranchPoint, Checkpoint};
 use super::continuation::{Continuation, EngineError, Sink};
 use super::harmonics::ModalRecorder;
+use super::krylov::Deflation;
 use super::shooting::{Evaluation, norm};
 use crate::floquet;
 use crate::integrate::{Both, Columns, IntegrateError, Observer, ProbeRecorder, Silent, State};
@@ -89,6 +90,8 @@ pub(super) struct Converged {
     iterations: usize,
     residual: f64,
     finished: Option<Finished>,
+    /// what the matrix-free solves of the run learnt of the operator, for the orbit's tangent
+    deflation: Deflation,
 }
 
 pub(super) enum Corrected {
@@ -262,6 +265,7 @@ impl Continuation<'_> {
         ev: &Evaluation,
         qbar: &[f64],
         pre: &LeastSquares,
+        deflation: &mut Deflation,
         border: &[f64],
         rhs: &[f64],
         rhs_border: f64,
@@ -278,11 +282,15 @@ impl Continuation<'_> {
             let col = shooter.jvp(&mut op, &dq, scale[k] * u[k]);
             let mut au: Vec<f64> = col.iter().zip(&weight).map(|(c, w)| c * w).collect();
             au.push(border.iter().zip(u).map(|(b, x)| b * x).sum());
-            pre.solve(&au)
+            let mut z = pre.solve(&au);
+            deflation.apply(&mut z);
+            z
         };
-        let c = pre.solve(&self.bordered_rhs(0, &[], rhs, rhs_border, t_ref));
-        let solved = super::krylov::gmres(apply, &c, tol, MAX_DIRECTIONS);
-        tracing::debug!(directions = solved.directions, residual = solved.residual, tol, "corrector: GMRES");
+        let mut c = pre.solve(&self.bordered_rhs(0, &[], rhs, rhs_border, t_ref));
+        deflation.apply(&mut c);
+        let solved = super::krylov::gmres(apply, &c, tol, self.krylov.max_directions.unwrap_or(MAX_DIRECTIONS));
+        tracing::debug!(directions = solved.directions, residual = solved.residual, tol, deflated = deflation.rank(), "corrector: GMRES");
+        deflation.learn(&solved);
         if solved.residual > tol {
             tracing::debug!(directions = solved.directions, residual = solved.residual, tol, "corrector: GMRES stopped short of its tolerance");
         }
@@ -344,6 +352,9 @@ impl Continuation<'_> {
         // preconditions the rest of the attempt.
         let mut own: Option<LeastSquares> = None;
         let mut replace = false;
+        // the run's GMRES solves are on nearby operators: each deflates what the one before
+        // learnt ([`Deflation`]), and the orbit's tangent what all of them did
+        let mut deflation = Deflation::default();
         for it in 0..=self.params.max_iterations {
             let full = previous < FULL_BELOW && !replace;
             let pre_now = own.as_ref().or(pre);
@@ -372,7 +383,7 @@ impl Continuation<'_> {
                     Evaluated::Corrector(_) | Evaluated::Taped(_) => None,
                 };
                 let Base { q: q_base, v: v_base } = base;
-                return Corrected::Converged(Box::new(Converged { q_base, v_base, period, iterations: it, residual: res, finished }));
+                return Corrected::Converged(Box::new(Converged { q_base, v_base, period, iterations: it, residual: res, finished, deflation }));
             }
             if it == self.params.max_iterations {
                 return Corrected::Failed;
@@ -388,7 +399,7 @@ impl Continuation<'_> {
                     // large enough for an extra corrector iteration at most points of the cc
                     // NNM1 branch (10 elements); with this one the direct solver's counts
                     let tol = (1e-4 * res).clamp(1e-12, 1e-6);
-                    let (dy, directions, above) = self.bordered_krylov(ev, &x[..k], pre, border, &minus_psi, 0.0, chart.t_ref, tol);
+                    let (dy, directions, above) = self.bordered_krylov(ev, &x[..k], pre, &mut deflation, border, &minus_psi, 0.0, chart.t_ref, tol);
                     self.krylov.directions += directions;
                     self.krylov.solves += 1;
                     self.krylov.attempt_directions += directions;
@@ -400,6 +411,7 @@ impl Continuation<'_> {
                     let jac = ev.jacobian.as_ref().expect("corrector columns");
                     if replace {
                         own = Some(self.factored_bordered(jac, border, chart.t_ref));
+                        deflation = Deflation::default();
                         (replace, self.krylov.attempt_replaced) = (false, true);
                         self.krylov.replaced += 1;
                         tracing::debug!(seq, iteration = it, "corrector: the iterate's own Jacobian replaces the preconditioner");
@@ -513,7 +525,7 @@ impl Continuation<'_> {
         sink: &mut dyn Sink,
     ) -> Result<Option<BranchPoint>, EngineError> {
         self.modes()?;
-        let Converged { q_base, v_base, period, iterations, residual, finished } = c;
+        let Converged { q_base, v_base, period, iterations, residual, finished, mut deflation } = c;
         let base = Base { q: q_base, v: v_base };
         let mut factored = self.krylov.factored.take();
         if factored.is_some() && (self.krylov.attempt_replaced || self.krylov.attempt_directions > RENEW_ABOVE * self.krylov.attempt_solves) {
@@ -534,6 +546,8 @@ impl Continuation<'_> {
             factored = Some((base.q.clone(), period, chart.previous_tangent.to_vec(), chart.t_ref, pre));
             self.krylov.last = Some((base.q.clone(), period, jac));
             self.krylov.renewed += 1;
+            // learnt against the preconditioner just replaced
+            deflation = Deflation::default();
         }
         let matrix_free = factored.is_some();
         let evaluated = match finished {
@@ -549,7 +563,7 @@ impl Continuation<'_> {
         let mut arnoldi = None;
         if let (None, Some(f)) = (ev.jacobian.as_ref(), &factored) {
             match self.arnoldi_multipliers(period)? {
-                Ok(read) => arnoldi = Some((self.tangent_krylov(&ev, &f.4, chart.previous_tangent, chart.t_ref), read)),
+                Ok(read) => arnoldi = Some((self.tangent_krylov(&ev, &f.4, &mut deflation, chart.previous_tangent, chart.t_ref), read)),
                 Err(why) => {
                     tracing::debug!(seq, %why, "finish: Arnoldi left the stability unresolved; the multipliers from the full monodromy");
                     let Some(f) = finished_or_cancelled(self.evaluate_finished(&base, period, false, &*sink))? else {
@@ -634,10 +648,10 @@ impl Continuation<'_> {
 
     /// The unit branch tangent at a re-based orbit taped over its whole period, by GMRES on
     /// the bordered system of [`Self::branch_tangent`] with the attempt's preconditioner.
-    fn tangent_krylov(&mut self, ev: &Evaluation, pre: &LeastSquares, previous: &[f64], t_ref: f64) -> Vec<f64> {
+    fn tangent_krylov(&mut self, ev: &Evaluation, pre: &LeastSquares, deflation: &mut Deflation, previous: &[f64], t_ref: f64) -> Vec<f64> {
         let zero = vec![0.0; self.shooter.unknowns()];
         let rhs = vec![0.0; self.shooter.rows()];
-        let (mut p, directions, _) = self.bordered_krylov(ev, &zero, pre, previous, &rhs, 1.0, t_ref, TANGENT_TOLERANCE);
+        let (mut p, directions, _) = self.bordered_krylov(ev, &zero, pre, deflation, previous, &rhs, 1.0, t_ref, TANGENT_TOLERANCE);
         self.krylov.tangent_directions += directions;
         let s = norm(&p);
         p.iter_mut().for_each(|v| *v /= s);

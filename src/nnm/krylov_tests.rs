@@ -332,9 +332,11 @@ fn unresolved_orbits_read_unstable(blocks: usize, whole_period: bool) {
 /// A tongue jump matrix-free: clamped-clamped NNM1 at 120 elements (`jobs/cc-nnm1-se2.json`
 /// with 120 elements), from the direct run's stored point 430 at 114.97 Hz, whose step enters
 /// the 7:1 tongue with NNM5. The jump's first guess (+2 % of the main amplitude, 1.7 Hz on) is
-/// far from the orbit whose Jacobian preconditions GMRES: its solves stall at 100 directions
-/// (measured), and the corrector replaces the preconditioner by an iterate's own Jacobian.
-/// It lands where the direct solver does, at 116.6531 Hz (measured, 4 iterations).
+/// far from the orbit whose Jacobian preconditions GMRES: its first solve takes 95 directions
+/// (measured), the deflated ones after it 33 to 48, and the point renews the preconditioner.
+/// With solves cut at 50 directions the first stalls far above its tolerance, and the
+/// corrector replaces the preconditioner by an iterate's own Jacobian. Both land where the
+/// direct solver does, at 116.6531 Hz.
 #[test]
 fn a_matrix_free_tongue_jump_lands_where_the_direct_one_does() {
     let mut spec = crate::job::JobSpec::from_json(include_str!("../../jobs/cc-nnm1-se2.json")).unwrap();
@@ -343,13 +345,28 @@ fn a_matrix_free_tongue_jump_lands_where_the_direct_one_does() {
     let cp = crate::store::checkpoint::decode(include_bytes!("../../tests/data/cc-nnm1-se2-120-point-430.lnc")).unwrap();
     let mut params = crate::job::build::params(&spec, 1);
     params.integrator.linear_solver = LinearSolver::Krylov;
-    let mut c = Continuation::with_params(model.as_ref(), params);
-    let landed = match c.step_from(&cp, &mut Collect { points: vec![] }).unwrap() {
-        Step::Point(p) => *p,
-        Step::Stop(stop) => panic!("the step stopped: {stop:?}"),
-    };
-    eprintln!("{:.10} Hz, {:?}, {} replaced, {} renewed", landed.frequency_hz, landed.jump_label(), c.krylov.replaced, c.krylov.renewed);
-    assert_eq!(landed.jump_label().as_deref(), Some("7:1 with NNM5"));
-    assert!((landed.frequency_hz / 116.65312663365 - 1.0).abs() < 1e-9, "{} Hz", landed.frequency_hz);
-    assert!(c.krylov.replaced >= 1 && c.krylov.renewed >= 1, "{} replaced, {} renewed", c.krylov.replaced, c.krylov.renewed);
+    for max_directions in [None, Some(50)] {
+        let mut c = Continuation::with_params(model.as_ref(), params.clone());
+        c.krylov.max_directions = max_directions;
+        let landed = match c.step_from(&cp, &mut Collect { points: vec![] }).unwrap() {
+            Step::Point(p) => *p,
+            Step::Stop(stop) => panic!("the step stopped: {stop:?}"),
+        };
+        let k = &c.krylov;
+        eprintln!(
+            "{max_directions:?}: {:.10} Hz, {:?}, {} solves of {} directions, {} replaced, {} renewed",
+            landed.frequency_hz,
+            landed.jump_label(),
+            k.solves,
+            k.directions,
+            k.replaced,
+            k.renewed
+        );
+        assert_eq!(landed.jump_label().as_deref(), Some("7:1 with NNM5"));
+        assert!((landed.frequency_hz / 116.65312663365 - 1.0).abs() < 1e-9, "{} Hz", landed.frequency_hz);
+        assert!(k.renewed >= 1, "{} renewed", k.renewed);
+        if max_directions.is_some() {
+            assert!(k.replaced >= 1, "{} replaced", k.replaced);
+        }
+    }
 }
