@@ -36,7 +36,7 @@ fn main() -> Result<(), String> {
         t
     };
     let taped = best(&mut || {
-        shooter.evaluate_taped(&q0, &zero, period, false, &mut Silent).unwrap();
+        shooter.evaluate_taped(&q0, &zero, period, lienm::nnm::TapeSpan::Shooting, &mut Silent).unwrap();
     });
     println!("{elements} elements (n = {n}): taped period {:.2} ms", 1e3 * taped);
     let mut digest = 0u64;

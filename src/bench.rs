@@ -639,7 +639,10 @@ fn solver_row(spec: &JobSpec, elements: usize) -> Result<SolverRow, String> {
         });
     let full_ms = 1e3 * best_of(1, || drop(shooter.evaluate(&cp.q_base, &[], &zero, cp.period_s, Some(Columns::ALL), &mut Silent).expect("full evaluation")));
     let mut ev = None;
-    let taped_ms = 1e3 * best_of(reps, || ev = Some(shooter.evaluate_taped(&cp.q_base, &zero, cp.period_s, false, &mut Silent).expect("taped evaluation")));
+    let taped_ms = 1e3
+        * best_of(reps, || {
+            ev = Some(shooter.evaluate_taped(&cp.q_base, &zero, cp.period_s, crate::nnm::TapeSpan::Shooting, &mut Silent).expect("taped evaluation"))
+        });
     let ev = ev.expect("evaluated");
     let mut op = shooter.operator(&ev, &zero);
     let dir: Vec<f64> = (0..n).map(|i| ((i * 7919) % 1000) as f64 / 500.0 - 1.0).collect();

@@ -6,7 +6,7 @@ use super::branch::{BranchPoint, Checkpoint};
 use super::continuation::{Continuation, EngineError, Sink};
 use super::harmonics::ModalRecorder;
 use super::krylov::Deflation;
-use super::shooting::{Evaluation, norm};
+use super::shooting::{Evaluation, TapeSpan, norm};
 use crate::floquet;
 use crate::integrate::{Both, Columns, IntegrateError, Observer, ProbeRecorder, Silent, State};
 use crate::linalg::dense::{LeastSquares, lstsq_min_norm};
@@ -36,7 +36,10 @@ const REPLACE_ABOVE: f64 = 10.0;
 /// preconditions its tangent and the next steps. A renewal costs as much as about 150
 /// single-column directions at 120 and 240 elements; measured on the cc NNM1 job (256 steps,
 /// 25 points at 240 elements, 40 at 120), 20 against 10 took 896 against 1090 ms per point at
-/// 240 elements and 491 against 525 at 120 (40: 980 at 240).
+/// 240 elements and 491 against 525 at 120 (40: 980 at 240). With the GMRES deflation
+/// ([`Deflation`]), over 40 points at 240 elements: 14, 20 and 28 renewed 19, 10 and 6 times
+/// for 4180, 3090 and 2800 directions' worth (a renewal as 155) and 22.8, 18.5 and 19.2 plain
+/// periods a point (docs/method.md, "Renewing the preconditioner").
 const RENEW_ABOVE: usize = 20;
 
 /// GMRES tolerance of a matrix-free branch tangent (relative residual of the bordered system).
@@ -307,7 +310,7 @@ impl Continuation<'_> {
         let mut quiet = Silent;
         let mut obs = Cancellable { sink, inner: &mut quiet };
         if taped {
-            return self.shooter.evaluate_taped(&base.q, x, period, false, &mut obs).map(Evaluated::Taped);
+            return self.shooter.evaluate_taped(&base.q, x, period, TapeSpan::Shooting, &mut obs).map(Evaluated::Taped);
         }
         self.shooter.evaluate(&base.q, &base.v, x, period, Some(Columns::CORRECTOR), &mut obs).map(Evaluated::Corrector)
     }
@@ -448,18 +451,20 @@ impl Continuation<'_> {
     }
 
     /// One period from the base (at rest, or with its start velocity) with all sensitivity
-    /// columns at X = 0, or taped over the whole period (`taped`, from rest: its Jacobian is
-    /// then `None`), recording the probe maxima and the modal coordinates. The modes must be
-    /// loaded.
+    /// columns at X = 0, or taped for its monodromy (`taped`, from rest: its Jacobian is then
+    /// `None`; [`TapeSpan::Monodromy`]), recording the probe maxima and the modal coordinates.
+    /// The modes must be loaded.
     fn evaluate_finished(&mut self, base: &Base, period: f64, taped: bool, sink: &dyn Sink) -> Result<Finished, IntegrateError> {
         let zero = vec![0.0; self.shooter.unknowns()];
         let mut probes = ProbeRecorder::new(self.model, self.problem.probes.clone());
         let mut modal = ModalRecorder::new(self.model, &self.modes);
+        // the whole period recorded for Arnoldi on Φ (a test's choice), else the span it needs
+        let span = if self.krylov.whole_period_arnoldi { TapeSpan::Period } else { TapeSpan::Monodromy };
         let ev = {
             let mut both = Both(&mut probes, &mut modal);
             let mut obs = Cancellable { sink, inner: &mut both };
             if taped {
-                self.shooter.evaluate_taped(&base.q, &zero, period, true, &mut obs)?
+                self.shooter.evaluate_taped(&base.q, &zero, period, span, &mut obs)?
             } else {
                 self.shooter.evaluate(&base.q, &base.v, &zero, period, Some(Columns::ALL), &mut obs)?
             }
@@ -469,7 +474,7 @@ impl Continuation<'_> {
             // a quarter period's samples: the harmonic analysis of tongues needs the period
             samples.clear();
         }
-        if self.shooter.options.half_period && !taped {
+        if self.shooter.options.half_period && !(taped && span == TapeSpan::Period) {
             // the second half retraces the first backwards: q(T - t) = q(t)
             let half = samples.len() - 1;
             for k in 1..=half {

@@ -69,14 +69,14 @@ fn only_an_orbit_that_is_its_own_half_turn_is_mirrored() {
     let cp = &p0.checkpoint;
     let zero = vec![0.0; m.ndof()];
     let mut shooter = Shooter::new(m.as_ref(), &p.integrator);
-    shooter.evaluate_taped(&cp.q_base, &zero, cp.period_s, true, &mut Silent).unwrap();
+    shooter.evaluate_taped(&cp.q_base, &zero, cp.period_s, TapeSpan::Period, &mut Silent).unwrap();
     assert!(shooter.mirrored(), "the converged orbit");
-    shooter.evaluate_taped(&cp.q_base, &zero, 0.8 * cp.period_s, true, &mut Silent).unwrap();
+    shooter.evaluate_taped(&cp.q_base, &zero, 0.8 * cp.period_s, TapeSpan::Period, &mut Silent).unwrap();
     assert!(!shooter.mirrored(), "0.8 of a period");
     // full-period shooting has no half-period map
     p.integrator.half_period = false;
     let mut whole = Shooter::new(m.as_ref(), &p.integrator);
-    whole.evaluate_taped(&cp.q_base, &zero, cp.period_s, true, &mut Silent).unwrap();
+    whole.evaluate_taped(&cp.q_base, &zero, cp.period_s, TapeSpan::Period, &mut Silent).unwrap();
     assert!(!whole.mirrored(), "full-period shooting");
 }
 
@@ -105,5 +105,37 @@ fn the_half_period_map_squared_gives_the_monodromy_multipliers() {
         assert!(k.multipliers.len() >= 80, "seq {}: {} multipliers", k.seq, k.multipliers.len());
         assert!(worst < 1e-6, "seq {}: a multiplier {worst:e} from the direct ones", k.seq);
         assert!(k.stable && crate::floquet::stable(&direct, 0, 1e-5), "seq {}: the backbone is stable", k.seq);
+    }
+}
+
+/// The full-period residual a half tape implies for an orbit that is its own half turn (one
+/// sweep of `R S Φ_{T/2} S R`, [`Shooter::whole_period_residual`]) is the direct evaluation's
+/// (`Φ_{T/2}^{-1}` from all columns, [`Shooter::monodromy_and_residual`]) along the cc NNM1
+/// backbone at 20 elements: measured to 1e-10 relative, the share of the gap `x(T/2) - S
+/// x(0)`. The residual measured on an integrated second half is a different number: 1e-11 to
+/// 1.2e-9 on the same orbits (7 to 90 times the implied one at seq 0-3, the same at seq 4-5;
+/// what makes the difference is not established), below the corrector's tolerance all the
+/// same.
+#[test]
+fn a_half_tape_implies_the_whole_period_residual() {
+    let m = cc_model(20, "lumped");
+    let p = through_the_tongue(6);
+    let mut c = Continuation::with_params(m.as_ref(), p.clone());
+    let mut sink = Collect { points: vec![] };
+    c.run(None, 0, &mut sink).unwrap();
+    let mut shooter = Shooter::new(m.as_ref(), &p.integrator);
+    let zero = vec![0.0; m.ndof()];
+    for k in &sink.points {
+        let cp = &k.checkpoint;
+        let ev = shooter.evaluate_taped(&cp.q_base, &zero, cp.period_s, TapeSpan::Monodromy, &mut Silent).unwrap();
+        assert!(shooter.mirrored(), "seq {}", k.seq);
+        let implied = shooter.whole_period_residual(&ev, cp.period_s);
+        let ev = shooter.evaluate_taped(&cp.q_base, &zero, cp.period_s, TapeSpan::Period, &mut Silent).unwrap();
+        let integrated = shooter.whole_period_residual(&ev, cp.period_s);
+        let ev = shooter.evaluate(&cp.q_base, &[], &zero, cp.period_s, Some(crate::integrate::Columns::ALL), &mut Silent).unwrap();
+        let direct = shooter.monodromy_and_residual(&ev, cp.period_s).unwrap().1.unwrap();
+        eprintln!("seq {}: implied {implied:e}, direct {direct:e}, integrated {integrated:e}", k.seq);
+        assert!((implied / direct - 1.0).abs() < 1e-6, "seq {}: implied {implied:e}, direct {direct:e}", k.seq);
+        assert!(integrated < p.continuation.tolerance, "seq {}: integrated {integrated:e}", k.seq);
     }
 }

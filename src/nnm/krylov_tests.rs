@@ -53,7 +53,7 @@ fn jacobian_vector_products_match_the_direct_columns() {
             let direct = shooter.evaluate(m.reference(), &[], &qbar, period, Some(Columns::CORRECTOR), &mut Silent).unwrap();
             let jac = direct.jacobian.as_ref().unwrap();
             let rows = direct.psi.len();
-            let taped = shooter.evaluate_taped(m.reference(), &qbar, period, false, &mut Silent).unwrap();
+            let taped = shooter.evaluate_taped(m.reference(), &qbar, period, TapeSpan::Shooting, &mut Silent).unwrap();
             assert_eq!(taped.psi, direct.psi, "the taped residual is the direct one, bit for bit");
             let mut op = shooter.operator(&taped, &qbar);
             let scale = jac.iter().fold(0.0f64, |a, v| a.max(v.abs()));

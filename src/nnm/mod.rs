@@ -29,7 +29,7 @@ pub mod whirl_switch;
 pub use branch::{BranchPoint, Checkpoint, PreconditionerBase, SkippedTongue, SpecialKind, SpecialPoint, Step, StopReason, Translations};
 pub use continuation::{Collect, Continuation, EngineError, Sink};
 pub use params::{ContinuationParams, IntegratorOptions, LinearSolver, NnmProblem, ParamError, Params, PhaseCondition, Stops, TONGUE_SHARE, TonguePolicy};
-pub use shooting::Shooter;
+pub use shooting::{Shooter, TapeSpan};
 
 #[cfg(test)]
 mod half_map_tests;

@@ -56,9 +56,24 @@ pub struct Shooter<'m> {
     pub dof_weight: Vec<f64>,
     /// the signs of the model's half turn ([`Model::half_turn`]) for half-period shooting
     half_turn: Option<Vec<f64>>,
-    /// the orbit last taped over its whole period is its own half turn at T/2
+    /// the orbit last taped for its monodromy is its own half turn at T/2
     /// ([`Self::half_map_apply`])
     mirrored: bool,
+    /// the last tape holds the whole period (else the shooting span)
+    taped_period: bool,
+}
+
+/// What [`Shooter::evaluate_taped`] records.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TapeSpan {
+    /// the shooting span: half the period for half-period shooting
+    Shooting,
+    /// the whole period, for the monodromy `Φ` ([`Shooter::monodromy_apply`])
+    Period,
+    /// what a converged orbit's matrix-free finishing needs: for half-period shooting the first
+    /// half when the orbit is its own half turn at T/2 (its monodromy is then the square of the
+    /// half-period map, [`Shooter::half_map_apply`]), else the whole period
+    Monodromy,
 }
 
 /// An orbit is its own half turn half a period on when `q(T/2)` and `S q(0)` differ by at most
@@ -91,7 +106,7 @@ impl<'m> Shooter<'m> {
         let rotation = model.rotation_length();
         let dof_weight = model.dof_roles().iter().map(|r| if r.is_translation() { 1.0 } else { rotation }).collect();
         let half_turn = if options.half_period { model.half_turn() } else { None };
-        Shooter { model, stepper, options: options.clone(), tape, dof_weight, half_turn, mirrored: false }
+        Shooter { model, stepper, options: options.clone(), tape, dof_weight, half_turn, mirrored: false, taped_period: false }
     }
 
     /// Whether the corrector solves matrix-free ([`super::LinearSolver`]): asked for, and a
@@ -102,10 +117,20 @@ impl<'m> Shooter<'m> {
 
     /// [`Self::evaluate`] from rest without sensitivity columns, the steps' linearisations
     /// recorded for [`Self::jvp`] instead; the residual is the direct evaluation's bit for bit.
-    /// With `whole`, half-period shooting integrates (and records) the whole period all the
-    /// same, for the matrix-free monodromy ([`Self::monodromy_apply`]): its residual is then
-    /// `v` at the half-period step of the same integration (the same steps, the same bits).
-    pub fn evaluate_taped(&mut self, q_base: &[f64], x: &[f64], period: f64, whole: bool, observer: &mut dyn Observer) -> Result<Evaluation, IntegrateError> {
+    /// With [`TapeSpan::Period`], half-period shooting integrates (and records) the whole period
+    /// all the same, for the matrix-free monodromy ([`Self::monodromy_apply`]): its residual is
+    /// then `v` at the half-period step of the same integration (the same steps, the same bits).
+    /// With [`TapeSpan::Monodromy`] it records the first half, and the whole period only when
+    /// the orbit is not its own half turn at T/2; the observer then sees the first half alone
+    /// (by reversibility the second retraces it).
+    pub fn evaluate_taped(
+        &mut self,
+        q_base: &[f64],
+        x: &[f64],
+        period: f64,
+        span: TapeSpan,
+        observer: &mut dyn Observer,
+    ) -> Result<Evaluation, IntegrateError> {
         assert!(!self.moving_start() && !self.options.whirl, "matrix-free shooting starts from rest");
         let model = self.model;
         let n = model.ndof();
@@ -116,7 +141,21 @@ impl<'m> Shooter<'m> {
         let steps = self.options.steps_per_period;
         let half = self.options.half_period;
         self.mirrored = false;
-        if half && whole {
+        self.taped_period = !half || span == TapeSpan::Period;
+        if half && span != TapeSpan::Shooting {
+            let mut quiet = Quiet(observer);
+            let observer: &mut dyn Observer = if span == TapeSpan::Monodromy {
+                // (0.5 T) / (N / 2) is T / N exactly: the steps of the whole period's first half
+                let orbit = integrate::integrate_taped(&mut self.stepper, &q0, &v0, 0.5 * period, steps / 2, qbar, &mut self.tape, quiet.0)?;
+                if self.is_mirrored(&q0, &orbit.end.q) {
+                    self.mirrored = true;
+                    return Ok(Evaluation { q0, v0, psi: orbit.end.v.clone(), jacobian: None, orbit });
+                }
+                self.taped_period = true;
+                &mut quiet
+            } else {
+                quiet.0
+            };
             let mut at_half = AtStep { step: steps / 2, q: Vec::new(), v: Vec::new(), inner: observer };
             let orbit = integrate::integrate_taped(&mut self.stepper, &q0, &v0, period, steps, qbar, &mut self.tape, &mut at_half)?;
             self.mirrored = self.is_mirrored(&q0, &at_half.q);
@@ -138,10 +177,12 @@ impl<'m> Shooter<'m> {
     }
 
     /// The monodromy `Φ z` of the whole period last taped ([`Self::evaluate_taped`] with
-    /// `whole`, at `q̄ = 0`) for the `m` perturbations `z = [δq; δv]` (column-major `2n x m`,
+    /// [`TapeSpan::Period`], or [`TapeSpan::Monodromy`] of an orbit that is not its own half
+    /// turn, at `q̄ = 0`) for the `m` perturbations `z = [δq; δv]` (column-major `2n x m`,
     /// right-trivialised at the start, as the columns of [`Self::monodromy`]), by the
     /// recursion over the recorded steps: one sweep per 8 perturbations.
     pub fn monodromy_apply(&self, z: &[f64], m: usize) -> Vec<f64> {
+        assert!(self.taped_period, "the monodromy needs the whole period taped");
         self.states_apply(z, m, self.tape.len(), None)
     }
 
@@ -169,9 +210,9 @@ impl<'m> Shooter<'m> {
         out
     }
 
-    /// Whether the orbit last taped over its whole period ([`Self::evaluate_taped`] with
-    /// `whole`, from rest) is its own half turn half a period on, `q(T/2) = S q(0)`
-    /// ([`MIRROR_GAP`]): then [`Self::half_map_apply`] gives its monodromy's square root.
+    /// Whether the orbit last taped for its monodromy ([`TapeSpan::Period`] or
+    /// [`TapeSpan::Monodromy`], from rest) is its own half turn half a period on, `q(T/2) = S
+    /// q(0)` ([`MIRROR_GAP`]): then [`Self::half_map_apply`] gives its monodromy's square root.
     pub fn mirrored(&self) -> bool {
         self.mirrored
     }
@@ -201,15 +242,31 @@ impl<'m> Shooter<'m> {
         self.states_apply(z, m, self.options.steps_per_period / 2, Some(s))
     }
 
-    /// The relative residual of formulation.md §5.4 over the whole period of a taped
-    /// evaluation with `whole` ([`Self::evaluate_taped`]): for half-period shooting the
-    /// full-period residual it implies, here measured on the integrated second half.
+    /// The relative residual of formulation.md §5.4 over the whole period of the evaluation
+    /// `ev` last taped for its monodromy ([`TapeSpan::Period`] or [`TapeSpan::Monodromy`]): for
+    /// half-period shooting the full-period residual it implies. Measured on the integrated
+    /// second half where the whole period is taped; else (an orbit that is its own half turn)
+    /// the first-order one of [`Self::monodromy_and_residual`], `z = Φ_{T/2}^{-1} [0; -2δ]`,
+    /// with `Φ_{T/2}^{-1} = R S Φ_{T/2} S R` to first order in the gap `x(T/2) - S x(0)`
+    /// (reversibility, `φ_{-t} = R φ_t R`, and the flow's commuting with `S`): one sweep of the
+    /// half tape.
     pub fn whole_period_residual(&self, ev: &Evaluation, period: f64) -> f64 {
         let n = self.model.ndof();
-        let mut e = vec![0.0; n];
-        self.model.difference(&ev.q0, &ev.orbit.end.q, &mut e);
-        let dv: Vec<f64> = ev.orbit.end.v.iter().zip(&ev.v0).map(|(a, b)| a - b).collect();
-        self.relative(&e, &dv, &ev.q0, period)
+        if self.taped_period {
+            let mut e = vec![0.0; n];
+            self.model.difference(&ev.q0, &ev.orbit.end.q, &mut e);
+            let dv: Vec<f64> = ev.orbit.end.v.iter().zip(&ev.v0).map(|(a, b)| a - b).collect();
+            return self.relative(&e, &dv, &ev.q0, period);
+        }
+        let s = self.half_turn.as_ref().filter(|_| self.mirrored).expect("a half tape of an orbit that is its own half turn");
+        // S R [0; -2δ] = [0; 2 S δ]
+        let mut w = vec![0.0; 2 * n];
+        for i in 0..n {
+            w[n + i] = 2.0 * s[i] * ev.psi[i];
+        }
+        let mut z = self.states_apply(&w, 1, self.options.steps_per_period / 2, Some(s));
+        z[n..].iter_mut().for_each(|x| *x = -*x);
+        self.relative(&z[..n], &z[n..], &ev.q0, period)
     }
 
     /// The Jacobian of the last taped evaluation `ev` (at `q̄ = qbar`) as an operator.
@@ -562,6 +619,16 @@ impl<'m> Shooter<'m> {
             y[j * nn + n..(j + 1) * nn].iter_mut().for_each(|x| *x = -*x);
         }
         Some((y, Some(self.relative(&z[..n], &z[n..], &ev.q0, period))))
+    }
+}
+
+/// Passes only the cancellation of `inner` on: a second integration of a span `inner` has seen.
+struct Quiet<'a>(&'a mut dyn Observer);
+
+impl Observer for Quiet<'_> {
+    fn observe(&mut self, _: usize, _: f64, _: &integrate::State) {}
+    fn cancelled(&self) -> bool {
+        self.0.cancelled()
     }
 }
 
