@@ -80,14 +80,14 @@ pub(super) fn gmres(mut apply: impl FnMut(&[f64]) -> Vec<f64>, c: &[f64], tol: f
 
 /// Low-rank corrections to a preconditioner from earlier GMRES solves on nearby operators (the
 /// Newton iterates and the tangent of one orbit): after a solve on `C = M A` over the
-/// orthonormal directions `V` with products `Z = C V`, the next solves run on `Ĉ⁻¹ C`, `Ĉ = I
-/// + (Z - V) Vᵀ`, which equals `C` on span V and the identity on its complement. `Ĉ⁻¹ C` then
-/// keeps span V as an invariant subspace of eigenvalue 1 and has the Schur complement's
-/// spectrum on the rest, so the outlying eigenvalues the first solve spent its directions on
-/// are deflated from the next (Loghin, Ruiz and Touhami, "Adaptive preconditioners for
-/// nonlinear systems of equations", J. Comput. Appl. Math. 189 (2006)). By Woodbury, `Ĉ⁻¹ y
-/// = y - (Z - V) G⁻¹ Vᵀ y` with `G = Vᵀ Z`: 2k products of length `dim` and a k x k solve per
-/// application against a directional derivative of the flow.
+/// orthonormal directions `V` with products `Z = C V`, the next solves run on `Ĉ⁻¹ C`, with
+/// `Ĉ = I + (Z - V) Vᵀ`, which equals `C` on span V and the identity on its complement.
+/// `Ĉ⁻¹ C` then keeps span V as an invariant subspace of eigenvalue 1 and has the Schur
+/// complement's spectrum on the rest, so the outlying eigenvalues the first solve spent its
+/// directions on are deflated from the next (Loghin, Ruiz and Touhami, "Adaptive
+/// preconditioners for nonlinear systems of equations", J. Comput. Appl. Math. 189 (2006)).
+/// By Woodbury, `Ĉ⁻¹ y = y - (Z - V) G⁻¹ Vᵀ y` with `G = Vᵀ Z`: 2k products of length `dim`
+/// and a k x k one per application, against a directional derivative of the flow.
 #[derive(Default)]
 pub(super) struct Deflation {
     updates: Vec<Update>,
