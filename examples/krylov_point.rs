@@ -4,11 +4,14 @@
 //! perturbations, points whose multipliers came from the half-period map), and at the end the
 //! mean per point against one plain period (no sensitivities) of the first orbit, timed in the
 //! same run: the best of 5 at the start, and one after each point (the ratio of the sums, which
-//! follows a machine whose speed drifts during the run). One thread: pin it to a core.
+//! follows a machine whose speed drifts during the run). One thread by default (pin it to a
+//! core); `threads=2` gives the sensitivity columns and the tape's multi-lane sweeps two, as
+//! `lienm run` does on a machine with two cores (the plain period has no columns and runs on one).
 //!
 //! ```sh
-//! cargo run --release --example krylov_point -- 240 4           # elements, points (krylov)
-//! cargo run --release --example krylov_point -- 240 4 direct    # the direct solver
+//! cargo run --release --example krylov_point -- 240 4             # elements, points (krylov)
+//! cargo run --release --example krylov_point -- 240 4 direct      # the direct solver
+//! cargo run --release --example krylov_point -- 240 4 threads=2   # two threads
 //! ```
 
 mod common;
@@ -21,21 +24,29 @@ use std::time::Instant;
 fn main() -> Result<(), String> {
     common::init_tracing();
     let args: Vec<String> = std::env::args().collect();
-    let usage = "usage: krylov_point ELEMENTS POINTS [direct]";
+    let usage = "usage: krylov_point ELEMENTS POINTS [direct] [threads=1|2]";
     let elements: usize = args.get(1).and_then(|a| a.parse().ok()).ok_or(usage)?;
     let points: usize = args.get(2).and_then(|a| a.parse().ok()).ok_or(usage)?;
-    let solver = if args.get(3).map(|s| s.as_str()) == Some("direct") { LinearSolver::Direct } else { LinearSolver::Krylov };
+    let mut solver = LinearSolver::Krylov;
+    let mut threads = 1;
+    for a in &args[3.min(args.len())..] {
+        match (a.as_str(), a.strip_prefix("threads=").and_then(|t| t.parse().ok())) {
+            ("direct", _) => solver = LinearSolver::Direct,
+            (_, Some(t @ 1..=2)) => threads = t,
+            _ => return Err(usage.into()),
+        }
+    }
     let mut spec = JobSpec::from_json(include_str!("../jobs/cc-nnm1-se2.json")).map_err(|e| e.to_string())?;
     spec.beam.elements = elements;
     let model = build::model(&spec).map_err(|e| e.to_string())?;
     let m = model.as_ref();
-    let mut params = build::params(&spec, 1);
+    let mut params = build::params(&spec, threads);
     params.integrator.linear_solver = solver;
     let mut c = Continuation::with_params(m, params);
     let mut sink = Collect(Vec::new());
     let t = Instant::now();
     let p0 = c.start(&mut sink).map_err(|e| e.to_string())?.ok_or("cancelled")?;
-    println!("{elements} elements (n = {}): first point in {:.0} ms", m.ndof(), 1e3 * t.elapsed().as_secs_f64());
+    println!("{elements} elements (n = {}), {threads} thread(s): first point in {:.0} ms", m.ndof(), 1e3 * t.elapsed().as_secs_f64());
     // the yardstick: one plain period of the first orbit (the whole period, best of 5)
     let options = IntegratorOptions { steps_per_period: spec.integration.steps_per_period, ..Default::default() };
     let mut plain = Shooter::new(m, &options);

@@ -32,11 +32,13 @@ pub struct Tape {
     /// a pool: the first `len` hold this integration's steps, the rest are reused next time
     snaps: Vec<Snapshot>,
     len: usize,
+    /// threads for the chunks of one sweep (1 or 2): the bits are the same
+    pub threads: usize,
 }
 
 impl Tape {
     pub fn new(n: usize, flat: bool) -> Self {
-        Tape { n, flat, h: 0.0, start: None, snaps: Vec::new(), len: 0 }
+        Tape { n, flat, h: 0.0, start: None, snaps: Vec::new(), len: 0, threads: 1 }
     }
 
     /// Starts a recording at the initial state `s0` of `q(0) = q_base exp(q̄)`; the same
@@ -129,9 +131,23 @@ impl Tape {
                 Chunk { first, q: to_lanes(q, n, first, m), v: to_lanes(dv, n, first, m), a: vd.clone(), vdot: vd }
             })
             .collect();
-        let mut work = Work::<L>::new(n);
-        for snap in &self.snaps[..span] {
-            propagate_chunks(&mut chunks, &mut work, &snap.view(), self.h, span, per);
+        let propagate = |chunks: &mut [Chunk<L>]| {
+            let mut work = Work::<L>::new(n);
+            for snap in &self.snaps[..span] {
+                propagate_chunks(chunks, &mut work, &snap.view(), self.h, span, per);
+            }
+        };
+        if self.threads >= 2 && chunks.len() >= 2 {
+            // the chunks are independent: a helper sweeps the second part (Arnoldi's blocks of
+            // three 8-lane chunks: two here, one there), each chunk with the same arithmetic
+            let half = chunks.len().div_ceil(2);
+            let (mine, theirs) = chunks.split_at_mut(half);
+            std::thread::scope(|scope| {
+                scope.spawn(|| propagate(theirs));
+                propagate(mine);
+            });
+        } else {
+            propagate(&mut chunks);
         }
         let (mut qt, mut vt) = (vec![0.0; n * m], vec![0.0; n * m]);
         for ch in &chunks {

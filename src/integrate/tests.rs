@@ -348,6 +348,30 @@ fn two_threads_give_the_same_bits() {
     assert!(s1.v.iter().zip(&s2.v).all(|(a, b)| a.to_bits() == b.to_bits()));
 }
 
+/// A sweep of the tape on two threads (its chunks split between them) gives the one-thread
+/// derivatives bit for bit, for 24 directions (three chunks of 8 lanes, Arnoldi's block).
+#[test]
+fn a_tape_swept_on_two_threads_gives_the_same_bits() {
+    let (b, qbase) = bent_cantilever(6);
+    let n = b.ndof();
+    let qbar: Vec<f64> = (0..n).map(|i| 1e-3 * ((i as f64) * 0.7).sin()).collect();
+    let mut q0 = vec![0.0; b.config_len()];
+    b.retract(&qbase, &qbar, &mut q0);
+    let mut st = Stepper::new(&b, 1.0);
+    let mut tape = Tape::new(n, b.is_vector_space());
+    integrate_taped(&mut st, &q0, &vec![0.0; n], 0.002, 40, &qbar, &mut tape, &mut Silent).unwrap();
+    let m = 24;
+    let dq: Vec<f64> = (0..n * m).map(|k| ((k * 37 % 101) as f64 / 101.0 - 0.5) * 1e-3).collect();
+    let dv: Vec<f64> = (0..n * m).map(|k| ((k * 53 % 97) as f64 / 97.0 - 0.5) * 1e-2).collect();
+    let one = tape.apply(&dq, &dv, m, Some(3), 40);
+    tape.threads = 2;
+    let two = tape.apply(&dq, &dv, m, Some(3), 40);
+    let bits = |x: &[f64]| x.iter().map(|v| v.to_bits()).collect::<Vec<u64>>();
+    assert_eq!(bits(&one.0), bits(&two.0));
+    assert_eq!(bits(&one.1), bits(&two.1));
+    assert!(one.0.iter().any(|v| *v != 0.0));
+}
+
 /// A step the simplified Newton iteration cannot solve (the bent cantilever with its rotations
 /// alternating at ±300 rad/s from node to node, a stiff shear motion, and h = 1 ms) is solved
 /// by the damped fallback, and what it finds solves the step's equations: the step taken back

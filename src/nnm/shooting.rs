@@ -102,7 +102,8 @@ impl<'m> Shooter<'m> {
     pub fn new(model: &'m dyn Model, options: &IntegratorOptions) -> Self {
         let mut stepper = Stepper::new(model, options.rho_inf);
         stepper.threads = options.threads;
-        let tape = Tape::new(model.ndof(), model.is_vector_space());
+        let mut tape = Tape::new(model.ndof(), model.is_vector_space());
+        tape.threads = options.threads;
         let rotation = model.rotation_length();
         let dof_weight = model.dof_roles().iter().map(|r| if r.is_translation() { 1.0 } else { rotation }).collect();
         let half_turn = if options.half_period { model.half_turn() } else { None };
