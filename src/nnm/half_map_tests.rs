@@ -59,7 +59,8 @@ fn the_half_turn_maps_each_straight_beam_onto_itself() {
 }
 
 /// An orbit is its own half turn at T/2 only when it is: the clamped-clamped NNM1's first
-/// orbit is, and the same start integrated over 0.8 of its period (not an orbit) is not.
+/// orbit is, and the same start integrated over 0.8 of its period (not an orbit) is not; taped
+/// for its monodromy, the latter is recorded over its whole period.
 #[test]
 fn only_an_orbit_that_is_its_own_half_turn_is_mirrored() {
     let m = cc_model(10, "lumped");
@@ -71,8 +72,16 @@ fn only_an_orbit_that_is_its_own_half_turn_is_mirrored() {
     let mut shooter = Shooter::new(m.as_ref(), &p.integrator);
     shooter.evaluate_taped(&cp.q_base, &zero, cp.period_s, TapeSpan::Period, &mut Silent).unwrap();
     assert!(shooter.mirrored(), "the converged orbit");
-    shooter.evaluate_taped(&cp.q_base, &zero, 0.8 * cp.period_s, TapeSpan::Period, &mut Silent).unwrap();
+    let whole = shooter.evaluate_taped(&cp.q_base, &zero, 0.8 * cp.period_s, TapeSpan::Period, &mut Silent).unwrap();
     assert!(!shooter.mirrored(), "0.8 of a period");
+    // taped for its monodromy, a start that is not its own half turn is taped over the whole
+    // period again: the same residual and the same monodromy, bit for bit
+    let z: Vec<f64> = (0..2 * m.ndof()).map(|i| ((i * 7) % 11) as f64 - 5.0).collect();
+    let phi_z = shooter.monodromy_apply(&z, 1);
+    let again = shooter.evaluate_taped(&cp.q_base, &zero, 0.8 * cp.period_s, TapeSpan::Monodromy, &mut Silent).unwrap();
+    assert!(!shooter.mirrored(), "0.8 of a period, taped for its monodromy");
+    assert_eq!(again.psi, whole.psi);
+    assert_eq!(shooter.monodromy_apply(&z, 1), phi_z);
     // full-period shooting has no half-period map
     p.integrator.half_period = false;
     let mut whole = Shooter::new(m.as_ref(), &p.integrator);

@@ -144,18 +144,20 @@ impl<'m> Shooter<'m> {
         self.mirrored = false;
         self.taped_period = !half || span == TapeSpan::Period;
         if half && span != TapeSpan::Shooting {
-            let mut quiet = Quiet(observer);
+            let mut quiet;
             let observer: &mut dyn Observer = if span == TapeSpan::Monodromy {
                 // (0.5 T) / (N / 2) is T / N exactly: the steps of the whole period's first half
-                let orbit = integrate::integrate_taped(&mut self.stepper, &q0, &v0, 0.5 * period, steps / 2, qbar, &mut self.tape, quiet.0)?;
+                let orbit = integrate::integrate_taped(&mut self.stepper, &q0, &v0, 0.5 * period, steps / 2, qbar, &mut self.tape, observer)?;
                 if self.is_mirrored(&q0, &orbit.end.q) {
                     self.mirrored = true;
                     return Ok(Evaluation { q0, v0, psi: orbit.end.v.clone(), jacobian: None, orbit });
                 }
+                // not its own half turn: the whole period again, the observer having seen it
                 self.taped_period = true;
+                quiet = Quiet(observer);
                 &mut quiet
             } else {
-                quiet.0
+                observer
             };
             let mut at_half = AtStep { step: steps / 2, q: Vec::new(), v: Vec::new(), inner: observer };
             let orbit = integrate::integrate_taped(&mut self.stepper, &q0, &v0, period, steps, qbar, &mut self.tape, &mut at_half)?;
