@@ -189,27 +189,43 @@ impl NodalBlocks {
 
     /// `out = A B` for a band matrix A whose band holds the product (true for any matrix
     /// assembled over elements: B only mixes the dofs of one node).
+    ///
+    /// Column j = start + c of the product is `Σ_r A[:, start + r] B[r, c]`, summed over r in
+    /// order from +0 (a term with a zero factor of A leaves such a sum's bits as they are). It
+    /// works on the band storage, column by column: the matrix the integrator forms at every
+    /// step of a taped or sensitivity integration.
     pub fn band_times(&self, a: &BandMatrix, out: &mut BandMatrix) {
+        assert!(out.n() == a.n() && out.kl() == a.kl() && out.ku() == a.ku(), "band shape mismatch");
         out.set_zero();
         let n = a.n();
+        let (kl, ku) = (a.kl(), a.ku());
         let nb = self.block;
+        let (src, ld) = a.storage();
+        let dst = out.storage_mut();
         for ((start, k, comps), b) in self.nodes_iter() {
             for c in 0..*k {
                 let j = start + c;
-                // column j of A B = Σ_r A[:, start + r] B[r, c]
+                let col = &mut dst[j * ld..(j + 1) * ld];
                 for r in 0..*k {
                     let brc = b[comps[r] + nb * comps[c]];
                     if brc == 0.0 {
                         continue;
                     }
+                    // the rows i0..=i1 both bands hold, of column jj of A into column j:
+                    // `A(i, jj)` is at offset ku + i - jj of its column, `out(i, j)` at ku + i - j
                     let jj = start + r;
-                    let i0 = jj.saturating_sub(a.ku());
-                    let i1 = (jj + a.kl()).min(n - 1);
-                    for i in i0..=i1 {
-                        let v = a.get(i, jj);
-                        if v != 0.0 {
-                            out.add(i, j, v * brc);
-                        }
+                    let (i0, i1) = (jj.max(j).saturating_sub(ku), (jj.min(j) + kl).min(n - 1));
+                    let a_col = &src[jj * ld..(jj + 1) * ld];
+                    let (lo, hi) = (ku + jj.saturating_sub(ku) - jj, ku + (jj + kl).min(n - 1) - jj);
+                    let (from_lo, from_hi) = (ku + i0 - jj, ku + i1 - jj);
+                    assert!(
+                        a_col[lo..from_lo].iter().chain(&a_col[from_hi + 1..=hi]).all(|v| *v == 0.0),
+                        "the product of node {start}'s block leaves the band"
+                    );
+                    let from = &a_col[from_lo..=from_hi];
+                    let to = &mut col[ku + i0 - j..=ku + i1 - j];
+                    for (o, v) in to.iter_mut().zip(from) {
+                        *o += v * brc;
                     }
                 }
             }
@@ -413,4 +429,63 @@ pub enum NodalOp {
     RjacInv,
     /// `Ad_{exp(-x)}`
     AdjExpNeg,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::NodalBlocks;
+    use crate::linalg::BandMatrix;
+
+    /// `band_times` is the product `A B` entry for entry, each summed over the node's
+    /// components in order (the bits of the plain formula), on a block tridiagonal `A` of 3-dof
+    /// nodes whose first node is clamped but for its rotation and last node pinned.
+    #[test]
+    fn band_times_is_the_product_with_the_nodal_blocks() {
+        let nodes = 5;
+        let mut dofs = Vec::new();
+        let mut next = 0;
+        for k in 0..nodes {
+            let free = match k {
+                0 => [false, false, true],
+                k if k == nodes - 1 => [false, true, true],
+                _ => [true, true, true],
+            };
+            dofs.push(free.map(|f| {
+                f.then(|| {
+                    next += 1;
+                    next - 1
+                })
+            }));
+        }
+        let n = next;
+        let node_of: Vec<usize> = (0..n).map(|i| dofs.iter().position(|d| d.contains(&Some(i))).unwrap()).collect();
+        let mut seed = 5u64;
+        let mut rand = || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+        };
+        let mut a = BandMatrix::zeros(n, 5, 5);
+        for j in 0..n {
+            for i in j.saturating_sub(5)..=(j + 5).min(n - 1) {
+                if node_of[i].abs_diff(node_of[j]) <= 1 {
+                    a.add(i, j, rand());
+                }
+            }
+        }
+        let mut b = NodalBlocks::new(&dofs);
+        for k in 0..nodes {
+            b.block_mut(k).iter_mut().for_each(|v| *v = rand());
+        }
+        let mut out = BandMatrix::zeros(n, 5, 5);
+        b.band_times(&a, &mut out);
+        for i in 0..n {
+            for j in 0..n {
+                let node = node_of[j];
+                let comps: Vec<(usize, usize)> = dofs[node].iter().enumerate().filter_map(|(c, d)| d.map(|d| (c, d))).collect();
+                let col = comps.iter().position(|(_, d)| *d == j).unwrap();
+                let want = comps.iter().fold(0.0, |s, (c, d)| s + a.get(i, *d) * b.block_mut(node)[c + 3 * comps[col].0]);
+                assert_eq!(out.get(i, j).to_bits(), want.to_bits(), "({i}, {j})");
+            }
+        }
+    }
 }

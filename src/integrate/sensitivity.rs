@@ -281,6 +281,22 @@ impl Snapshot {
         self.a_next.copy_from_slice(l.a_next);
     }
 
+    /// Takes the step `st` has just taken without copying it: the buffers the stepper leaves
+    /// for the recursion are exchanged for this snapshot's, which the stepper overwrites at
+    /// its next step (a tape keeps every step, and copying each one cost as much as forming
+    /// `S_t`).
+    pub fn take(&mut self, st: &mut Stepper, s: &State) {
+        (self.scheme, self.flat, self.has_gyroscopic) = (st.scheme, st.model.is_vector_space(), st.has_gyroscopic);
+        std::mem::swap(&mut self.kt, &mut st.kt_packed);
+        std::mem::swap(&mut self.ct, &mut st.ct_packed);
+        std::mem::swap(&mut self.lu, &mut st.lu_packed);
+        std::mem::swap(&mut self.rjac, &mut st.rjac);
+        std::mem::swap(&mut self.adj, &mut st.adj);
+        std::mem::swap(&mut self.x, &mut st.x);
+        std::mem::swap(&mut self.a_prev, &mut st.a_prev);
+        self.a_next.copy_from_slice(&s.a);
+    }
+
     pub fn view(&self) -> Linearisation<'_> {
         Linearisation {
             scheme: self.scheme,

@@ -66,10 +66,11 @@ impl Tape {
         Ok(())
     }
 
-    /// Records the step `st` has just taken (state `s` after it).
-    pub fn push(&mut self, st: &Stepper, s: &State) {
+    /// Records the step `st` has just taken (state `s` after it), taking the stepper's
+    /// linearisation buffers in exchange for a pooled snapshot's ([`Snapshot::take`]).
+    pub fn push(&mut self, st: &mut Stepper, s: &State) {
         if self.len < self.snaps.len() {
-            self.snaps[self.len].capture(st, s);
+            self.snaps[self.len].take(st, s);
         } else {
             self.snaps.push(Snapshot::new(st, s));
         }

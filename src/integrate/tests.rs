@@ -372,6 +372,43 @@ fn a_tape_swept_on_two_threads_gives_the_same_bits() {
     assert!(one.0.iter().any(|v| *v != 0.0));
 }
 
+/// A tape recorded again over its earlier recording (its snapshots exchanged with the
+/// stepper's buffers, not copied) gives the derivatives of a fresh tape bit for bit, and so
+/// does a tape whose earlier recording was longer.
+#[test]
+fn a_reused_tape_gives_the_bits_of_a_fresh_one() {
+    let (b, qbase) = bent_cantilever(6);
+    let n = b.ndof();
+    let start = |a: f64| {
+        let qbar: Vec<f64> = (0..n).map(|i| a * ((i as f64) * 0.7).sin()).collect();
+        let mut q0 = vec![0.0; b.config_len()];
+        b.retract(&qbase, &qbar, &mut q0);
+        (qbar, q0)
+    };
+    let m = 9;
+    let dq: Vec<f64> = (0..n * m).map(|k| ((k * 37 % 101) as f64 / 101.0 - 0.5) * 1e-3).collect();
+    let dv: Vec<f64> = (0..n * m).map(|k| ((k * 53 % 97) as f64 / 97.0 - 0.5) * 1e-2).collect();
+    let (qbar, q0) = start(1e-3);
+    let mut st = Stepper::new(&b, 1.0);
+    let mut fresh = Tape::new(n, b.is_vector_space());
+    integrate_taped(&mut st, &q0, &vec![0.0; n], 0.002, 40, &qbar, &mut fresh, &mut Silent).unwrap();
+    let want = (fresh.apply(&dq, &dv, m, Some(4), 40), fresh.apply(&dq[..n], &dv[..n], 1, None, 40));
+    // the reused tape first records another motion, over more steps, with another stepper
+    let mut st = Stepper::new(&b, 1.0);
+    let mut reused = Tape::new(n, b.is_vector_space());
+    let (other_qbar, other_q0) = start(-5e-4);
+    let v0: Vec<f64> = (0..n).map(|i| 0.5 * ((i as f64) * 1.1).cos()).collect();
+    integrate_taped(&mut st, &other_q0, &v0, 0.003, 60, &other_qbar, &mut reused, &mut Silent).unwrap();
+    integrate_taped(&mut st, &q0, &vec![0.0; n], 0.002, 40, &qbar, &mut reused, &mut Silent).unwrap();
+    assert_eq!(reused.len(), 40);
+    let got = (reused.apply(&dq, &dv, m, Some(4), 40), reused.apply(&dq[..n], &dv[..n], 1, None, 40));
+    let bits = |x: &[f64]| x.iter().map(|v| v.to_bits()).collect::<Vec<u64>>();
+    for (w, g, what) in [(&want.0, &got.0, "9 directions"), (&want.1, &got.1, "one direction")] {
+        assert_eq!((bits(&w.0), bits(&w.1)), (bits(&g.0), bits(&g.1)), "{what}");
+    }
+    assert!(want.0.0.iter().any(|v| *v != 0.0));
+}
+
 /// A step the simplified Newton iteration cannot solve (the bent cantilever with its rotations
 /// alternating at ±300 rad/s from node to node, a stiff shear motion, and h = 1 ms) is solved
 /// by the damped fallback, and what it finds solves the step's equations: the step taken back

@@ -46,6 +46,12 @@ impl BandMatrix {
         (&self.data, self.ld())
     }
 
+    /// The band storage to write, in the layout of [`Self::storage`].
+    #[inline]
+    pub(crate) fn storage_mut(&mut self) -> &mut [f64] {
+        &mut self.data
+    }
+
     #[inline]
     pub fn in_band(&self, i: usize, j: usize) -> bool {
         i + self.ku >= j && i <= j + self.kl
@@ -248,17 +254,19 @@ impl BandLu {
             dst[kl..].copy_from_slice(&a.data[j * lda..(j + 1) * lda]);
         }
         let ab = &mut self.ab;
-        let idx = |i: usize, j: usize| j * ld + kv + i - j;
+        // A(i, c) is at c * ld + kv + i - c: a column's entries are contiguous, so the pivot
+        // search, the scaling and each column's update run over slices
+        let idx = |i: usize, c: usize| c * ld + kv + i - c;
         let mut ju = 0usize;
         for j in 0..n {
             let km = kl.min(n - 1 - j);
+            let diag = idx(j, j);
             let mut jp = 0;
-            let mut best = ab[idx(j, j)].abs();
-            for r in 1..=km {
-                let v = ab[idx(j + r, j)].abs();
-                if v > best {
-                    best = v;
-                    jp = r;
+            let mut best = ab[diag].abs();
+            for (r, v) in ab[diag + 1..=diag + km].iter().enumerate() {
+                if v.abs() > best {
+                    best = v.abs();
+                    jp = r + 1;
                 }
             }
             self.ipiv[j] = j + jp;
@@ -272,16 +280,20 @@ impl BandLu {
                 }
             }
             if km > 0 {
-                let inv = 1.0 / ab[idx(j, j)];
-                for r in 1..=km {
-                    ab[idx(j + r, j)] *= inv;
+                let inv = 1.0 / ab[diag];
+                for l in &mut ab[diag + 1..=diag + km] {
+                    *l *= inv;
                 }
+                // columns j + 1..=ju lie after column j in the storage
+                let (head, tail) = ab.split_at_mut((j + 1) * ld);
+                let lower = &head[diag + 1..=diag + km];
                 for c in (j + 1)..=ju {
-                    let ajc = ab[idx(j, c)];
+                    let at = idx(j, c) - (j + 1) * ld;
+                    let (ajc, below) = tail[at..=at + km].split_first_mut().expect("a column below the pivot row");
+                    let ajc = *ajc;
                     if ajc != 0.0 {
-                        for r in 1..=km {
-                            let l = ab[idx(j + r, j)];
-                            ab[idx(j + r, c)] -= l * ajc;
+                        for (b, l) in below.iter_mut().zip(lower) {
+                            *b -= l * ajc;
                         }
                     }
                 }

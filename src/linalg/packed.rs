@@ -173,23 +173,37 @@ impl PackedLu {
     pub fn solve_lanes_in_place<const L: usize>(&self, b: &mut [[f64; L]]) {
         let n = b.len();
         assert!(self.inv_diag.len() == n);
+        // Each solve is a chain from row to row; the row just finished stays in registers
+        // (`cur`) instead of going through memory, the updates of every row in their order.
+        let mut cur = b.first().copied().unwrap_or([0.0; L]);
         for j in 0..n {
             let l = self.ipiv[j] as usize;
             if l != j {
+                b[j] = cur;
                 b.swap(l, j);
+                cur = b[j];
             }
+            b[j] = cur;
             let column = &self.lower[self.lower_start[j] as usize..self.lower_start[j + 1] as usize];
-            let (done, rest) = b.split_at_mut(j + 1);
-            let bj = done[j];
-            for (f, br) in column.iter().zip(rest.iter_mut()) {
+            let rest = &mut b[j + 1..];
+            let mut next = rest.first().copied().unwrap_or([0.0; L]);
+            if let Some((f1, far)) = column.split_first() {
                 // (the zeros of L inside its reach are skipped, as the band kernel does)
-                if *f == 0.0 {
-                    continue;
+                if *f1 != 0.0 {
+                    for c in 0..L {
+                        next[c] -= f1 * cur[c];
+                    }
                 }
-                for c in 0..L {
-                    br[c] -= f * bj[c];
+                for (f, br) in far.iter().zip(rest[1..].iter_mut()) {
+                    if *f == 0.0 {
+                        continue;
+                    }
+                    for c in 0..L {
+                        br[c] -= f * cur[c];
+                    }
                 }
             }
+            cur = next;
         }
         for j in (0..n).rev() {
             // b[j] = (b[j] - Σ_{i>j} U(j,i) b[i]) / U(j,j): row-oriented, accumulated in registers
