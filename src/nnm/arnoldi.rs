@@ -99,25 +99,21 @@ fn rayleigh_ritz(
         }
     }
     let (values, vectors) = dense::eigen(&h, d)?;
-    // Cᵀ x = (Cᵀ V) y
+    // for every Ritz vector x = V y at once, as matrix products: |F y|_E² = y* G y = yᵣᵀ G yᵣ
+    // + yᵢᵀ G yᵢ (G is symmetric), and Cᵀ x = (Vᵀ C)ᵀ y
+    let (re, im): (Vec<f64>, Vec<f64>) = vectors.iter().copied().unzip();
+    let (g_re, g_im) = (dense::transpose_times(&g, &re, d, d, d), dense::transpose_times(&g, &im, d, d, d));
     let r = columns.len() / len;
-    let cv = dense::transpose_times(columns, basis, len, r, d);
+    let vc = dense::transpose_times(basis, columns, len, d, r);
+    let (c_re, c_im) = (dense::transpose_times(&vc, &re, d, r, d), dense::transpose_times(&vc, &im, d, r, d));
     Ok(values
         .iter()
         .enumerate()
         .map(|(k, &mu)| {
-            let y = &vectors[k * d..(k + 1) * d];
-            let mut r2 = 0.0;
-            for j in 0..d {
-                let (gy_re, gy_im) = (0..d).fold((0.0, 0.0), |(re, im), i| (re + g[j * d + i] * y[i].0, im + g[j * d + i] * y[i].1));
-                r2 += y[j].0 * gy_re + y[j].1 * gy_im;
-            }
-            let resolved = (0..r)
-                .map(|i| {
-                    let (re, im) = (0..d).fold((0.0, 0.0), |(re, im), j| (re + cv[j * r + i] * y[j].0, im + cv[j * r + i] * y[j].1));
-                    re * re + im * im
-                })
-                .sum();
+            let col = k * d..(k + 1) * d;
+            let r2 = dot(&re[col.clone()], &g_re[col.clone()]) + dot(&im[col.clone()], &g_im[col]);
+            let (cr, ci) = (&c_re[k * r..(k + 1) * r], &c_im[k * r..(k + 1) * r]);
+            let resolved = dot(cr, cr) + dot(ci, ci);
             Ritz { mu, residual: r2.max(0.0).sqrt(), resolved }
         })
         .collect())

@@ -113,6 +113,9 @@ pub struct Continuation<'m> {
     pub(super) shooter: Shooter<'m>,
     /// linear modes (for the start and for labelling interactions), loaded on first use
     pub(super) modes: Vec<modal::Mode>,
+    /// `M φ_k` of the modes, for the modal coordinates of every finished orbit
+    /// ([`super::harmonics::ModalRecorder::projection`]), made with them
+    pub(super) modal_projection: Vec<f64>,
     /// modal coordinates over the last finished orbit
     pub(super) last_modal: Vec<Vec<f64>>,
     /// smallest relative residual any corrector iterate reached since it was last reset (the
@@ -186,6 +189,7 @@ impl<'m> Continuation<'m> {
             tongues,
             shooter,
             modes: Vec::new(),
+            modal_projection: Vec::new(),
             last_modal: Vec::new(),
             best_residual: f64::INFINITY,
             krylov: KrylovState::default(),
@@ -246,6 +250,7 @@ impl<'m> Continuation<'m> {
     pub(super) fn modes(&mut self) -> Result<&[modal::Mode], EngineError> {
         if self.modes.is_empty() {
             self.modes = modal::linear_modes(self.model).map_err(|e| EngineError::Modes(e.to_string()))?;
+            self.modal_projection = super::harmonics::ModalRecorder::projection(self.model, &self.modes);
         }
         Ok(&self.modes)
     }

@@ -457,7 +457,7 @@ impl Continuation<'_> {
     fn evaluate_finished(&mut self, base: &Base, period: f64, taped: bool, sink: &dyn Sink) -> Result<Finished, IntegrateError> {
         let zero = vec![0.0; self.shooter.unknowns()];
         let mut probes = ProbeRecorder::new(self.model, self.problem.probes.clone());
-        let mut modal = ModalRecorder::new(self.model, &self.modes);
+        let mut modal = ModalRecorder::with_projection(self.model, &self.modal_projection, self.modes.len());
         // the whole period recorded for Arnoldi on Φ (a test's choice), else the span it needs
         let span = if self.krylov.whole_period_arnoldi { TapeSpan::Period } else { TapeSpan::Monodromy };
         let ev = {

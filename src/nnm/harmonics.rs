@@ -8,12 +8,13 @@ use crate::modal::Mode;
 use crate::model::Model;
 use rustfft::{FftPlanner, num_complex::Complex};
 use serde::{Deserialize, Serialize};
+use std::borrow::Cow;
 
 /// Records the modal coordinates of every step of one period (N_s x modes numbers).
 pub struct ModalRecorder<'a> {
     model: &'a dyn Model,
-    /// `M φ_k` for the recorded modes, column-major `n x modes`
-    mphi: Vec<f64>,
+    /// `M φ_k` for the recorded modes, column-major `n x modes` ([`ModalRecorder::projection`])
+    mphi: Cow<'a, [f64]>,
     modes: usize,
     /// per step, the displacement `log(q_ref⁻¹ q)`, column-major `n x steps`
     displacements: Vec<f64>,
@@ -21,12 +22,24 @@ pub struct ModalRecorder<'a> {
 
 impl<'a> ModalRecorder<'a> {
     pub fn new(model: &'a dyn Model, modes: &[Mode]) -> Self {
+        ModalRecorder { model, mphi: Cow::Owned(Self::projection(model, modes)), modes: modes.len(), displacements: Vec::new() }
+    }
+
+    /// A recorder with the `projection` of [`Self::projection`] for `modes` modes, made once
+    /// for many orbits (at 240 elements, 717 products with the mass matrix per orbit).
+    pub fn with_projection(model: &'a dyn Model, projection: &'a [f64], modes: usize) -> Self {
+        assert_eq!(projection.len(), model.ndof() * modes, "a projection of {modes} modes");
+        ModalRecorder { model, mphi: Cow::Borrowed(projection), modes, displacements: Vec::new() }
+    }
+
+    /// `M φ_k` for the `modes`, column-major `n x modes`.
+    pub fn projection(model: &dyn Model, modes: &[Mode]) -> Vec<f64> {
         let n = model.ndof();
         let mut mphi = vec![0.0; n * modes.len()];
         for (m, out) in modes.iter().zip(mphi.chunks_exact_mut(n.max(1))) {
             model.mass().mul_t_vec_add(1.0, &m.shape, out);
         }
-        ModalRecorder { model, mphi, modes: modes.len(), displacements: Vec::new() }
+        mphi
     }
 
     /// Per step observed, the modal coordinates `φ_kᵀ M d`: one matrix product over the
