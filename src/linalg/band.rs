@@ -108,9 +108,9 @@ impl BandMatrix {
             }
             let i0 = j.saturating_sub(self.ku);
             let i1 = (j + self.kl).min(self.n - 1);
-            let col = &self.data[j * ld + self.ku + i0 - j..=j * ld + self.ku + i1 - j];
-            for (yi, a) in y[i0..=i1].iter_mut().zip(col) {
-                *yi += a * xj;
+            let col = &self.data[j * ld..(j + 1) * ld];
+            for i in i0..=i1 {
+                y[i] += col[self.ku + i - j] * xj;
             }
         }
     }
@@ -379,11 +379,9 @@ impl BandLu {
         }
         for j in (0..n).rev() {
             let col = &ab[j * ld..(j + 1) * ld];
-            // b[j] = (b[j] - Σ_{i>j} U(j,i) b[i]) / U(j,j): row-oriented, accumulated in
-            // registers, the farthest term first (so that the sum waits for b[j + 1], just
-            // solved, only at its end)
+            // b[j] = (b[j] - Σ_{i>j} U(j,i) b[i]) / U(j,j): row-oriented, accumulated in registers
             let mut acc = b[j];
-            for i in ((j + 1)..=(j + kv).min(n - 1)).rev() {
+            for i in (j + 1)..=(j + kv).min(n - 1) {
                 let u = ab[i * ld + kv + j - i];
                 if u == 0.0 {
                     continue;
