@@ -108,9 +108,9 @@ impl BandMatrix {
             }
             let i0 = j.saturating_sub(self.ku);
             let i1 = (j + self.kl).min(self.n - 1);
-            let col = &self.data[j * ld..(j + 1) * ld];
-            for i in i0..=i1 {
-                y[i] += col[self.ku + i - j] * xj;
+            let col = &self.data[j * ld + self.ku + i0 - j..=j * ld + self.ku + i1 - j];
+            for (yi, a) in y[i0..=i1].iter_mut().zip(col) {
+                *yi += a * xj;
             }
         }
     }
