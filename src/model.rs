@@ -479,8 +479,7 @@ mod tests {
         let mut out = BandMatrix::zeros(n, 5, 5);
         b.band_times(&a, &mut out);
         for i in 0..n {
-            for j in 0..n {
-                let node = node_of[j];
+            for (j, &node) in node_of.iter().enumerate() {
                 let comps: Vec<(usize, usize)> = dofs[node].iter().enumerate().filter_map(|(c, d)| d.map(|d| (c, d))).collect();
                 let col = comps.iter().position(|(_, d)| *d == j).unwrap();
                 let want = comps.iter().fold(0.0, |s, (c, d)| s + a.get(i, *d) * b.block_mut(node)[c + 3 * comps[col].0]);

@@ -101,8 +101,8 @@ impl BandMatrix {
     pub fn mul_vec_add(&self, alpha: f64, x: &[f64], y: &mut [f64]) {
         assert!(x.len() == self.n && y.len() == self.n);
         let ld = self.ld();
-        for j in 0..self.n {
-            let xj = alpha * x[j];
+        for (j, xj) in x.iter().enumerate() {
+            let xj = alpha * xj;
             if xj == 0.0 {
                 continue;
             }
