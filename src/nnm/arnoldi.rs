@@ -121,14 +121,18 @@ fn rayleigh_ritz(
 
 /// Appends the E-orthonormalised columns of `candidates` (column-major, length `len`) to
 /// `basis` and their `E v` to `ebasis`, dropping dependent ones; returns how many were
-/// appended. Against the basis: block classical Gram-Schmidt, twice (two products); within
-/// the block: modified Gram-Schmidt, twice.
+/// appended. Against the basis: block classical Gram-Schmidt, three times (three products);
+/// within the block: modified Gram-Schmidt, three times. The energy inner product is badly
+/// conditioned (`K_0` against `M`), and with two passes what the basis kept of its E-
+/// orthogonality set the Ritz residuals of a space that holds all of Φ: on the 20-element cc
+/// NNM1 backbone their medians reached 1.8e-7 and 2.0e-7 at two orbits, 6.4e-10 and 6.2e-8
+/// with three (a residual is what a multiplier is reported and trusted by).
 fn orthonormalise(candidates: &[f64], len: usize, basis: &mut Vec<f64>, ebasis: &mut Vec<f64>, energy: &impl Fn(&[f64]) -> Vec<f64>) -> usize {
     let (m, d) = (candidates.len() / len, basis.len() / len);
     let before: Vec<f64> = candidates.chunks_exact(len).map(|c| dot(c, &energy(c)).sqrt()).collect();
     let mut x = candidates.to_vec();
     if d > 0 {
-        for _ in 0..2 {
+        for _ in 0..3 {
             let c = dense::transpose_times(ebasis, &x, len, d, m);
             dense::subtract_product(&mut x, basis, &c, len, d, m);
         }
@@ -143,7 +147,7 @@ fn orthonormalise(candidates: &[f64], len: usize, basis: &mut Vec<f64>, ebasis: 
         if !(before > 0.0 && before.is_finite()) {
             continue;
         }
-        for _ in 0..2 {
+        for _ in 0..3 {
             for k in d..d + added {
                 let c = dot(v, &ebasis[k * len..(k + 1) * len]);
                 v.iter_mut().zip(&basis[k * len..(k + 1) * len]).for_each(|(x, y)| *x -= c * y);
