@@ -1,4 +1,4 @@
-//! The shipped branches keep their bits: the whole of `jobs/cc-nnm1-se2.json` (265 points: both
+//! The shipped branches keep their bits: the whole of `jobs/cc-nnm1-se2.json` (268 points: both
 //! folds of the 5:1 tongue with NNM3 and the jump over the 7:1 one with NNM5) and the first 60
 //! points of `jobs/cc-nnm1-vk.json`, computed through the same builder as `lienm run`, must
 //! equal the fixture in `tests/data/` field for field and bit for bit (checkpoints included).

@@ -379,9 +379,11 @@ impl BandLu {
         }
         for j in (0..n).rev() {
             let col = &ab[j * ld..(j + 1) * ld];
-            // b[j] = (b[j] - Σ_{i>j} U(j,i) b[i]) / U(j,j): row-oriented, accumulated in registers
+            // b[j] = (b[j] - Σ_{i>j} U(j,i) b[i]) / U(j,j): row-oriented, accumulated in
+            // registers, the farthest term first (so that the sum waits for b[j + 1], just
+            // solved, only at its end)
             let mut acc = b[j];
-            for i in (j + 1)..=(j + kv).min(n - 1) {
+            for i in ((j + 1)..=(j + kv).min(n - 1)).rev() {
                 let u = ab[i * ld + kv + j - i];
                 if u == 0.0 {
                     continue;

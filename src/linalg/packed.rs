@@ -205,14 +205,22 @@ impl PackedLu {
             }
             cur = next;
         }
+        // x_{j+1}, just solved, for row j; its term comes last, so that the rest of the row's
+        // sum does not wait for it (the farthest term first, as the band kernel sums)
+        let mut next = [0.0; L];
         for j in (0..n).rev() {
             // b[j] = (b[j] - Σ_{i>j} U(j,i) b[i]) / U(j,j): row-oriented, accumulated in registers
             let row = &self.upper[self.upper_start[j] as usize..self.upper_start[j + 1] as usize];
             let (head, after) = b.split_at_mut(j + 1);
             let mut acc = head[j];
-            for (u, x) in row.iter().zip(after.iter()) {
+            if let Some((u1, far)) = row.split_first() {
+                for (u, x) in far.iter().zip(&after[1..]).rev() {
+                    for c in 0..L {
+                        acc[c] -= u * x[c];
+                    }
+                }
                 for c in 0..L {
-                    acc[c] -= u * x[c];
+                    acc[c] -= u1 * next[c];
                 }
             }
             let inv = self.inv_diag[j];
@@ -220,6 +228,7 @@ impl PackedLu {
                 *a *= inv;
             }
             head[j] = acc;
+            next = acc;
         }
     }
 }

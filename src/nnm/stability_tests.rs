@@ -67,10 +67,11 @@ fn only_multipliers_the_time_step_resolves_decide_stability() {
 }
 
 /// The orbit's own pair at +1 is left out of the test: at 240 elements round-off splits its
-/// Jordan block beyond the stability tolerance. Point 53 of the clamped-clamped NNM1 branch at
-/// 240 elements and 64 steps per period (54.43 Hz, traced matrix-free): its two multipliers
-/// nearest +1 are NNM1's, at 1 ± 1.1e-5 (measured), and nothing else it resolves lies outside
-/// the circle.
+/// Jordan block beyond the stability tolerance. Point 61 of the clamped-clamped NNM1 branch at
+/// 240 elements and 64 steps per period (56.54 Hz, traced matrix-free): its two multipliers
+/// nearest +1 are NNM1's, at 1 ± 1.4e-5 (measured), and nothing else it resolves lies outside
+/// the circle. (The split is round-off: along seq 40-72 of that branch it is below 1e-11 at
+/// most orbits and 2e-6 to 1.4e-5 at a few; which ones changes with the order of the sums.)
 #[test]
 fn the_orbits_own_pair_at_plus_one_is_left_out_on_a_fine_mesh() {
     let mut spec = JobSpec::from_json(include_str!("../../jobs/cc-nnm1-se2.json")).unwrap();
@@ -81,7 +82,7 @@ fn the_orbits_own_pair_at_plus_one_is_left_out_on_a_fine_mesh() {
     let n = m.ndof();
     let mut shooter = build::shooter(&spec, m, 1);
     let modes = crate::modal::linear_modes(m).unwrap();
-    let cp = crate::store::checkpoint::decode(include_bytes!("../../tests/data/cc-nnm1-se2-240-64-steps-point-53.lnc")).unwrap();
+    let cp = crate::store::checkpoint::decode(include_bytes!("../../tests/data/cc-nnm1-se2-240-64-steps-point-61.lnc")).unwrap();
     let ev = shooter.evaluate(&cp.q_base, &[], &vec![0.0; n], cp.period_s, Some(Columns::ALL), &mut Silent).unwrap();
     let phi = shooter.monodromy(&ev).unwrap();
     let resolved = ResolvedModes::new(&modes, m.mass(), cp.period_s, 64);
