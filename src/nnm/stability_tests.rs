@@ -71,7 +71,7 @@ fn only_multipliers_the_time_step_resolves_decide_stability() {
 /// 240 elements and 64 steps per period (56.54 Hz, traced matrix-free): its two multipliers
 /// nearest +1 are NNM1's, at 1 ± 1.4e-5 (measured), and nothing else it resolves lies outside
 /// the circle. (The split is round-off: along seq 40-72 of that branch it is below 1e-11 at
-/// most orbits and 2e-6 to 1.4e-5 at a few; which ones changes with the order of the sums.)
+/// most orbits and 8e-7 to 1.4e-5 at a few; which ones changes with the order of the sums.)
 #[test]
 fn the_orbits_own_pair_at_plus_one_is_left_out_on_a_fine_mesh() {
     let mut spec = JobSpec::from_json(include_str!("../../jobs/cc-nnm1-se2.json")).unwrap();
