@@ -348,6 +348,13 @@ fn two_threads_give_the_same_bits() {
     assert!(s1.v.iter().zip(&s2.v).all(|(a, b)| a.to_bits() == b.to_bits()));
 }
 
+/// `m` start directions `(δq̄, δv(0))` for a tape's sweeps, column-major `n x m` each.
+fn tape_directions(n: usize, m: usize) -> (Vec<f64>, Vec<f64>) {
+    let dq = (0..n * m).map(|k| ((k * 37 % 101) as f64 / 101.0 - 0.5) * 1e-3).collect();
+    let dv = (0..n * m).map(|k| ((k * 53 % 97) as f64 / 97.0 - 0.5) * 1e-2).collect();
+    (dq, dv)
+}
+
 /// A sweep of the tape on two threads (its chunks split between them) gives the one-thread
 /// derivatives bit for bit, for 24 directions (three chunks of 8 lanes, Arnoldi's block).
 #[test]
@@ -361,8 +368,7 @@ fn a_tape_swept_on_two_threads_gives_the_same_bits() {
     let mut tape = Tape::new(n, b.is_vector_space());
     integrate_taped(&mut st, &q0, &vec![0.0; n], 0.002, 40, &qbar, &mut tape, &mut Silent).unwrap();
     let m = 24;
-    let dq: Vec<f64> = (0..n * m).map(|k| ((k * 37 % 101) as f64 / 101.0 - 0.5) * 1e-3).collect();
-    let dv: Vec<f64> = (0..n * m).map(|k| ((k * 53 % 97) as f64 / 97.0 - 0.5) * 1e-2).collect();
+    let (dq, dv) = tape_directions(n, m);
     let one = tape.apply(&dq, &dv, m, Some(3), 40);
     tape.threads = 2;
     let two = tape.apply(&dq, &dv, m, Some(3), 40);
@@ -386,8 +392,7 @@ fn a_reused_tape_gives_the_bits_of_a_fresh_one() {
         (qbar, q0)
     };
     let m = 9;
-    let dq: Vec<f64> = (0..n * m).map(|k| ((k * 37 % 101) as f64 / 101.0 - 0.5) * 1e-3).collect();
-    let dv: Vec<f64> = (0..n * m).map(|k| ((k * 53 % 97) as f64 / 97.0 - 0.5) * 1e-2).collect();
+    let (dq, dv) = tape_directions(n, m);
     let (qbar, q0) = start(1e-3);
     let mut st = Stepper::new(&b, 1.0);
     let mut fresh = Tape::new(n, b.is_vector_space());

@@ -110,8 +110,8 @@ fn rayleigh_ritz(
         .iter()
         .enumerate()
         .map(|(k, &mu)| {
-            let col = k * d..(k + 1) * d;
-            let r2 = dot(&re[col.clone()], &g_re[col.clone()]) + dot(&im[col.clone()], &g_im[col]);
+            let (yr, yi, gr, gi) = (&re[k * d..(k + 1) * d], &im[k * d..(k + 1) * d], &g_re[k * d..(k + 1) * d], &g_im[k * d..(k + 1) * d]);
+            let r2 = dot(yr, gr) + dot(yi, gi);
             let (cr, ci) = (&c_re[k * r..(k + 1) * r], &c_im[k * r..(k + 1) * r]);
             let resolved = dot(cr, cr) + dot(ci, ci);
             Ritz { mu, residual: r2.max(0.0).sqrt(), resolved }
