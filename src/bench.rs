@@ -410,6 +410,9 @@ pub fn run(opts: Options, progress: &mut dyn FnMut(&str)) -> Result<String, Stri
         let meshes: &[usize] = if opts.quick { &[30, 60] } else { &[30, 60, 120, 240] };
         let (se3, finest): (&[usize], &[usize]) = if opts.quick { (&[], &[]) } else { (&[30, 60], &[480]) };
         krylov_section(&mut md, meshes, se3, finest, progress)?;
+        // the whole branch: 120 elements to 3 thicknesses, or a short stretch of a coarse one
+        let (elements, max_points) = if opts.quick { (20, 40) } else { (120, 1500) };
+        krylov_branch_section(&mut md, elements, max_points, progress)?;
         return Ok(md);
     }
     if opts.studies {
@@ -740,6 +743,113 @@ fn krylov_section(md: &mut String, meshes: &[usize], se3_meshes: &[usize], fines
     Ok(())
 }
 
+/// One solver's whole branch: each point and the wall time at which it was stored.
+struct SolverBranch {
+    points: Vec<(f64, BranchPoint)>,
+    stop: String,
+}
+
+/// A sink that keeps every point with its wall time since `started`.
+struct Timed {
+    started: Instant,
+    points: Vec<(f64, BranchPoint)>,
+}
+
+impl crate::nnm::Sink for Timed {
+    fn accept(&mut self, p: &BranchPoint) -> Result<(), String> {
+        self.points.push((self.started.elapsed().as_secs_f64(), p.clone()));
+        Ok(())
+    }
+}
+
+/// The cc NNM1 job on `elements` to its end (3 thicknesses, or `max_points`) by `solver`, on
+/// one thread.
+fn solver_branch(elements: usize, max_points: usize, solver: crate::job::spec::LinearSolverSpec) -> Result<SolverBranch, String> {
+    let mut spec = spec_of(include_str!("../jobs/cc-nnm1-se2.json"));
+    spec.beam.elements = elements;
+    spec.integration.linear_solver = solver;
+    spec.continuation.max_points = max_points;
+    let model = build::model(&spec).map_err(|e| e.to_string())?;
+    let mut sink = Timed { started: Instant::now(), points: Vec::new() };
+    let stop = build::continuation(&spec, model.as_ref(), 1).run(None, 0, &mut sink).map_err(|e| e.to_string())?;
+    Ok(SolverBranch { points: sink.points, stop: stop.as_str().to_string() })
+}
+
+/// The cc NNM1 branch on `elements` traced by each solver, the two side by side on one thread
+/// each: wall times to 1 and 2.5 thicknesses and to the end, and how far the two branches are
+/// the same orbits with the same stability labels.
+fn krylov_branch_section(md: &mut String, elements: usize, max_points: usize, progress: &mut dyn FnMut(&str)) -> Result<(), String> {
+    use crate::job::spec::LinearSolverSpec;
+    let solvers = [LinearSolverSpec::Direct, LinearSolverSpec::Krylov];
+    let name = |s: LinearSolverSpec| if s == LinearSolverSpec::Direct { "direct" } else { "krylov" };
+    let runs = crate::parallel::each(
+        solvers.len(),
+        solvers.len(),
+        |i| solver_branch(elements, max_points, solvers[i]),
+        |i, r| match r {
+            Ok(b) => progress(&format!(
+                "{elements}-element branch, {}: {} points in {:.0} s, {}",
+                name(solvers[i]),
+                b.points.len(),
+                b.points.last().map_or(0.0, |p| p.0),
+                b.stop
+            )),
+            Err(e) => progress(&format!("{elements}-element branch, {}: failed: {e}", name(solvers[i]))),
+        },
+    );
+    let runs: Vec<SolverBranch> = runs.into_iter().collect::<Result<_, _>>()?;
+    let _ = writeln!(md, "\n### The cc NNM1 branch at {elements} elements, both solvers\n");
+    let _ = writeln!(
+        md,
+        "`jobs/cc-nnm1-se2.json` with `beam.elements = {elements}` (at most {max_points} points), traced by each \
+         `integration.linear_solver`, the two runs side by side on one thread each. *To A thicknesses*: the wall \
+         time at which the first point whose first probe reaches A was stored (its seq in brackets). *Same orbits*: \
+         the points, from the start, whose frequencies the two runs share to 1e-8 relative (the steps of the two \
+         runs differ once a corrector takes another count of iterations); *labels*: of those, the points whose \
+         stability labels agree, and how many are unstable.\n"
+    );
+    let _ = writeln!(md, "| solver | to 1 thickness s | to 2.5 thicknesses s | to the end s | points | stop | last point | unstable |");
+    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|");
+    let reach = |b: &SolverBranch, a: f64| {
+        b.points.iter().find(|(_, p)| p.probes.first().is_some_and(|pr| pr[0] >= a)).map_or("-".to_string(), |(t, p)| format!("{t:.1} ({})", p.seq))
+    };
+    for (s, b) in solvers.iter().zip(&runs) {
+        let (t_end, last) = b.points.last().map(|(t, p)| (*t, p)).ok_or("no point")?;
+        let _ = writeln!(
+            md,
+            "| {} | {} | {} | {t_end:.1} | {} | {} | {:.4} Hz, {:.4} thicknesses | {} |",
+            name(*s),
+            reach(b, 1.0),
+            reach(b, 2.5),
+            b.points.len(),
+            b.stop,
+            last.frequency_hz,
+            last.probes.first().map_or(f64::NAN, |pr| pr[0]),
+            b.points.iter().filter(|(_, p)| !p.stable).count()
+        );
+    }
+    let (direct, krylov) = (&runs[0].points, &runs[1].points);
+    let same: Vec<(&BranchPoint, &BranchPoint)> = direct
+        .iter()
+        .zip(krylov)
+        .map(|((_, d), (_, k))| (d, k))
+        .take_while(|(d, k)| ((d.frequency_hz - k.frequency_hz) / d.frequency_hz).abs() <= 1e-8)
+        .collect();
+    let worst = same.iter().map(|(d, k)| ((d.frequency_hz - k.frequency_hz) / d.frequency_hz).abs()).fold(0.0, f64::max);
+    let agree = same.iter().filter(|(d, k)| d.stable == k.stable).count();
+    let unstable = same.iter().filter(|(d, _)| !d.stable).count();
+    let _ = writeln!(
+        md,
+        "\nSame orbits: points 0-{} of {} and {} ({} points, frequencies within {worst:.1e} relative); labels: {agree} of them \
+         agree, {unstable} unstable by the direct solver.",
+        same.len().saturating_sub(1),
+        direct.len(),
+        krylov.len(),
+        same.len()
+    );
+    Ok(())
+}
+
 /// Banded against dense LU for the iteration matrix and its n + 1 right-hand sides.
 fn lu_section(md: &mut String, sc: &Scenes, progress: &mut dyn FnMut(&str)) -> Result<(), String> {
     let (reps, meshes, cc) = (sc.reps, sc.meshes(), &sc.cc);
@@ -896,6 +1006,21 @@ mod tests {
         assert_eq!(splice("# B\n", HARD, "## Hard cases\n\nnew", "## C"), "# B\n\n## Hard cases\n\nnew\n");
         // the last section of a file is replaced to the end
         assert_eq!(splice("# B\n\n## Hard cases\n\nold\n", HARD, "## Hard cases\n\nnew", "## C"), "# B\n\n## Hard cases\n\nnew\n");
+    }
+
+    /// The whole-branch table of `--krylov` runs both solvers to the same end and reads their
+    /// first points as the same orbits with the same labels (10 elements, 12 points).
+    #[test]
+    fn both_solvers_branch_table_reads_the_same_orbits() {
+        let mut md = String::new();
+        let mut lines = Vec::new();
+        krylov_branch_section(&mut md, 10, 12, &mut |l| lines.push(l.to_string())).unwrap();
+        assert_eq!(lines.len(), 2, "{lines:?}");
+        let rows: Vec<&str> = md.lines().filter(|l| l.starts_with("| direct |") || l.starts_with("| krylov |")).collect();
+        assert_eq!(rows.len(), 2, "{md}");
+        assert!(rows.iter().all(|r| r.contains("| 12 | max_points |")), "{md}");
+        assert!(md.contains("Same orbits: points 0-11 of 12 and 12 (12 points"), "{md}");
+        assert!(md.contains("labels: 12 of them agree"), "{md}");
     }
 
     /// The fixed-amplitude orbit of the work-precision study lands on the amplitude asked for,
