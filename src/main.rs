@@ -296,7 +296,9 @@ enum Command {
         #[arg(long)]
         cost_only: bool,
         /// only the direct against the matrix-free (Krylov) linear solver against the mesh
-        /// (30 to 480 elements; with --quick 30 and 60)
+        /// (30 to 480 elements; with --quick 30 and 60), then the cc NNM1 branch at 120
+        /// elements by both, side by side on two cores (about 12 minutes in all; with --quick
+        /// 40 points of 20 elements)
         #[arg(long)]
         krylov: bool,
         /// the hard-case suite alone (many steps, fine meshes, slender, stocky and long beams,
