@@ -829,15 +829,16 @@ fn krylov_branch_section(md: &mut String, elements: usize, max_points: usize, pr
         );
     }
     let (direct, krylov) = (&runs[0].points, &runs[1].points);
-    let same: Vec<(&BranchPoint, &BranchPoint)> = direct
+    // (direct point, krylov point, relative difference of their frequencies) while they agree
+    let same: Vec<(&BranchPoint, &BranchPoint, f64)> = direct
         .iter()
         .zip(krylov)
-        .map(|((_, d), (_, k))| (d, k))
-        .take_while(|(d, k)| ((d.frequency_hz - k.frequency_hz) / d.frequency_hz).abs() <= 1e-8)
+        .map(|((_, d), (_, k))| (d, k, ((d.frequency_hz - k.frequency_hz) / d.frequency_hz).abs()))
+        .take_while(|(_, _, rel)| *rel <= 1e-8)
         .collect();
-    let worst = same.iter().map(|(d, k)| ((d.frequency_hz - k.frequency_hz) / d.frequency_hz).abs()).fold(0.0, f64::max);
-    let agree = same.iter().filter(|(d, k)| d.stable == k.stable).count();
-    let unstable = same.iter().filter(|(d, _)| !d.stable).count();
+    let worst = same.iter().map(|(_, _, rel)| *rel).fold(0.0, f64::max);
+    let agree = same.iter().filter(|(d, k, _)| d.stable == k.stable).count();
+    let unstable = same.iter().filter(|(d, _, _)| !d.stable).count();
     let _ = writeln!(
         md,
         "\nSame orbits: points 0-{} of {} and {} ({} points, frequencies within {worst:.1e} relative); labels: {agree} of them \
